@@ -1,0 +1,10 @@
+//! The compiler process (DESIGN section 5).
+
+/// Command line of the `compiler` role (spawned by `rover up`).
+#[derive(clap::Args, Debug, Clone)]
+pub struct Args {}
+
+/// Entry point of the role.
+pub fn run(_args: Args) -> anyhow::Result<()> {
+    anyhow::bail!("the compiler role is not implemented yet")
+}

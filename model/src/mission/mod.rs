@@ -1,0 +1,133 @@
+//! The validated mission model (DESIGN section 2, normative).
+//!
+//! A [`Mission`] is only ever built by the mission-file loader after every rule of
+//! DESIGN section 2 has been checked, so code downstream (compiler, controller,
+//! executive, sim) may index freely: every module index, quality index and activity
+//! reference in a `Mission` is in range, and every descriptor sums to 1.
+//!
+//! Module numbering: within a level, module index 0 is the implicit `skip` module
+//! (uses nothing, outputs quality 0); the modules declared in the file are numbered
+//! 1.. in file order. Policy tables store these indices in one byte.
+
+use serde::{Deserialize, Serialize};
+
+/// Index of the implicit skip module in every level.
+pub const SKIP: u8 = 0;
+/// At most this many resources (DESIGN section 2).
+pub const MAX_RESOURCES: usize = 4;
+/// At most this many quality levels (DESIGN section 2).
+pub const MAX_QUALITY_LEVELS: usize = 256;
+/// Declared modules per level, so that skip + modules fit in a `u8`.
+pub const MAX_MODULES_PER_LEVEL: usize = 255;
+
+/// A whole mission: the model plus the plan.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Mission {
+    pub name: String,
+    /// Number of discrete quality levels `Q`; quality index `k` means `k/(Q-1)`.
+    pub quality_levels: usize,
+    pub resources: Vec<Resource>,
+    /// Activity types (each one a PRU), in file order.
+    pub activities: Vec<ActivityType>,
+    /// The totally ordered plan; each entry references an activity type by index.
+    pub plan: Vec<PlanEntry>,
+}
+
+/// One resource (time, energy, storage, ...).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Resource {
+    pub name: String,
+    pub unit: String,
+    /// The allocation r0 in base units.
+    pub initial: u64,
+    /// The coarse unit the compiler works in (>= 1).
+    pub step: u64,
+}
+
+/// An activity type: a progressive processing unit (PRU).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ActivityType {
+    pub name: String,
+    /// `U(q)` for each quality index, length `quality_levels`.
+    pub reward: Vec<f64>,
+    pub levels: Vec<Level>,
+}
+
+/// A processing level: alternative modules (skip is implicit, index 0).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Level {
+    pub name: String,
+    /// Declared modules; module index `j` (1-based) is `modules[j - 1]`.
+    pub modules: Vec<Module>,
+}
+
+/// A module and its descriptor `P((q', Δr) | q)`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Module {
+    pub name: String,
+    pub outcomes: Vec<Outcome>,
+}
+
+/// One outcome row of a descriptor.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Outcome {
+    /// Input qualities this row applies to (inclusive); all of `0..Q` when the file
+    /// gives no `from`.
+    pub from: QualityRange,
+    /// Output quality index.
+    pub q: usize,
+    pub p: f64,
+    /// Consumption of each resource in base units, in resource order.
+    pub use_: Vec<u64>,
+}
+
+/// An inclusive range of input quality indices.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct QualityRange {
+    pub lo: usize,
+    pub hi: usize,
+}
+
+impl QualityRange {
+    pub fn contains(&self, q: usize) -> bool {
+        self.lo <= q && q <= self.hi
+    }
+}
+
+/// One step of the plan.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlanEntry {
+    /// Index into [`Mission::activities`].
+    pub activity: usize,
+    pub weight: f64,
+}
+
+impl Module {
+    /// The outcome rows that apply to input quality `q`.
+    pub fn outcomes_from(&self, q: usize) -> impl Iterator<Item = &Outcome> {
+        self.outcomes.iter().filter(move |o| o.from.contains(q))
+    }
+}
+
+impl Level {
+    /// Number of modules including skip.
+    pub fn module_count(&self) -> usize {
+        self.modules.len() + 1
+    }
+
+    /// Display name of module index `j` (0 = skip).
+    pub fn module_name(&self, j: usize) -> &str {
+        if j == 0 {
+            "skip"
+        } else {
+            &self.modules[j - 1].name
+        }
+    }
+}
+
+impl Mission {
+    /// Allocation r0 of every resource in base units.
+    pub fn initial(&self) -> Vec<u64> {
+        self.resources.iter().map(|r| r.initial).collect()
+    }
+}

@@ -1,0 +1,49 @@
+//! One tracing subscriber per process, with the process's role name in every line.
+//!
+//! Lines go to stderr; the supervisor redirects each child's stderr into the run
+//! directory (`logs/<role>.log`). `RUST_LOG` selects the level (default `info`).
+
+use tracing_subscriber::EnvFilter;
+
+pub fn init(role: &str) {
+    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
+    let role = role.to_string();
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .event_format(RoleFormat { role })
+        .try_init();
+}
+
+struct RoleFormat {
+    role: String,
+}
+
+impl<S, N> tracing_subscriber::fmt::FormatEvent<S, N> for RoleFormat
+where
+    S: tracing::Subscriber + for<'a> tracing_subscriber::registry::LookupSpan<'a>,
+    N: for<'a> tracing_subscriber::fmt::FormatFields<'a> + 'static,
+{
+    fn format_event(
+        &self,
+        ctx: &tracing_subscriber::fmt::FmtContext<'_, S, N>,
+        mut writer: tracing_subscriber::fmt::format::Writer<'_>,
+        event: &tracing::Event<'_>,
+    ) -> std::fmt::Result {
+        let now = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap_or_default();
+        write!(
+            writer,
+            "{}.{:06} {:>5} [{} {}] ",
+            now.as_secs(),
+            now.subsec_micros(),
+            event.metadata().level(),
+            self.role,
+            std::process::id()
+        )?;
+        ctx.field_format().format_fields(writer.by_ref(), event)?;
+        writeln!(writer)
+    }
+}

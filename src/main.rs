@@ -1,0 +1,82 @@
+//! `rover`: the user's entry point and the multi-call binary of the process set.
+//!
+//! `rover up` is the supervisor; it spawns this same executable once per role
+//! (`rover executive ...`, `rover controller ...`, `rover sim ...`, `rover compiler ...`)
+//! so that one build yields the whole process set.
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+mod cli;
+mod logging;
+
+/// On-board reactive resource controller for planetary rovers.
+///
+/// Each activity of the day's plan is a progressive processing unit (PRU): levels of
+/// alternative modules that trade time, energy and storage for quality. `rover`
+/// compiles optimal policies (finite-horizon MDP, backward induction), folds the rest
+/// of the plan in through an opportunity cost of resources, and runs the on-board
+/// process set (executive, controller, sim, compiler) over iceoryx2 shared memory.
+///
+/// Exit status: 0 success, 1 user error (bad file, bad flag), 2 runtime failure.
+#[derive(Parser)]
+#[command(name = "rover", version, about, long_about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Validate a mission file; exit 1 with every error found.
+    Check(cli::check::Args),
+    /// Compile the optimal policy of a mission and print its value.
+    Solve(cli::solve::Args),
+    /// Exact expected value of a controller on a mission.
+    Evaluate(cli::evaluate::Args),
+    /// Build a region policy library for a mission and write it to a file.
+    Compile(cli::compile::Args),
+    /// Run the process set through the mission (the supervisor).
+    Up(cli::up::Args),
+    /// Send a plan update to a running process set.
+    Uplink(cli::uplink::Args),
+    /// Benchmarks: `rover bench compile`, `rover bench latency`.
+    #[command(subcommand)]
+    Bench(cli::bench::Command),
+    /// Role: the plan executive (spawned by `rover up`).
+    Executive(rover_executive::Args),
+    /// Role: the reactive controller (spawned by `rover up`).
+    Controller(rover_controller::Args),
+    /// Role: the hardware simulator (spawned by `rover up`).
+    Sim(rover_sim::Args),
+    /// Role: the policy compiler process (spawned by `rover up`).
+    Compiler(rover_compiler::process::Args),
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            let code = if e.use_stderr() { 1 } else { 0 };
+            let _ = e.print();
+            return ExitCode::from(code);
+        }
+    };
+    let result = match cli.command {
+        // `cargo run --release` with no arguments: the process set on the embedded mission.
+        None => cli::up::run(cli::up::Args::default_embedded()),
+        Some(Command::Check(a)) => cli::check::run(a),
+        Some(Command::Solve(a)) => cli::solve::run(a),
+        Some(Command::Evaluate(a)) => cli::evaluate::run(a),
+        Some(Command::Compile(a)) => cli::compile::run(a),
+        Some(Command::Up(a)) => cli::up::run(a),
+        Some(Command::Uplink(a)) => cli::uplink::run(a),
+        Some(Command::Bench(c)) => cli::bench::run(c),
+        Some(Command::Executive(a)) => cli::role("executive", || rover_executive::run(a)),
+        Some(Command::Controller(a)) => cli::role("controller", || rover_controller::run(a)),
+        Some(Command::Sim(a)) => cli::role("sim", || rover_sim::run(a)),
+        Some(Command::Compiler(a)) => cli::role("compiler", || rover_compiler::process::run(a)),
+    };
+    cli::exit(result)
+}
