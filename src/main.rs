@@ -8,8 +8,10 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod bench;
 mod cli;
 mod logging;
+mod supervisor;
 
 /// On-board reactive resource controller for planetary rovers.
 ///
@@ -52,6 +54,9 @@ enum Command {
     Sim(rover_sim::Args),
     /// Role: the policy compiler process (spawned by `rover up`).
     Compiler(rover_compiler::process::Args),
+    /// Hidden fault-test roles and the soak command (src/supervisor/test_roles.rs).
+    #[command(flatten)]
+    Fault(supervisor::test_roles::FaultCommand),
 }
 
 fn main() -> ExitCode {
@@ -77,6 +82,7 @@ fn main() -> ExitCode {
         Some(Command::Controller(a)) => cli::role("controller", || rover_controller::run(a)),
         Some(Command::Sim(a)) => cli::role("sim", || rover_sim::run(a)),
         Some(Command::Compiler(a)) => cli::role("compiler", || rover_compiler::process::run(a)),
+        Some(Command::Fault(c)) => supervisor::test_roles::run(c),
     };
     cli::exit(result)
 }

@@ -1,10 +1,43 @@
-//! The compiler process (DESIGN section 5).
+//! The compiler process (DESIGN section 5): follows the executive's progress,
+//! re-estimates the OC after each activity and each plan change, and when the region
+//! changes publishes the library for the new region into shared memory (history 1, so
+//! a late or restarted controller receives it too). In `--policy exact` mode it
+//! publishes the exact OC-policies of the plan in force instead, again after each plan
+//! change. Every published library is also saved to the library store on disk.
+
+mod exact;
+mod policy;
+mod publish;
+mod regions;
+mod run;
+
+pub use policy::Policy;
+
+use std::path::PathBuf;
+
+use rover_model::transport::RoleArgs;
 
 /// Command line of the `compiler` role (spawned by `rover up`).
 #[derive(clap::Args, Debug, Clone)]
-pub struct Args {}
+pub struct Args {
+    #[command(flatten)]
+    pub role: RoleArgs,
+    /// `exact` or `regions:N[:ESTIMATOR]`.
+    #[arg(long, default_value = "exact")]
+    pub policy: String,
+    /// Region store built by `rover compile` (regions mode); built and saved in the
+    /// run directory when absent.
+    #[arg(long)]
+    pub store: Option<PathBuf>,
+}
 
 /// Entry point of the role.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("the compiler role is not implemented yet")
+pub fn run(args: Args) -> anyhow::Result<()> {
+    run::run(args)
+}
+
+/// Where a regions-mode compiler keeps the region store it built (so a restarted
+/// compiler, and `rover up`'s expected value, reuse it).
+pub fn region_store_path(run_dir: &std::path::Path) -> PathBuf {
+    run_dir.join("regions.store")
 }

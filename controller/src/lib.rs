@@ -1,10 +1,32 @@
-//! The controller process (DESIGN section 5).
+//! The controller process (DESIGN section 5): answers decision requests from the
+//! policy library in force, read in place from the compiler's shared-memory sample.
+//! It never computes a policy. Between two decisions it switches to a newer library
+//! (higher epoch) once that library has been validated; a torn, foreign or older
+//! library is refused and counted.
+
+pub mod held;
+mod serve;
+
+pub use held::{HeldLibrary, HoldError};
+pub use serve::LibraryInForce;
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use rover_model::transport::RoleArgs;
 
 /// Command line of the `controller` role (spawned by `rover up`).
 #[derive(clap::Args, Debug, Clone)]
-pub struct Args {}
+pub struct Args {
+    #[command(flatten)]
+    pub role: RoleArgs,
+    /// Serve this library file until the compiler publishes one (benchmarks, tests).
+    #[arg(long)]
+    pub library: Option<PathBuf>,
+}
 
 /// Entry point of the role.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("the controller role is not implemented yet")
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let (mission, hash) = args.role.load_mission().context("loading the mission")?;
+    serve::serve(&args, &mission, hash)
 }

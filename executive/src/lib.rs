@@ -1,10 +1,50 @@
-//! The executive process (DESIGN section 5).
+//! The executive process (DESIGN section 5): walks the plan, asks the controller for
+//! each module (never waiting past a deadline), commands the sim, applies outcomes,
+//! tracks the resources actually left (never negative), journals every step and
+//! publishes progress; takes plan updates between activities. A restarted executive
+//! resumes from its journal: no step lost, none executed twice.
+
+mod admit;
+mod decide;
+pub mod journal;
+pub mod record;
+mod run;
+pub mod state;
+
+use rover_model::transport::RoleArgs;
 
 /// Command line of the `executive` role (spawned by `rover up`).
 #[derive(clap::Args, Debug, Clone)]
-pub struct Args {}
+pub struct Args {
+    #[command(flatten)]
+    pub role: RoleArgs,
+    /// Episodes to run (fresh resources and plan each).
+    #[arg(long, default_value_t = 1)]
+    pub runs: u64,
+    /// Longest wait for a decision, microseconds of wall time; past it the executive
+    /// decides from its fallback.
+    #[arg(long, default_value_t = 1000)]
+    pub deadline_us: u64,
+    /// Re-send a command in flight after this many milliseconds without an outcome.
+    #[arg(long, default_value_t = 100)]
+    pub resend_ms: u64,
+    /// Exact mode: longest wait after a plan change for the library of the new plan.
+    #[arg(long, default_value_t = 10_000)]
+    pub plan_sync_ms: u64,
+    /// Regions mode: longest wait at an activity boundary for the compiler's OC
+    /// re-estimate (and the library of the new region).
+    #[arg(long, default_value_t = 2000)]
+    pub region_sync_ms: u64,
+    /// Longest wait at start-up for the controller to serve a library (a regions-mode
+    /// compiler may first build its region store).
+    #[arg(long, default_value_t = 600_000)]
+    pub startup_ms: u64,
+}
+
+/// Journal file in the run directory.
+pub const JOURNAL: &str = "journal";
 
 /// Entry point of the role.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("the executive role is not implemented yet")
+pub fn run(args: Args) -> anyhow::Result<()> {
+    run::run(args)
 }

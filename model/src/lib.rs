@@ -6,7 +6,11 @@
 //! lives here and nowhere else.
 
 pub mod grid;
+pub mod heartbeat;
+pub mod library;
 pub mod mission;
+pub mod msg;
+pub mod transport;
 
 pub use grid::Grid;
 pub use mission::{

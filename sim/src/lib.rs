@@ -1,10 +1,33 @@
-//! The sim process (DESIGN section 5).
+//! The sim process (DESIGN section 5): the rover hardware (clock, battery, storage)
+//! and the truth model. It executes each command id at most once: the outcome of
+//! every executed command is journaled, and a repeat (the executive re-sending a
+//! command in flight) is answered with the recorded outcome, also after a restart.
+
+pub mod scenario;
+pub mod truth;
+mod run;
+
+use std::path::PathBuf;
+
+use rover_model::transport::RoleArgs;
 
 /// Command line of the `sim` role (spawned by `rover up`).
 #[derive(clap::Args, Debug, Clone)]
-pub struct Args {}
+pub struct Args {
+    #[command(flatten)]
+    pub role: RoleArgs,
+    /// Seed of the truth model (a scenario file's `seed` overrides it).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Speed relative to real time (1 = real time); 0 = as fast as possible.
+    #[arg(long, default_value_t = 0.0)]
+    pub speed: f64,
+    /// Scenario file perturbing the truth model (see `scenario`).
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+}
 
 /// Entry point of the role.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("the sim role is not implemented yet")
+pub fn run(args: Args) -> anyhow::Result<()> {
+    run::run(args)
 }

@@ -7,11 +7,19 @@ pub enum Command {
     Compile(super::bench_compile::Args),
     /// The latency measurement harness.
     Latency(super::bench_latency::Args),
+    /// Bare answering process of a latency baseline (spawned by `bench latency`).
+    #[command(hide = true)]
+    LatencyPeer(crate::bench::peer::PeerArgs),
+    /// Burn one core for a bounded time (the load of `bench latency`).
+    #[command(hide = true)]
+    LoadSpin(crate::bench::load::LoadArgs),
 }
 
 pub fn run(c: Command) -> anyhow::Result<ExitCode> {
     match c {
         Command::Compile(a) => super::bench_compile::run(a),
         Command::Latency(a) => super::bench_latency::run(a),
+        Command::LatencyPeer(a) => crate::bench::peer::run::<crate::bench::exchange::Decision>(a),
+        Command::LoadSpin(a) => crate::bench::load::run(a),
     }
 }

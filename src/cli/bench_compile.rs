@@ -1,13 +1,115 @@
-//! Placeholder: replaced by the command's owner.
-use std::process::ExitCode;
+//! `rover bench compile [--json] [--out DIR]`: the paper's Figure 2 sweep on a generated
+//! instance (DESIGN section 7, issue 3) plus scaling figures, backups per second, the
+//! fraction of the machine's f64 FMA peak and peak memory. Each figure is the median of
+//! `--repeats` runs. The plot (`figure2.svg`) and the generated instances as mission
+//! files (`figure2-unit<U>.toml`, fed to `rover solve` and bench/mdptoolbox_compare.py)
+//! go to `--out` (default `target/bench-compile`).
+//!
+//! `--export-mdp FILE --mission M` writes mission M flattened to an explicit MDP
+//! (format: rover_compiler::bench::mdp_export) and exits.
+use std::{fs, io::BufWriter, path::PathBuf, process::ExitCode};
 
+use anyhow::Context;
+use rover_compiler::bench::{figure2, machine, mdp_export, plot, scaling, toml_out};
+use rover_model::Grid;
+
+/// The Figure 2 sweep (unit sizes 1, 10, 20, 40, 80) and compiler scaling figures.
 #[derive(clap::Args)]
 pub struct Args {
     /// Print JSON instead of human output.
     #[arg(long)]
     pub json: bool,
+    /// Directory for the plot and the generated mission files.
+    #[arg(long, default_value = "target/bench-compile")]
+    pub out: PathBuf,
+    /// Runs per figure (the median is reported).
+    #[arg(long, default_value_t = 5)]
+    pub repeats: usize,
+    /// Skip the scaling figures (plan length, resources, sol of 100 activities).
+    #[arg(long)]
+    pub no_scaling: bool,
+    /// Write the mission given by --mission flattened to an explicit MDP, then exit.
+    #[arg(long, hide = true, requires = "mission")]
+    pub export_mdp: Option<PathBuf>,
+    /// Mission file for --export-mdp.
+    #[arg(long, hide = true)]
+    pub mission: Option<PathBuf>,
 }
 
-pub fn run(_args: Args) -> anyhow::Result<ExitCode> {
-    Err(super::user_error("not implemented yet"))
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    if let (Some(file), Some(mission)) = (&args.export_mdp, &args.mission) {
+        let m = super::solve::load_mission(mission)?;
+        let mdp = mdp_export::flatten(&m, &Grid::new(&m));
+        let f = fs::File::create(file).with_context(|| format!("creating {}", file.display()))?;
+        mdp_export::write(&mdp, &mut BufWriter::new(f)).with_context(|| format!("writing {}", file.display()))?;
+        eprintln!(
+            "wrote {}: {} states, {} actions, horizon {}, {} transitions",
+            file.display(),
+            mdp.states,
+            mdp.actions,
+            mdp.horizon,
+            mdp.transitions.len()
+        );
+        return Ok(ExitCode::SUCCESS);
+    }
+    fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    let fine = figure2::fine_mission();
+    for u in figure2::UNITS {
+        let path = args.out.join(format!("figure2-unit{u}.toml"));
+        fs::write(&path, toml_out::mission_toml(&figure2::coarse_mission(&fine, u)))
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    let peak = machine::peak();
+    let rows = figure2::sweep(args.repeats);
+    let svg = args.out.join("figure2.svg");
+    plot::figure2_svg(&rows, &svg).context("drawing the Figure 2 plot")?;
+    let unit1 = &rows[0];
+    let fraction = unit1.backups_per_s / peak.fma_per_s;
+    let scale = if args.no_scaling { Vec::new() } else { scaling::scaling(args.repeats.min(3)) };
+    let rss = machine::peak_rss_bytes();
+    if args.json {
+        let out = serde_json::json!({
+            "rows": rows,
+            "unit1": { "seconds": unit1.seconds, "backups": unit1.backups,
+                        "backups_per_s": unit1.backups_per_s, "fraction_of_fma_peak": fraction },
+            "machine": peak,
+            "scaling": scale,
+            "peak_rss_bytes": rss,
+            "plot": svg,
+            "repeats": args.repeats,
+        });
+        println!("{}", serde_json::to_string(&out).context("serialising")?);
+        return Ok(ExitCode::SUCCESS);
+    }
+    println!("Figure 2 sweep: 1 PRU, 3 levels x (5 modules + skip), 10,000 time units, 101 qualities (median of {})", args.repeats);
+    println!("{:>5} {:>11} {:>11} {:>13} {:>11} {:>13} {:>12}", "unit", "ms", "states", "policy bytes", "value loss", "backups", "backups/s");
+    for r in &rows {
+        println!(
+            "{:>5} {:>11.3} {:>11} {:>13} {:>10.3}% {:>13} {:>12.3e}",
+            r.unit,
+            r.seconds * 1e3,
+            r.states,
+            r.policy_bytes,
+            r.value_loss * 100.0,
+            r.backups,
+            r.backups_per_s
+        );
+    }
+    println!(
+        "machine: {} cores x {} FMA units x {} f64 lanes ({}) x {:.2} GHz = {:.3e} FMA/s peak; unit 1 runs at {:.3e} backups/s = {:.1}% of it",
+        peak.cores, peak.fma_units, peak.lanes, peak.isa, peak.ghz, peak.fma_per_s, unit1.backups_per_s, fraction * 100.0
+    );
+    if !scale.is_empty() {
+        println!("\nScaling (median of {}):", args.repeats.min(3));
+        println!("{:<18} {:>10} {:>4} {:>11} {:>10} {:>13} {:>12} {:>10}", "case", "activities", "res", "grid", "seconds", "backups", "backups/s", "peak MB");
+        for r in &scale {
+            println!(
+                "{:<18} {:>10} {:>4} {:>11} {:>10.4} {:>13} {:>12.3e} {:>10.1}",
+                r.case, r.activities, r.resources, r.grid_states, r.seconds, r.backups, r.backups_per_s,
+                r.peak_rss_bytes as f64 / 1e6
+            );
+        }
+    }
+    println!("\npeak RSS {:.1} MB; plot {}; instances {}/figure2-unit*.toml", rss as f64 / 1e6, svg.display(), args.out.display());
+    Ok(ExitCode::SUCCESS)
 }

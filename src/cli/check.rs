@@ -1,15 +1,161 @@
-//! Placeholder: replaced by the command's owner.
+//! `rover check MISSION [--json]`: validate a mission file (DESIGN sections 2 and 6).
+//!
+//! Human output: `OK` and a one-paragraph summary on stdout (plus `warning:` lines for
+//! legal but suspicious features), or every problem, one per line, on stderr and exit
+//! status 1. `--json` prints exactly `{"ok": bool, "errors": [...]}` on stdout.
 use std::{path::PathBuf, process::ExitCode};
 
+use rover_model::mission::{self, validate, Mission};
+
+/// Validate a mission file and print a summary, or every problem found.
 #[derive(clap::Args)]
 pub struct Args {
     /// Mission file (TOML).
     pub mission: PathBuf,
-    /// Print JSON instead of human output.
+    /// Print `{"ok": bool, "errors": [...]}` on stdout instead of human output.
     #[arg(long)]
     pub json: bool,
 }
 
-pub fn run(_args: Args) -> anyhow::Result<ExitCode> {
-    Err(super::user_error("not implemented yet"))
+/// `--json` output, keys in this order.
+#[derive(serde::Serialize)]
+struct CheckJson {
+    ok: bool,
+    errors: Vec<String>,
+}
+
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let result = mission::load(&args.mission);
+    if args.json {
+        let errors = match &result {
+            Ok(_) => Vec::new(),
+            Err(e) => e.lines(),
+        };
+        let out = CheckJson {
+            ok: result.is_ok(),
+            errors,
+        };
+        println!("{}", serde_json::to_string(&out)?);
+        return match result {
+            Ok(_) => Ok(ExitCode::SUCCESS),
+            Err(_) => Err(super::user_error(format!(
+                "{}: mission file is invalid",
+                args.mission.display()
+            ))),
+        };
+    }
+    match result {
+        Ok(m) => {
+            println!("OK {}", args.mission.display());
+            println!("{}", summary(&m));
+            for w in validate::warnings(&m) {
+                println!("warning: {w}");
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Err(e) => Err(super::user_error(e.to_string())),
+    }
+}
+
+/// One paragraph describing a valid mission.
+pub fn summary(m: &Mission) -> String {
+    let levels: usize = m.activities.iter().map(|a| a.levels.len()).sum();
+    let modules: usize = m
+        .activities
+        .iter()
+        .flat_map(|a| &a.levels)
+        .map(|l| l.modules.len())
+        .sum();
+    let rows: usize = m
+        .activities
+        .iter()
+        .flat_map(|a| &a.levels)
+        .flat_map(|l| &l.modules)
+        .map(|md| md.outcomes.len())
+        .sum();
+    let activity_names: Vec<String> = m
+        .activities
+        .iter()
+        .enumerate()
+        .map(|(i, a)| {
+            let uses = m.plan.iter().filter(|p| p.activity == i).count();
+            let plural = if a.levels.len() == 1 { "" } else { "s" };
+            format!(
+                "{} ({} level{plural}, used {uses}x)",
+                a.name,
+                a.levels.len()
+            )
+        })
+        .collect();
+    let resources: Vec<String> = m
+        .resources
+        .iter()
+        .map(|r| {
+            let unit = if r.unit.is_empty() {
+                String::new()
+            } else {
+                format!(" {}", r.unit)
+            };
+            format!(
+                "{} {}{unit} in steps of {} ({} grid points)",
+                r.name,
+                r.initial,
+                r.step,
+                r.initial / r.step + 1
+            )
+        })
+        .collect();
+    let grid = validate::grid_points(m.resources.iter().map(|r| (r.initial, r.step)))
+        .map_or_else(|| "too many".to_string(), |g| g.to_string());
+    let total_weight: f64 = m.plan.iter().map(|p| p.weight).sum();
+    format!(
+        "Mission {:?}: {} quality levels; {}: {}; {}, {} (plus the implicit skip in every \
+         level), {}. Plan of {} (total weight {total_weight}). Resources: {}. Grid: {grid} \
+         resource vectors. Model hash {:016x}.",
+        m.name,
+        m.quality_levels,
+        count(m.activities.len(), "activity type", "activity types"),
+        activity_names.join(", "),
+        count(levels, "level", "levels"),
+        count(modules, "declared module", "declared modules"),
+        count(rows, "outcome row", "outcome rows"),
+        count(m.plan.len(), "step", "steps"),
+        resources.join("; "),
+        m.model_hash()
+    )
+}
+
+fn count(n: usize, one: &str, many: &str) -> String {
+    format!("{n} {}", if n == 1 { one } else { many })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn summary_names_the_parts_of_the_default_mission() {
+        let m = mission::default_mission();
+        let s = summary(&m);
+        for needle in [
+            "\"sol-default\"",
+            "6 activity types",
+            "Plan of 16 steps",
+            "Grid: 96441 resource vectors",
+        ] {
+            assert!(s.contains(needle), "{needle} not in {s}");
+        }
+    }
+
+    #[test]
+    fn json_output_has_ok_first_then_errors() {
+        let out = CheckJson {
+            ok: false,
+            errors: vec!["a.toml:3: x: y".into()],
+        };
+        assert_eq!(
+            serde_json::to_string(&out).unwrap(),
+            r#"{"ok":false,"errors":["a.toml:3: x: y"]}"#
+        );
+    }
 }

@@ -47,5 +47,6 @@ pub fn exit(result: anyhow::Result<ExitCode>) -> ExitCode {
 /// run it. Roles report errors through the same exit-status convention.
 pub fn role(name: &str, f: impl FnOnce() -> anyhow::Result<()>) -> anyhow::Result<ExitCode> {
     crate::logging::init(name);
+    crate::supervisor::watch_parent();
     f().map(|()| ExitCode::SUCCESS)
 }

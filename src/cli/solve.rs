@@ -1,15 +1,60 @@
-//! Placeholder: replaced by the command's owner.
+//! `rover solve MISSION [--json]`: compile the optimal policy of a mission (DESIGN
+//! sections 3 and 6).
+//!
+//! `--json` prints exactly `{"value", "states", "seconds"}`: `value` is `V*(0, r0)` at
+//! the initial grid point, `states` the number of decision states `[i, l, q, r]`
+//! solved (reachable `(l, q)` rows only: see `PlanSolution::states`), `seconds` the
+//! solver's wall time (mission loading excluded).
 use std::{path::PathBuf, process::ExitCode};
 
+use anyhow::Context;
+use rover_compiler::solve::solve_plan;
+use rover_model::{mission, Grid, Mission};
+
+/// Compile the optimal policy of a mission (backward induction over the whole plan)
+/// and print its expected value, the number of states solved and the time taken.
 #[derive(clap::Args)]
 pub struct Args {
     /// Mission file (TOML).
     pub mission: PathBuf,
-    /// Print JSON instead of human output.
+    /// Print `{"value", "states", "seconds"}` on stdout instead of human output.
     #[arg(long)]
     pub json: bool,
 }
 
-pub fn run(_args: Args) -> anyhow::Result<ExitCode> {
-    Err(super::user_error("not implemented yet"))
+/// Load a mission; any problem with the file is a user error (exit 1).
+pub fn load_mission(path: &std::path::Path) -> anyhow::Result<Mission> {
+    mission::load(path).map_err(|e| super::user_error(e.to_string()))
+}
+
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let m = load_mission(&args.mission)?;
+    let grid = Grid::new(&m);
+    let sol = solve_plan(&m, &grid);
+    let r0 = grid.flat(&grid.point(&m.initial()));
+    let value = sol.v_star[0][r0];
+    tracing::info!(states = sol.states, seconds = sol.seconds, "solved {}", m.name);
+    if args.json {
+        let out = serde_json::json!({ "value": value, "states": sol.states, "seconds": sol.seconds });
+        println!("{}", serde_json::to_string(&out).context("serialising the result")?);
+        return Ok(ExitCode::SUCCESS);
+    }
+    println!("mission    {} ({})", m.name, args.mission.display());
+    println!(
+        "plan       {} activities, {} activity types, {} quality levels",
+        m.plan.len(),
+        m.activities.len(),
+        m.quality_levels
+    );
+    let dims: Vec<String> = m
+        .resources
+        .iter()
+        .zip(&grid.dims)
+        .map(|(r, d)| format!("{} {} {} (step {}, {} grid points)", r.name, r.initial, r.unit, r.step, d))
+        .collect();
+    println!("resources  {}", dims.join(", "));
+    println!("value      {value:.6}  (optimal expected total reward from the initial allocation)");
+    println!("states     {}  (decision states [activity, level, quality, resources] solved)", sol.states);
+    println!("time       {:.3} ms", sol.seconds * 1e3);
+    Ok(ExitCode::SUCCESS)
 }

@@ -1,24 +1,88 @@
-//! Placeholder: replaced by the command's owner.
-use std::{path::PathBuf, process::ExitCode};
+//! `rover up`: the process set through a mission, N times (DESIGN sections 5 and 6).
+//!
+//! Starts the four roles under the supervisor (each `rover <role> ...`, its log in
+//! `RUN_DIR/logs/<role>.log`), waits until they are connected, lets the executive run
+//! the mission `--runs` times (a fresh episode each, same processes), stops the set and
+//! prints the summary, computed from the executive's journal (`RUN_DIR/journal`), also
+//! written to `RUN_DIR/summary.json`.
 
-#[derive(clap::Args)]
+mod monitor;
+mod report;
+mod setup;
+mod summary;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use rover_model::transport::WaitMode;
+
+#[derive(clap::Args, Debug, Clone)]
 pub struct Args {
     /// Mission file (TOML); the embedded default mission when absent.
     pub mission: Option<PathBuf>,
-    /// Print JSON instead of human output.
+    /// Episodes to run (fresh resources and plan each, same processes).
+    #[arg(long, default_value_t = 1)]
+    pub runs: u64,
+    /// Seed of the simulator's truth model.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// `exact` or `regions:N[:ESTIMATOR]`.
+    #[arg(long, default_value = "exact")]
+    pub policy: String,
+    /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,
+    /// Run directory (default runs/<timestamp>-<pid>).
+    #[arg(long)]
+    pub run_dir: Option<PathBuf>,
+    /// Scenario file for the sim (perturbations, failures).
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// Sim speed relative to real time; 0 = as fast as possible.
+    #[arg(long, default_value_t = 0.0)]
+    pub speed: f64,
+    /// Waiting strategy of every process: block (WaitSet), busy, spin.
+    #[arg(long, default_value = "block")]
+    pub wait: WaitMode,
+    /// Spin budget of `--wait spin`, microseconds.
+    #[arg(long, default_value_t = 50)]
+    pub spin_us: u64,
+    /// Decision deadline of the executive, microseconds.
+    #[arg(long, default_value_t = 1000)]
+    pub deadline_us: u64,
+    /// Region store built by `rover compile` (regions mode).
+    #[arg(long)]
+    pub store: Option<PathBuf>,
+    /// Give up (exit 2) if the runs are not complete after this many seconds.
+    #[arg(long, default_value_t = 600)]
+    pub timeout_s: u64,
 }
 
 impl Args {
     pub fn default_embedded() -> Args {
         Args {
             mission: None,
+            runs: 1,
+            seed: 1,
+            policy: "exact".into(),
             json: false,
+            run_dir: None,
+            scenario: None,
+            speed: 0.0,
+            wait: WaitMode::Block,
+            spin_us: 50,
+            deadline_us: 1000,
+            store: None,
+            timeout_s: 600,
         }
     }
 }
 
-pub fn run(_args: Args) -> anyhow::Result<ExitCode> {
-    Err(super::user_error("not implemented yet"))
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    crate::logging::init("up");
+    let set = setup::prepare(&args)?;
+    let outcome = monitor::run_set(&args, &set)?;
+    let summary = summary::build(&args, &set, &outcome)?;
+    report::write_and_print(&args, &set, &summary)?;
+    Ok(if outcome.interrupted { ExitCode::from(130) } else { ExitCode::SUCCESS })
 }

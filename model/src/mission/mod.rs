@@ -131,3 +131,30 @@ impl Mission {
         self.resources.iter().map(|r| r.initial).collect()
     }
 }
+
+mod error;
+mod hash;
+mod parse;
+mod plan;
+mod reader;
+pub mod validate;
+
+pub use error::{MissionError, Problem};
+pub use parse::{load, parse_str};
+pub use plan::plan_from_str;
+
+/// The mission embedded in the binary (`missions/sol-default.toml`), run by
+/// `cargo run --release` / `rover up` without arguments.
+pub const DEFAULT_MISSION: &str = include_str!("../../../missions/sol-default.toml");
+
+/// Origin used in error messages for [`DEFAULT_MISSION`].
+pub const DEFAULT_MISSION_ORIGIN: &str = "missions/sol-default.toml (embedded)";
+
+/// The embedded default mission, parsed. It is validated by this crate's tests, so
+/// failing here is a build defect, not a user error.
+pub fn default_mission() -> Mission {
+    match parse_str(DEFAULT_MISSION, DEFAULT_MISSION_ORIGIN) {
+        Ok(m) => m,
+        Err(e) => panic!("the embedded default mission is invalid (a build defect):\n{e}"),
+    }
+}

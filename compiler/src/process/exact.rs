@@ -1,0 +1,71 @@
+//! Exact mode: the optimal (exact-OC) policy of every position of the plan in force,
+//! solved once per distinct plan.
+
+use std::collections::HashMap;
+
+use rover_model::library::{LibraryBuilder, LibraryError, LibraryMeta, LibraryMode, TableSpec};
+use rover_model::{Grid, Mission, PlanEntry};
+
+use crate::solve::{solve_plan, PlanSolution};
+
+/// Solutions by plan content.
+#[derive(Default)]
+pub struct ExactCache {
+    solved: HashMap<Vec<(usize, u64)>, PlanSolution>,
+}
+
+fn key(plan: &[PlanEntry]) -> Vec<(usize, u64)> {
+    plan.iter().map(|e| (e.activity, e.weight.to_bits())).collect()
+}
+
+impl ExactCache {
+    pub fn solution(&mut self, mission: &Mission, grid: &Grid, plan: &[PlanEntry]) -> &PlanSolution {
+        self.solved.entry(key(plan)).or_insert_with(|| {
+            let mut m = mission.clone();
+            m.plan = plan.to_vec();
+            rover_model::heartbeat::quiet_for(std::time::Duration::from_secs(600));
+            let s = solve_plan(&m, grid);
+            tracing::info!(
+                "compiler solved the plan ({} positions, {} states) in {:.3} s",
+                plan.len(),
+                s.states,
+                s.seconds
+            );
+            s
+        })
+    }
+}
+
+/// The exact-mode library blob: one table per plan position (key = position).
+pub fn library(
+    mission: &Mission,
+    grid: &Grid,
+    hash: u64,
+    epoch: u64,
+    plan: &[PlanEntry],
+    sol: &PlanSolution,
+) -> Result<Vec<u8>, LibraryError> {
+    let counts: Vec<Vec<usize>> = mission
+        .activities
+        .iter()
+        .map(|a| a.levels.iter().map(|l| l.module_count()).collect())
+        .collect();
+    let mut b = LibraryBuilder::new(LibraryMeta {
+        mission_hash: hash,
+        region: 0,
+        epoch,
+        mode: LibraryMode::ExactPerPosition,
+        qualities: mission.quality_levels,
+        dims: grid.dims.clone(),
+    })?;
+    for (i, (e, p)) in plan.iter().zip(&sol.policies).enumerate() {
+        b.add_table(TableSpec {
+            key: i as u32,
+            activity: e.activity as u32,
+            levels: p.levels,
+            table: &p.table,
+            module_counts: &counts[e.activity],
+        })?;
+    }
+    Ok(b.finish())
+}

@@ -1,0 +1,55 @@
+//! Publishing a library: shared memory first (the controller switches at once), then
+//! the store on disk, then one line in `refreshes.jsonl` (what `rover up` counts).
+
+use std::io::Write;
+use std::path::Path;
+
+use rover_model::library::LibraryMode;
+use rover_model::msg::LibraryHeaderMsg;
+use rover_model::transport::{store, LibraryPublisher};
+use tracing::{info, warn};
+
+pub struct Published {
+    pub region: u32,
+    pub plan_version: u64,
+}
+
+#[allow(clippy::too_many_arguments)]
+pub fn publish(
+    publisher: &LibraryPublisher,
+    run_dir: &Path,
+    hash: u64,
+    mode: LibraryMode,
+    epoch: u64,
+    region: u32,
+    plan_version: u64,
+    position: usize,
+    blob: &[u8],
+    reason: &str,
+) -> anyhow::Result<Published> {
+    let header = LibraryHeaderMsg::new(mode as u32, hash, epoch, plan_version, blob.len(), region);
+    publisher.publish_bytes(header, blob)?;
+    info!(
+        "compiler refresh: published library epoch {epoch} (region {region}, plan version {plan_version}, position {position}, {} bytes): {reason}",
+        blob.len()
+    );
+    if let Err(e) = store::save(run_dir, epoch, plan_version, blob) {
+        warn!("compiler could not save library epoch {epoch} to the store: {e}");
+    }
+    let line = format!(
+        "{{\"epoch\":{epoch},\"region\":{region},\"plan_version\":{plan_version},\"position\":{position},\"bytes\":{},\"reason\":\"{reason}\"}}\n",
+        blob.len()
+    );
+    if let Err(e) = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(run_dir.join("refreshes.jsonl"))
+        .and_then(|mut f| f.write_all(line.as_bytes()))
+    {
+        warn!("compiler could not log the refresh: {e}");
+    }
+    Ok(Published {
+        region,
+        plan_version,
+    })
+}

@@ -1,0 +1,179 @@
+//! The compiler process's main loop.
+
+use std::time::Duration;
+
+use anyhow::Context;
+use rover_model::library::LibraryMode;
+use rover_model::msg::{CompilerAck, Expect, Progress};
+use rover_model::transport::{create_node, store, LibraryPublisher, Receiver, Role, Sender, StopFlag, Topic, Waiter};
+use rover_model::{heartbeat, Grid, Mission, PlanEntry};
+use tracing::{debug, info, warn};
+
+use super::exact::{self, ExactCache};
+use super::publish::{publish, Published};
+use super::{regions, Args, Policy};
+use crate::library::RegionStore;
+
+/// Idle period: heartbeat and `update_connections` (late subscribers get the
+/// history sample within this).
+const IDLE: Duration = Duration::from_millis(10);
+
+/// What the executive last said.
+struct Seen {
+    episode: u64,
+    plan: Vec<PlanEntry>,
+    plan_version: u64,
+    position: usize,
+    /// The conservative budget (base units) the policies see.
+    resources: Vec<u64>,
+}
+
+enum Mode {
+    Exact(ExactCache),
+    Regions(Box<RegionStore>),
+}
+
+pub(crate) fn run(args: Args) -> anyhow::Result<()> {
+    let stop = StopFlag::install().context("installing signal handlers")?;
+    let (mission, hash) = args.role.load_mission().context("loading the mission")?;
+    let policy = Policy::parse(&args.policy)?;
+    let grid = Grid::new(&mission);
+    let ns = args.role.namespace()?;
+    let run_dir = args.role.run_dir.clone();
+    std::fs::create_dir_all(&run_dir).ok();
+    let mut mode = match policy {
+        Policy::Exact => Mode::Exact(ExactCache::default()),
+        Policy::Regions { n, estimator } => Mode::Regions(Box::new(regions::load_or_build(
+            &mission,
+            &grid,
+            n,
+            estimator,
+            args.store.as_deref(),
+            &run_dir,
+        )?)),
+    };
+    let node = create_node(Role::Compiler).context("creating the iceoryx2 node")?;
+    let progress = Receiver::<Progress>::open(&node, &ns, Topic::PROGRESS)?;
+    let publisher = LibraryPublisher::open(&node, &ns, 1 << 16)?;
+    let acks = Sender::<CompilerAck>::open(&node, &ns, Topic::ACK, &[Role::Executive])?;
+    let waiter = Waiter::open(&node, &ns, Role::Compiler, args.role.wait, args.role.spin())?;
+    let ex = Expect::new(&mission, hash);
+    let mut epoch = store::latest_epoch(&run_dir);
+    let mut rejected = 0u64;
+
+    let mut seen = Seen {
+        episode: u64::MAX,
+        plan: mission.plan.clone(),
+        plan_version: 1,
+        position: 0,
+        resources: mission.initial(),
+    };
+    // A restarted compiler learns where the executive is from the progress history.
+    if let Some(p) = waiter.wait_for(Duration::from_millis(20), || progress.try_recv())? {
+        absorb(&ex, &p, &mut seen, &mut rejected);
+    }
+    info!("compiler up on {} (policy {policy}, last stored epoch {epoch})", ns.as_str());
+    let mut published: Option<Published> = None;
+    let mut refreshes = 0u64;
+    let mut last_ack: Option<(u64, u64, usize)> = None;
+    while !stop.stopped() {
+        while let Some(p) = progress.try_recv()? {
+            absorb(&ex, &p, &mut seen, &mut rejected);
+        }
+        if let Some(reason) = wanted(&mut mode, &mission, &grid, &seen, published.as_ref()) {
+            epoch += 1;
+            let (blob, region, lib_mode) = build(&mut mode, &mission, &grid, hash, epoch, &seen)?;
+            published = Some(publish(
+                &publisher,
+                &run_dir,
+                hash,
+                lib_mode,
+                epoch,
+                region,
+                seen.plan_version,
+                seen.position,
+                &blob,
+                &reason,
+            )?);
+            refreshes += 1;
+        }
+        // Tell the executive which library goes with what it reported (after the
+        // library itself, so the controller has it before the next request).
+        let at = (seen.episode, seen.plan_version, seen.position);
+        if let (Some(p), true) = (&published, last_ack != Some(at)) {
+            acks.send(&CompilerAck::new(hash, at.0, at.1, at.2 as u32, epoch, p.region))?;
+            last_ack = Some(at);
+        }
+        let _ = publisher.update_connections();
+        heartbeat::beat();
+        waiter.wait_until(IDLE, || progress.has_data().unwrap_or(true))?;
+    }
+    info!("compiler stopping: {refreshes} libraries published, {rejected} progress messages rejected");
+    Ok(())
+}
+
+fn absorb(ex: &Expect<'_>, p: &Progress, seen: &mut Seen, rejected: &mut u64) {
+    match p.validate(ex) {
+        Ok(plan) => {
+            seen.plan = plan;
+            seen.episode = p.episode;
+            seen.plan_version = p.plan_version;
+            seen.position = p.plan_position as usize;
+            seen.resources = p.budget[..p.n_resources as usize].to_vec();
+        }
+        Err(e) => {
+            *rejected += 1;
+            warn!("compiler rejected a progress message: {e}");
+        }
+    }
+}
+
+/// Whether a new library is needed, and why.
+fn wanted(mode: &mut Mode, mission: &Mission, grid: &Grid, seen: &Seen, last: Option<&Published>) -> Option<String> {
+    let Some(last) = last else {
+        return Some("start-up".into());
+    };
+    match mode {
+        Mode::Exact(_) => (seen.plan_version != last.plan_version).then(|| {
+            format!("plan version {} -> {}", last.plan_version, seen.plan_version)
+        }),
+        Mode::Regions(store) => {
+            let region = region_now(store, mission, grid, seen)?;
+            debug!("compiler: OC re-estimated at position {}: region {region}", seen.position);
+            (region != last.region).then(|| {
+                format!(
+                    "OC estimate moved from region {} to region {region} at position {}",
+                    last.region, seen.position
+                )
+            })
+        }
+    }
+}
+
+fn region_now(store: &RegionStore, _mission: &Mission, grid: &Grid, seen: &Seen) -> Option<u32> {
+    let rest = seen.plan.get(seen.position..).filter(|r| !r.is_empty())?;
+    let flat = grid.flat(&grid.point(&seen.resources));
+    Some(store.region_for(rest, flat))
+}
+
+fn build(
+    mode: &mut Mode,
+    mission: &Mission,
+    grid: &Grid,
+    hash: u64,
+    epoch: u64,
+    seen: &Seen,
+) -> anyhow::Result<(Vec<u8>, u32, LibraryMode)> {
+    match mode {
+        Mode::Exact(cache) => {
+            let sol = cache.solution(mission, grid, &seen.plan);
+            let blob = exact::library(mission, grid, hash, epoch, &seen.plan, sol)?;
+            Ok((blob, 0, LibraryMode::ExactPerPosition))
+        }
+        Mode::Regions(store) => {
+            let region = region_now(store, mission, grid, seen).unwrap_or(0);
+            let blob = store.library(region, epoch)?;
+            Ok((blob, region, LibraryMode::RegionPerActivity))
+        }
+    }
+}

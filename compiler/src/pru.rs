@@ -1,0 +1,186 @@
+//! A progressive processing unit (PRU) discretised on the compiler's grid.
+//!
+//! The mission file gives descriptors in base units with quality-range rows; the solver
+//! wants, for every (level, module, input quality), the list of outcomes in grid units.
+//! [`discretise`] does that translation once per activity type so that solving,
+//! evaluating and the region compiler all read the same numbers:
+//!
+//! - module index 0 is the implicit skip (DESIGN section 2): one outcome, quality 0,
+//!   probability 1, no cost; it is stored explicitly so code needs no special case;
+//! - each row's cost is `ceil(use/step)` per resource ([`Grid::cost`]);
+//! - rows with the same (output quality, grid cost) are merged (probabilities added):
+//!   on a coarse grid many rows collapse, which is where coarse units save work;
+//! - rows with `p == 0` are dropped from the outcome list but still count for the
+//!   worst case, because admission is "every applicable row fits" (DESIGN section 2).
+
+use rover_model::{Grid, Mission};
+
+/// One outcome of a module for one input quality, in grid units.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PruOutcome {
+    /// Output quality index.
+    pub q_out: usize,
+    pub p: f64,
+    /// Grid cost per resource (`ceil(use/step)`).
+    pub cost: Vec<usize>,
+    /// The same cost as a flat offset on the grid the PRU was discretised for
+    /// (`grid.flat(cost)`); valid wherever the move stays inside the grid, which
+    /// admission guarantees.
+    pub offset: usize,
+}
+
+/// What module `j` does from one input quality.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Branch {
+    pub outcomes: Vec<PruOutcome>,
+    /// Largest grid cost per resource over every applicable row (including `p == 0`
+    /// rows): the module is admissible in `(q, r)` iff `worst[k] <= r[k]` for all `k`.
+    pub worst: Vec<usize>,
+}
+
+impl Branch {
+    /// Admissible at grid point `r` (per-resource coordinates)?
+    pub fn admits(&self, r: &[usize]) -> bool {
+        self.worst.iter().zip(r).all(|(w, x)| w <= x)
+    }
+
+    /// Expected output quality index (used by the greedy controller).
+    pub fn expected_quality(&self) -> f64 {
+        self.outcomes.iter().map(|o| o.p * o.q_out as f64).sum()
+    }
+}
+
+/// A module: one [`Branch`] per input quality.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PruModule {
+    pub name: String,
+    pub branches: Vec<Branch>,
+}
+
+/// A level: modules, index 0 = skip.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PruLevel {
+    pub modules: Vec<PruModule>,
+}
+
+/// One activity type on the grid.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Pru {
+    /// Index of the activity type in the mission.
+    pub activity: usize,
+    pub qualities: usize,
+    /// `U(q)` of the activity type (unweighted).
+    pub reward: Vec<f64>,
+    pub levels: Vec<PruLevel>,
+    /// `reachable[l][q]`: can state `[l, q, ·]` occur at all (under any controller)?
+    /// Level 0 only has `q = 0`; level `l + 1` has the output qualities of level `l`'s
+    /// modules from level `l`'s reachable qualities. Solving and evaluation only
+    /// visit reachable rows; `reachable.len() == levels.len() + 1`.
+    pub reachable: Vec<Vec<bool>>,
+}
+
+impl Pru {
+    pub fn level_count(&self) -> usize {
+        self.levels.len()
+    }
+}
+
+/// Discretise every activity type of `mission` on `grid` (one [`Pru`] per type, in
+/// the mission's order).
+pub fn discretise(mission: &Mission, grid: &Grid) -> Vec<Pru> {
+    (0..mission.activities.len())
+        .map(|a| discretise_activity(mission, grid, a))
+        .collect()
+}
+
+fn discretise_activity(mission: &Mission, grid: &Grid, a: usize) -> Pru {
+    let act = &mission.activities[a];
+    let nq = mission.quality_levels;
+    let nres = grid.dims.len();
+    let skip = PruModule {
+        name: "skip".into(),
+        branches: (0..nq)
+            .map(|_| Branch {
+                outcomes: vec![PruOutcome {
+                    q_out: 0,
+                    p: 1.0,
+                    cost: vec![0; nres],
+                    offset: 0,
+                }],
+                worst: vec![0; nres],
+            })
+            .collect(),
+    };
+    let levels: Vec<PruLevel> = act
+        .levels
+        .iter()
+        .map(|level| {
+            let mut modules = vec![skip.clone()];
+            for m in &level.modules {
+                // Walk each row once over its input range (not every row per input).
+                let mut branches: Vec<Branch> = (0..nq)
+                    .map(|_| Branch {
+                        outcomes: Vec::new(),
+                        worst: vec![0; nres],
+                    })
+                    .collect();
+                for row in &m.outcomes {
+                    let cost = grid.cost(&row.use_);
+                    let offset = grid.flat(&cost);
+                    for b in &mut branches[row.from.lo..=row.from.hi.min(nq - 1)] {
+                        for (w, c) in b.worst.iter_mut().zip(&cost) {
+                            *w = (*w).max(*c);
+                        }
+                        if row.p <= 0.0 {
+                            continue;
+                        }
+                        match b
+                            .outcomes
+                            .iter_mut()
+                            .find(|o| o.q_out == row.q && o.offset == offset && o.cost == cost)
+                        {
+                            Some(o) => o.p += row.p,
+                            None => b.outcomes.push(PruOutcome {
+                                q_out: row.q,
+                                p: row.p,
+                                offset,
+                                cost: cost.clone(),
+                            }),
+                        }
+                    }
+                }
+                modules.push(PruModule {
+                    name: m.name.clone(),
+                    branches,
+                });
+            }
+            PruLevel { modules }
+        })
+        .collect();
+    let reachable = reachability(&levels, nq);
+    Pru {
+        activity: a,
+        qualities: nq,
+        reward: act.reward.clone(),
+        levels,
+        reachable,
+    }
+}
+
+fn reachability(levels: &[PruLevel], nq: usize) -> Vec<Vec<bool>> {
+    let mut reach = vec![vec![false; nq]];
+    reach[0][0] = true;
+    for level in levels {
+        let cur = reach.last().expect("non-empty");
+        let mut next = vec![false; nq];
+        for (q, _) in cur.iter().enumerate().filter(|(_, &r)| r) {
+            for m in &level.modules {
+                for o in &m.branches[q].outcomes {
+                    next[o.q_out] = true;
+                }
+            }
+        }
+        reach.push(next);
+    }
+    reach
+}

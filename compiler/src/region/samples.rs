@@ -1,0 +1,107 @@
+//! Training data, offline: random plans drawn from the mission's activity types (never
+//! the mission's own plan), each solved exactly. One solve of a plan of length L gives
+//! the exact value-to-go of all its L suffixes, so the samples are cheap.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use rover_model::{Mission, PlanEntry};
+
+use super::occupancy::forward;
+use crate::estimator::TypeModel;
+use crate::solve::solve_plan_with;
+
+/// How much training data to make.
+#[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize)]
+pub struct SampleConfig {
+    /// Random plans to solve.
+    pub plans: usize,
+    pub min_len: usize,
+    pub max_len: usize,
+    pub seed: u64,
+}
+
+impl SampleConfig {
+    /// A budget of about 400 activity solves (plus at least 6 plans), with plan lengths
+    /// around the mission's so the suffixes cover every remaining length it can have.
+    pub fn for_mission(mission: &Mission) -> SampleConfig {
+        let n = mission.plan.len().max(1);
+        let max_len = (n + n / 2).max(8);
+        let min_len = (n / 2).max(1);
+        let mean = (min_len + max_len) / 2;
+        SampleConfig {
+            plans: (400 / mean.max(1)).clamp(6, 48),
+            min_len,
+            max_len,
+            seed: 0x5eed_0f_0c,
+        }
+    }
+}
+
+/// A solved random plan.
+#[derive(Debug, Clone)]
+pub struct SamplePlan {
+    pub plan: Vec<PlanEntry>,
+    /// `v_star[j][r]`, `j in 0..=len`.
+    pub v_star: Vec<Vec<f64>>,
+    /// `occupancy[j][r]`: distribution of the resources at the start of position `j`
+    /// under the optimal policy from the mission's `r0`.
+    pub occupancy: Vec<Vec<f64>>,
+}
+
+/// The weights the random plans use: the mission's plan weights (the scale the
+/// operators work at) jittered by up to 25 % either way, so the library does not
+/// depend on the exact weights of today's plan.
+fn draw_weight(rng: &mut ChaCha8Rng, base: &[f64]) -> f64 {
+    let b = if base.is_empty() {
+        1.0
+    } else {
+        base[rng.gen_range(0..base.len())]
+    };
+    b * (rng.gen_range(-0.223f64..0.223)).exp()
+}
+
+pub fn random_plan(rng: &mut ChaCha8Rng, types: usize, len: usize, weights: &[f64]) -> Vec<PlanEntry> {
+    (0..len)
+        .map(|_| PlanEntry {
+            activity: rng.gen_range(0..types),
+            weight: draw_weight(rng, weights),
+        })
+        .collect()
+}
+
+pub fn sample_plans(mission: &Mission, model: &TypeModel, cfg: &SampleConfig) -> Vec<SamplePlan> {
+    let mut weights: Vec<f64> = mission.plan.iter().map(|e| e.weight).collect();
+    weights.sort_by(f64::total_cmp);
+    weights.dedup();
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+    let plans: Vec<Vec<PlanEntry>> = (0..cfg.plans)
+        .map(|_| {
+            let len = rng.gen_range(cfg.min_len..=cfg.max_len.max(cfg.min_len));
+            random_plan(&mut rng, model.types(), len, &weights)
+        })
+        .collect();
+    plans
+        .into_par_iter()
+        .map(|plan| solve_sample(mission, model, plan))
+        .collect()
+}
+
+pub fn solve_sample(mission: &Mission, model: &TypeModel, plan: Vec<PlanEntry>) -> SamplePlan {
+    let grid = &model.grid;
+    let mut m = mission.clone();
+    m.plan = plan;
+    let sol = solve_plan_with(&m, &model.prus, grid);
+    let mut occ = vec![0.0; grid.len()];
+    occ[grid.flat(&grid.point(&mission.initial()))] = 1.0;
+    let mut occupancy = vec![occ];
+    for (j, e) in m.plan.iter().enumerate() {
+        let next = forward(&model.prus[e.activity], grid, &sol.policies[j], &occupancy[j]);
+        occupancy.push(next);
+    }
+    SamplePlan {
+        plan: m.plan,
+        v_star: sol.v_star,
+        occupancy,
+    }
+}

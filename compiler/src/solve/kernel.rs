@@ -1,0 +1,270 @@
+//! The inner loop of backward induction: the value of one module over a contiguous
+//! segment of resource states is a sum of shifted, scaled copies of rows of the next
+//! level's values (`acc[t] = sum_o p_o * next[q_o][start + t - offset_o]`).
+//!
+//! Speed comes from register blocking: a block of `B` consecutive states stays in
+//! vector registers while every outcome of every module is added into it (one load and
+//! one FMA per `B/lanes` backups), the max/argmax over modules is taken in registers,
+//! and only the winner is stored. The same generic code is compiled three times —
+//! AVX-512F+FMA, AVX2+FMA and baseline — and the best one the CPU supports is picked
+//! at run time (`is_x86_feature_detected!`), so no `-C target-cpu` flag is needed.
+//! With FMA the sums round once per term instead of twice; values still agree with the
+//! plain recursion to far better than 1e-9 (tests/solver_bruteforce.rs).
+
+use std::sync::OnceLock;
+
+/// One outcome prepared for the kernel: where its source row starts in the next
+/// level's value array (`q_out * states - offset`) and its probability.
+#[derive(Debug, Clone, Copy)]
+pub struct Tap {
+    pub base: isize,
+    pub p: f64,
+}
+
+/// A module's outcomes on one line of the grid and the first state of the line where
+/// it is admissible (`lo == len` if nowhere on this line).
+#[derive(Debug, Clone, Copy)]
+pub struct LineModule<'a> {
+    pub taps: &'a [Tap],
+    pub lo: usize,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Isa {
+    Avx512,
+    Avx2,
+    Base,
+}
+
+fn isa() -> Isa {
+    static ISA: OnceLock<Isa> = OnceLock::new();
+    *ISA.get_or_init(|| {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::env::var_os("ROVER_NO_SIMD").is_none() {
+                if is_x86_feature_detected!("avx512f") && is_x86_feature_detected!("fma") {
+                    return Isa::Avx512;
+                }
+                if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
+                    return Isa::Avx2;
+                }
+            }
+        }
+        Isa::Base
+    })
+}
+
+/// Name of the instruction set the kernels run with (for benchmark reports).
+pub fn isa_name() -> &'static str {
+    match isa() {
+        Isa::Avx512 => "avx512f+fma",
+        Isa::Avx2 => "avx2+fma",
+        Isa::Base => "baseline",
+    }
+}
+
+/// Vector lanes of f64 of the selected instruction set.
+pub fn isa_lanes() -> usize {
+    match isa() {
+        Isa::Avx512 => 8,
+        Isa::Avx2 => 4,
+        Isa::Base => 2,
+    }
+}
+
+/// `acc[t] = sum over taps of p * next[base + start + t]` for `t in 0..acc.len()`.
+///
+/// Admission guarantees `base + start >= 0` and `base + start + acc.len() <= next.len()`
+/// for every tap; slicing checks it anyway.
+pub fn accumulate_outcomes(next: &[f64], taps: &[Tap], start: usize, acc: &mut [f64]) {
+    match isa() {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the CPU supports avx512f and fma (checked by `isa()` at run time).
+        Isa::Avx512 => unsafe { accumulate_avx512(next, taps, start, acc) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the CPU supports avx2 and fma (checked by `isa()` at run time).
+        Isa::Avx2 => unsafe { accumulate_avx2(next, taps, start, acc) },
+        _ => accumulate_generic::<false>(next, taps, start, acc),
+    }
+}
+
+/// The best module at every state of one line: `row[t]`/`pol[t]` for the states
+/// `line_start + t`, `t in 0..row.len()`. Module 0 (skip) is `next[line_start + t]`
+/// and always admissible; `mods[j - 1]` is module `j`. A module replaces the incumbent
+/// only if strictly better (lowest index wins ties).
+pub fn best_line(next: &[f64], line_start: usize, mods: &[LineModule<'_>], row: &mut [f64], pol: &mut [u8]) {
+    match isa() {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the CPU supports avx512f and fma (checked by `isa()` at run time).
+        Isa::Avx512 => unsafe { best_line_avx512(next, line_start, mods, row, pol) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the CPU supports avx2 and fma (checked by `isa()` at run time).
+        Isa::Avx2 => unsafe { best_line_avx2(next, line_start, mods, row, pol) },
+        _ => best_line_generic::<false>(next, line_start, mods, row, pol),
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx2,fma")]
+unsafe fn accumulate_avx512(next: &[f64], taps: &[Tap], start: usize, acc: &mut [f64]) {
+    accumulate_generic::<true>(next, taps, start, acc)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn accumulate_avx2(next: &[f64], taps: &[Tap], start: usize, acc: &mut [f64]) {
+    accumulate_generic::<true>(next, taps, start, acc)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx2,fma")]
+unsafe fn best_line_avx512(next: &[f64], line_start: usize, mods: &[LineModule<'_>], row: &mut [f64], pol: &mut [u8]) {
+    best_line_generic::<true>(next, line_start, mods, row, pol)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn best_line_avx2(next: &[f64], line_start: usize, mods: &[LineModule<'_>], row: &mut [f64], pol: &mut [u8]) {
+    best_line_generic::<true>(next, line_start, mods, row, pol)
+}
+
+/// `p * v + a`, fused when the instruction set has FMA (without it `mul_add` would be
+/// a slow library call).
+#[inline(always)]
+fn madd<const FMA: bool>(p: f64, v: f64, a: f64) -> f64 {
+    if FMA {
+        p.mul_add(v, a)
+    } else {
+        p * v + a
+    }
+}
+
+#[inline(always)]
+fn accumulate_generic<const FMA: bool>(next: &[f64], taps: &[Tap], start: usize, acc: &mut [f64]) {
+    const B: usize = 64;
+    let len = acc.len();
+    let mut c = 0;
+    while c + B <= len {
+        let mut a = [0.0f64; B];
+        for tap in taps {
+            let s = (tap.base + (start + c) as isize) as usize;
+            let src: &[f64; B] = next[s..s + B].try_into().expect("block");
+            for t in 0..B {
+                a[t] = madd::<FMA>(tap.p, src[t], a[t]);
+            }
+        }
+        acc[c..c + B].copy_from_slice(&a);
+        c += B;
+    }
+    let rest = &mut acc[c..];
+    let n = rest.len();
+    rest.fill(0.0);
+    for tap in taps {
+        let s = (tap.base + (start + c) as isize) as usize;
+        for (a, v) in rest.iter_mut().zip(&next[s..s + n]) {
+            *a = madd::<FMA>(tap.p, *v, *a);
+        }
+    }
+}
+
+#[inline(always)]
+fn best_line_generic<const FMA: bool>(
+    next: &[f64],
+    line_start: usize,
+    mods: &[LineModule<'_>],
+    row: &mut [f64],
+    pol: &mut [u8],
+) {
+    let len = row.len();
+    let mut c = 0;
+    // Long lines (one resource, or a long innermost resource): wide blocks.
+    while c + 64 <= len {
+        block::<FMA, 64>(next, line_start, c, mods, row, pol);
+        c += 64;
+    }
+    while c + 8 <= len {
+        block::<FMA, 8>(next, line_start, c, mods, row, pol);
+        c += 8;
+    }
+    if c < len {
+        scalar(next, line_start, c, len, mods, row, pol, madd::<FMA>);
+    }
+}
+
+/// States `c .. c + B` of the line, in registers.
+#[inline(always)]
+fn block<const FMA: bool, const B: usize>(
+    next: &[f64],
+    line_start: usize,
+    c: usize,
+    mods: &[LineModule<'_>],
+    row: &mut [f64],
+    pol: &mut [u8],
+) {
+    let at = line_start + c;
+    let mut best: [f64; B] = next[at..at + B].try_into().expect("block");
+    let mut arg = [0u8; B];
+    let mut partial = false;
+    for (j, m) in mods.iter().enumerate() {
+        if m.lo > c {
+            partial |= m.lo < c + B;
+            continue;
+        }
+        let mut a = [0.0f64; B];
+        for tap in m.taps {
+            let s = (tap.base + at as isize) as usize;
+            let src: &[f64; B] = next[s..s + B].try_into().expect("block");
+            for t in 0..B {
+                a[t] = madd::<FMA>(tap.p, src[t], a[t]);
+            }
+        }
+        let jj = (j + 1) as u8;
+        for t in 0..B {
+            let better = a[t] > best[t];
+            best[t] = if better { a[t] } else { best[t] };
+            arg[t] = if better { jj } else { arg[t] };
+        }
+    }
+    row[c..c + B].copy_from_slice(&best);
+    pol[c..c + B].copy_from_slice(&arg);
+    if partial {
+        // Modules admissible from inside the block: redo the block state by state,
+        // in module order, so the tie rule stays exact.
+        scalar(next, line_start, c, c + B, mods, row, pol, madd::<FMA>);
+    }
+}
+
+/// States `from .. to` of the line one at a time (block tails and partial blocks).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn scalar(
+    next: &[f64],
+    line_start: usize,
+    from: usize,
+    to: usize,
+    mods: &[LineModule<'_>],
+    row: &mut [f64],
+    pol: &mut [u8],
+    madd: impl Fn(f64, f64, f64) -> f64,
+) {
+    for t in from..to {
+        let at = line_start + t;
+        let mut best = next[at];
+        let mut arg = 0u8;
+        for (j, m) in mods.iter().enumerate() {
+            if m.lo > t {
+                continue;
+            }
+            let mut a = 0.0;
+            for tap in m.taps {
+                a = madd(tap.p, next[(tap.base + at as isize) as usize], a);
+            }
+            if a > best {
+                best = a;
+                arg = (j + 1) as u8;
+            }
+        }
+        row[t] = best;
+        pol[t] = arg;
+    }
+}

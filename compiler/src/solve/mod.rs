@@ -1,0 +1,71 @@
+//! Backward induction (DESIGN section 3): one PRU with any terminal value
+//! ([`solve_pru`]) and the whole plan backward over activities ([`solve_plan`]).
+//!
+//! Ties between modules are broken towards the **lowest module index** (skip first):
+//! a module replaces the incumbent only if its value is strictly greater. This makes
+//! every policy table deterministic for a given floating-point evaluation order.
+
+mod boxes;
+mod count;
+mod kernel;
+mod plan;
+mod single;
+
+pub use count::{plan_backups, pru_backups};
+pub use boxes::{for_each_line, for_each_segment, Segment};
+pub use kernel::{accumulate_outcomes, best_line, isa_lanes, isa_name, LineModule, Tap};
+pub use plan::{solve_plan, solve_plan_with, terminal as solve_plan_terminal, PlanSolution};
+pub use single::{solve_pru, solve_pru_levels, taps, PruLevels};
+
+use serde::{Deserialize, Serialize};
+
+/// A policy: module index per state, one byte each.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PolicyTable {
+    pub levels: usize,
+    pub qualities: usize,
+    pub states: usize,
+    /// Decision at (level `l`, quality `q`, flat `r`) = `table[(l*qualities + q)*states + r]`.
+    /// Rows of unreachable `(l, q)` (see [`crate::pru::Pru::reachable`]) hold skip (0).
+    pub table: Vec<u8>,
+}
+
+impl PolicyTable {
+    /// An all-skip table of the given shape.
+    pub fn new(levels: usize, qualities: usize, states: usize) -> PolicyTable {
+        PolicyTable {
+            levels,
+            qualities,
+            states,
+            table: vec![0; levels * qualities * states],
+        }
+    }
+
+    pub fn decide(&self, l: usize, q: usize, r: usize) -> u8 {
+        self.table[(l * self.qualities + q) * self.states + r]
+    }
+
+    /// The decisions of row `(l, q)` over every flat `r`.
+    pub fn row(&self, l: usize, q: usize) -> &[u8] {
+        let s = (l * self.qualities + q) * self.states;
+        &self.table[s..s + self.states]
+    }
+
+    pub fn row_mut(&mut self, l: usize, q: usize) -> &mut [u8] {
+        let s = (l * self.qualities + q) * self.states;
+        &mut self.table[s..s + self.states]
+    }
+
+    /// Size of the table in bytes (one byte per state).
+    pub fn bytes(&self) -> usize {
+        self.table.len()
+    }
+}
+
+/// The solution of one PRU.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PruSolution {
+    /// `V_0(q = 0, r)` for every flat `r`.
+    pub value0: Vec<f64>,
+    pub policy: PolicyTable,
+}

@@ -1,0 +1,139 @@
+//! Backward induction over one PRU: `V_L = W`, `V_l(q, r) = max_j sum p V_{l+1}(q', r - cost)`
+//! over the modules admissible in `(q, r)`.
+
+use rayon::prelude::*;
+use rover_model::Grid;
+
+use super::kernel::{best_line, LineModule, Tap};
+use super::{for_each_line, PolicyTable, PruSolution};
+use crate::pru::{Branch, Pru};
+
+/// Rows x states of a level below which it is solved on one thread.
+const PARALLEL_STATES: usize = 1 << 14;
+
+/// Every level's values (for tests and for the Theorem 3 check), plus the policy.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PruLevels {
+    /// `values[l][q * states + r]` for `l in 0..=L` (`values[L]` is the terminal).
+    /// Rows of unreachable `(l, q)` are 0.
+    pub values: Vec<Vec<f64>>,
+    pub policy: PolicyTable,
+}
+
+/// Solve one PRU with terminal value `terminal[q * states + r] = W(q, r)`.
+pub fn solve_pru(pru: &Pru, grid: &Grid, terminal: &[f64]) -> PruSolution {
+    let mut value0 = Vec::new();
+    let policy = backward(pru, grid, terminal, |l, v| {
+        if l == 0 {
+            value0 = v[..grid.len()].to_vec();
+        }
+    });
+    PruSolution { value0, policy }
+}
+
+/// Like [`solve_pru`] but keeps the values of every level.
+pub fn solve_pru_levels(pru: &Pru, grid: &Grid, terminal: &[f64]) -> PruLevels {
+    let levels = pru.level_count();
+    let mut values = vec![Vec::new(); levels + 1];
+    values[levels] = terminal.to_vec();
+    let policy = backward(pru, grid, terminal, |l, v| values[l] = v.to_vec());
+    PruLevels { values, policy }
+}
+
+/// The backward pass; `seen(l, values_l)` is called for each level `l < L` as soon as
+/// it is computed (only two value arrays are live at any time).
+fn backward(
+    pru: &Pru,
+    grid: &Grid,
+    terminal: &[f64],
+    mut seen: impl FnMut(usize, &[f64]),
+) -> PolicyTable {
+    let states = grid.len();
+    let nq = pru.qualities;
+    assert_eq!(terminal.len(), nq * states, "terminal must be Q x states");
+    let levels = pru.level_count();
+    let mut policy = PolicyTable::new(levels, nq, states);
+    if levels == 0 {
+        seen(0, terminal);
+        return policy;
+    }
+    // Only two value arrays are live; the terminal is read in place for the last level.
+    let mut bufs: [Vec<f64>; 2] = [vec![0.0; nq * states], Vec::new()];
+    for l in (0..levels).rev() {
+        let level_policy = &mut policy.table[l * nq * states..(l + 1) * nq * states];
+        let reach = &pru.reachable[l];
+        let (a, b) = bufs.split_at_mut(1);
+        // cur = bufs[0], next = bufs[1] (the level just solved) or the terminal
+        if a[0].is_empty() {
+            a[0] = vec![0.0; nq * states];
+        }
+        let cur: &mut Vec<f64> = &mut a[0];
+        let next: &[f64] = if l + 1 == levels { terminal } else { &b[0] };
+        let work = |(q, (row, pol)): (usize, (&mut [f64], &mut [u8]))| {
+            if !reach[q] {
+                row.fill(0.0);
+                return;
+            }
+            let modules = pru.levels[l].modules.iter().map(|m| &m.branches[q]);
+            best_row(grid, next, modules, row, pol);
+        };
+        // Threads only pay off on big rows: small PRUs stay on the calling thread.
+        if states * reach.iter().filter(|&&x| x).count() >= PARALLEL_STATES {
+            cur.par_chunks_mut(states)
+                .zip(level_policy.par_chunks_mut(states))
+                .enumerate()
+                .for_each(work);
+        } else {
+            cur.chunks_mut(states)
+                .zip(level_policy.chunks_mut(states))
+                .enumerate()
+                .for_each(work);
+        }
+        seen(l, cur);
+        bufs.swap(0, 1);
+    }
+    policy
+}
+
+/// Taps of a branch on `grid` for a next-level array with `states` per quality row.
+pub fn taps(branch: &Branch, grid: &Grid) -> Vec<Tap> {
+    let states = grid.len() as isize;
+    branch
+        .outcomes
+        .iter()
+        .map(|o| Tap {
+            base: o.q_out as isize * states - grid.flat(&o.cost) as isize,
+            p: o.p,
+        })
+        .collect()
+}
+
+/// One row `(l, q)`: the best module at every `r`, skip (module 0) first, a later
+/// module replacing the incumbent only if strictly better (lowest index wins ties).
+/// Works line by line along the innermost resource; on each line a module is
+/// admissible from `worst[inner]` on if the outer coordinates admit it.
+fn best_row<'a>(
+    grid: &Grid,
+    next: &[f64],
+    mut modules: impl Iterator<Item = &'a Branch>,
+    row: &mut [f64],
+    pol: &mut [u8],
+) {
+    let skip = modules.next().expect("skip is module 0");
+    debug_assert!(skip.outcomes.len() == 1 && skip.outcomes[0].q_out == 0);
+    let branches: Vec<&Branch> = modules.collect();
+    let all_taps: Vec<Vec<Tap>> = branches.iter().map(|b| taps(b, grid)).collect();
+    let line = grid.dims.last().copied().unwrap_or(1);
+    let inner = grid.dims.len() - 1;
+    let mut mods: Vec<LineModule<'_>> = Vec::with_capacity(branches.len());
+    for_each_line(grid, |point, start| {
+        mods.clear();
+        for (b, t) in branches.iter().zip(&all_taps) {
+            let w = &b.worst;
+            let outer_ok = (0..inner).all(|k| w[k] <= point[k]);
+            let lo = if outer_ok && !b.outcomes.is_empty() { w[inner].min(line) } else { line };
+            mods.push(LineModule { taps: t, lo });
+        }
+        best_line(next, start, &mods, &mut row[start..start + line], &mut pol[start..start + line]);
+    });
+}

@@ -1,0 +1,239 @@
+//! The library in force, held where it lies: the shared-memory sample the compiler
+//! published (or a buffer loaded from the on-disk store), validated ONCE on arrival,
+//! then read in place for every decision.
+
+use rover_model::library::{LibraryError, LibraryMode, LibraryView};
+use rover_model::msg::{DecisionRequest, DecisionResponse, DecisionStatus, LibraryHeaderMsg, MsgError};
+use rover_model::transport::LibrarySample;
+use rover_model::{Grid, Mission, MAX_RESOURCES};
+
+/// Why a library was refused (it is then never served).
+#[derive(Debug, thiserror::Error)]
+pub enum HoldError {
+    #[error("library header: {0}")]
+    Header(#[from] MsgError),
+    #[error("library blob: {0}")]
+    Blob(#[from] LibraryError),
+    #[error("library does not fit the mission: {0}")]
+    Mismatch(String),
+}
+
+/// The memory a held library lives in. Both keep their bytes at a fixed address
+/// while the value moves (shared memory; a heap buffer).
+enum Backing {
+    Shm(LibrarySample),
+    Heap(Vec<u8>),
+}
+
+impl Backing {
+    fn bytes(&self) -> &[u8] {
+        match self {
+            Backing::Shm(s) => s.payload(),
+            Backing::Heap(v) => v,
+        }
+    }
+}
+
+/// Grid geometry for the allocation-free hot path.
+#[derive(Debug, Clone, Copy)]
+struct Geometry {
+    n: usize,
+    steps: [u64; MAX_RESOURCES],
+    dims: [usize; MAX_RESOURCES],
+    strides: [usize; MAX_RESOURCES],
+}
+
+impl Geometry {
+    fn new(grid: &Grid) -> Geometry {
+        let mut g = Geometry {
+            n: grid.dims.len().min(MAX_RESOURCES),
+            steps: [1; MAX_RESOURCES],
+            dims: [1; MAX_RESOURCES],
+            strides: [0; MAX_RESOURCES],
+        };
+        for i in 0..g.n {
+            g.steps[i] = grid.steps[i].max(1);
+            g.dims[i] = grid.dims[i];
+            g.strides[i] = grid.strides[i];
+        }
+        g
+    }
+
+    /// `Grid::flat(Grid::point(r))` without allocating.
+    #[inline]
+    fn flat(&self, r: &[u64; MAX_RESOURCES]) -> usize {
+        let mut flat = 0;
+        for i in 0..self.n {
+            let p = ((r[i] / self.steps[i]) as usize).min(self.dims[i] - 1);
+            flat += p * self.strides[i];
+        }
+        flat
+    }
+}
+
+/// A validated library and the memory it lives in.
+pub struct HeldLibrary {
+    // SAFETY invariant: `view` borrows `backing`'s bytes. Fields drop in declaration
+    // order, so the view goes before the memory it points into; the bytes never
+    // move (shared-memory mapping or heap buffer) and are never written after send.
+    view: LibraryView<'static>,
+    backing: Backing,
+    header: LibraryHeaderMsg,
+    geometry: Geometry,
+    /// Where it came from, for logs.
+    pub source: &'static str,
+}
+
+impl std::fmt::Debug for HeldLibrary {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("HeldLibrary")
+            .field("header", &self.header)
+            .field("source", &self.source)
+            .finish()
+    }
+}
+
+impl HeldLibrary {
+    /// Validate a sample from the compiler: its header, the blob (magic, version,
+    /// checksum, bounds), and that every table fits `mission`.
+    pub fn from_sample(sample: LibrarySample, mission: &Mission, hash: u64, grid: &Grid) -> Result<Self, HoldError> {
+        let header = *sample.user_header();
+        header.validate(hash, sample.payload().len())?;
+        Self::hold(Backing::Shm(sample), header, mission, hash, grid, "shared memory")
+    }
+
+    /// Validate a blob loaded from the library store; `plan_version` as recorded by
+    /// the compiler next to it.
+    pub fn from_bytes(blob: Vec<u8>, plan_version: u64, mission: &Mission, hash: u64, grid: &Grid) -> Result<Self, HoldError> {
+        let view = LibraryView::parse(&blob)?;
+        let h = *view.header();
+        let header = LibraryHeaderMsg::new(h.mode as u32, h.mission_hash, h.epoch, plan_version, blob.len(), h.region);
+        header.validate(hash, blob.len())?;
+        Self::hold(Backing::Heap(blob), header, mission, hash, grid, "library store")
+    }
+
+    fn hold(
+        backing: Backing,
+        header: LibraryHeaderMsg,
+        mission: &Mission,
+        hash: u64,
+        grid: &Grid,
+        source: &'static str,
+    ) -> Result<Self, HoldError> {
+        let all = backing.bytes();
+        let bytes = all.get(..header.blob_len as usize).ok_or_else(|| {
+            HoldError::Mismatch(format!("blob length {} > payload {}", header.blob_len, all.len()))
+        })?;
+        // SAFETY: `bytes` points into `backing`, which is stored in the same struct as
+        // the view and outlives it (field drop order, see the struct). The memory does
+        // not move when `backing` moves: it is a shared-memory mapping held by the
+        // sample, or a Vec's heap buffer that is never resized. Nothing writes to it.
+        let bytes: &'static [u8] = unsafe { std::slice::from_raw_parts(bytes.as_ptr(), bytes.len()) };
+        let view = LibraryView::parse(bytes)?;
+        view.expect_mission(hash)?;
+        check_fits(&view, &header, mission, grid)?;
+        Ok(HeldLibrary {
+            view,
+            backing,
+            header,
+            geometry: Geometry::new(grid),
+            source,
+        })
+    }
+
+    pub fn epoch(&self) -> u64 {
+        self.header.epoch
+    }
+
+    pub fn region(&self) -> u32 {
+        self.header.region
+    }
+
+    pub fn plan_version(&self) -> u64 {
+        self.header.plan_version
+    }
+
+    pub fn mode(&self) -> LibraryMode {
+        self.view.header().mode
+    }
+
+    pub fn len(&self) -> usize {
+        self.backing.bytes().len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The module for a request already validated against the mission. Never
+    /// allocates; never computes a policy.
+    #[inline]
+    pub fn decide(&self, req: &DecisionRequest) -> DecisionResponse {
+        let (epoch, region) = (self.header.epoch, self.header.region);
+        let table = match self.view.header().mode {
+            LibraryMode::ExactPerPosition => {
+                if self.header.plan_version != req.plan_version {
+                    return DecisionResponse::new(req, DecisionStatus::StalePlan, epoch, region, 0);
+                }
+                self.view.table_for_position(req.plan_position as usize)
+            }
+            LibraryMode::RegionPerActivity => self.view.table_for_activity(req.activity as usize),
+        };
+        let Some(table) = table.filter(|t| t.activity == req.activity) else {
+            return DecisionResponse::new(req, DecisionStatus::NoTable, epoch, region, 0);
+        };
+        let flat = self.geometry.flat(&req.resources);
+        match table.decide(req.level as usize, req.quality as usize, flat) {
+            Some(m) => DecisionResponse::new(req, DecisionStatus::Ok, epoch, region, m as u32),
+            None => DecisionResponse::new(req, DecisionStatus::NoTable, epoch, region, 0),
+        }
+    }
+}
+
+/// Every table must match the mission: grid, quality levels, its activity's level
+/// count and module counts (the blob only checks itself).
+fn check_fits(view: &LibraryView<'_>, header: &LibraryHeaderMsg, mission: &Mission, grid: &Grid) -> Result<(), HoldError> {
+    let h = view.header();
+    if h.epoch != header.epoch || h.mode as u32 != header.mode || h.region != header.region {
+        return Err(HoldError::Mismatch("sample header disagrees with the blob header".into()));
+    }
+    let dims: Vec<usize> = h.dims().iter().map(|&d| d as usize).collect();
+    if dims != grid.dims {
+        return Err(HoldError::Mismatch(format!("grid {:?}, mission grid {:?}", dims, grid.dims)));
+    }
+    if h.qualities as usize != mission.quality_levels {
+        return Err(HoldError::Mismatch(format!(
+            "{} quality levels, mission has {}",
+            h.qualities, mission.quality_levels
+        )));
+    }
+    for t in 0..view.table_count() {
+        let table = view
+            .table_at(t)
+            .ok_or_else(|| HoldError::Mismatch(format!("table {t} missing")))?;
+        let activity = mission
+            .activities
+            .get(table.activity as usize)
+            .ok_or_else(|| HoldError::Mismatch(format!("table {t}: activity {} unknown", table.activity)))?;
+        if h.mode == LibraryMode::RegionPerActivity && table.key != table.activity {
+            return Err(HoldError::Mismatch(format!("table {t}: key {} != activity {}", table.key, table.activity)));
+        }
+        if table.levels != activity.levels.len() {
+            return Err(HoldError::Mismatch(format!(
+                "table {t}: {} levels, activity {} has {}",
+                table.levels,
+                activity.name,
+                activity.levels.len()
+            )));
+        }
+        for (l, (&max, level)) in table.max_module_index().iter().zip(&activity.levels).enumerate() {
+            if max as usize >= level.module_count() {
+                return Err(HoldError::Mismatch(format!(
+                    "table {t} level {l}: module {max} but the level has {}",
+                    level.module_count()
+                )));
+            }
+        }
+    }
+    Ok(())
+}

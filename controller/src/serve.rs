@@ -1,0 +1,189 @@
+//! The controller's main loop.
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use rover_model::msg::{DecisionRequest, DecisionResponse, DecisionStatus, Expect};
+use rover_model::transport::{
+    create_node, store, DecisionServer, LibrarySample, LibrarySubscriber, Role, StopFlag, Waiter,
+};
+use rover_model::{heartbeat, Grid, Mission};
+use tracing::{debug, info, warn};
+
+use crate::{Args, HeldLibrary};
+
+/// Idle wake-up period (heartbeat, store retry).
+const IDLE: Duration = Duration::from_millis(50);
+/// How long a starting controller waits for the compiler's library before it falls
+/// back to the store on disk.
+const STARTUP_WAIT: Duration = Duration::from_millis(20);
+
+/// The library in force and the counters around it; shared with the executive's
+/// fallback (which holds its own copy of the same sample, read-only).
+#[derive(Debug)]
+pub struct LibraryInForce {
+    pub held: Option<HeldLibrary>,
+    pub switches: u64,
+    pub refused: u64,
+    role: &'static str,
+}
+
+impl LibraryInForce {
+    pub fn new(role: &'static str) -> LibraryInForce {
+        LibraryInForce {
+            held: None,
+            switches: 0,
+            refused: 0,
+            role,
+        }
+    }
+
+    pub fn epoch(&self) -> u64 {
+        self.held.as_ref().map(|h| h.epoch()).unwrap_or(0)
+    }
+
+    /// Adopt `candidate` if it is valid and newer than the library in force.
+    pub fn offer(&mut self, candidate: Result<HeldLibrary, crate::HoldError>) -> bool {
+        match candidate {
+            Ok(h) if h.epoch() > self.epoch() => {
+                info!(
+                    "{} switched to library epoch {} (region {}, plan version {}, {} bytes, from {}; was epoch {})",
+                    self.role,
+                    h.epoch(),
+                    h.region(),
+                    h.plan_version(),
+                    h.len(),
+                    h.source,
+                    self.epoch()
+                );
+                self.held = Some(h);
+                self.switches += 1;
+                true
+            }
+            Ok(h) => {
+                self.refused += 1;
+                warn!(
+                    "{} refused library epoch {}: not newer than epoch {} in force",
+                    self.role,
+                    h.epoch(),
+                    self.epoch()
+                );
+                false
+            }
+            Err(e) => {
+                self.refused += 1;
+                warn!("{} refused a library: {e}", self.role);
+                false
+            }
+        }
+    }
+
+    pub fn offer_sample(&mut self, s: LibrarySample, mission: &Mission, hash: u64, grid: &Grid) -> bool {
+        self.offer(HeldLibrary::from_sample(s, mission, hash, grid))
+    }
+
+    /// Load the newest valid library from the store in `run_dir`.
+    pub fn offer_store(&mut self, run_dir: &Path, mission: &Mission, hash: u64, grid: &Grid) -> bool {
+        let (found, errors) = store::load_latest(run_dir);
+        for e in errors {
+            self.refused += 1;
+            warn!("{} refused a stored library: {e}", self.role);
+        }
+        match found {
+            Some((pv, blob)) => self.offer(HeldLibrary::from_bytes(blob, pv, mission, hash, grid)),
+            None => false,
+        }
+    }
+}
+
+pub(crate) fn serve(args: &Args, mission: &Mission, hash: u64) -> anyhow::Result<()> {
+    let stop = StopFlag::install().context("installing signal handlers")?;
+    let ns = args.role.namespace()?;
+    let grid = Grid::new(mission);
+    let node = create_node(Role::Controller).context("creating the iceoryx2 node")?;
+    let server = DecisionServer::open(&node, &ns).context("opening the decision service")?;
+    let libs = LibrarySubscriber::open(&node, &ns).context("opening the library service")?;
+    let waiter = Waiter::open(&node, &ns, Role::Controller, args.role.wait, args.role.spin())
+        .context("opening the controller's wake event")?;
+    let ex = Expect::new(mission, hash);
+    let mut lib = LibraryInForce::new("controller");
+
+    // Start-up: the compiler's published library (history), else the store on disk,
+    // else the file given on the command line.
+    if let Some(s) = waiter.wait_for(STARTUP_WAIT, || libs.latest())? {
+        lib.offer_sample(s, mission, hash, &grid);
+    }
+    if lib.held.is_none() {
+        lib.offer_store(&args.role.run_dir, mission, hash, &grid);
+    }
+    if lib.held.is_none() {
+        if let Some(path) = &args.library {
+            // A library file (store format) or a bare blob.
+            let blob = match rover_model::library::file::load(path) {
+                Ok((_, blob)) => blob,
+                Err(_) => std::fs::read(path).with_context(|| format!("reading library {}", path.display()))?,
+            };
+            lib.offer(HeldLibrary::from_bytes(blob, 0, mission, hash, &grid));
+        }
+    }
+    info!(
+        "controller serving on {} (wait {}), library epoch {}",
+        ns.as_str(),
+        waiter.mode(),
+        lib.epoch()
+    );
+
+    let (mut served, mut rejected, mut no_library) = (0u64, 0u64, 0u64);
+    let mut last_store_try = Instant::now();
+    while !stop.stopped() {
+        // Switch between two decisions, never during one.
+        if let Some(s) = libs.latest()? {
+            lib.offer_sample(s, mission, hash, &grid);
+        }
+        if lib.held.is_none() && last_store_try.elapsed() > Duration::from_millis(500) {
+            last_store_try = Instant::now();
+            lib.offer_store(&args.role.run_dir, mission, hash, &grid);
+        }
+        let n = server.serve(|req| answer(req, &ex, &lib, &mut rejected, &mut no_library))?;
+        served += n as u64;
+        heartbeat::beat();
+        waiter.wait_until(IDLE, || {
+            server.has_requests().unwrap_or(true) || libs.has_data().unwrap_or(true)
+        })?;
+    }
+    info!(
+        "controller stopping: {served} decisions served, {rejected} requests rejected, {no_library} without a library, {} library switches, {} libraries refused",
+        lib.switches, lib.refused
+    );
+    Ok(())
+}
+
+/// One decision: validate the request, then read the table in place.
+#[inline]
+fn answer(
+    req: &DecisionRequest,
+    ex: &Expect<'_>,
+    lib: &LibraryInForce,
+    rejected: &mut u64,
+    no_library: &mut u64,
+) -> DecisionResponse {
+    if let Err(e) = req.validate(ex) {
+        *rejected += 1;
+        warn!("controller rejected decision request seq {}: {e}", req.seq);
+        return DecisionResponse::new(req, DecisionStatus::Rejected, lib.epoch(), 0, 0);
+    }
+    match &lib.held {
+        Some(h) => {
+            let r = h.decide(req);
+            if r.status != DecisionStatus::Ok as u32 {
+                debug!("controller: no decision for {req:?}: status {}", r.status);
+            }
+            r
+        }
+        None => {
+            *no_library += 1;
+            DecisionResponse::new(req, DecisionStatus::NoLibrary, 0, 0, 0)
+        }
+    }
+}

@@ -1,0 +1,524 @@
+//! The executive's main loop: episodes, activities, levels.
+
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context};
+use rover_model::library::LibraryMode;
+use rover_model::msg::{Command, CompilerAck, Expect, Outcome, OutcomeStatus, PlanUpdate, Progress, RunState, PROTOCOL_VERSION};
+use rover_model::transport::{
+    create_node, DecisionClient, LibrarySubscriber, Receiver, Role, Sender, StopFlag, Topic, Waiter,
+};
+use rover_model::{heartbeat, Grid, Mission, PlanEntry};
+use tracing::{debug, info, warn};
+
+use crate::admit::{admissible, conservative};
+use crate::decide::{Decider, Query};
+use crate::journal::Journal;
+use crate::record::{Record, Step};
+use crate::state::{budget_after, State};
+use crate::{Args, JOURNAL};
+
+const IDLE: Duration = Duration::from_millis(50);
+
+struct Exec<'m> {
+    args: Args,
+    mission: &'m Mission,
+    hash: u64,
+    grid: Grid,
+    stop: StopFlag,
+    journal: Journal<Record>,
+    state: State,
+    decider: Decider,
+    commands: Sender<Command>,
+    outcomes: Receiver<Outcome>,
+    progress: Sender<Progress>,
+    uplink: Receiver<PlanUpdate>,
+    acks: Receiver<CompilerAck>,
+    waiter: Waiter,
+    rejected: u64,
+    resends: u64,
+}
+
+pub(crate) fn run(args: Args) -> anyhow::Result<()> {
+    let stop = StopFlag::install().context("installing signal handlers")?;
+    let (mission, hash) = args.role.load_mission().context("loading the mission")?;
+    let grid = Grid::new(&mission);
+    let ns = args.role.namespace()?;
+    std::fs::create_dir_all(&args.role.run_dir)
+        .with_context(|| format!("creating the run directory {}", args.role.run_dir.display()))?;
+    let jpath = args.role.run_dir.join(JOURNAL);
+    let (mut journal, recovery) =
+        Journal::<Record>::open(&jpath).with_context(|| format!("opening the journal {}", jpath.display()))?;
+    let mut state = State::new(&mission, &grid, args.runs);
+    match recovery.records.first() {
+        None => {
+            let rec = Record::Start {
+                mission_hash: hash,
+                runs: args.runs,
+            };
+            journal.append(&rec).context("journaling the start")?;
+            state.apply(&mission, &grid, &rec);
+        }
+        Some(Record::Start { mission_hash, .. }) if *mission_hash != hash => {
+            bail!("the journal {} belongs to another mission (hash {mission_hash:#x})", jpath.display())
+        }
+        Some(_) => {}
+    }
+    for rec in &recovery.records {
+        state.apply(&mission, &grid, rec);
+    }
+    if !recovery.records.is_empty() {
+        info!(
+            "executive resumed from the journal: {} records, episode {} ({} done), position {}, level {}{}",
+            recovery.records.len(),
+            state.episode,
+            state.episodes_done,
+            state.position,
+            state.level,
+            if state.in_flight.is_some() { ", one command in flight" } else { "" }
+        );
+    }
+
+    let node = create_node(Role::Executive).context("creating the iceoryx2 node")?;
+    let client = DecisionClient::open(&node, &ns, args.role.wait, args.role.spin())?;
+    let libs = LibrarySubscriber::open(&node, &ns)?;
+    let mut exec = Exec {
+        decider: Decider::new(client, libs, Duration::from_micros(args.deadline_us)),
+        commands: Sender::open(&node, &ns, Topic::COMMAND, &[Role::Sim])?,
+        outcomes: Receiver::open(&node, &ns, Topic::OUTCOME)?,
+        progress: Sender::open(&node, &ns, Topic::PROGRESS, &[Role::Compiler, Role::Monitor])?,
+        uplink: Receiver::open(&node, &ns, Topic::UPLINK)?,
+        acks: Receiver::open(&node, &ns, Topic::ACK)?,
+        waiter: Waiter::open(&node, &ns, Role::Executive, args.role.wait, args.role.spin())?,
+        args,
+        mission: &mission,
+        hash,
+        grid,
+        stop,
+        journal,
+        state,
+        rejected: 0,
+        resends: 0,
+    };
+    exec.main()
+}
+
+impl Exec<'_> {
+    fn ex(&self) -> Expect<'_> {
+        Expect::new(self.mission, self.hash)
+    }
+
+    fn record(&mut self, rec: Record) -> anyhow::Result<()> {
+        self.journal.append(&rec).context("appending to the journal")?;
+        self.state.apply(self.mission, &self.grid, &rec);
+        Ok(())
+    }
+
+    fn publish(&self, run_state: RunState) -> anyhow::Result<()> {
+        let s = &self.state;
+        let p = Progress::new(
+            self.hash,
+            run_state,
+            s.episode,
+            s.episodes_done,
+            s.runs,
+            s.plan_version,
+            s.last_update_id,
+            s.position.min(s.plan.len()),
+            &s.resources,
+            &self.budget_base(),
+            &s.plan,
+        )?;
+        self.progress.send(&p)?;
+        Ok(())
+    }
+
+    fn main(&mut self) -> anyhow::Result<()> {
+        self.publish(RunState::Starting)?;
+        let ex_hash = self.hash;
+        let probe_budget: Vec<u64> = self.budget_base();
+        let first = self.state.plan.first().map(|e| e.activity).unwrap_or(0);
+        let q = Query {
+            plan_version: self.state.plan_version,
+            position: 0,
+            activity: first,
+            level: 0,
+            quality: 0,
+            resources: &probe_budget,
+        };
+        let stop = self.stop.clone();
+        let ex = Expect::new(self.mission, ex_hash);
+        let ok = self.decider.wait_for_controller(
+            &ex,
+            &q,
+            Duration::from_millis(self.args.startup_ms),
+            &|| stop.stopped(),
+        )?;
+        if !ok && !self.stop.stopped() {
+            warn!("executive: no controller with a library after {} ms; starting with fallbacks", self.args.startup_ms);
+        }
+        self.decider.refresh_library(self.mission, self.hash, &self.grid)?;
+        info!(
+            "executive connected on {}: {} runs, deadline {} us, wait {}",
+            self.args.role.ns,
+            self.state.runs,
+            self.args.deadline_us,
+            self.waiter.mode()
+        );
+        while self.state.episodes_done < self.state.runs && !self.stop.stopped() {
+            if !self.state.in_episode {
+                let v = self.state.plan_version;
+                self.record(Record::EpisodeStart {
+                    episode: self.state.episode,
+                })?;
+                if self.state.plan_version != v {
+                    self.sync_plan()?;
+                }
+            }
+            self.episode()?;
+        }
+        if self.stop.stopped() {
+            info!("executive stopping (signal) at episode {}", self.state.episode);
+            return Ok(());
+        }
+        info!(
+            "executive done: {} episodes; {} decision timeouts, {} refused answers, {} rejected messages, {} command resends",
+            self.state.episodes_done, self.decider.timeouts, self.decider.refused_answers, self.rejected, self.resends
+        );
+        // Stay up (the supervisor stops the set); keep the final progress visible.
+        let mut last = Instant::now() - Duration::from_secs(1);
+        while !self.stop.stopped() {
+            if last.elapsed() > Duration::from_millis(200) {
+                self.publish(RunState::Done)?;
+                let _ = self.progress.update_connections();
+                last = Instant::now();
+            }
+            heartbeat::beat();
+            self.waiter.wait_until(IDLE, || false)?;
+        }
+        Ok(())
+    }
+
+    /// The conservative budget in base units (what decisions are asked with).
+    fn budget_base(&self) -> Vec<u64> {
+        self.state
+            .budget
+            .iter()
+            .zip(&self.grid.steps)
+            .map(|(&b, &s)| b * s)
+            .collect()
+    }
+
+    fn episode(&mut self) -> anyhow::Result<()> {
+        while self.state.position < self.state.plan.len() {
+            if self.stop.stopped() {
+                return Ok(());
+            }
+            if self.state.level == 0 && self.state.in_flight.is_none() {
+                self.take_plan_updates()?;
+                self.publish(RunState::Running)?;
+                self.sync_region()?;
+                if self.state.position >= self.state.plan.len() {
+                    break;
+                }
+            }
+            let entry = self.state.plan[self.state.position].clone();
+            let levels = self.mission.activities[entry.activity].levels.len();
+            while self.state.level < levels {
+                if self.stop.stopped() {
+                    return Ok(());
+                }
+                self.step(&entry)?;
+            }
+            let q = self.state.quality;
+            let reward = entry.weight * self.mission.activities[entry.activity].reward[q];
+            self.record(Record::ActivityDone {
+                episode: self.state.episode,
+                position: self.state.position as u32,
+                activity: entry.activity as u32,
+                quality: q as u32,
+                reward,
+            })?;
+        }
+        let reward = self.state.reward;
+        let left = self.state.resources.clone();
+        self.record(Record::EpisodeEnd {
+            episode: self.state.episode,
+            reward,
+            resources_left: left,
+        })?;
+        info!("episode {} done: reward {reward:.4}", self.state.episode - 1);
+        self.publish(RunState::Running)?;
+        Ok(())
+    }
+
+    fn step(&mut self, entry: &PlanEntry) -> anyhow::Result<()> {
+        let t0 = Instant::now();
+        self.decider.refresh_library(self.mission, self.hash, &self.grid)?;
+        let (activity, level, quality) = (entry.activity, self.state.level, self.state.quality);
+        let flight = match self.state.in_flight.clone() {
+            Some(f) => {
+                info!("executive: re-sending command {} in flight at resume", f.command_id);
+                f
+            }
+            None => {
+                let budget = self.budget_base();
+                let q = Query {
+                    plan_version: self.state.plan_version,
+                    position: self.state.position,
+                    activity,
+                    level,
+                    quality,
+                    resources: &budget,
+                };
+                let (mission, grid) = (self.mission, &self.grid);
+                let (left, gb) = (self.state.resources.clone(), self.state.budget.clone());
+                let ex = Expect::new(mission, self.hash);
+                let d = self.decider.decide(&ex, &q, || conservative(mission, grid, activity, level, quality, &left, &gb))?;
+                let module = if admissible(mission, grid, activity, level, d.module as usize, quality, &left, &gb) {
+                    d.module
+                } else {
+                    warn!(
+                        "executive: module {} of level {level} of {} does not fit {:?}; skipping",
+                        d.module, mission.activities[activity].name, left
+                    );
+                    0
+                };
+                if module == 0 {
+                    let n = self.mission.resources.len();
+                    let step = Step {
+                        episode: self.state.episode,
+                        position: self.state.position as u32,
+                        activity: activity as u32,
+                        level: level as u32,
+                        command_id: 0,
+                        module: 0,
+                        proposed: d.module,
+                        source: d.source,
+                        epoch: d.epoch,
+                        quality_in: quality as u32,
+                        quality_out: 0,
+                        status: OutcomeStatus::Ok as u32,
+                        used: vec![0; n],
+                        resources_after: self.state.resources.clone(),
+                        budget_after: self.state.budget.clone(),
+                        decision_ns: d.ns,
+                        step_ns: t0.elapsed().as_nanos() as u64,
+                    };
+                    return self.record(Record::Step(step));
+                }
+                let id = self.state.next_command_id;
+                self.record(Record::Commanded {
+                    episode: self.state.episode,
+                    position: self.state.position as u32,
+                    level: level as u32,
+                    command_id: id,
+                    module,
+                    quality_in: quality as u32,
+                    resources_before: self.state.resources.clone(),
+                    proposed: d.module,
+                    source: d.source,
+                    epoch: d.epoch,
+                    decision_ns: d.ns,
+                })?;
+                self.state.in_flight.clone().context("in-flight command after journaling")?
+            }
+        };
+        let cmd = Command {
+            version: PROTOCOL_VERSION,
+            n_resources: self.mission.resources.len() as u32,
+            mission_hash: self.hash,
+            command_id: flight.command_id,
+            episode: self.state.episode,
+            plan_position: self.state.position as u32,
+            activity: activity as u32,
+            level: level as u32,
+            module: flight.module,
+            quality_in: flight.quality_in,
+            reserved: 0,
+            resources_before: rover_model::msg::to_wire(&flight.resources_before),
+        };
+        let Some(out) = self.execute(&cmd)? else {
+            return Ok(()); // stopped; the command stays in flight in the journal
+        };
+        let n = self.mission.resources.len();
+        let used = out.used[..n].to_vec();
+        let after: Vec<u64> = flight
+            .resources_before
+            .iter()
+            .zip(&used)
+            .map(|(&b, &u)| b.saturating_sub(u))
+            .collect();
+        let budget = budget_after(&self.grid, &self.state.budget, &used, &after);
+        let step = Step {
+            episode: self.state.episode,
+            position: self.state.position as u32,
+            activity: activity as u32,
+            level: level as u32,
+            command_id: flight.command_id,
+            module: flight.module,
+            proposed: flight.proposed,
+            source: flight.source,
+            epoch: flight.epoch,
+            quality_in: flight.quality_in,
+            quality_out: out.quality_out,
+            status: out.status,
+            used,
+            resources_after: after,
+            budget_after: budget,
+            decision_ns: flight.decision_ns,
+            step_ns: t0.elapsed().as_nanos() as u64,
+        };
+        self.record(Record::Step(step))
+    }
+
+    /// Send a command and wait for its outcome, re-sending it while none comes (the
+    /// sim answers a repeat with the recorded outcome). `None` when stopped.
+    fn execute(&mut self, cmd: &Command) -> anyhow::Result<Option<Outcome>> {
+        let resend = Duration::from_millis(self.args.resend_ms.max(1));
+        loop {
+            self.commands.send(cmd)?;
+            let ex = Expect::new(self.mission, self.hash);
+            let (outcomes, rejected) = (&self.outcomes, &mut self.rejected);
+            let got = self.waiter.wait_for(resend, || -> anyhow::Result<Option<Outcome>> {
+                while let Some(o) = outcomes.try_recv()? {
+                    if o.command_id != cmd.command_id {
+                        debug!("executive: dropping outcome of command {} (waiting for {})", o.command_id, cmd.command_id);
+                        continue;
+                    }
+                    match o.validate(&ex, cmd) {
+                        Ok(OutcomeStatus::Rejected) => {
+                            *rejected += 1;
+                            warn!("sim rejected command {}", cmd.command_id);
+                        }
+                        Ok(_) => return Ok(Some(o)),
+                        Err(e) => {
+                            *rejected += 1;
+                            warn!("executive rejected an outcome: {e}");
+                        }
+                    }
+                }
+                Ok(None)
+            })?;
+            if got.is_some() {
+                return Ok(got);
+            }
+            heartbeat::beat();
+            if self.stop.stopped() {
+                return Ok(None);
+            }
+            self.resends += 1;
+            debug!("executive: no outcome for command {} yet; re-sending", cmd.command_id);
+        }
+    }
+
+    /// Between activities: apply uplinked plan updates (the activities not started yet
+    /// are replaced by the update).
+    fn take_plan_updates(&mut self) -> anyhow::Result<()> {
+        let mut changed = false;
+        while let Some(up) = self.uplink.try_recv()? {
+            let entries = match up.validate(&self.ex()) {
+                Ok(e) => e,
+                Err(e) => {
+                    self.rejected += 1;
+                    warn!("executive rejected a plan update: {e}");
+                    continue;
+                }
+            };
+            if up.update_id == self.state.last_update_id {
+                continue; // the same update again (history)
+            }
+            let pos = self.state.position;
+            let mut plan: Vec<(u32, f64)> = self.state.plan[..pos]
+                .iter()
+                .map(|e| (e.activity as u32, e.weight))
+                .collect();
+            plan.extend(entries.iter().map(|e| (e.activity as u32, e.weight)));
+            if plan.len() > rover_model::msg::MAX_PLAN {
+                self.rejected += 1;
+                warn!("executive rejected plan update {}: plan too long", up.update_id);
+                continue;
+            }
+            let version = self.state.plan_version + 1;
+            self.record(Record::PlanChange {
+                episode: self.state.episode,
+                plan_version: version,
+                update_id: up.update_id,
+                at_position: pos as u32,
+                plan,
+            })?;
+            info!(
+                "executive applied plan update {} at position {pos}: {} activities remain (plan version {version})",
+                up.update_id,
+                entries.len()
+            );
+            changed = true;
+        }
+        if changed {
+            self.publish(RunState::Running)?;
+            self.sync_plan()?;
+        }
+        Ok(())
+    }
+
+    /// Regions mode: wait (bounded) until the compiler has re-estimated the OC for the
+    /// activity about to start and its library is in force.
+    fn sync_region(&mut self) -> anyhow::Result<()> {
+        let regions = self.decider.lib.held.as_ref().map(|h| h.mode()) == Some(LibraryMode::RegionPerActivity);
+        if !regions {
+            return Ok(());
+        }
+        let want = (self.state.episode, self.state.plan_version, self.state.position as u32);
+        let limit = Duration::from_millis(self.args.region_sync_ms);
+        let ex = Expect::new(self.mission, self.hash);
+        let (acks, rejected) = (&self.acks, &mut self.rejected);
+        let ack = self.waiter.wait_for(limit, || -> anyhow::Result<Option<CompilerAck>> {
+            while let Some(a) = acks.try_recv()? {
+                if let Err(e) = a.validate(&ex) {
+                    *rejected += 1;
+                    warn!("executive rejected a compiler ack: {e}");
+                    continue;
+                }
+                if (a.episode, a.plan_version, a.position) == want {
+                    return Ok(Some(a));
+                }
+            }
+            Ok(None)
+        })?;
+        let Some(ack) = ack else {
+            warn!("executive: no OC re-estimate from the compiler for position {} within {limit:?}", want.2);
+            return Ok(());
+        };
+        let start = Instant::now();
+        while self.decider.lib.epoch() < ack.epoch && start.elapsed() < limit {
+            self.decider.refresh_library(self.mission, self.hash, &self.grid)?;
+            let libs = &self.decider.libs;
+            self.waiter.wait_until(Duration::from_millis(5), || libs.has_data().unwrap_or(true))?;
+        }
+        Ok(())
+    }
+
+    /// Exact mode: wait (bounded) for the library compiled for the plan in force.
+    fn sync_plan(&mut self) -> anyhow::Result<()> {
+        let exact = self.decider.lib.held.as_ref().map(|h| h.mode()) == Some(LibraryMode::ExactPerPosition);
+        if !exact {
+            return Ok(());
+        }
+        self.publish(RunState::Running)?;
+        let want = self.state.plan_version;
+        let start = Instant::now();
+        let limit = Duration::from_millis(self.args.plan_sync_ms);
+        while start.elapsed() < limit && !self.stop.stopped() {
+            self.decider.refresh_library(self.mission, self.hash, &self.grid)?;
+            if self.decider.lib.held.as_ref().map(|h| h.plan_version()) == Some(want) {
+                info!("executive: library for plan version {want} in force after {:?}", start.elapsed());
+                return Ok(());
+            }
+            heartbeat::beat();
+            let libs = &self.decider.libs;
+            self.waiter.wait_until(IDLE, || libs.has_data().unwrap_or(true))?;
+        }
+        warn!("executive: no library for plan version {want} after {limit:?}; deciding by fallback");
+        Ok(())
+    }
+}

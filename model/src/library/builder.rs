@@ -1,0 +1,209 @@
+//! The writer. It borrows the tables (no copy until the blob is written) and can write
+//! into a caller's buffer of exactly [`LibraryBuilder::encoded_len`] bytes, so the
+//! compiler process can build a library directly inside a loaned shared-memory sample.
+
+use super::checksum::blob_checksum;
+use super::error::LibraryError;
+use super::layout::*;
+use super::view::LibraryMode;
+
+/// What a library says about itself.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LibraryMeta {
+    pub mission_hash: u64,
+    pub region: u32,
+    pub epoch: u64,
+    pub mode: LibraryMode,
+    /// Quality levels Q of the mission.
+    pub qualities: usize,
+    /// Grid points per resource (the `Grid::dims` of the mission).
+    pub dims: Vec<usize>,
+}
+
+/// One table to store: the solver's `PolicyTable` bytes plus what they mean.
+#[derive(Debug, Clone, Copy)]
+pub struct TableSpec<'a> {
+    /// Plan position (exact mode) or activity type (region mode).
+    pub key: u32,
+    pub activity: u32,
+    pub levels: usize,
+    /// `table[(l * Q + q) * states + r]`, length `levels * Q * states`.
+    pub table: &'a [u8],
+    /// Module count per level including skip (so the largest valid index is count - 1).
+    pub module_counts: &'a [usize],
+}
+
+#[derive(Debug, Clone)]
+pub struct LibraryBuilder<'a> {
+    meta: LibraryMeta,
+    states: usize,
+    tables: Vec<TableSpec<'a>>,
+}
+
+/// Where each part of one table goes.
+struct Placement {
+    table_offset: usize,
+    max_index_offset: usize,
+}
+
+impl<'a> LibraryBuilder<'a> {
+    pub fn new(meta: LibraryMeta) -> Result<LibraryBuilder<'a>, LibraryError> {
+        if meta.dims.is_empty() || meta.dims.len() > MAX_DIMS || meta.dims.contains(&0) {
+            return Err(LibraryError::Build(format!(
+                "bad grid dims {:?}",
+                meta.dims
+            )));
+        }
+        if meta.dims.iter().any(|&d| d > u32::MAX as usize) {
+            return Err(LibraryError::Build("grid dim exceeds u32".into()));
+        }
+        if meta.qualities == 0 || meta.qualities > 256 {
+            return Err(LibraryError::Build(format!(
+                "bad quality count {}",
+                meta.qualities
+            )));
+        }
+        let states = meta.dims.iter().try_fold(1usize, |a, &d| a.checked_mul(d));
+        let states = states.ok_or_else(|| LibraryError::Build("grid too large".into()))?;
+        Ok(LibraryBuilder {
+            meta,
+            states,
+            tables: Vec::new(),
+        })
+    }
+
+    /// Add a table. Keys must be added in increasing order (the reader's lookup
+    /// depends on it); the table's dims and module indices are checked here so a
+    /// builder never writes a blob the reader would refuse.
+    pub fn add_table(&mut self, spec: TableSpec<'a>) -> Result<&mut Self, LibraryError> {
+        if let Some(last) = self.tables.last() {
+            if spec.key <= last.key {
+                return Err(LibraryError::Build(format!(
+                    "key {} added after key {}",
+                    spec.key, last.key
+                )));
+            }
+        }
+        if spec.levels == 0 || spec.levels > MAX_LEVELS as usize {
+            return Err(LibraryError::Build(format!(
+                "bad level count {}",
+                spec.levels
+            )));
+        }
+        if spec.module_counts.len() != spec.levels {
+            return Err(LibraryError::Build("module_counts length != levels".into()));
+        }
+        let per_level = self.meta.qualities * self.states;
+        if spec.table.len() != spec.levels * per_level {
+            return Err(LibraryError::Build(format!(
+                "table of key {} has {} bytes, expected {}",
+                spec.key,
+                spec.table.len(),
+                spec.levels * per_level
+            )));
+        }
+        for (l, (&count, chunk)) in spec
+            .module_counts
+            .iter()
+            .zip(spec.table.chunks_exact(per_level))
+            .enumerate()
+        {
+            if count == 0 || count > 256 {
+                return Err(LibraryError::Build(format!(
+                    "level {l}: module count {count}"
+                )));
+            }
+            if let Some(&bad) = chunk.iter().find(|&&m| m as usize >= count) {
+                return Err(LibraryError::Build(format!(
+                    "key {} level {l}: module {bad} >= module count {count}",
+                    spec.key
+                )));
+            }
+        }
+        self.tables.push(spec);
+        Ok(self)
+    }
+
+    fn placements(&self) -> (Vec<Placement>, usize) {
+        let mut at = HEADER_LEN + self.tables.len() * DIR_ENTRY_LEN;
+        // The small per-level module index lists first, then the big tables, each
+        // starting on its own cache line.
+        let mut mi = Vec::with_capacity(self.tables.len());
+        for t in &self.tables {
+            mi.push(at);
+            at += t.levels;
+        }
+        let mut out = Vec::with_capacity(self.tables.len());
+        for (t, &max_index_offset) in self.tables.iter().zip(&mi) {
+            at = align_up(at, TABLE_ALIGN);
+            out.push(Placement {
+                table_offset: at,
+                max_index_offset,
+            });
+            at += t.table.len();
+        }
+        (out, at)
+    }
+
+    /// Exact size of the blob in bytes.
+    pub fn encoded_len(&self) -> usize {
+        self.placements().1
+    }
+
+    /// Write the blob into `out`, which must be exactly `encoded_len()` bytes (its
+    /// previous contents do not matter: every byte is written).
+    pub fn write_into(&self, out: &mut [u8]) -> Result<usize, LibraryError> {
+        let (placements, total) = self.placements();
+        if out.len() != total {
+            return Err(LibraryError::BufferSize {
+                what: "output buffer",
+                needed: total as u64,
+                found: out.len() as u64,
+            });
+        }
+        out.fill(0);
+        let m = &self.meta;
+        out[H_MAGIC..H_MAGIC + 8].copy_from_slice(&MAGIC);
+        wr_u32(out, H_VERSION, FORMAT_VERSION);
+        wr_u32(out, H_HEADER_LEN, HEADER_LEN as u32);
+        wr_u64(out, H_TOTAL_LEN, total as u64);
+        wr_u64(out, H_MISSION_HASH, m.mission_hash);
+        wr_u64(out, H_EPOCH, m.epoch);
+        wr_u32(out, H_REGION, m.region);
+        wr_u32(out, H_MODE, m.mode as u32);
+        wr_u32(out, H_TABLE_COUNT, self.tables.len() as u32);
+        wr_u32(out, H_RESOURCE_COUNT, m.dims.len() as u32);
+        for (i, &d) in m.dims.iter().enumerate() {
+            wr_u32(out, H_DIMS + 4 * i, d as u32);
+        }
+        wr_u32(out, H_QUALITIES, m.qualities as u32);
+        wr_u64(out, H_STATES, self.states as u64);
+        wr_u64(out, H_DIR_OFFSET, HEADER_LEN as u64);
+        for (i, (t, p)) in self.tables.iter().zip(&placements).enumerate() {
+            let e = HEADER_LEN + i * DIR_ENTRY_LEN;
+            wr_u32(out, e + E_KEY, t.key);
+            wr_u32(out, e + E_ACTIVITY, t.activity);
+            wr_u32(out, e + E_LEVELS, t.levels as u32);
+            wr_u32(out, e + E_QUALITIES, m.qualities as u32);
+            wr_u64(out, e + E_STATES, self.states as u64);
+            wr_u64(out, e + E_TABLE_OFFSET, p.table_offset as u64);
+            wr_u64(out, e + E_TABLE_LEN, t.table.len() as u64);
+            wr_u64(out, e + E_MAX_INDEX_OFFSET, p.max_index_offset as u64);
+            for (l, &c) in t.module_counts.iter().enumerate() {
+                out[p.max_index_offset + l] = (c - 1) as u8;
+            }
+            out[p.table_offset..p.table_offset + t.table.len()].copy_from_slice(t.table);
+        }
+        let sum = blob_checksum(out);
+        wr_u64(out, H_CHECKSUM, sum);
+        Ok(total)
+    }
+
+    /// The blob as a new vector.
+    pub fn finish(&self) -> Vec<u8> {
+        let mut out = vec![0u8; self.encoded_len()];
+        // Cannot fail: the buffer has exactly the encoded length.
+        let _ = self.write_into(&mut out);
+        out
+    }
+}

@@ -1,0 +1,164 @@
+//! The sim's main loop.
+
+use std::collections::{HashMap, VecDeque};
+use std::time::Duration;
+
+use anyhow::Context;
+use rover_executive::journal::Journal;
+use rover_model::msg::{Command, Expect, Outcome, OutcomeStatus, Telemetry};
+use rover_model::transport::{create_node, Receiver, Role, Sender, StopFlag, Topic, Waiter};
+use rover_model::{heartbeat, Mission, MAX_RESOURCES};
+use serde::{Deserialize, Serialize};
+use tracing::{info, warn};
+
+use crate::scenario::Scenario;
+use crate::truth::{clock_resource, sample};
+use crate::Args;
+
+const IDLE: Duration = Duration::from_millis(50);
+/// Outcomes remembered in memory for repeats (the journal keeps them all).
+const CACHE: usize = 1 << 16;
+
+/// One executed command, as journaled.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct Executed {
+    command_id: u64,
+    episode: u64,
+    status: u32,
+    quality_out: u32,
+    used: [u64; MAX_RESOURCES],
+    sim_time_us: u64,
+}
+
+struct Hardware {
+    episode: u64,
+    clock_us: u64,
+    left: Vec<u64>,
+}
+
+pub(crate) fn run(args: Args) -> anyhow::Result<()> {
+    let stop = StopFlag::install().context("installing signal handlers")?;
+    let (mission, hash) = args.role.load_mission().context("loading the mission")?;
+    let scenario = match &args.scenario {
+        Some(p) => Scenario::load(p, &mission)?,
+        None => Scenario::default(),
+    };
+    let seed = scenario.seed.unwrap_or(args.seed);
+    let ns = args.role.namespace()?;
+    let node = create_node(Role::Sim).context("creating the iceoryx2 node")?;
+    let commands = Receiver::<Command>::open(&node, &ns, Topic::COMMAND)?;
+    let outcomes = Sender::<Outcome>::open(&node, &ns, Topic::OUTCOME, &[Role::Executive])?;
+    let telemetry = Sender::<Telemetry>::open(&node, &ns, Topic::TELEMETRY, &[])?;
+    let waiter = Waiter::open(&node, &ns, Role::Sim, args.role.wait, args.role.spin())?;
+    let ex = Expect::new(&mission, hash);
+
+    std::fs::create_dir_all(&args.role.run_dir).ok();
+    let jpath = args.role.run_dir.join("sim.journal");
+    let (mut journal, recovery) = Journal::<Executed>::open(&jpath)
+        .with_context(|| format!("opening the sim journal {}", jpath.display()))?;
+    let mut done: HashMap<u64, Outcome> = HashMap::new();
+    let mut order: VecDeque<u64> = VecDeque::new();
+    let mut hw = Hardware {
+        episode: u64::MAX,
+        clock_us: 0,
+        left: mission.initial(),
+    };
+    for r in recovery.records.iter().rev().take(CACHE) {
+        done.insert(r.command_id, to_outcome(r, hash, mission.resources.len()));
+        order.push_front(r.command_id);
+    }
+    if let Some(r) = recovery.records.last() {
+        hw.episode = r.episode;
+        hw.clock_us = r.sim_time_us;
+    }
+    info!(
+        "sim ready on {} (seed {seed}, speed {}, {} perturbations, {} failures, {} outcomes recovered)",
+        ns.as_str(),
+        args.speed,
+        scenario.perturb.len(),
+        scenario.failure.len(),
+        recovery.records.len()
+    );
+
+    let (mut executed, mut repeats, mut rejected) = (0u64, 0u64, 0u64);
+    while !stop.stopped() {
+        while let Some(cmd) = commands.try_recv()? {
+            if let Err(e) = cmd.validate(&ex) {
+                rejected += 1;
+                warn!("sim rejected command {}: {e}", cmd.command_id);
+                continue;
+            }
+            if let Some(o) = done.get(&cmd.command_id) {
+                repeats += 1;
+                info!("sim: command {} is a repeat; answering the recorded outcome", cmd.command_id);
+                outcomes.send(o)?;
+                continue;
+            }
+            let out = execute(&mission, &scenario, seed, &cmd, &mut hw, args.speed);
+            let rec = Executed {
+                command_id: cmd.command_id,
+                episode: cmd.episode,
+                status: out.status,
+                quality_out: out.quality_out,
+                used: out.used,
+                sim_time_us: out.sim_time_us,
+            };
+            journal.append(&rec).context("appending to the sim journal")?;
+            executed += 1;
+            done.insert(cmd.command_id, out);
+            order.push_back(cmd.command_id);
+            if order.len() > CACHE {
+                if let Some(old) = order.pop_front() {
+                    done.remove(&old);
+                }
+            }
+            outcomes.send(&out)?;
+            let t = Telemetry::new(hash, hw.episode, hw.clock_us, executed, repeats, rejected, &hw.left);
+            let _ = telemetry.send(&t);
+        }
+        heartbeat::beat();
+        waiter.wait_until(IDLE, || commands.has_data().unwrap_or(true))?;
+    }
+    info!("sim stopping: {executed} commands executed, {repeats} repeats answered, {rejected} rejected");
+    Ok(())
+}
+
+fn execute(mission: &Mission, scenario: &Scenario, seed: u64, cmd: &Command, hw: &mut Hardware, speed: f64) -> Outcome {
+    if cmd.episode != hw.episode {
+        hw.episode = cmd.episode;
+        hw.clock_us = 0;
+    }
+    let s = sample(mission, scenario, seed, cmd);
+    let n = mission.resources.len();
+    let seconds = clock_resource(mission).map(|c| s.used[c]).unwrap_or(0);
+    let duration_us = seconds.saturating_mul(1_000_000);
+    if speed > 0.0 && duration_us > 0 {
+        std::thread::sleep(Duration::from_micros((duration_us as f64 / speed) as u64).min(Duration::from_secs(60)));
+    }
+    hw.clock_us = hw.clock_us.saturating_add(duration_us);
+    hw.left = (0..n).map(|i| cmd.resources_before[i].saturating_sub(s.used[i])).collect();
+    if s.status != OutcomeStatus::Ok {
+        info!(
+            "sim: command {} ({:?}) quality {} used {:?}",
+            cmd.command_id,
+            s.status,
+            s.quality_out,
+            &s.used[..n]
+        );
+    }
+    Outcome::new(cmd, s.status, s.quality_out, &s.used[..n], hw.clock_us)
+}
+
+fn to_outcome(r: &Executed, hash: u64, n: usize) -> Outcome {
+    Outcome {
+        version: rover_model::msg::PROTOCOL_VERSION,
+        status: r.status,
+        mission_hash: hash,
+        command_id: r.command_id,
+        episode: r.episode,
+        quality_out: r.quality_out,
+        n_resources: n as u32,
+        used: r.used,
+        sim_time_us: r.sim_time_us,
+    }
+}

@@ -1,0 +1,22 @@
+//! The latency harness of `rover bench latency` (issue 7): the measured paths, their
+//! baselines, the load generator, CPU accounting, percentiles, JSON and plots.
+
+pub mod child;
+pub mod cpu;
+pub mod decision;
+pub mod exchange;
+pub mod fixture;
+pub mod harness;
+pub mod lane;
+pub mod load;
+pub mod output;
+pub mod payload;
+pub mod peer;
+pub mod plot;
+pub mod raw_ipc;
+pub mod refresh;
+pub mod report;
+pub mod step;
+pub mod suite;
+pub mod uds;
+pub mod wait;

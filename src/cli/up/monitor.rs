@@ -1,0 +1,100 @@
+//! Running the set: start it under the supervisor, follow the executive's progress
+//! until every run is complete, stop it.
+
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use rover_model::msg::{Expect, Progress, RunState};
+use rover_model::transport::{create_node, Namespace, Receiver, Role, Topic, WaitMode, Waiter};
+use tracing::{info, warn};
+
+use super::setup::Set;
+use super::Args;
+use crate::supervisor::{install_signal_handlers, RestartPolicy, Supervisor, SupervisorEvent};
+
+pub struct SetOutcome {
+    pub restarts: u64,
+    pub restarts_by_role: Vec<(&'static str, u64)>,
+    pub kills: u64,
+    pub hangs: u64,
+    pub interrupted: bool,
+    pub pids: Vec<(&'static str, u32)>,
+    pub wall_seconds: f64,
+    pub recovery_ms: Vec<f64>,
+}
+
+pub fn run_set(args: &Args, set: &Set) -> anyhow::Result<SetOutcome> {
+    let stop = install_signal_handlers();
+    let ns = Namespace::new(&set.ns)?;
+    let node = create_node(Role::Monitor).context("creating the monitor's iceoryx2 node")?;
+    let progress = Receiver::<Progress>::open(&node, &ns, Topic::PROGRESS)?;
+    let waiter = Waiter::open(&node, &ns, Role::Monitor, WaitMode::Block, Duration::ZERO)?;
+    let ex = Expect::new(&set.mission, set.hash);
+    let start = Instant::now();
+    let mut sup = Supervisor::start(&set.run_dir, set.roles.clone(), RestartPolicy::default())
+        .context("starting the process set")?;
+    let pids = sup.pids();
+    info!(
+        "process set started in {} ({})",
+        set.run_dir.display(),
+        pids.iter().map(|(r, p)| format!("{r} {p}")).collect::<Vec<_>>().join(", ")
+    );
+    let timeout = Duration::from_secs(args.timeout_s);
+    let (mut connected, mut done, mut interrupted) = (false, false, false);
+    let mut last_done = 0;
+    while !done {
+        for ev in sup.poll() {
+            match &ev {
+                SupervisorEvent::GaveUp { .. } | SupervisorEvent::SpawnFailed { .. } => warn!("{ev:?}"),
+                _ => info!("{ev:?}"),
+            }
+        }
+        if sup.gave_up() {
+            let _ = sup.stop(Duration::from_secs(2));
+            anyhow::bail!("a role exhausted its restart budget; see {}/logs", set.run_dir.display());
+        }
+        if stop.load(Ordering::Relaxed) {
+            warn!("signal received: stopping the set");
+            interrupted = true;
+            break;
+        }
+        if start.elapsed() > timeout {
+            let _ = sup.stop(Duration::from_secs(2));
+            anyhow::bail!("the runs did not complete within {timeout:?}; see {}/logs", set.run_dir.display());
+        }
+        while let Some(p) = progress.try_recv()? {
+            if p.validate(&ex).is_err() {
+                continue;
+            }
+            let state = p.run_state();
+            if !connected && state != Some(RunState::Starting) {
+                connected = true;
+                info!("process set connected after {:?}", start.elapsed());
+            }
+            if p.episodes_done != last_done {
+                last_done = p.episodes_done;
+                if last_done % 100 == 0 || last_done == p.runs {
+                    info!("{last_done}/{} runs done", p.runs);
+                }
+            }
+            if state == Some(RunState::Done) && p.episodes_done >= args.runs {
+                done = true;
+            }
+        }
+        waiter.wait_until(Duration::from_millis(20), || progress.has_data().unwrap_or(true))?;
+    }
+    let wall_seconds = start.elapsed().as_secs_f64();
+    let out = SetOutcome {
+        restarts: sup.restarts(),
+        restarts_by_role: sup.restarts_by_role(),
+        kills: sup.stats().kills,
+        hangs: sup.stats().hangs,
+        interrupted,
+        pids,
+        wall_seconds,
+        recovery_ms: sup.stats().recovery_times.iter().map(|d| d.as_secs_f64() * 1e3).collect(),
+    };
+    sup.stop(Duration::from_secs(3)).context("stopping the process set")?;
+    Ok(out)
+}

@@ -1,0 +1,119 @@
+//! Preparing a run: mission, run directory, namespace, role command lines.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use rover_model::mission;
+use rover_model::Mission;
+
+use super::Args;
+use crate::cli::user_error;
+use crate::supervisor::RoleSpec;
+
+pub struct Set {
+    pub mission: Mission,
+    pub hash: u64,
+    pub run_dir: PathBuf,
+    pub ns: String,
+    pub roles: Vec<RoleSpec>,
+}
+
+fn default_run_dir() -> PathBuf {
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap_or_default();
+    PathBuf::from("runs").join(format!("{}-{}", now.as_secs(), std::process::id()))
+}
+
+pub fn prepare(args: &Args) -> anyhow::Result<Set> {
+    let (text, origin) = match &args.mission {
+        Some(p) => (
+            std::fs::read_to_string(p).map_err(|e| user_error(format!("cannot read mission {}: {e}", p.display())))?,
+            p.display().to_string(),
+        ),
+        None => (mission::DEFAULT_MISSION.to_string(), mission::DEFAULT_MISSION_ORIGIN.to_string()),
+    };
+    let m = mission::parse_str(&text, &origin).map_err(|e| user_error(format!("{e}")))?;
+    rover_compiler::process::Policy::parse(&args.policy).map_err(|e| user_error(format!("{e:#}")))?;
+    if args.runs == 0 {
+        return Err(user_error("--runs must be at least 1"));
+    }
+    for (what, p) in [("scenario", &args.scenario), ("store", &args.store)] {
+        if let Some(p) = p {
+            if !p.is_file() {
+                return Err(user_error(format!("{what} file {} does not exist", p.display())));
+            }
+        }
+    }
+    let run_dir = args.run_dir.clone().unwrap_or_else(default_run_dir);
+    std::fs::create_dir_all(&run_dir).with_context(|| format!("creating {}", run_dir.display()))?;
+    let run_dir = run_dir.canonicalize().unwrap_or(run_dir);
+    let mission_file = run_dir.join("mission.toml");
+    std::fs::write(&mission_file, &text).with_context(|| format!("writing {}", mission_file.display()))?;
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap_or_default();
+    let ns = format!("up-{}-{}", std::process::id(), now.as_millis() % 1_000_000_000);
+
+    let common = |v: &mut Vec<String>| {
+        v.extend([
+            "--mission".into(),
+            mission_file.display().to_string(),
+            "--ns".into(),
+            ns.clone(),
+            "--run-dir".into(),
+            run_dir.display().to_string(),
+            "--wait".into(),
+            args.wait.to_string(),
+            "--spin-us".into(),
+            args.spin_us.to_string(),
+        ])
+    };
+    let abs = |p: &PathBuf| p.canonicalize().unwrap_or_else(|_| p.clone()).display().to_string();
+    let mut controller = Vec::new();
+    common(&mut controller);
+    let mut compiler = Vec::new();
+    common(&mut compiler);
+    compiler.extend(["--policy".into(), args.policy.clone()]);
+    if let Some(s) = &args.store {
+        compiler.extend(["--store".into(), abs(s)]);
+    }
+    let mut sim = Vec::new();
+    common(&mut sim);
+    sim.extend(["--seed".into(), args.seed.to_string(), "--speed".into(), args.speed.to_string()]);
+    if let Some(s) = &args.scenario {
+        sim.extend(["--scenario".into(), abs(s)]);
+    }
+    let mut executive = Vec::new();
+    common(&mut executive);
+    executive.extend([
+        "--runs".into(),
+        args.runs.to_string(),
+        "--deadline-us".into(),
+        args.deadline_us.to_string(),
+    ]);
+    let roles = vec![
+        RoleSpec::new("compiler", compiler),
+        RoleSpec::new("controller", controller),
+        RoleSpec::new("sim", sim),
+        RoleSpec::new("executive", executive),
+    ];
+    let set_json = serde_json::json!({
+        "ns": ns,
+        "mission": mission_file,
+        "runs": args.runs,
+        "seed": args.seed,
+        "policy": args.policy,
+        "args": roles.iter().map(|r| (r.role.to_string(), serde_json::json!(r.args))).collect::<serde_json::Map<_, _>>(),
+    });
+    std::fs::write(run_dir.join("set.json"), serde_json::to_string_pretty(&set_json)?)
+        .context("writing set.json")?;
+    let hash = m.model_hash();
+    Ok(Set {
+        mission: m,
+        hash,
+        run_dir,
+        ns,
+        roles,
+    })
+}

@@ -1,0 +1,210 @@
+//! The summary of a run, computed from the executive's journal (so it is exactly
+//! what was journaled), plus the exact expected value of the policy in force.
+
+use anyhow::Context;
+use hdrhistogram::Histogram;
+use rover_compiler::process::{region_store_path, Policy};
+use rover_executive::journal::Journal;
+use rover_executive::record::{DecisionSource, Record, Step};
+use rover_model::Grid;
+use serde::Serialize;
+
+use super::monitor::SetOutcome;
+use super::setup::Set;
+use super::Args;
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Percentiles {
+    pub count: u64,
+    pub p50: f64,
+    pub p90: f64,
+    pub p99: f64,
+    pub p999: f64,
+    pub max: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct ActivityLine {
+    pub position: u32,
+    pub activity: String,
+    pub modules: Vec<String>,
+    pub qualities: Vec<u32>,
+    pub quality: u32,
+    pub reward: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    pub mission: String,
+    pub policy: String,
+    pub runs: u64,
+    pub mean_reward: f64,
+    pub stderr: f64,
+    pub expected_value: Option<f64>,
+    pub decisions: u64,
+    pub fallback_decisions: u64,
+    pub skipped_not_fitting: u64,
+    pub library_refreshes: u64,
+    pub library_switches: u64,
+    pub plan_updates: u64,
+    pub restarts: u64,
+    pub restarts_by_role: serde_json::Value,
+    pub kills: u64,
+    pub hangs: u64,
+    pub decision_latency_us: Percentiles,
+    pub step_us: Percentiles,
+    pub wall_seconds: f64,
+    pub journal_records: usize,
+    pub journal_truncated_bytes: u64,
+    pub run_dir: String,
+    pub pids: serde_json::Value,
+    /// Single run only: what each activity did.
+    pub activities: Vec<ActivityLine>,
+}
+
+fn percentiles(h: &Histogram<u64>) -> Percentiles {
+    let us = |v: u64| v as f64 / 1000.0;
+    if h.is_empty() {
+        return Percentiles {
+            count: 0,
+            p50: 0.0,
+            p90: 0.0,
+            p99: 0.0,
+            p999: 0.0,
+            max: 0.0,
+        };
+    }
+    Percentiles {
+        count: h.len(),
+        p50: us(h.value_at_quantile(0.5)),
+        p90: us(h.value_at_quantile(0.9)),
+        p99: us(h.value_at_quantile(0.99)),
+        p999: us(h.value_at_quantile(0.999)),
+        max: us(h.max()),
+    }
+}
+
+pub fn build(args: &Args, set: &Set, out: &SetOutcome) -> anyhow::Result<Summary> {
+    let jpath = set.run_dir.join(rover_executive::JOURNAL);
+    let rec = Journal::<Record>::read(&jpath).with_context(|| format!("reading the journal {}", jpath.display()))?;
+    let m = &set.mission;
+    let mut rewards = Vec::new();
+    let mut decisions = 0u64;
+    let mut fallback = 0u64;
+    let mut skipped = 0u64;
+    let mut switches = 0u64;
+    let mut plan_updates = 0u64;
+    let mut last_epoch = 0u64;
+    let mut lat = Histogram::<u64>::new_with_bounds(1, 3_600_000_000_000, 3)?;
+    let mut step = Histogram::<u64>::new_with_bounds(1, 3_600_000_000_000, 3)?;
+    let mut activities: Vec<ActivityLine> = Vec::new();
+    let mut current: Vec<&Step> = Vec::new();
+    for r in &rec.records {
+        match r {
+            Record::Step(s) => {
+                decisions += 1;
+                if s.source != DecisionSource::Controller {
+                    fallback += 1;
+                } else if s.decision_ns > 0 {
+                    lat.saturating_record(s.decision_ns);
+                }
+                if s.module != s.proposed {
+                    skipped += 1;
+                }
+                if s.epoch != 0 && s.epoch != last_epoch {
+                    if last_epoch != 0 {
+                        switches += 1;
+                    }
+                    last_epoch = s.epoch;
+                }
+                step.saturating_record(s.step_ns.max(1));
+                if s.episode == 0 {
+                    current.push(s);
+                }
+            }
+            Record::ActivityDone {
+                episode: 0,
+                position,
+                activity,
+                quality,
+                reward,
+            } => {
+                let a = &m.activities[*activity as usize];
+                let steps: Vec<&&Step> = current.iter().filter(|s| s.position == *position).collect();
+                activities.push(ActivityLine {
+                    position: *position,
+                    activity: a.name.clone(),
+                    modules: steps
+                        .iter()
+                        .map(|s| a.levels[s.level as usize].module_name(s.module as usize).to_string())
+                        .collect(),
+                    qualities: steps.iter().map(|s| s.quality_out).collect(),
+                    quality: *quality,
+                    reward: *reward,
+                });
+                current.retain(|s| s.position != *position);
+            }
+            Record::EpisodeEnd { reward, .. } => rewards.push(*reward),
+            Record::PlanChange { .. } => plan_updates += 1,
+            _ => {}
+        }
+    }
+    let n = rewards.len() as f64;
+    let mean = if n > 0.0 { rewards.iter().sum::<f64>() / n } else { 0.0 };
+    let stderr = if n > 1.0 {
+        let var = rewards.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / (n - 1.0);
+        (var / n).sqrt()
+    } else {
+        0.0
+    };
+    let refreshes = std::fs::read_to_string(set.run_dir.join("refreshes.jsonl"))
+        .map(|s| s.lines().count() as u64)
+        .unwrap_or(0);
+    Ok(Summary {
+        mission: m.name.clone(),
+        policy: args.policy.clone(),
+        runs: rewards.len() as u64,
+        mean_reward: mean,
+        stderr,
+        expected_value: expected_value(args, set),
+        decisions,
+        fallback_decisions: fallback,
+        skipped_not_fitting: skipped,
+        library_refreshes: refreshes,
+        library_switches: switches,
+        plan_updates,
+        restarts: out.restarts,
+        restarts_by_role: out.restarts_by_role.iter().map(|(r, n)| (r.to_string(), serde_json::json!(n))).collect(),
+        kills: out.kills,
+        hangs: out.hangs,
+        decision_latency_us: percentiles(&lat),
+        step_us: percentiles(&step),
+        wall_seconds: out.wall_seconds,
+        journal_records: rec.records.len(),
+        journal_truncated_bytes: rec.truncated_bytes,
+        run_dir: set.run_dir.display().to_string(),
+        pids: out.pids.iter().map(|(r, p)| (r.to_string(), serde_json::json!(p))).collect(),
+        activities: if args.runs == 1 { activities } else { Vec::new() },
+    })
+}
+
+/// The exact expected value of the policy in force for the mission's plan, from the
+/// initial resources: `V*(0, r0)` in exact mode, the exact evaluation of the region
+/// controller in regions mode.
+fn expected_value(args: &Args, set: &Set) -> Option<f64> {
+    let m = &set.mission;
+    let grid = Grid::new(m);
+    let r0 = grid.flat(&grid.point(&m.initial()));
+    match Policy::parse(&args.policy).ok()? {
+        Policy::Exact => {
+            let sol = rover_compiler::solve::solve_plan(m, &grid);
+            sol.v_star.first().and_then(|v| v.get(r0)).copied()
+        }
+        Policy::Regions { .. } => {
+            let path = args.store.clone().unwrap_or_else(|| region_store_path(&set.run_dir));
+            let store = rover_compiler::library::RegionStore::load(&path, m).ok()?;
+            let c = rover_compiler::region::RegionController::new(store, m);
+            Some(rover_compiler::evaluate::evaluate_plan(m, &grid, &c))
+        }
+    }
+}
