@@ -61,6 +61,12 @@ impl LibraryInForce {
                 self.switches += 1;
                 true
             }
+            Ok(h) if h.epoch() == self.epoch() => {
+                // The same library again (history after a reconnect, or the store's
+                // copy of what shared memory already gave): nothing to do.
+                debug!("{} already serves library epoch {}", self.role, h.epoch());
+                false
+            }
             Ok(h) => {
                 self.refused += 1;
                 warn!(
@@ -100,6 +106,7 @@ impl LibraryInForce {
 pub(crate) fn serve(args: &Args, mission: &Mission, hash: u64) -> anyhow::Result<()> {
     let stop = StopFlag::install().context("installing signal handlers")?;
     let ns = args.role.namespace()?;
+    rover_model::transport::set_process_wait_mode(args.role.wait);
     let grid = Grid::new(mission);
     let node = create_node(Role::Controller).context("creating the iceoryx2 node")?;
     let server = DecisionServer::open(&node, &ns).context("opening the decision service")?;
@@ -136,6 +143,7 @@ pub(crate) fn serve(args: &Args, mission: &Mission, hash: u64) -> anyhow::Result
 
     let (mut served, mut rejected, mut no_library) = (0u64, 0u64, 0u64);
     let mut last_store_try = Instant::now();
+    let mut session = waiter.session()?;
     while !stop.stopped() {
         // Switch between two decisions, never during one.
         if let Some(s) = libs.latest()? {
@@ -148,7 +156,7 @@ pub(crate) fn serve(args: &Args, mission: &Mission, hash: u64) -> anyhow::Result
         let n = server.serve(|req| answer(req, &ex, &lib, &mut rejected, &mut no_library))?;
         served += n as u64;
         heartbeat::beat();
-        waiter.wait_until(IDLE, || {
+        session.wait_until(IDLE, || {
             server.has_requests().unwrap_or(true) || libs.has_data().unwrap_or(true)
         })?;
     }

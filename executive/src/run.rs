@@ -44,6 +44,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
     let (mission, hash) = args.role.load_mission().context("loading the mission")?;
     let grid = Grid::new(&mission);
     let ns = args.role.namespace()?;
+    rover_model::transport::set_process_wait_mode(args.role.wait);
     std::fs::create_dir_all(&args.role.run_dir)
         .with_context(|| format!("creating the run directory {}", args.role.run_dir.display()))?;
     let jpath = args.role.run_dir.join(JOURNAL);

@@ -45,6 +45,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
     };
     let seed = scenario.seed.unwrap_or(args.seed);
     let ns = args.role.namespace()?;
+    rover_model::transport::set_process_wait_mode(args.role.wait);
     let node = create_node(Role::Sim).context("creating the iceoryx2 node")?;
     let commands = Receiver::<Command>::open(&node, &ns, Topic::COMMAND)?;
     let outcomes = Sender::<Outcome>::open(&node, &ns, Topic::OUTCOME, &[Role::Executive])?;
@@ -81,6 +82,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
     );
 
     let (mut executed, mut repeats, mut rejected) = (0u64, 0u64, 0u64);
+    let mut session = waiter.session()?;
     while !stop.stopped() {
         while let Some(cmd) = commands.try_recv()? {
             if let Err(e) = cmd.validate(&ex) {
@@ -117,7 +119,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
             let _ = telemetry.send(&t);
         }
         heartbeat::beat();
-        waiter.wait_until(IDLE, || commands.has_data().unwrap_or(true))?;
+        session.wait_until(IDLE, || commands.has_data().unwrap_or(true))?;
     }
     info!("sim stopping: {executed} commands executed, {repeats} repeats answered, {rejected} rejected");
     Ok(())
@@ -133,7 +135,13 @@ fn execute(mission: &Mission, scenario: &Scenario, seed: u64, cmd: &Command, hw:
     let seconds = clock_resource(mission).map(|c| s.used[c]).unwrap_or(0);
     let duration_us = seconds.saturating_mul(1_000_000);
     if speed > 0.0 && duration_us > 0 {
-        std::thread::sleep(Duration::from_micros((duration_us as f64 / speed) as u64).min(Duration::from_secs(60)));
+        // Real time: sleep in slices, beating, so a long module is not taken for a hang.
+        let total = Duration::from_micros((duration_us as f64 / speed) as u64).min(Duration::from_secs(600));
+        let start = std::time::Instant::now();
+        while let Some(left) = total.checked_sub(start.elapsed()).filter(|d| !d.is_zero()) {
+            std::thread::sleep(left.min(Duration::from_millis(20)));
+            heartbeat::beat();
+        }
     }
     hw.clock_us = hw.clock_us.saturating_add(duration_us);
     hw.left = (0..n).map(|i| cmd.resources_before[i].saturating_sub(s.used[i])).collect();

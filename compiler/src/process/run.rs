@@ -39,6 +39,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
     let policy = Policy::parse(&args.policy)?;
     let grid = Grid::new(&mission);
     let ns = args.role.namespace()?;
+    rover_model::transport::set_process_wait_mode(args.role.wait);
     let run_dir = args.role.run_dir.clone();
     std::fs::create_dir_all(&run_dir).ok();
     let mut mode = match policy {
@@ -76,6 +77,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
     let mut published: Option<Published> = None;
     let mut refreshes = 0u64;
     let mut last_ack: Option<(u64, u64, usize)> = None;
+    let mut session = waiter.session()?;
     while !stop.stopped() {
         while let Some(p) = progress.try_recv()? {
             absorb(&ex, &p, &mut seen, &mut rejected);
@@ -106,7 +108,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
         }
         let _ = publisher.update_connections();
         heartbeat::beat();
-        waiter.wait_until(IDLE, || progress.has_data().unwrap_or(true))?;
+        session.wait_until(IDLE, || progress.has_data().unwrap_or(true))?;
     }
     info!("compiler stopping: {refreshes} libraries published, {rejected} progress messages rejected");
     Ok(())

@@ -69,9 +69,11 @@ impl DecisionClient {
     pub fn open(node: &IpcNode, ns: &Namespace, wait: WaitMode, spin: Duration) -> Result<Self, TransportError> {
         let service = open_service(node, ns)?;
         let client = service.client_builder().create().map_err(ipc("client create"))?;
+        let mut controller = Waker::open(node, ns, Role::Controller)?;
+        controller.set_quiet(wait == WaitMode::Busy);
         Ok(DecisionClient {
             client,
-            controller: Waker::open(node, ns, Role::Controller)?,
+            controller,
             waiter: Waiter::open_named(node, ns, RESPONSE_EVENT, wait, spin)?,
         })
     }

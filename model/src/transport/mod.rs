@@ -24,4 +24,4 @@ pub use names::{Namespace, Role};
 pub use node::{create_node, IpcNode};
 pub use pubsub::{Receiver, Sender, Topic};
 pub use role::{RoleArgs, StopFlag};
-pub use wait::{WaitMode, Waiter, Waker, DEFAULT_SPIN};
+pub use wait::{set_process_wait_mode, WaitMode, WaitSession, Waiter, Waker, DEFAULT_SPIN};

@@ -7,6 +7,7 @@
 //!
 //! Senders always notify, so a receiver in any mode works with senders in any mode.
 
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use iceoryx2::port::listener::Listener;
@@ -58,10 +59,21 @@ impl std::str::FromStr for WaitMode {
     }
 }
 
+/// Whether this process's senders skip wake-ups (every process of the set polls).
+static QUIET_SENDERS: AtomicBool = AtomicBool::new(false);
+
+/// Declare this process's waiting mode. When the whole set busy-polls (`rover up
+/// --wait busy` passes the same mode to every role), wake-ups are pure overhead (a
+/// syscall per message), so senders created afterwards skip them.
+pub fn set_process_wait_mode(mode: WaitMode) {
+    QUIET_SENDERS.store(mode == WaitMode::Busy, Ordering::Relaxed);
+}
+
 /// Sends wake-ups to one role's wake event.
 #[derive(Debug)]
 pub struct Waker {
     notifier: Notifier<ipc::Service>,
+    quiet: bool,
 }
 
 impl Waker {
@@ -72,12 +84,23 @@ impl Waker {
     pub(crate) fn open_named(node: &IpcNode, ns: &Namespace, name: &str) -> Result<Waker, TransportError> {
         let service = open_event(node, ns, name)?;
         let notifier = service.notifier_builder().create().map_err(ipc("notifier create"))?;
-        Ok(Waker { notifier })
+        Ok(Waker {
+            notifier,
+            quiet: QUIET_SENDERS.load(Ordering::Relaxed),
+        })
+    }
+
+    /// Skip (or not) every wake-up of this waker.
+    pub fn set_quiet(&mut self, quiet: bool) {
+        self.quiet = quiet;
     }
 
     /// Wake every listener of the target. A failure only costs the receiver a poll
     /// period, so it is reported, not fatal.
     pub fn wake(&self) -> Result<(), TransportError> {
+        if self.quiet {
+            return Ok(());
+        }
         self.notifier.notify().map(|_| ()).map_err(ipc("notify"))
     }
 }
@@ -136,34 +159,34 @@ impl Waiter {
         self.mode
     }
 
-    /// Consume pending wake-ups without blocking.
-    fn drain(&self) {
-        let _ = self.listener.try_wait(|_| {});
-    }
-
-    /// Block on the WaitSet for at most `timeout`; consumes the wake-ups that ended it.
-    fn block(&self, timeout: Duration) -> Result<(), TransportError> {
-        let guard = self
-            .waitset
-            .attach_notification(&self.listener)
-            .map_err(ipc("waitset attach"))?;
-        let result = self.waitset.wait_and_process_once_with_timeout(
-            |id| {
-                if id.has_event_from(&guard) {
-                    let _ = self.listener.try_wait(|_| {});
-                }
-                CallbackProgression::Continue
-            },
-            timeout,
-        );
-        drop(guard);
-        result.map(|_| ()).map_err(ipc("waitset wait"))
-    }
-
     /// Call `poll` until it yields `Some` or `timeout` has passed, waiting between
-    /// calls according to the mode. `Ok(None)` on timeout.
+    /// calls according to the mode. `Ok(None)` on timeout. The wake listener is
+    /// attached to the WaitSet at most once per call (only if it has to block); a
+    /// long-lived loop should use [`Waiter::session`] to attach once for good.
     pub fn wait_for<T, E>(
         &self,
+        timeout: Duration,
+        poll: impl FnMut() -> Result<Option<T>, E>,
+    ) -> Result<Option<T>, E>
+    where
+        E: From<TransportError>,
+    {
+        let mut guard = None;
+        self.wait_with(&mut guard, timeout, poll)
+    }
+
+    /// Attach the wake listener to the WaitSet once, for many waits.
+    pub fn session(&self) -> Result<WaitSession<'_>, TransportError> {
+        let guard = match self.mode {
+            WaitMode::Busy => None,
+            _ => Some(self.waitset.attach_notification(&self.listener).map_err(ipc("waitset attach"))?),
+        };
+        Ok(WaitSession { waiter: self, guard })
+    }
+
+    fn wait_with<'w, T, E>(
+        &'w self,
+        guard: &mut Option<WaitSetGuard<'w, 'w, ipc::Service>>,
         timeout: Duration,
         mut poll: impl FnMut() -> Result<Option<T>, E>,
     ) -> Result<Option<T>, E>
@@ -172,10 +195,9 @@ impl Waiter {
     {
         let start = Instant::now();
         loop {
+            // No drain after a hit: a wake-up left pending costs one spurious loop
+            // later, draining would cost a syscall on every message.
             if let Some(x) = poll()? {
-                if self.mode != WaitMode::Busy {
-                    self.drain();
-                }
                 return Ok(Some(x));
             }
             let elapsed = start.elapsed();
@@ -185,13 +207,64 @@ impl Waiter {
             match self.mode {
                 WaitMode::Busy => std::hint::spin_loop(),
                 WaitMode::Spin if elapsed < self.spin => std::hint::spin_loop(),
-                _ => self.block(timeout - elapsed)?,
+                _ => {
+                    if guard.is_none() {
+                        *guard = Some(self.waitset.attach_notification(&self.listener).map_err(ipc("waitset attach"))?);
+                    }
+                    if let Some(g) = guard.as_ref() {
+                        self.block(g, timeout - elapsed)?;
+                    }
+                }
             }
         }
     }
 
+    /// Block on the WaitSet for at most `timeout`; consumes the wake-ups that ended it.
+    fn block(&self, guard: &WaitSetGuard<'_, '_, ipc::Service>, timeout: Duration) -> Result<(), TransportError> {
+        self.waitset
+            .wait_and_process_once_with_timeout(
+                |id| {
+                    if id.has_event_from(guard) {
+                        let _ = self.listener.try_wait(|_| {});
+                    }
+                    CallbackProgression::Continue
+                },
+                timeout,
+            )
+            .map(|_| ())
+            .map_err(ipc("waitset wait"))
+    }
+
     /// Wait until `ready` is true or `timeout` passed (see [`Waiter::wait_for`]).
     pub fn wait_until(&self, timeout: Duration, mut ready: impl FnMut() -> bool) -> Result<bool, TransportError> {
+        Ok(self
+            .wait_for::<(), TransportError>(timeout, || Ok(ready().then_some(())))?
+            .is_some())
+    }
+}
+
+/// A [`Waiter`] with its listener attached to the WaitSet for the session's life
+/// (no epoll_ctl per wait).
+pub struct WaitSession<'w> {
+    waiter: &'w Waiter,
+    guard: Option<WaitSetGuard<'w, 'w, ipc::Service>>,
+}
+
+impl WaitSession<'_> {
+    /// As [`Waiter::wait_for`].
+    pub fn wait_for<T, E>(
+        &mut self,
+        timeout: Duration,
+        poll: impl FnMut() -> Result<Option<T>, E>,
+    ) -> Result<Option<T>, E>
+    where
+        E: From<TransportError>,
+    {
+        self.waiter.wait_with(&mut self.guard, timeout, poll)
+    }
+
+    /// As [`Waiter::wait_until`].
+    pub fn wait_until(&mut self, timeout: Duration, mut ready: impl FnMut() -> bool) -> Result<bool, TransportError> {
         Ok(self
             .wait_for::<(), TransportError>(timeout, || Ok(ready().then_some(())))?
             .is_some())
