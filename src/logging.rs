@@ -12,6 +12,7 @@ pub fn init(role: &str) {
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
         .with_target(false)
+        .with_ansi(false)
         .event_format(RoleFormat { role })
         .try_init();
 }

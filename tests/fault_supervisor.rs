@@ -21,8 +21,16 @@ fn a_crashing_role_is_restarted_with_exponential_backoff() {
         d.path(),
         &["fault-crash --after-ms 0 --code 3"],
         &[
-            "--initial-backoff-ms", "20", "--max-backoff-ms", "160",
-            "--stable-after-ms", "60000", "--budget", "100", "--window-ms", "60000",
+            "--initial-backoff-ms",
+            "20",
+            "--max-backoff-ms",
+            "160",
+            "--stable-after-ms",
+            "60000",
+            "--budget",
+            "100",
+            "--window-ms",
+            "60000",
         ],
     );
     let mut afters = Vec::new();
@@ -44,7 +52,9 @@ fn a_crashing_role_is_restarted_with_exponential_backoff() {
     assert_eq!(summary["gave_up"], false);
     // The log is appended across restarts: one start banner per start.
     let log = std::fs::read_to_string(d.path().join("logs/fault-crash.log")).unwrap();
-    let banners = log.matches("rover supervisor: starting `fault-crash").count();
+    let banners = log
+        .matches("rover supervisor: starting `fault-crash")
+        .count();
     assert!(banners >= 7, "{banners} banners in\n{log}");
     assert!(log.contains("crashing now (code 3)"));
 }
@@ -55,7 +65,14 @@ fn budget_exhaustion_gives_up_and_the_rest_of_the_set_keeps_running() {
     let mut s = Supervised::start(
         d.path(),
         &["fault-crash --after-ms 0 --abort", "fault-sleep"],
-        &["--initial-backoff-ms", "5", "--budget", "3", "--window-ms", "60000"],
+        &[
+            "--initial-backoff-ms",
+            "5",
+            "--budget",
+            "3",
+            "--window-ms",
+            "60000",
+        ],
     );
     let e = s
         .wait_event(LIVENESS, |e| e["event"] == "gave_up")
@@ -118,9 +135,7 @@ fn an_endless_loop_is_detected_by_the_heartbeat_and_restarted() {
         .expect("hang not detected");
     assert_eq!(hang["pid"], first);
     assert!(hang["silent_ms"].as_u64().unwrap() > 400);
-    let exit = s
-        .wait_event(LIVENESS, |e| e["event"] == "exited")
-        .unwrap();
+    let exit = s.wait_event(LIVENESS, |e| e["event"] == "exited").unwrap();
     assert_eq!(exit["cause"], "Hung");
     let restart = s
         .wait_event(LIVENESS, |e| e["event"] == "restarted")
@@ -137,7 +152,10 @@ fn a_sigstopped_role_is_detected_killed_and_restarted() {
     let mut s = Supervised::start(d.path(), &["fault-sleep"], &["--hang-deadline-ms", "500"]);
     let first = s.seen[0]["pids"][0][1].as_u64().unwrap() as u32;
     // Let it beat (arms the detection), then freeze it.
-    assert!(wait_until(LIVENESS, || d.path().join("heartbeat/fault-sleep").exists()));
+    assert!(wait_until(LIVENESS, || d
+        .path()
+        .join("heartbeat/fault-sleep")
+        .exists()));
     std::thread::sleep(Duration::from_millis(100));
     signal(first, "STOP");
     let hang = s
@@ -222,7 +240,10 @@ fn dead_iceoryx2_nodes_are_cleaned_before_the_restart() {
         .unwrap();
         n
     };
-    assert!(wait_until(LIVENESS, || count(false) == 1), "node never came up");
+    assert!(
+        wait_until(LIVENESS, || count(false) == 1),
+        "node never came up"
+    );
     signal(pid, "KILL");
     s.wait_event(LIVENESS, |e| e["event"] == "restarted")
         .expect("no restart");
@@ -238,7 +259,11 @@ fn stop_ends_every_child_even_one_that_ignores_sigterm() {
     let d = TempDir::new("stop");
     let mut s = Supervised::start(
         d.path(),
-        &["fault-sleep", "fault-sleep --ignore-term", "fault-hang --mode sleep"],
+        &[
+            "fault-sleep",
+            "fault-sleep --ignore-term",
+            "fault-hang --mode sleep",
+        ],
         &["--grace-ms", "300", "--hang-deadline-ms", "0"],
     );
     assert!(wait_until(LIVENESS, || set_members(d.path()).len() == 3));
@@ -257,7 +282,11 @@ fn sigkill_supervisor_leaves_no_orphans(env: &[(&str, &str)]) {
     let d = TempDir::new("orphans");
     let mut s = Supervised::start_env(
         d.path(),
-        &["fault-sleep", "fault-sleep --ignore-term", "fault-hang --mode sleep"],
+        &[
+            "fault-sleep",
+            "fault-sleep --ignore-term",
+            "fault-hang --mode sleep",
+        ],
         &["--hang-deadline-ms", "0"],
         env,
     );

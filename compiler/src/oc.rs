@@ -30,6 +30,12 @@ pub fn oc_terminal(pru: &Pru, weight: f64, v_next: &[f64], r_start: usize) -> Ve
 }
 
 /// The OC-policy of an activity started with `r_start` (flat), given `V*(i+1, ·)`.
-pub fn oc_policy(pru: &Pru, grid: &Grid, weight: f64, v_next: &[f64], r_start: usize) -> PruSolution {
+pub fn oc_policy(
+    pru: &Pru,
+    grid: &Grid,
+    weight: f64,
+    v_next: &[f64],
+    r_start: usize,
+) -> PruSolution {
     solve_pru(pru, grid, &oc_terminal(pru, weight, v_next, r_start))
 }

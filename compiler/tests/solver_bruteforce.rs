@@ -36,7 +36,13 @@ fn solve_matches_brute_force_at_every_start_vector() {
     assert!(checked > 1000);
 }
 
-fn check_controller(seed: u64, name: &str, c: &dyn Controller, m: &rover_model::Mission, grid: &Grid) -> f64 {
+fn check_controller(
+    seed: u64,
+    name: &str,
+    c: &dyn Controller,
+    m: &rover_model::Mission,
+    grid: &Grid,
+) -> f64 {
     let mut bf = BruteEval::new(
         m,
         |i, k, l, q, r| c.policy(i, k).decide(l, q, r),
@@ -73,7 +79,10 @@ fn evaluate_matches_brute_force_for_every_controller() {
                 "seed {seed}: {name} = {v} above the optimum {optimum}"
             );
             if name == "optimal" || name == "oc-exact" {
-                assert!(close(v, optimum, 1e-9), "seed {seed}: {name} = {v} != optimum {optimum}");
+                assert!(
+                    close(v, optimum, 1e-9),
+                    "seed {seed}: {name} = {v} != optimum {optimum}"
+                );
             }
         }
     }
@@ -89,7 +98,10 @@ fn evaluating_the_optimal_policy_reproduces_v_star_everywhere() {
         let values = evaluate_plan_values(&m, &grid, c.as_ref());
         for (i, (a, b)) in values.iter().zip(&sol.v_star).enumerate() {
             for (r, (x, y)) in a.iter().zip(b).enumerate() {
-                assert!(close(*x, *y, 1e-9), "seed {seed}: position {i} r {r}: {x} vs {y}");
+                assert!(
+                    close(*x, *y, 1e-9),
+                    "seed {seed}: position {i} r {r}: {x} vs {y}"
+                );
             }
         }
     }
@@ -107,7 +119,10 @@ fn solve_and_evaluate_match_brute_force_on_long_lines() {
         for r in bf.g.all_points() {
             let want = bf.plan_value(0, &r);
             let got = sol.v_star[0][bf.g.flat(&r)];
-            assert!(close(got, want, 1e-9), "seed {seed}: V*(0, {r:?}) = {got}, brute force {want}");
+            assert!(
+                close(got, want, 1e-9),
+                "seed {seed}: V*(0, {r:?}) = {got}, brute force {want}"
+            );
         }
         let optimum = sol.v_star[0][grid.flat(&grid.point(&m.initial()))];
         for name in ["optimal", "myopic", "greedy", "open-loop"] {

@@ -2,7 +2,9 @@
 
 mod solver_common;
 
-use rover_compiler::controllers::{base_controller, Controller, Greedy, OcExact, OpenLoop, BASE_NAMES};
+use rover_compiler::controllers::{
+    base_controller, Controller, Greedy, OcExact, OpenLoop, BASE_NAMES,
+};
 use rover_compiler::evaluate::evaluate_plan;
 use rover_compiler::pru::discretise;
 use rover_compiler::solve::solve_plan;
@@ -32,12 +34,20 @@ fn open_loop_runs_as_planned_and_its_worst_case_fits() {
         let grid = Grid::new(&m);
         let c = OpenLoop::new(&m, &grid);
         let v = evaluate_plan(&m, &grid, &c);
-        assert!(close(v, c.planned_value, 1e-9), "seed {seed}: {v} vs planned {}", c.planned_value);
+        assert!(
+            close(v, c.planned_value, 1e-9),
+            "seed {seed}: {v} vs planned {}",
+            c.planned_value
+        );
         let g = Plain::new(&m);
         let r0 = g.initial();
         for k in 0..r0.len() {
             let total: usize = c.chosen.iter().map(|s| s.worst[k]).sum();
-            assert!(total <= r0[k], "seed {seed}: worst case {total} exceeds {}", r0[k]);
+            assert!(
+                total <= r0[k],
+                "seed {seed}: worst case {total} exceeds {}",
+                r0[k]
+            );
         }
     }
 }
@@ -60,7 +70,11 @@ fn greedy_picks_the_admissible_module_of_highest_expected_quality() {
                             if !g.admissible(e.activity, l, j, q, &r) {
                                 continue;
                             }
-                            let eq: f64 = g.rows(e.activity, l, j, q).iter().map(|(q2, p, _)| p * *q2 as f64).sum();
+                            let eq: f64 = g
+                                .rows(e.activity, l, j, q)
+                                .iter()
+                                .map(|(q2, p, _)| p * *q2 as f64)
+                                .sum();
                             if eq > best.1 + 1e-12 {
                                 best = (j, eq);
                             }
@@ -81,7 +95,10 @@ fn every_base_controller_has_a_name_and_sizes() {
     let sol = solve_plan(&m, &grid);
     for name in BASE_NAMES {
         let c = base_controller(name, &m, &grid, &sol).unwrap();
-        assert!(c.library_bytes().is_some() && c.compile_seconds().is_some(), "{name}");
+        assert!(
+            c.library_bytes().is_some() && c.compile_seconds().is_some(),
+            "{name}"
+        );
     }
     assert!(base_controller("nope", &m, &grid, &sol).is_none());
 }

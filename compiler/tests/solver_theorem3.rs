@@ -33,7 +33,10 @@ fn theorem3(seed: u64) -> Result<usize, TestCaseError> {
                 for r in 0..states {
                     let a = oc.values[l][q * states + r] + c;
                     let b = opt.values[l][q * states + r];
-                    prop_assert!(close(a, b, 1e-9), "seed {seed} r_start {r_start} [{l},{q},{r}]: {a} vs {b}");
+                    prop_assert!(
+                        close(a, b, 1e-9),
+                        "seed {seed} r_start {r_start} [{l},{q},{r}]: {a} vs {b}"
+                    );
                 }
             }
         }
@@ -47,7 +50,8 @@ fn theorem3(seed: u64) -> Result<usize, TestCaseError> {
                         .filter_map(|j| bf.module_value(0, l, q, &point, j).map(|v| (j, v)))
                         .collect();
                     vals.sort_by(|x, y| y.1.total_cmp(&x.1));
-                    let unique = vals.len() == 1 || vals[0].1 - vals[1].1 > 1e-7 * vals[0].1.abs().max(1.0);
+                    let unique =
+                        vals.len() == 1 || vals[0].1 - vals[1].1 > 1e-7 * vals[0].1.abs().max(1.0);
                     if unique {
                         let want = vals[0].0 as u8;
                         prop_assert_eq!(oc.policy.decide(l, q, r), want, "seed {} OC-policy", seed);

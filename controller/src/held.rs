@@ -3,7 +3,9 @@
 //! then read in place for every decision.
 
 use rover_model::library::{LibraryError, LibraryMode, LibraryView};
-use rover_model::msg::{DecisionRequest, DecisionResponse, DecisionStatus, LibraryHeaderMsg, MsgError};
+use rover_model::msg::{
+    DecisionRequest, DecisionResponse, DecisionStatus, LibraryHeaderMsg, MsgError,
+};
 use rover_model::transport::LibrarySample;
 use rover_model::{Grid, Mission, MAX_RESOURCES};
 
@@ -96,20 +98,52 @@ impl std::fmt::Debug for HeldLibrary {
 impl HeldLibrary {
     /// Validate a sample from the compiler: its header, the blob (magic, version,
     /// checksum, bounds), and that every table fits `mission`.
-    pub fn from_sample(sample: LibrarySample, mission: &Mission, hash: u64, grid: &Grid) -> Result<Self, HoldError> {
+    pub fn from_sample(
+        sample: LibrarySample,
+        mission: &Mission,
+        hash: u64,
+        grid: &Grid,
+    ) -> Result<Self, HoldError> {
         let header = *sample.user_header();
         header.validate(hash, sample.payload().len())?;
-        Self::hold(Backing::Shm(sample), header, mission, hash, grid, "shared memory")
+        Self::hold(
+            Backing::Shm(sample),
+            header,
+            mission,
+            hash,
+            grid,
+            "shared memory",
+        )
     }
 
     /// Validate a blob loaded from the library store; `plan_version` as recorded by
     /// the compiler next to it.
-    pub fn from_bytes(blob: Vec<u8>, plan_version: u64, mission: &Mission, hash: u64, grid: &Grid) -> Result<Self, HoldError> {
+    pub fn from_bytes(
+        blob: Vec<u8>,
+        plan_version: u64,
+        mission: &Mission,
+        hash: u64,
+        grid: &Grid,
+    ) -> Result<Self, HoldError> {
         let view = LibraryView::parse(&blob)?;
         let h = *view.header();
-        let header = LibraryHeaderMsg::new(h.mode as u32, h.mission_hash, h.epoch, plan_version, blob.len(), h.region);
+        let header = LibraryHeaderMsg::new(
+            h.mode as u32,
+            h.mission_hash,
+            h.epoch,
+            plan_version,
+            blob.len(),
+            h.region,
+        );
         header.validate(hash, blob.len())?;
-        Self::hold(Backing::Heap(blob), header, mission, hash, grid, "library store")
+        Self::hold(
+            Backing::Heap(blob),
+            header,
+            mission,
+            hash,
+            grid,
+            "library store",
+        )
     }
 
     fn hold(
@@ -122,13 +156,18 @@ impl HeldLibrary {
     ) -> Result<Self, HoldError> {
         let all = backing.bytes();
         let bytes = all.get(..header.blob_len as usize).ok_or_else(|| {
-            HoldError::Mismatch(format!("blob length {} > payload {}", header.blob_len, all.len()))
+            HoldError::Mismatch(format!(
+                "blob length {} > payload {}",
+                header.blob_len,
+                all.len()
+            ))
         })?;
         // SAFETY: `bytes` points into `backing`, which is stored in the same struct as
         // the view and outlives it (field drop order, see the struct). The memory does
         // not move when `backing` moves: it is a shared-memory mapping held by the
         // sample, or a Vec's heap buffer that is never resized. Nothing writes to it.
-        let bytes: &'static [u8] = unsafe { std::slice::from_raw_parts(bytes.as_ptr(), bytes.len()) };
+        let bytes: &'static [u8] =
+            unsafe { std::slice::from_raw_parts(bytes.as_ptr(), bytes.len()) };
         let view = LibraryView::parse(bytes)?;
         view.expect_mission(hash)?;
         check_fits(&view, &header, mission, grid)?;
@@ -192,14 +231,24 @@ impl HeldLibrary {
 
 /// Every table must match the mission: grid, quality levels, its activity's level
 /// count and module counts (the blob only checks itself).
-fn check_fits(view: &LibraryView<'_>, header: &LibraryHeaderMsg, mission: &Mission, grid: &Grid) -> Result<(), HoldError> {
+fn check_fits(
+    view: &LibraryView<'_>,
+    header: &LibraryHeaderMsg,
+    mission: &Mission,
+    grid: &Grid,
+) -> Result<(), HoldError> {
     let h = view.header();
     if h.epoch != header.epoch || h.mode as u32 != header.mode || h.region != header.region {
-        return Err(HoldError::Mismatch("sample header disagrees with the blob header".into()));
+        return Err(HoldError::Mismatch(
+            "sample header disagrees with the blob header".into(),
+        ));
     }
     let dims: Vec<usize> = h.dims().iter().map(|&d| d as usize).collect();
     if dims != grid.dims {
-        return Err(HoldError::Mismatch(format!("grid {:?}, mission grid {:?}", dims, grid.dims)));
+        return Err(HoldError::Mismatch(format!(
+            "grid {:?}, mission grid {:?}",
+            dims, grid.dims
+        )));
     }
     if h.qualities as usize != mission.quality_levels {
         return Err(HoldError::Mismatch(format!(
@@ -214,9 +263,14 @@ fn check_fits(view: &LibraryView<'_>, header: &LibraryHeaderMsg, mission: &Missi
         let activity = mission
             .activities
             .get(table.activity as usize)
-            .ok_or_else(|| HoldError::Mismatch(format!("table {t}: activity {} unknown", table.activity)))?;
+            .ok_or_else(|| {
+                HoldError::Mismatch(format!("table {t}: activity {} unknown", table.activity))
+            })?;
         if h.mode == LibraryMode::RegionPerActivity && table.key != table.activity {
-            return Err(HoldError::Mismatch(format!("table {t}: key {} != activity {}", table.key, table.activity)));
+            return Err(HoldError::Mismatch(format!(
+                "table {t}: key {} != activity {}",
+                table.key, table.activity
+            )));
         }
         if table.levels != activity.levels.len() {
             return Err(HoldError::Mismatch(format!(
@@ -226,7 +280,12 @@ fn check_fits(view: &LibraryView<'_>, header: &LibraryHeaderMsg, mission: &Missi
                 activity.levels.len()
             )));
         }
-        for (l, (&max, level)) in table.max_module_index().iter().zip(&activity.levels).enumerate() {
+        for (l, (&max, level)) in table
+            .max_module_index()
+            .iter()
+            .zip(&activity.levels)
+            .enumerate()
+        {
             if max as usize >= level.module_count() {
                 return Err(HoldError::Mismatch(format!(
                     "table {t} level {l}: module {max} but the level has {}",

@@ -85,12 +85,24 @@ impl LibraryInForce {
         }
     }
 
-    pub fn offer_sample(&mut self, s: LibrarySample, mission: &Mission, hash: u64, grid: &Grid) -> bool {
+    pub fn offer_sample(
+        &mut self,
+        s: LibrarySample,
+        mission: &Mission,
+        hash: u64,
+        grid: &Grid,
+    ) -> bool {
         self.offer(HeldLibrary::from_sample(s, mission, hash, grid))
     }
 
     /// Load the newest valid library from the store in `run_dir`.
-    pub fn offer_store(&mut self, run_dir: &Path, mission: &Mission, hash: u64, grid: &Grid) -> bool {
+    pub fn offer_store(
+        &mut self,
+        run_dir: &Path,
+        mission: &Mission,
+        hash: u64,
+        grid: &Grid,
+    ) -> bool {
         let (found, errors) = store::load_latest(run_dir);
         for e in errors {
             self.refused += 1;
@@ -111,8 +123,14 @@ pub(crate) fn serve(args: &Args, mission: &Mission, hash: u64) -> anyhow::Result
     let node = create_node(Role::Controller).context("creating the iceoryx2 node")?;
     let server = DecisionServer::open(&node, &ns).context("opening the decision service")?;
     let libs = LibrarySubscriber::open(&node, &ns).context("opening the library service")?;
-    let waiter = Waiter::open(&node, &ns, Role::Controller, args.role.wait, args.role.spin())
-        .context("opening the controller's wake event")?;
+    let waiter = Waiter::open(
+        &node,
+        &ns,
+        Role::Controller,
+        args.role.wait,
+        args.role.spin(),
+    )
+    .context("opening the controller's wake event")?;
     let ex = Expect::new(mission, hash);
     let mut lib = LibraryInForce::new("controller");
 
@@ -129,7 +147,8 @@ pub(crate) fn serve(args: &Args, mission: &Mission, hash: u64) -> anyhow::Result
             // A library file (store format) or a bare blob.
             let blob = match rover_model::library::file::load(path) {
                 Ok((_, blob)) => blob,
-                Err(_) => std::fs::read(path).with_context(|| format!("reading library {}", path.display()))?,
+                Err(_) => std::fs::read(path)
+                    .with_context(|| format!("reading library {}", path.display()))?,
             };
             lib.offer(HeldLibrary::from_bytes(blob, 0, mission, hash, &grid));
         }

@@ -5,7 +5,13 @@
 use rover_model::{Grid, Mission};
 
 /// Worst-case use of each resource by module `module` (>= 1) from quality `q`.
-pub fn worst_case(mission: &Mission, activity: usize, level: usize, module: usize, q: usize) -> Vec<u64> {
+pub fn worst_case(
+    mission: &Mission,
+    activity: usize,
+    level: usize,
+    module: usize,
+    q: usize,
+) -> Vec<u64> {
     let n = mission.resources.len();
     let mut worst = vec![0u64; n];
     if module == 0 {
@@ -36,7 +42,8 @@ pub fn admissible(
     }
     let worst = worst_case(mission, activity, level, module, q);
     let cost = grid.cost(&worst);
-    worst.iter().zip(left).all(|(w, l)| w <= l) && cost.iter().zip(budget).all(|(&c, &b)| c as u64 <= b)
+    worst.iter().zip(left).all(|(w, l)| w <= l)
+        && cost.iter().zip(budget).all(|(&c, &b)| c as u64 <= b)
 }
 
 /// The most conservative admissible module: the least worst-case use relative to

@@ -57,7 +57,12 @@ impl Decider {
     }
 
     /// Take in a newer library for the fallback, if one was published.
-    pub fn refresh_library(&mut self, mission: &Mission, hash: u64, grid: &Grid) -> Result<(), TransportError> {
+    pub fn refresh_library(
+        &mut self,
+        mission: &Mission,
+        hash: u64,
+        grid: &Grid,
+    ) -> Result<(), TransportError> {
         if let Some(s) = self.libs.latest()? {
             self.lib.offer_sample(s, mission, hash, grid);
         }
@@ -79,7 +84,12 @@ impl Decider {
     }
 
     /// Ask the controller; never waits past the deadline.
-    pub fn decide(&mut self, ex: &Expect<'_>, q: &Query<'_>, conservative: impl FnOnce() -> u32) -> Result<Decision, TransportError> {
+    pub fn decide(
+        &mut self,
+        ex: &Expect<'_>,
+        q: &Query<'_>,
+        conservative: impl FnOnce() -> u32,
+    ) -> Result<Decision, TransportError> {
         let req = self.request(ex.mission_hash, q);
         let start = Instant::now();
         let pending = self.client.send(&req)?;
@@ -133,13 +143,25 @@ impl Decider {
     }
 
     /// Probe until the controller answers with a library (start-up), or `timeout`.
-    pub fn wait_for_controller(&mut self, ex: &Expect<'_>, q: &Query<'_>, timeout: Duration, stop: &dyn Fn() -> bool) -> Result<bool, TransportError> {
+    pub fn wait_for_controller(
+        &mut self,
+        ex: &Expect<'_>,
+        q: &Query<'_>,
+        timeout: Duration,
+        stop: &dyn Fn() -> bool,
+    ) -> Result<bool, TransportError> {
         let start = Instant::now();
         while start.elapsed() < timeout && !stop() {
             let req = self.request(ex.mission_hash, q);
             let pending = self.client.send(&req)?;
             match self.client.wait(&pending, Duration::from_millis(50)) {
-                Ok(resp) if resp.validate(ex, &req).is_ok_and(|s| s != DecisionStatus::NoLibrary) => return Ok(true),
+                Ok(resp)
+                    if resp
+                        .validate(ex, &req)
+                        .is_ok_and(|s| s != DecisionStatus::NoLibrary) =>
+                {
+                    return Ok(true)
+                }
                 Ok(_) => std::thread::sleep(Duration::from_millis(20)),
                 Err(TransportError::Timeout(_)) => {}
                 Err(e) => return Err(e),

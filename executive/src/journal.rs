@@ -234,9 +234,7 @@ fn scan<T: DeserializeOwned>(path: &Path, bytes: &[u8]) -> Result<Scan<T>, Journ
         match postcard::from_bytes::<T>(payload) {
             Ok(rec) => records.push(rec),
             Err(e) => {
-                reason = Some(format!(
-                    "undecodable record {index} at offset {at}: {e}"
-                ));
+                reason = Some(format!("undecodable record {index} at offset {at}: {e}"));
                 break;
             }
         }
@@ -497,7 +495,11 @@ mod tests {
         for cut in last_start..full.len() {
             std::fs::write(&p, &full[..cut]).unwrap();
             let (mut j, rec) = Journal::<Step>::open(&p).unwrap();
-            assert_eq!(rec.records, (0..5).map(step).collect::<Vec<_>>(), "cut {cut}");
+            assert_eq!(
+                rec.records,
+                (0..5).map(step).collect::<Vec<_>>(),
+                "cut {cut}"
+            );
             assert_eq!(rec.truncated_bytes, (cut - last_start) as u64);
             if cut > last_start {
                 assert!(rec.reason.as_deref().unwrap().contains("torn record 5"));
@@ -546,7 +548,10 @@ mod tests {
         let d = TempDir::new("foreign");
         let p = d.file("j");
         let cases: Vec<(Vec<u8>, &str)> = vec![
-            (b"hello, this is not a journal".to_vec(), "not a rover journal"),
+            (
+                b"hello, this is not a journal".to_vec(),
+                "not a rover journal",
+            ),
             (b"xy".to_vec(), "not a rover journal"),
             (
                 {

@@ -19,8 +19,13 @@ pub enum DecisionSource {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Record {
     /// First record of a run directory.
-    Start { mission_hash: u64, runs: u64 },
-    EpisodeStart { episode: u64 },
+    Start {
+        mission_hash: u64,
+        runs: u64,
+    },
+    EpisodeStart {
+        episode: u64,
+    },
     /// The plan in force changed (uplink); `plan` is the whole plan, `(activity, weight)`.
     PlanChange {
         episode: u64,

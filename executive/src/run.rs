@@ -4,7 +4,10 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
 use rover_model::library::LibraryMode;
-use rover_model::msg::{Command, CompilerAck, Expect, Outcome, OutcomeStatus, PlanUpdate, Progress, RunState, PROTOCOL_VERSION};
+use rover_model::msg::{
+    Command, CompilerAck, Expect, Outcome, OutcomeStatus, PlanUpdate, Progress, RunState,
+    PROTOCOL_VERSION,
+};
 use rover_model::transport::{
     create_node, DecisionClient, LibrarySubscriber, Receiver, Role, Sender, StopFlag, Topic, Waiter,
 };
@@ -48,8 +51,8 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.role.run_dir)
         .with_context(|| format!("creating the run directory {}", args.role.run_dir.display()))?;
     let jpath = args.role.run_dir.join(JOURNAL);
-    let (mut journal, recovery) =
-        Journal::<Record>::open(&jpath).with_context(|| format!("opening the journal {}", jpath.display()))?;
+    let (mut journal, recovery) = Journal::<Record>::open(&jpath)
+        .with_context(|| format!("opening the journal {}", jpath.display()))?;
     let mut state = State::new(&mission, &grid, args.runs);
     match recovery.records.first() {
         None => {
@@ -61,7 +64,10 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
             state.apply(&mission, &grid, &rec);
         }
         Some(Record::Start { mission_hash, .. }) if *mission_hash != hash => {
-            bail!("the journal {} belongs to another mission (hash {mission_hash:#x})", jpath.display())
+            bail!(
+                "the journal {} belongs to another mission (hash {mission_hash:#x})",
+                jpath.display()
+            )
         }
         Some(_) => {}
     }
@@ -87,10 +93,21 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
         decider: Decider::new(client, libs, Duration::from_micros(args.deadline_us)),
         commands: Sender::open(&node, &ns, Topic::COMMAND, &[Role::Sim])?,
         outcomes: Receiver::open(&node, &ns, Topic::OUTCOME)?,
-        progress: Sender::open(&node, &ns, Topic::PROGRESS, &[Role::Compiler, Role::Monitor])?,
+        progress: Sender::open(
+            &node,
+            &ns,
+            Topic::PROGRESS,
+            &[Role::Compiler, Role::Monitor],
+        )?,
         uplink: Receiver::open(&node, &ns, Topic::UPLINK)?,
         acks: Receiver::open(&node, &ns, Topic::ACK)?,
-        waiter: Waiter::open(&node, &ns, Role::Executive, args.role.wait, args.role.spin())?,
+        waiter: Waiter::open(
+            &node,
+            &ns,
+            Role::Executive,
+            args.role.wait,
+            args.role.spin(),
+        )?,
         args,
         mission: &mission,
         hash,
@@ -110,7 +127,9 @@ impl Exec<'_> {
     }
 
     fn record(&mut self, rec: Record) -> anyhow::Result<()> {
-        self.journal.append(&rec).context("appending to the journal")?;
+        self.journal
+            .append(&rec)
+            .context("appending to the journal")?;
         self.state.apply(self.mission, &self.grid, &rec);
         Ok(())
     }
@@ -156,9 +175,13 @@ impl Exec<'_> {
             &|| stop.stopped(),
         )?;
         if !ok && !self.stop.stopped() {
-            warn!("executive: no controller with a library after {} ms; starting with fallbacks", self.args.startup_ms);
+            warn!(
+                "executive: no controller with a library after {} ms; starting with fallbacks",
+                self.args.startup_ms
+            );
         }
-        self.decider.refresh_library(self.mission, self.hash, &self.grid)?;
+        self.decider
+            .refresh_library(self.mission, self.hash, &self.grid)?;
         info!(
             "executive connected on {}: {} runs, deadline {} us, wait {}",
             self.args.role.ns,
@@ -179,7 +202,10 @@ impl Exec<'_> {
             self.episode()?;
         }
         if self.stop.stopped() {
-            info!("executive stopping (signal) at episode {}", self.state.episode);
+            info!(
+                "executive stopping (signal) at episode {}",
+                self.state.episode
+            );
             return Ok(());
         }
         info!(
@@ -248,18 +274,26 @@ impl Exec<'_> {
             reward,
             resources_left: left,
         })?;
-        info!("episode {} done: reward {reward:.4}", self.state.episode - 1);
+        info!(
+            "episode {} done: reward {reward:.4}",
+            self.state.episode - 1
+        );
         self.publish(RunState::Running)?;
         Ok(())
     }
 
     fn step(&mut self, entry: &PlanEntry) -> anyhow::Result<()> {
         let t0 = Instant::now();
-        self.decider.refresh_library(self.mission, self.hash, &self.grid)?;
+        heartbeat::beat();
+        self.decider
+            .refresh_library(self.mission, self.hash, &self.grid)?;
         let (activity, level, quality) = (entry.activity, self.state.level, self.state.quality);
         let flight = match self.state.in_flight.clone() {
             Some(f) => {
-                info!("executive: re-sending command {} in flight at resume", f.command_id);
+                info!(
+                    "executive: re-sending command {} in flight at resume",
+                    f.command_id
+                );
                 f
             }
             None => {
@@ -275,8 +309,19 @@ impl Exec<'_> {
                 let (mission, grid) = (self.mission, &self.grid);
                 let (left, gb) = (self.state.resources.clone(), self.state.budget.clone());
                 let ex = Expect::new(mission, self.hash);
-                let d = self.decider.decide(&ex, &q, || conservative(mission, grid, activity, level, quality, &left, &gb))?;
-                let module = if admissible(mission, grid, activity, level, d.module as usize, quality, &left, &gb) {
+                let d = self.decider.decide(&ex, &q, || {
+                    conservative(mission, grid, activity, level, quality, &left, &gb)
+                })?;
+                let module = if admissible(
+                    mission,
+                    grid,
+                    activity,
+                    level,
+                    d.module as usize,
+                    quality,
+                    &left,
+                    &gb,
+                ) {
                     d.module
                 } else {
                     warn!(
@@ -322,7 +367,10 @@ impl Exec<'_> {
                     epoch: d.epoch,
                     decision_ns: d.ns,
                 })?;
-                self.state.in_flight.clone().context("in-flight command after journaling")?
+                self.state
+                    .in_flight
+                    .clone()
+                    .context("in-flight command after journaling")?
             }
         };
         let cmd = Command {
@@ -381,26 +429,31 @@ impl Exec<'_> {
             self.commands.send(cmd)?;
             let ex = Expect::new(self.mission, self.hash);
             let (outcomes, rejected) = (&self.outcomes, &mut self.rejected);
-            let got = self.waiter.wait_for(resend, || -> anyhow::Result<Option<Outcome>> {
-                while let Some(o) = outcomes.try_recv()? {
-                    if o.command_id != cmd.command_id {
-                        debug!("executive: dropping outcome of command {} (waiting for {})", o.command_id, cmd.command_id);
-                        continue;
-                    }
-                    match o.validate(&ex, cmd) {
-                        Ok(OutcomeStatus::Rejected) => {
-                            *rejected += 1;
-                            warn!("sim rejected command {}", cmd.command_id);
+            let got = self
+                .waiter
+                .wait_for(resend, || -> anyhow::Result<Option<Outcome>> {
+                    while let Some(o) = outcomes.try_recv()? {
+                        if o.command_id != cmd.command_id {
+                            debug!(
+                                "executive: dropping outcome of command {} (waiting for {})",
+                                o.command_id, cmd.command_id
+                            );
+                            continue;
                         }
-                        Ok(_) => return Ok(Some(o)),
-                        Err(e) => {
-                            *rejected += 1;
-                            warn!("executive rejected an outcome: {e}");
+                        match o.validate(&ex, cmd) {
+                            Ok(OutcomeStatus::Rejected) => {
+                                *rejected += 1;
+                                warn!("sim rejected command {}", cmd.command_id);
+                            }
+                            Ok(_) => return Ok(Some(o)),
+                            Err(e) => {
+                                *rejected += 1;
+                                warn!("executive rejected an outcome: {e}");
+                            }
                         }
                     }
-                }
-                Ok(None)
-            })?;
+                    Ok(None)
+                })?;
             if got.is_some() {
                 return Ok(got);
             }
@@ -409,7 +462,10 @@ impl Exec<'_> {
                 return Ok(None);
             }
             self.resends += 1;
-            debug!("executive: no outcome for command {} yet; re-sending", cmd.command_id);
+            debug!(
+                "executive: no outcome for command {} yet; re-sending",
+                cmd.command_id
+            );
         }
     }
 
@@ -437,7 +493,10 @@ impl Exec<'_> {
             plan.extend(entries.iter().map(|e| (e.activity as u32, e.weight)));
             if plan.len() > rover_model::msg::MAX_PLAN {
                 self.rejected += 1;
-                warn!("executive rejected plan update {}: plan too long", up.update_id);
+                warn!(
+                    "executive rejected plan update {}: plan too long",
+                    up.update_id
+                );
                 continue;
             }
             let version = self.state.plan_version + 1;
@@ -465,43 +524,61 @@ impl Exec<'_> {
     /// Regions mode: wait (bounded) until the compiler has re-estimated the OC for the
     /// activity about to start and its library is in force.
     fn sync_region(&mut self) -> anyhow::Result<()> {
-        let regions = self.decider.lib.held.as_ref().map(|h| h.mode()) == Some(LibraryMode::RegionPerActivity);
+        let regions = self.decider.lib.held.as_ref().map(|h| h.mode())
+            == Some(LibraryMode::RegionPerActivity);
         if !regions {
             return Ok(());
         }
-        let want = (self.state.episode, self.state.plan_version, self.state.position as u32);
+        let want = (
+            self.state.episode,
+            self.state.plan_version,
+            self.state.position as u32,
+        );
         let limit = Duration::from_millis(self.args.region_sync_ms);
         let ex = Expect::new(self.mission, self.hash);
         let (acks, rejected) = (&self.acks, &mut self.rejected);
-        let ack = self.waiter.wait_for(limit, || -> anyhow::Result<Option<CompilerAck>> {
-            while let Some(a) = acks.try_recv()? {
-                if let Err(e) = a.validate(&ex) {
-                    *rejected += 1;
-                    warn!("executive rejected a compiler ack: {e}");
-                    continue;
-                }
-                if (a.episode, a.plan_version, a.position) == want {
-                    return Ok(Some(a));
-                }
-            }
-            Ok(None)
-        })?;
+        let start = Instant::now();
+        let mut ack = None;
+        while ack.is_none() && start.elapsed() < limit && !self.stop.stopped() {
+            ack = self
+                .waiter
+                .wait_for(IDLE, || -> anyhow::Result<Option<CompilerAck>> {
+                    while let Some(a) = acks.try_recv()? {
+                        if let Err(e) = a.validate(&ex) {
+                            *rejected += 1;
+                            warn!("executive rejected a compiler ack: {e}");
+                            continue;
+                        }
+                        if (a.episode, a.plan_version, a.position) == want {
+                            return Ok(Some(a));
+                        }
+                    }
+                    Ok(None)
+                })?;
+            heartbeat::beat();
+        }
         let Some(ack) = ack else {
-            warn!("executive: no OC re-estimate from the compiler for position {} within {limit:?}", want.2);
+            warn!(
+                "executive: no OC re-estimate from the compiler for position {} within {limit:?}",
+                want.2
+            );
             return Ok(());
         };
         let start = Instant::now();
         while self.decider.lib.epoch() < ack.epoch && start.elapsed() < limit {
-            self.decider.refresh_library(self.mission, self.hash, &self.grid)?;
+            self.decider
+                .refresh_library(self.mission, self.hash, &self.grid)?;
             let libs = &self.decider.libs;
-            self.waiter.wait_until(Duration::from_millis(5), || libs.has_data().unwrap_or(true))?;
+            self.waiter
+                .wait_until(Duration::from_millis(5), || libs.has_data().unwrap_or(true))?;
         }
         Ok(())
     }
 
     /// Exact mode: wait (bounded) for the library compiled for the plan in force.
     fn sync_plan(&mut self) -> anyhow::Result<()> {
-        let exact = self.decider.lib.held.as_ref().map(|h| h.mode()) == Some(LibraryMode::ExactPerPosition);
+        let exact =
+            self.decider.lib.held.as_ref().map(|h| h.mode()) == Some(LibraryMode::ExactPerPosition);
         if !exact {
             return Ok(());
         }
@@ -510,16 +587,23 @@ impl Exec<'_> {
         let start = Instant::now();
         let limit = Duration::from_millis(self.args.plan_sync_ms);
         while start.elapsed() < limit && !self.stop.stopped() {
-            self.decider.refresh_library(self.mission, self.hash, &self.grid)?;
+            self.decider
+                .refresh_library(self.mission, self.hash, &self.grid)?;
             if self.decider.lib.held.as_ref().map(|h| h.plan_version()) == Some(want) {
-                info!("executive: library for plan version {want} in force after {:?}", start.elapsed());
+                info!(
+                    "executive: library for plan version {want} in force after {:?}",
+                    start.elapsed()
+                );
                 return Ok(());
             }
             heartbeat::beat();
             let libs = &self.decider.libs;
-            self.waiter.wait_until(IDLE, || libs.has_data().unwrap_or(true))?;
+            self.waiter
+                .wait_until(IDLE, || libs.has_data().unwrap_or(true))?;
         }
-        warn!("executive: no library for plan version {want} after {limit:?}; deciding by fallback");
+        warn!(
+            "executive: no library for plan version {want} after {limit:?}; deciding by fallback"
+        );
         Ok(())
     }
 }

@@ -75,8 +75,7 @@ pub fn beat() {
     if last != 0 && now_ms.saturating_sub(last) < WRITE_EVERY.as_millis() as u64 {
         return;
     }
-    if b
-        .last_write_ms
+    if b.last_write_ms
         .compare_exchange(last, now_ms, Ordering::Relaxed, Ordering::Relaxed)
         .is_ok()
     {

@@ -5,6 +5,7 @@
 //! Every process links this crate, so every type that two processes must agree on
 //! lives here and nowhere else.
 
+pub mod ext;
 pub mod grid;
 pub mod heartbeat;
 pub mod library;

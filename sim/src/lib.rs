@@ -3,9 +3,9 @@
 //! every executed command is journaled, and a repeat (the executive re-sending a
 //! command in flight) is answered with the recorded outcome, also after a restart.
 
+mod run;
 pub mod scenario;
 pub mod truth;
-mod run;
 
 use std::path::PathBuf;
 

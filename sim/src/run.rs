@@ -4,7 +4,9 @@ use std::collections::{HashMap, VecDeque};
 use std::time::Duration;
 
 use anyhow::Context;
-use rover_executive::journal::Journal;
+use std::io::Write;
+
+use rover_executive::journal::{encode_record, Journal};
 use rover_model::msg::{Command, Expect, Outcome, OutcomeStatus, Telemetry};
 use rover_model::transport::{create_node, Receiver, Role, Sender, StopFlag, Topic, Waiter};
 use rover_model::{heartbeat, Mission, MAX_RESOURCES};
@@ -55,8 +57,16 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
 
     std::fs::create_dir_all(&args.role.run_dir).ok();
     let jpath = args.role.run_dir.join("sim.journal");
-    let (mut journal, recovery) = Journal::<Executed>::open(&jpath)
+    // Open once to recover (a torn tail is cut) and to create the header; then append
+    // records without fsync: a killed sim's writes survive in the page cache, and the
+    // executive's own journal (fsync'd) is the record of what the mission did.
+    let (journal, recovery) = Journal::<Executed>::open(&jpath)
         .with_context(|| format!("opening the sim journal {}", jpath.display()))?;
+    drop(journal);
+    let mut journal = std::fs::OpenOptions::new()
+        .append(true)
+        .open(&jpath)
+        .with_context(|| format!("appending to the sim journal {}", jpath.display()))?;
     let mut done: HashMap<u64, Outcome> = HashMap::new();
     let mut order: VecDeque<u64> = VecDeque::new();
     let mut hw = Hardware {
@@ -92,7 +102,10 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
             }
             if let Some(o) = done.get(&cmd.command_id) {
                 repeats += 1;
-                info!("sim: command {} is a repeat; answering the recorded outcome", cmd.command_id);
+                info!(
+                    "sim: command {} is a repeat; answering the recorded outcome",
+                    cmd.command_id
+                );
                 outcomes.send(o)?;
                 continue;
             }
@@ -105,7 +118,9 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
                 used: out.used,
                 sim_time_us: out.sim_time_us,
             };
-            journal.append(&rec).context("appending to the sim journal")?;
+            journal
+                .write_all(&encode_record(&rec)?)
+                .context("appending to the sim journal")?;
             executed += 1;
             done.insert(cmd.command_id, out);
             order.push_back(cmd.command_id);
@@ -115,7 +130,15 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
                 }
             }
             outcomes.send(&out)?;
-            let t = Telemetry::new(hash, hw.episode, hw.clock_us, executed, repeats, rejected, &hw.left);
+            let t = Telemetry::new(
+                hash,
+                hw.episode,
+                hw.clock_us,
+                executed,
+                repeats,
+                rejected,
+                &hw.left,
+            );
             let _ = telemetry.send(&t);
         }
         heartbeat::beat();
@@ -125,7 +148,14 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn execute(mission: &Mission, scenario: &Scenario, seed: u64, cmd: &Command, hw: &mut Hardware, speed: f64) -> Outcome {
+fn execute(
+    mission: &Mission,
+    scenario: &Scenario,
+    seed: u64,
+    cmd: &Command,
+    hw: &mut Hardware,
+    speed: f64,
+) -> Outcome {
     if cmd.episode != hw.episode {
         hw.episode = cmd.episode;
         hw.clock_us = 0;
@@ -136,7 +166,8 @@ fn execute(mission: &Mission, scenario: &Scenario, seed: u64, cmd: &Command, hw:
     let duration_us = seconds.saturating_mul(1_000_000);
     if speed > 0.0 && duration_us > 0 {
         // Real time: sleep in slices, beating, so a long module is not taken for a hang.
-        let total = Duration::from_micros((duration_us as f64 / speed) as u64).min(Duration::from_secs(600));
+        let total = Duration::from_micros((duration_us as f64 / speed) as u64)
+            .min(Duration::from_secs(600));
         let start = std::time::Instant::now();
         while let Some(left) = total.checked_sub(start.elapsed()).filter(|d| !d.is_zero()) {
             std::thread::sleep(left.min(Duration::from_millis(20)));
@@ -144,7 +175,9 @@ fn execute(mission: &Mission, scenario: &Scenario, seed: u64, cmd: &Command, hw:
         }
     }
     hw.clock_us = hw.clock_us.saturating_add(duration_us);
-    hw.left = (0..n).map(|i| cmd.resources_before[i].saturating_sub(s.used[i])).collect();
+    hw.left = (0..n)
+        .map(|i| cmd.resources_before[i].saturating_sub(s.used[i]))
+        .collect();
     if s.status != OutcomeStatus::Ok {
         info!(
             "sim: command {} ({:?}) quality {} used {:?}",

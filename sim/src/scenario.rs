@@ -88,17 +88,27 @@ pub struct Scenario {
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioError {
     #[error("scenario {path}: {source}")]
-    Io { path: String, source: std::io::Error },
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
     #[error("scenario {path}: {detail}")]
     Parse { path: String, detail: String },
     #[error("scenario {path}: {entry}: {detail}")]
-    Entry { path: String, entry: String, detail: String },
+    Entry {
+        path: String,
+        entry: String,
+        detail: String,
+    },
 }
 
 impl Scenario {
     pub fn load(path: &Path, mission: &Mission) -> Result<Scenario, ScenarioError> {
         let p = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io { path: p.clone(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+            path: p.clone(),
+            source,
+        })?;
         Self::parse(&text, &p, mission)
     }
 
@@ -112,26 +122,35 @@ impl Scenario {
             entry,
             detail,
         };
-        let activity = |entry: &str, name: &Option<String>| -> Result<Option<usize>, ScenarioError> {
-            match name {
-                None => Ok(None),
-                Some(n) => mission
-                    .activities
-                    .iter()
-                    .position(|a| &a.name == n)
-                    .map(Some)
-                    .ok_or_else(|| entry_err(entry.into(), format!("unknown activity {n:?}"))),
-            }
-        };
-        let module = |entry: &str, name: &Option<String>| -> Result<Option<String>, ScenarioError> {
-            match name {
-                None => Ok(None),
-                Some(n) if mission.activities.iter().flat_map(|a| &a.levels).flat_map(|l| &l.modules).any(|m| &m.name == n) => {
-                    Ok(Some(n.clone()))
+        let activity =
+            |entry: &str, name: &Option<String>| -> Result<Option<usize>, ScenarioError> {
+                match name {
+                    None => Ok(None),
+                    Some(n) => mission
+                        .activities
+                        .iter()
+                        .position(|a| &a.name == n)
+                        .map(Some)
+                        .ok_or_else(|| entry_err(entry.into(), format!("unknown activity {n:?}"))),
                 }
-                Some(n) => Err(entry_err(entry.into(), format!("unknown module {n:?}"))),
-            }
-        };
+            };
+        let module =
+            |entry: &str, name: &Option<String>| -> Result<Option<String>, ScenarioError> {
+                match name {
+                    None => Ok(None),
+                    Some(n)
+                        if mission
+                            .activities
+                            .iter()
+                            .flat_map(|a| &a.levels)
+                            .flat_map(|l| &l.modules)
+                            .any(|m| &m.name == n) =>
+                    {
+                        Ok(Some(n.clone()))
+                    }
+                    Some(n) => Err(entry_err(entry.into(), format!("unknown module {n:?}"))),
+                }
+            };
         let mut s = Scenario {
             seed: file.seed,
             ..Scenario::default()
@@ -142,9 +161,14 @@ impl Scenario {
                 .resources
                 .iter()
                 .position(|r| r.name == p.resource)
-                .ok_or_else(|| entry_err(entry.clone(), format!("unknown resource {:?}", p.resource)))?;
+                .ok_or_else(|| {
+                    entry_err(entry.clone(), format!("unknown resource {:?}", p.resource))
+                })?;
             if !p.factor.is_finite() || p.factor < 0.0 {
-                return Err(entry_err(entry, format!("factor {} must be finite and >= 0", p.factor)));
+                return Err(entry_err(
+                    entry,
+                    format!("factor {} must be finite and >= 0", p.factor),
+                ));
             }
             s.perturb.push(Perturb {
                 when: Condition {
@@ -160,7 +184,10 @@ impl Scenario {
         for (i, f) in file.failure.iter().enumerate() {
             let entry = format!("failure[{i}]");
             if !(0.0..=1.0).contains(&f.probability) {
-                return Err(entry_err(entry, format!("probability {} not in [0, 1]", f.probability)));
+                return Err(entry_err(
+                    entry,
+                    format!("probability {} not in [0, 1]", f.probability),
+                ));
             }
             s.failure.push(Failure {
                 when: Condition {

@@ -45,7 +45,11 @@ pub fn sample(mission: &Mission, scenario: &Scenario, seed: u64, cmd: &Command) 
     let module = &level.modules[cmd.module as usize - 1];
     let n = mission.resources.len();
     let elapsed = clock_resource(mission)
-        .map(|c| mission.resources[c].initial.saturating_sub(cmd.resources_before[c]))
+        .map(|c| {
+            mission.resources[c]
+                .initial
+                .saturating_sub(cmd.resources_before[c])
+        })
         .unwrap_or(0);
 
     let u: f64 = rng.gen();
@@ -67,16 +71,18 @@ pub fn sample(mission: &Mission, scenario: &Scenario, seed: u64, cmd: &Command) 
         out.used[i] = x;
     }
     for p in &scenario.perturb {
-        if p.when.applies(activity, &module.name, cmd.plan_position, elapsed) {
+        if p.when
+            .applies(activity, &module.name, cmd.plan_position, elapsed)
+        {
             out.used[p.resource] = (out.used[p.resource] as f64 * p.factor).ceil() as u64;
         }
     }
     let fail_draw: f64 = rng.gen();
-    if scenario
-        .failure
-        .iter()
-        .any(|f| f.when.applies(activity, &module.name, cmd.plan_position, elapsed) && fail_draw < f.probability)
-    {
+    if scenario.failure.iter().any(|f| {
+        f.when
+            .applies(activity, &module.name, cmd.plan_position, elapsed)
+            && fail_draw < f.probability
+    }) {
         out.status = OutcomeStatus::Failed;
         out.quality_out = 0;
     }

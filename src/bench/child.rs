@@ -33,7 +33,11 @@ impl Proc {
             .spawn()
             .with_context(|| format!("spawning {name}"))?;
         let stdin = child.stdin.take();
-        Ok(Self { name: name.to_string(), child, stdin })
+        Ok(Self {
+            name: name.to_string(),
+            child,
+            stdin,
+        })
     }
 
     pub fn pid(&self) -> u32 {
@@ -59,7 +63,12 @@ impl Proc {
             .stderr(Stdio::null())
             .status()
             .context("running kill")?;
-        anyhow::ensure!(st.success(), "kill -{sig} {} ({}) failed", self.pid(), self.name);
+        anyhow::ensure!(
+            st.success(),
+            "kill -{sig} {} ({}) failed",
+            self.pid(),
+            self.name
+        );
         Ok(())
     }
 

@@ -13,9 +13,14 @@ pub fn cpu_ns(pid: &str) -> io::Result<u64> {
     for entry in std::fs::read_dir(format!("/proc/{pid}/task"))? {
         let path = entry?.path().join("schedstat");
         // A thread may exit between read_dir and the read: skip it.
-        let Ok(text) = std::fs::read_to_string(&path) else { continue };
+        let Ok(text) = std::fs::read_to_string(&path) else {
+            continue;
+        };
         total += parse_schedstat(&text).ok_or_else(|| {
-            io::Error::new(io::ErrorKind::InvalidData, format!("bad {}: {text:?}", path.display()))
+            io::Error::new(
+                io::ErrorKind::InvalidData,
+                format!("bad {}: {text:?}", path.display()),
+            )
         })?;
     }
     Ok(total)
@@ -49,7 +54,13 @@ impl CpuTally {
     }
 
     pub fn per_op(&self) -> CpuPerOp {
-        let per = |ns: u64| if self.ops == 0 { 0.0 } else { (ns as f64 / self.ops as f64 / 10.0).round() / 100.0 };
+        let per = |ns: u64| {
+            if self.ops == 0 {
+                0.0
+            } else {
+                (ns as f64 / self.ops as f64 / 10.0).round() / 100.0
+            }
+        };
         CpuPerOp {
             client_us: per(self.client_ns),
             server_us: per(self.server_ns),
@@ -83,10 +94,12 @@ mod tests {
     fn own_cpu_time_grows_with_work() {
         let a = self_cpu_ns().unwrap();
         let mut x = 0u64;
-        for i in 0..5_000_000u64 {
-            x = x.wrapping_mul(31).wrapping_add(i);
+        for i in 0..20_000_000u64 {
+            x = std::hint::black_box(x.wrapping_mul(31).wrapping_add(i));
         }
-        std::hint::black_box(x);
+        // schedstat counters are brought up to date when a task leaves the CPU, so
+        // sleep once before the second reading.
+        std::thread::sleep(std::time::Duration::from_millis(5));
         let b = self_cpu_ns().unwrap();
         assert!(b > a);
     }

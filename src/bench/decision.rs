@@ -27,10 +27,16 @@ pub struct DecisionPath {
 }
 
 impl DecisionPath {
-    pub fn open(ns: &str, mode: WaitMode, spin: Duration, mission: &Mission) -> Result<DecisionPath> {
+    pub fn open(
+        ns: &str,
+        mode: WaitMode,
+        spin: Duration,
+        mission: &Mission,
+    ) -> Result<DecisionPath> {
         let node = create_node(Role::Monitor).context("iceoryx2 node")?;
         let wait = mode.arg().parse().map_err(|e: String| anyhow::anyhow!(e))?;
-        let client = DecisionClient::open(&node, &Namespace::new(ns)?, wait, spin).context("decision client")?;
+        let client = DecisionClient::open(&node, &Namespace::new(ns)?, wait, spin)
+            .context("decision client")?;
         Ok(DecisionPath {
             client,
             mission_hash: mission.model_hash(),
@@ -46,13 +52,25 @@ impl DecisionPath {
         for (i, (&init, slot)) in self.initial.iter().zip(r.iter_mut()).enumerate() {
             *slot = seq.wrapping_mul(2_654_435_761).rotate_left(i as u32 * 7) % (init + 1);
         }
-        DecisionRequest::new(self.mission_hash, seq, 0, 0, 0, 0, 0, &r[..self.initial.len()])
+        DecisionRequest::new(
+            self.mission_hash,
+            seq,
+            0,
+            0,
+            0,
+            0,
+            0,
+            &r[..self.initial.len()],
+        )
     }
 
     /// One decision round trip, any status (the answer's sequence number checked).
     pub fn decide_any(&mut self, seq: u64, deadline: Duration) -> Result<DecisionResponse> {
         let req = self.request(seq);
-        let resp = self.client.decide(&req, deadline).context("decision round trip")?;
+        let resp = self
+            .client
+            .decide(&req, deadline)
+            .context("decision round trip")?;
         if resp.seq != seq {
             bail!("decision answer {} to request {seq}", resp.seq);
         }
@@ -63,22 +81,37 @@ impl DecisionPath {
     pub fn decide(&mut self, seq: u64, deadline: Duration) -> Result<u64> {
         let resp = self.decide_any(seq, deadline)?;
         if resp.status != DecisionStatus::Ok as u32 {
-            bail!("controller answered status {} ({:?})", resp.status, resp.status());
+            bail!(
+                "controller answered status {} ({:?})",
+                resp.status,
+                resp.status()
+            );
         }
         Ok(resp.epoch)
     }
 
     /// Decide until an answer comes: an `Ok` one if `need_library`, else any (the
     /// controller is up, its ports exist).
-    pub fn wait_ready(&mut self, timeout: Duration, server: &mut Proc, need_library: bool) -> Result<()> {
+    pub fn wait_ready(
+        &mut self,
+        timeout: Duration,
+        server: &mut Proc,
+        need_library: bool,
+    ) -> Result<()> {
         let t0 = Instant::now();
         let mut seq = u64::MAX / 4;
         loop {
             seq += 1;
-            let r = if need_library { self.decide(seq, Duration::from_millis(100)).map(|_| ()) } else { self.decide_any(seq, Duration::from_millis(100)).map(|_| ()) };
+            let r = if need_library {
+                self.decide(seq, Duration::from_millis(100)).map(|_| ())
+            } else {
+                self.decide_any(seq, Duration::from_millis(100)).map(|_| ())
+            };
             match r {
                 Ok(()) => return Ok(()),
-                Err(e) if t0.elapsed() > timeout => return Err(e).context("controller never answered Ok"),
+                Err(e) if t0.elapsed() > timeout => {
+                    return Err(e).context("controller never answered Ok")
+                }
                 Err(_) => {
                     server.check_alive()?;
                     std::thread::sleep(Duration::from_millis(5));
@@ -89,13 +122,28 @@ impl DecisionPath {
 }
 
 impl RoundTrip for DecisionPath {
-    fn batch(&mut self, first: u64, n: usize, gap: Option<Duration>, sample: &mut dyn FnMut(Duration)) -> Result<()> {
-        simple_batch(first, n, gap, sample, |seq| self.decide(seq, DEADLINE).map(|_| ()))
+    fn batch(
+        &mut self,
+        first: u64,
+        n: usize,
+        gap: Option<Duration>,
+        sample: &mut dyn FnMut(Duration),
+    ) -> Result<()> {
+        simple_batch(first, n, gap, sample, |seq| {
+            self.decide(seq, DEADLINE).map(|_| ())
+        })
     }
 }
 
 /// Start `rover controller` with its own flags for `mode`, serving a library file.
-pub fn spawn_controller(ns: &str, mode: WaitMode, spin: Duration, logs: &Path, mission_file: Option<&Path>, library: Option<&Path>) -> Result<Proc> {
+pub fn spawn_controller(
+    ns: &str,
+    mode: WaitMode,
+    spin: Duration,
+    logs: &Path,
+    mission_file: Option<&Path>,
+    library: Option<&Path>,
+) -> Result<Proc> {
     let run_dir = logs.join(format!("run-{ns}"));
     std::fs::create_dir_all(&run_dir).with_context(|| format!("creating {}", run_dir.display()))?;
     let mut args: Vec<String> = ["controller", "--ns", ns, "--wait", mode.arg(), "--spin-us"]
@@ -113,7 +161,11 @@ pub fn spawn_controller(ns: &str, mode: WaitMode, spin: Duration, logs: &Path, m
         args.push("--library".into());
         args.push(l.display().to_string());
     }
-    Proc::spawn("controller", &args, &logs.join(format!("controller-{ns}.log")))
+    Proc::spawn(
+        "controller",
+        &args,
+        &logs.join(format!("controller-{ns}.log")),
+    )
 }
 
 /// The decision lane of `mode`: the embedded default mission, a library of its
@@ -128,7 +180,8 @@ pub fn lane(ns: &str, mode: WaitMode, spin: Duration, logs: &Path) -> Result<Lan
     let lib_path = logs.join("decision-library.bin");
     if !lib_path.exists() {
         let lib = Library::skip_tables(&mission, [0], 1);
-        std::fs::write(&lib_path, lib.to_vec()?).with_context(|| format!("writing {}", lib_path.display()))?;
+        std::fs::write(&lib_path, lib.to_vec()?)
+            .with_context(|| format!("writing {}", lib_path.display()))?;
     }
     let mut server = spawn_controller(&ns, mode, spin, logs, None, Some(&lib_path))?;
     let mut client = DecisionPath::open(&ns, mode, spin, &mission)?;

@@ -16,7 +16,11 @@ pub struct Library {
 }
 
 impl Library {
-    pub fn skip_tables(mission: &Mission, activities: impl IntoIterator<Item = usize>, epoch: u64) -> Library {
+    pub fn skip_tables(
+        mission: &Mission,
+        activities: impl IntoIterator<Item = usize>,
+        epoch: u64,
+    ) -> Library {
         let grid = Grid::new(mission);
         let states: usize = grid.dims.iter().product();
         let q = mission.quality_levels;
@@ -45,8 +49,14 @@ impl Library {
     fn builder(&self) -> Result<LibraryBuilder<'_>> {
         let mut b = LibraryBuilder::new(self.meta.clone()).context("library meta")?;
         for (key, levels, table, counts) in &self.tables {
-            b.add_table(TableSpec { key: *key, activity: *key, levels: *levels, table, module_counts: counts })
-                .context("library table")?;
+            b.add_table(TableSpec {
+                key: *key,
+                activity: *key,
+                levels: *levels,
+                table,
+                module_counts: counts,
+            })
+            .context("library table")?;
         }
         Ok(b)
     }
@@ -62,11 +72,20 @@ impl Library {
 
     /// Write the blob in place (a loaned shared-memory sample).
     pub fn write_into(&self, out: &mut [u8]) -> Result<usize> {
-        self.builder()?.write_into(out).context("writing the library")
+        self.builder()?
+            .write_into(out)
+            .context("writing the library")
     }
 
     pub fn header(&self, len: usize) -> LibraryHeaderMsg {
-        LibraryHeaderMsg::new(self.meta.mode as u32, self.meta.mission_hash, self.meta.epoch, 0, len, self.meta.region)
+        LibraryHeaderMsg::new(
+            self.meta.mode as u32,
+            self.meta.mission_hash,
+            self.meta.epoch,
+            0,
+            len,
+            self.meta.region,
+        )
     }
 }
 

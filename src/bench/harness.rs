@@ -34,31 +34,74 @@ pub struct Plan {
 const CONNECT: Duration = Duration::from_secs(10);
 
 impl RoundTrip for UdsClient {
-    fn batch(&mut self, first: u64, n: usize, gap: Option<Duration>, sample: &mut dyn FnMut(Duration)) -> Result<()> {
+    fn batch(
+        &mut self,
+        first: u64,
+        n: usize,
+        gap: Option<Duration>,
+        sample: &mut dyn FnMut(Duration),
+    ) -> Result<()> {
         simple_batch(first, n, gap, sample, |seq| self.round_trip(seq))
     }
 }
 
 fn peer_args(kind: &str, ns: &str, mode: WaitMode, spin: Duration) -> Vec<String> {
-    ["bench", "latency-peer", "--kind", kind, "--ns", ns, "--wait", mode.arg(), "--spin-us"]
-        .iter()
-        .map(|s| s.to_string())
-        .chain([spin.as_micros().to_string()])
-        .collect()
+    [
+        "bench",
+        "latency-peer",
+        "--kind",
+        kind,
+        "--ns",
+        ns,
+        "--wait",
+        mode.arg(),
+        "--spin-us",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .chain([spin.as_micros().to_string()])
+    .collect()
 }
 
 pub fn raw_lane(ns: &str, mode: WaitMode, spin: Duration, logs: &Path) -> Result<Lane> {
     let ns = format!("{ns}-raw");
-    let server = Proc::spawn("iceoryx2 peer", &peer_args("iceoryx2", &ns, mode, spin), &logs.join("peer-iceoryx2.log"))?;
+    let server = Proc::spawn(
+        "iceoryx2 peer",
+        &peer_args("iceoryx2", &ns, mode, spin),
+        &logs.join("peer-iceoryx2.log"),
+    )?;
     let client = RawClient::<Decision>::connect(&ns, mode, spin, CONNECT)?;
     Ok(Lane::new("iceoryx2_raw", server, Box::new(client)))
 }
 
 pub fn uds_lane(ns: &str, mode: WaitMode, spin: Duration, logs: &Path) -> Result<Lane> {
     let ns = format!("{ns}-uds");
-    let server = Proc::spawn("unix socket peer", &peer_args("uds", &ns, mode, spin), &logs.join("peer-uds.log"))?;
-    let client = UdsClient::connect(&socket_path(&ns), req_len::<Decision>(), resp_len::<Decision>(), mode, spin, CONNECT)?;
+    let server = Proc::spawn(
+        "unix socket peer",
+        &peer_args("uds", &ns, mode, spin),
+        &logs.join("peer-uds.log"),
+    )?;
+    let client = UdsClient::connect(
+        &socket_path(&ns),
+        req_len::<Decision>(),
+        resp_len::<Decision>(),
+        mode,
+        spin,
+        CONNECT,
+    )?;
     Ok(Lane::new("unix_socket", server, Box::new(client)))
+}
+
+/// Experiment, blocking mode only: raw iceoryx2 with a semaphore event.
+pub fn futex_lane(ns: &str, mode: WaitMode, spin: Duration, logs: &Path) -> Result<Lane> {
+    let ns = format!("{ns}-futex");
+    let server = Proc::spawn(
+        "futex peer",
+        &peer_args("futex", &ns, mode, spin),
+        &logs.join("peer-futex.log"),
+    )?;
+    let client = super::raw_futex::FutexClient::<Decision>::connect(&ns, CONNECT)?;
+    Ok(Lane::new("iceoryx2_futex", server, Box::new(client)))
 }
 
 /// Measure every lane of one mode in alternation. The lanes' servers must be
@@ -104,6 +147,10 @@ pub fn run_mode(
     }
     lanes.push(raw_lane(&ns, mode, plan.spin, logs).context("starting the raw iceoryx2 baseline")?);
     lanes.push(uds_lane(&ns, mode, plan.spin, logs).context("starting the unix socket baseline")?);
+    if mode == WaitMode::Block {
+        lanes
+            .push(futex_lane(&ns, mode, plan.spin, logs).context("starting the futex experiment")?);
+    }
     alternate(&mut lanes, mode, plan).with_context(|| format!("waiting mode {}", mode.arg()))?;
     Ok(lanes)
 }

@@ -17,7 +17,13 @@ use super::report::Recorder;
 pub trait RoundTrip {
     /// `n` round trips with sequence numbers `first..first+n`, each preceded by a
     /// sleep of `gap` if given; `sample` gets each round trip's duration.
-    fn batch(&mut self, first: u64, n: usize, gap: Option<Duration>, sample: &mut dyn FnMut(Duration)) -> Result<()>;
+    fn batch(
+        &mut self,
+        first: u64,
+        n: usize,
+        gap: Option<Duration>,
+        sample: &mut dyn FnMut(Duration),
+    ) -> Result<()>;
 }
 
 /// The usual batch loop for clients whose round trip needs no per-batch state.
@@ -73,27 +79,53 @@ impl Lane {
 
     /// Unfreeze the server (if frozen), warm up, measure `n` round trips (spaced by `gap` if
     /// given), freeze it again.
-    pub fn batch(&mut self, seq: &mut u64, n: usize, warmup: usize, gap: Option<Duration>) -> Result<()> {
+    pub fn batch(
+        &mut self,
+        seq: &mut u64,
+        n: usize,
+        warmup: usize,
+        gap: Option<Duration>,
+    ) -> Result<()> {
         self.server.check_alive()?;
         if self.freeze {
             self.server.resume()?;
         }
         let r = self.measure(seq, n, warmup, gap);
         // Freeze even after an error so a spinning server cannot skew what follows.
-        let p = if self.freeze { self.server.pause() } else { Ok(()) };
-        r.and(p).with_context(|| format!("path {} (server {})", self.path, self.server.name()))
+        let p = if self.freeze {
+            self.server.pause()
+        } else {
+            Ok(())
+        };
+        r.and(p)
+            .with_context(|| format!("path {} (server {})", self.path, self.server.name()))
     }
 
-    fn measure(&mut self, seq: &mut u64, n: usize, warmup: usize, gap: Option<Duration>) -> Result<()> {
+    fn measure(
+        &mut self,
+        seq: &mut u64,
+        n: usize,
+        warmup: usize,
+        gap: Option<Duration>,
+    ) -> Result<()> {
         self.client.batch(*seq + 1, warmup, None, &mut |_| {})?;
         *seq += warmup as u64;
         let pid = self.server.pid();
         let (c0, s0) = self.cpu_now(pid)?;
-        let rec = if gap.is_none() { &mut self.rec } else { &mut self.paced };
-        self.client.batch(*seq + 1, n, gap, &mut |d| rec.record(d))?;
+        let rec = if gap.is_none() {
+            &mut self.rec
+        } else {
+            &mut self.paced
+        };
+        self.client
+            .batch(*seq + 1, n, gap, &mut |d| rec.record(d))?;
         *seq += n as u64;
         let (c1, s1) = self.cpu_now(pid)?;
-        let cpu = if gap.is_none() { &mut self.cpu } else { &mut self.paced_cpu };
+        let cpu = if gap.is_none() {
+            &mut self.cpu
+        } else {
+            &mut self.paced_cpu
+        };
         cpu.add(c1.saturating_sub(c0), s1.saturating_sub(s0), n as u64);
         Ok(())
     }

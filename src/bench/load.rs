@@ -39,9 +39,14 @@ pub struct Load {
 
 impl Load {
     pub fn start(n: usize, logs: &std::path::Path) -> anyhow::Result<Load> {
-        let args: Vec<String> = ["bench", "load-spin", "--seconds", "300"].iter().map(|s| s.to_string()).collect();
+        let args: Vec<String> = ["bench", "load-spin", "--seconds", "300"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
         let procs = (0..n.max(1))
-            .map(|i| super::child::Proc::spawn(&format!("load-spin {i}"), &args, &logs.join("load.log")))
+            .map(|i| {
+                super::child::Proc::spawn(&format!("load-spin {i}"), &args, &logs.join("load.log"))
+            })
             .collect::<anyhow::Result<Vec<_>>>()?;
         // Let the scheduler see them as CPU hogs before anything is measured.
         std::thread::sleep(Duration::from_millis(200));

@@ -21,6 +21,9 @@ pub struct ModeReport {
     pub iceoryx2_raw: Option<Summary>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub unix_socket: Option<Summary>,
+    /// Experiment (blocking only): raw iceoryx2 with a semaphore event.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub iceoryx2_futex: Option<Summary>,
 }
 
 #[derive(Debug, Clone, Serialize, Default)]
@@ -31,6 +34,8 @@ pub struct ModeCpu {
     pub iceoryx2_raw: Option<CpuPerOp>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub unix_socket: Option<CpuPerOp>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub iceoryx2_futex: Option<CpuPerOp>,
 }
 
 /// Latency and CPU of every mode of one run (idle or loaded, back to back or paced).
@@ -65,13 +70,18 @@ impl Modes {
         let mut cpu = ModeCpu::default();
         let rep = self.mode_mut(m);
         for l in lanes {
-            let (s, c) = if paced { (l.paced.summary(), l.paced_cpu.per_op()) } else { (l.rec.summary(), l.cpu.per_op()) };
+            let (s, c) = if paced {
+                (l.paced.summary(), l.paced_cpu.per_op())
+            } else {
+                (l.rec.summary(), l.cpu.per_op())
+            };
             if s.count == 0 {
                 continue;
             }
             let (slot, cslot) = match l.path {
                 "decision" => (&mut rep.decision, &mut cpu.decision),
                 "iceoryx2_raw" => (&mut rep.iceoryx2_raw, &mut cpu.iceoryx2_raw),
+                "iceoryx2_futex" => (&mut rep.iceoryx2_futex, &mut cpu.iceoryx2_futex),
                 _ => (&mut rep.unix_socket, &mut cpu.unix_socket),
             };
             *slot = Some(s);
@@ -104,7 +114,11 @@ impl Ratio {
     pub fn of(num: f64, den: f64, target: f64) -> Option<Ratio> {
         (den > 0.0).then(|| {
             let value = (num / den * 1000.0).round() / 1000.0;
-            Ratio { value, target, ok: value <= target }
+            Ratio {
+                value,
+                target,
+                ok: value <= target,
+            }
         })
     }
 }
@@ -121,18 +135,39 @@ impl Ratios {
     pub fn from(idle: &Modes, refresh: &[RefreshRow]) -> Ratios {
         let busy = &idle.busy_poll;
         let block = &idle.blocking;
-        let r = |d: &Option<Summary>, b: &Option<Summary>, f: fn(&Summary) -> f64, t: f64| match (d, b) {
-            (Some(d), Some(b)) => Ratio::of(f(d), f(b), t),
-            _ => None,
-        };
+        let r =
+            |d: &Option<Summary>, b: &Option<Summary>, f: fn(&Summary) -> f64, t: f64| match (d, b)
+            {
+                (Some(d), Some(b)) => Ratio::of(f(d), f(b), t),
+                _ => None,
+            };
         Ratios {
-            busy_decision_p50_over_raw_p50: r(&busy.decision, &busy.iceoryx2_raw, |s| s.p50_us, 1.5),
-            busy_decision_p99_over_raw_p99: r(&busy.decision, &busy.iceoryx2_raw, |s| s.p99_us, 3.0),
-            blocking_decision_p50_over_uds_p50: r(&block.decision, &block.unix_socket, |s| s.p50_us, 1.5),
+            busy_decision_p50_over_raw_p50: r(
+                &busy.decision,
+                &busy.iceoryx2_raw,
+                |s| s.p50_us,
+                1.5,
+            ),
+            busy_decision_p99_over_raw_p99: r(
+                &busy.decision,
+                &busy.iceoryx2_raw,
+                |s| s.p99_us,
+                3.0,
+            ),
+            blocking_decision_p50_over_uds_p50: r(
+                &block.decision,
+                &block.unix_socket,
+                |s| s.p50_us,
+                1.5,
+            ),
             refresh_10mb_p50_us: refresh
                 .iter()
                 .filter(|r| r.bytes >= 10_000_000)
-                .map(|r| Ratio { value: r.latency.p50_us, target: 1000.0, ok: r.latency.p50_us < 1000.0 })
+                .map(|r| Ratio {
+                    value: r.latency.p50_us,
+                    target: 1000.0,
+                    ok: r.latency.p50_us < 1000.0,
+                })
                 .next(),
         }
     }

@@ -15,6 +15,8 @@ pub enum PeerKind {
     Iceoryx2,
     /// Unix-domain stream socket server.
     Uds,
+    /// Experiment: iceoryx2 with a semaphore (futex) event, blocking only.
+    Futex,
 }
 
 #[derive(clap::Args, Debug)]
@@ -39,6 +41,16 @@ pub fn run<E: Exchange>(a: PeerArgs) -> anyhow::Result<ExitCode> {
             let s = stop.clone();
             super::child::on_stdin_eof(move || s.store(true, Ordering::Relaxed));
             super::raw_ipc::serve::<E>(&a.ns, a.wait, spin, &stop)?;
+        }
+        PeerKind::Futex => {
+            let stop = Arc::new(AtomicBool::new(false));
+            let s = stop.clone();
+            let ns = a.ns.clone();
+            super::child::on_stdin_eof(move || {
+                s.store(true, Ordering::Relaxed);
+                let _ = super::raw_futex::wake_server(&ns);
+            });
+            super::raw_futex::serve::<E>(&a.ns, &stop)?;
         }
         PeerKind::Uds => {
             // No shared memory to clean: a harness that goes away ends us at once,

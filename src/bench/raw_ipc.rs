@@ -53,22 +53,35 @@ fn events(node: &Node<ipc::Service>, ns: &str, listen: &str, notify: &str) -> Re
         .open_or_create()
         .map_err(|e| anyhow::anyhow!("event service {notify}: {e:?}"))?;
     Ok(Events {
-        listener: l.listener_builder().create().map_err(|e| anyhow::anyhow!("listener: {e:?}"))?,
-        notifier: n.notifier_builder().create().map_err(|e| anyhow::anyhow!("notifier: {e:?}"))?,
+        listener: l
+            .listener_builder()
+            .create()
+            .map_err(|e| anyhow::anyhow!("listener: {e:?}"))?,
+        notifier: n
+            .notifier_builder()
+            .create()
+            .map_err(|e| anyhow::anyhow!("notifier: {e:?}"))?,
     })
 }
 
 /// The bare answering side, run by `rover bench latency-peer --kind iceoryx2`.
 /// Returns when `stop` is set.
-pub fn serve<E: Exchange>(ns: &str, mode: WaitMode, spin: Duration, stop: &AtomicBool) -> Result<()> {
+pub fn serve<E: Exchange>(
+    ns: &str,
+    mode: WaitMode,
+    spin: Duration,
+    stop: &AtomicBool,
+) -> Result<()> {
     let node = node()?;
     let svc = node
         .service_builder(&name(ns, "rr")?)
         .request_response::<E::Req, E::Resp>()
         .open_or_create()
         .map_err(|e| anyhow::anyhow!("request/response service: {e:?}"))?;
-    let server: Server<ipc::Service, E::Req, (), E::Resp, ()> =
-        svc.server_builder().create().map_err(|e| anyhow::anyhow!("server: {e:?}"))?;
+    let server: Server<ipc::Service, E::Req, (), E::Resp, ()> = svc
+        .server_builder()
+        .create()
+        .map_err(|e| anyhow::anyhow!("server: {e:?}"))?;
     let ev = events(&node, ns, "req", "resp")?;
     let waitset = WaitSetBuilder::new()
         .create::<ipc::Service>()
@@ -80,12 +93,17 @@ pub fn serve<E: Exchange>(ns: &str, mode: WaitMode, spin: Duration, stop: &Atomi
     // Answer everything that is there; true if anything was.
     let drain = || -> Result<bool> {
         let mut any = false;
-        while let Some(req) = server.receive().map_err(|e| anyhow::anyhow!("receive: {e:?}"))? {
+        while let Some(req) = server
+            .receive()
+            .map_err(|e| anyhow::anyhow!("receive: {e:?}"))?
+        {
             req.send_copy(E::answer(req.payload()))
                 .map_err(|e| anyhow::anyhow!("respond: {e:?}"))?;
             any = true;
             if mode.needs_wakeup() {
-                ev.notifier.notify().map_err(|e| anyhow::anyhow!("notify: {e:?}"))?;
+                ev.notifier
+                    .notify()
+                    .map_err(|e| anyhow::anyhow!("notify: {e:?}"))?;
             }
         }
         Ok(any)
@@ -147,13 +165,23 @@ impl<E: Exchange> RawClient<E> {
             .request_response::<E::Req, E::Resp>()
             .open_or_create()
             .map_err(|e| anyhow::anyhow!("request/response service: {e:?}"))?;
-        let client = svc.client_builder().create().map_err(|e| anyhow::anyhow!("client: {e:?}"))?;
+        let client = svc
+            .client_builder()
+            .create()
+            .map_err(|e| anyhow::anyhow!("client: {e:?}"))?;
         let ev = events(&node, ns, "resp", "req")?;
         let waitset = WaitSetBuilder::new()
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
             .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
-        let me = Self { client, ev, waitset, mode, spin, _node: node };
+        let me = Self {
+            client,
+            ev,
+            waitset,
+            mode,
+            spin,
+            _node: node,
+        };
         let t0 = Instant::now();
         let guard = me.attach()?;
         let mut seq = u64::MAX / 2;
@@ -161,7 +189,9 @@ impl<E: Exchange> RawClient<E> {
             seq += 1;
             match me.one(seq, Duration::from_millis(50), guard.as_ref()) {
                 Ok(()) => break,
-                Err(e) if t0.elapsed() > timeout => return Err(e).context("raw iceoryx2 peer never answered"),
+                Err(e) if t0.elapsed() > timeout => {
+                    return Err(e).context("raw iceoryx2 peer never answered")
+                }
                 Err(_) => {}
             }
         }
@@ -179,16 +209,27 @@ impl<E: Exchange> RawClient<E> {
             .map_err(|e| anyhow::anyhow!("waitset attach: {e:?}"))
     }
 
-    fn one(&self, seq: u64, timeout: Duration, guard: Option<&WaitSetGuard<'_, '_, ipc::Service>>) -> Result<()> {
+    fn one(
+        &self,
+        seq: u64,
+        timeout: Duration,
+        guard: Option<&WaitSetGuard<'_, '_, ipc::Service>>,
+    ) -> Result<()> {
         let pending = self
             .client
             .send_copy(E::request(seq))
             .map_err(|e| anyhow::anyhow!("send request: {e:?}"))?;
         if self.mode.needs_wakeup() {
-            self.ev.notifier.notify().map_err(|e| anyhow::anyhow!("notify: {e:?}"))?;
+            self.ev
+                .notifier
+                .notify()
+                .map_err(|e| anyhow::anyhow!("notify: {e:?}"))?;
         }
         let check = || -> Result<bool> {
-            match pending.receive().map_err(|e| anyhow::anyhow!("receive: {e:?}"))? {
+            match pending
+                .receive()
+                .map_err(|e| anyhow::anyhow!("receive: {e:?}"))?
+            {
                 Some(resp) if E::seq_of(&resp) == seq => Ok(true),
                 Some(resp) => bail!("raw iceoryx2: answer {} to request {seq}", E::seq_of(&resp)),
                 None => Ok(false),
@@ -218,7 +259,9 @@ impl<E: Exchange> RawClient<E> {
             }
             std::hint::spin_loop();
         }
-        let Some(guard) = guard else { bail!("raw iceoryx2: no waitset attachment to block on") };
+        let Some(guard) = guard else {
+            bail!("raw iceoryx2: no waitset attachment to block on")
+        };
         // Block phase: the server's event, re-checking the port after each wake.
         loop {
             let left = timeout.saturating_sub(t0.elapsed());
@@ -245,7 +288,13 @@ impl<E: Exchange> RawClient<E> {
 }
 
 impl<E: Exchange> super::lane::RoundTrip for RawClient<E> {
-    fn batch(&mut self, first: u64, n: usize, gap: Option<Duration>, sample: &mut dyn FnMut(Duration)) -> Result<()> {
+    fn batch(
+        &mut self,
+        first: u64,
+        n: usize,
+        gap: Option<Duration>,
+        sample: &mut dyn FnMut(Duration),
+    ) -> Result<()> {
         let guard = self.attach()?;
         for seq in first..first + n as u64 {
             if let Some(g) = gap {

@@ -27,7 +27,13 @@ pub fn run(ns: &str, opts: &Options, notes: &mut Vec<String>) -> Vec<RefreshRow>
     let logs = opts.out.join("logs");
     let mut rows = Vec::new();
     for bytes in SIZES {
-        match size(&format!("{ns}-ref{bytes}"), bytes, reps, opts.plan.spin, &logs) {
+        match size(
+            &format!("{ns}-ref{bytes}"),
+            bytes,
+            reps,
+            opts.plan.spin,
+            &logs,
+        ) {
             Ok(row) => rows.push(row),
             Err(e) => notes.push(format!("refresh {bytes} B not measured: {e:#}")),
         }
@@ -39,7 +45,8 @@ fn size(ns: &str, bytes: usize, reps: usize, spin: Duration, logs: &Path) -> Res
     let text = sized_mission_toml(bytes);
     let file = logs.join(format!("refresh-{bytes}.toml"));
     std::fs::write(&file, &text).with_context(|| format!("writing {}", file.display()))?;
-    let mission = rover_model::mission::parse_str(&text, &file.display().to_string()).context("refresh mission")?;
+    let mission = rover_model::mission::parse_str(&text, &file.display().to_string())
+        .context("refresh mission")?;
     // The default (event-driven) waiting of the process set.
     let mode = WaitMode::Block;
     let mut server = spawn_controller(ns, mode, spin, logs, Some(&file), None)?;
@@ -50,7 +57,8 @@ fn size(ns: &str, bytes: usize, reps: usize, spin: Duration, logs: &Path) -> Res
     let node = create_node(Role::Compiler).context("iceoryx2 node")?;
     let mut lib = Library::skip_tables(&mission, [0], 1);
     let len = lib.encoded_len()?;
-    let publisher = LibraryPublisher::open(&node, &Namespace::new(ns)?, len).context("library publisher")?;
+    let publisher =
+        LibraryPublisher::open(&node, &Namespace::new(ns)?, len).context("library publisher")?;
     let mut rec = Recorder::new();
     let mut seq = 0u64;
     // Epoch 1 is the warm-up (connections, first mapping of the segment).
@@ -76,7 +84,9 @@ fn size(ns: &str, bytes: usize, reps: usize, spin: Duration, logs: &Path) -> Res
                 Ok(_) => {}
                 // No library yet (before epoch 1 lands): keep asking, and hand the
                 // history sample over should the connection have come late.
-                Err(_) if epoch == 1 => publisher.update_connections().context("library connections")?,
+                Err(_) if epoch == 1 => publisher
+                    .update_connections()
+                    .context("library connections")?,
                 Err(e) => return Err(e),
             }
             if t0.elapsed() > deadline {
@@ -95,5 +105,9 @@ fn size(ns: &str, bytes: usize, reps: usize, spin: Duration, logs: &Path) -> Res
     let view = rover_model::library::LibraryView::parse(&blob).context("parsing the blob")?;
     let parse_us = t.elapsed().as_secs_f64() * 1e6;
     std::hint::black_box(view.table_count());
-    Ok(RefreshRow { bytes: len, latency: rec.summary(), validate_in_process_us: (parse_us * 100.0).round() / 100.0 })
+    Ok(RefreshRow {
+        bytes: len,
+        latency: rec.summary(),
+        validate_in_process_us: (parse_us * 100.0).round() / 100.0,
+    })
 }

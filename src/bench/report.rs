@@ -54,7 +54,11 @@ impl Recorder {
             p90_us: if empty { 0.0 } else { q(0.90) },
             p99_us: if empty { 0.0 } else { q(0.99) },
             p999_us: if empty { 0.0 } else { q(0.999) },
-            max_us: if empty { 0.0 } else { ns_to_us(self.hist.max()) },
+            max_us: if empty {
+                0.0
+            } else {
+                ns_to_us(self.hist.max())
+            },
             count: self.count(),
         }
     }

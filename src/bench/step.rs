@@ -42,7 +42,15 @@ fn measure(opts: &Options) -> Result<Summary> {
     let _ = std::fs::remove_dir_all(&run_dir);
     let exe = std::env::current_exe().context("locating the rover executable")?;
     let out = Command::new(exe)
-        .args(["up", "--json", "--runs", &runs.to_string(), "--timeout-s", "120", "--run-dir"])
+        .args([
+            "up",
+            "--json",
+            "--runs",
+            &runs.to_string(),
+            "--timeout-s",
+            "120",
+            "--run-dir",
+        ])
         .arg(&run_dir)
         .stdin(Stdio::null())
         .stderr(Stdio::null())
@@ -52,5 +60,12 @@ fn measure(opts: &Options) -> Result<Summary> {
     let s: UpSummary = serde_json::from_slice(&out.stdout).context("reading rover up --json")?;
     let p = s.step_us;
     let r = |x: f64| (x * 100.0).round() / 100.0;
-    Ok(Summary { p50_us: r(p.p50), p90_us: r(p.p90), p99_us: r(p.p99), p999_us: r(p.p999), max_us: r(p.max), count: p.count })
+    Ok(Summary {
+        p50_us: r(p.p50),
+        p90_us: r(p.p90),
+        p99_us: r(p.p99),
+        p999_us: r(p.p999),
+        max_us: r(p.max),
+        count: p.count,
+    })
 }

@@ -40,10 +40,15 @@ impl Machine {
     fn probe() -> Machine {
         let read = |p: &str| std::fs::read_to_string(p).unwrap_or_default();
         Machine {
-            cpus: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
+            cpus: std::thread::available_parallelism()
+                .map(|n| n.get())
+                .unwrap_or(1),
             cpu_model: read("/proc/cpuinfo")
                 .lines()
-                .find_map(|l| l.strip_prefix("model name").map(|r| r.trim_start_matches([' ', '\t', ':']).to_string()))
+                .find_map(|l| {
+                    l.strip_prefix("model name")
+                        .map(|r| r.trim_start_matches([' ', '\t', ':']).to_string())
+                })
                 .unwrap_or_default(),
             kernel: read("/proc/sys/kernel/osrelease").trim().to_string(),
             loadavg_at_start: read("/proc/loadavg").trim().to_string(),
@@ -96,7 +101,13 @@ pub struct Config {
 }
 
 /// Run every mode, filling the back-to-back and paced reports; plots per path.
-fn modes(ns: &str, plan: &Plan, opts: &Options, tag: &str, notes: &mut Vec<String>) -> Result<(Modes, Modes)> {
+fn modes(
+    ns: &str,
+    plan: &Plan,
+    opts: &Options,
+    tag: &str,
+    notes: &mut Vec<String>,
+) -> Result<(Modes, Modes)> {
     let mut idle = Modes::default();
     let mut paced = Modes::default();
     let logs = opts.out.join("logs");
@@ -108,7 +119,10 @@ fn modes(ns: &str, plan: &Plan, opts: &Options, tag: &str, notes: &mut Vec<Strin
             match super::decision::lane(ns, m, plan.spin, &logs) {
                 Ok(l) => Ok(Some(l)),
                 Err(e) => {
-                    notes.push(format!("{tag}{}: decision path not measured: {e:#}", m.json_key()));
+                    notes.push(format!(
+                        "{tag}{}: decision path not measured: {e:#}",
+                        m.json_key()
+                    ));
                     Ok(None)
                 }
             }
@@ -158,7 +172,10 @@ pub fn run(opts: &Options) -> Result<Report> {
             let n = load.count();
             drop(load);
             seconds.insert("loaded", secs(t));
-            Some(Loaded { load_processes: n, modes: m })
+            Some(Loaded {
+                load_processes: n,
+                modes: m,
+            })
         }
     };
     let ratios = Ratios::from(&idle, &refresh);
@@ -166,7 +183,10 @@ pub fn run(opts: &Options) -> Result<Report> {
         idle,
         refresh,
         step,
-        paced: Paced { gap_us: opts.plan.gap.as_micros() as u64, modes: paced },
+        paced: Paced {
+            gap_us: opts.plan.gap.as_micros() as u64,
+            modes: paced,
+        },
         loaded,
         ratios,
         config: Config {
@@ -189,13 +209,26 @@ pub fn run(opts: &Options) -> Result<Report> {
 pub fn table(r: &Report) -> String {
     let mut t = String::new();
     let m = &r.machine;
-    let _ = writeln!(t, "rover bench latency  ({} cpus, {}, kernel {}, loadavg {})", m.cpus, m.cpu_model, m.kernel, m.loadavg_at_start);
+    let _ = writeln!(
+        t,
+        "rover bench latency  ({} cpus, {}, kernel {}, loadavg {})",
+        m.cpus, m.cpu_model, m.kernel, m.loadavg_at_start
+    );
     let head = |t: &mut String, title: &str| {
         let _ = writeln!(t, "\n{title}");
         let _ = writeln!(
             t,
-            "{:<16} {:<13} {:>9} {:>9} {:>9} {:>9} {:>10} {:>8} {:>10} {:>10}",
-            "mode", "path", "p50 us", "p90 us", "p99 us", "p99.9 us", "max us", "count", "cpu cli us", "cpu srv us"
+            "{:<16} {:<14} {:>9} {:>9} {:>9} {:>9} {:>10} {:>8} {:>10} {:>10}",
+            "mode",
+            "path",
+            "p50 us",
+            "p90 us",
+            "p99 us",
+            "p99.9 us",
+            "max us",
+            "count",
+            "cpu cli us",
+            "cpu srv us"
         );
     };
     let rows = |t: &mut String, modes: &Modes| {
@@ -204,37 +237,87 @@ pub fn table(r: &Report) -> String {
             let cpu = modes.cpu_per_decision.get(mode.json_key());
             let paths = [
                 ("decision", rep.decision, cpu.and_then(|c| c.decision)),
-                ("iceoryx2_raw", rep.iceoryx2_raw, cpu.and_then(|c| c.iceoryx2_raw)),
-                ("unix_socket", rep.unix_socket, cpu.and_then(|c| c.unix_socket)),
+                (
+                    "iceoryx2_raw",
+                    rep.iceoryx2_raw,
+                    cpu.and_then(|c| c.iceoryx2_raw),
+                ),
+                (
+                    "unix_socket",
+                    rep.unix_socket,
+                    cpu.and_then(|c| c.unix_socket),
+                ),
+                (
+                    "iceoryx2_futex",
+                    rep.iceoryx2_futex,
+                    cpu.and_then(|c| c.iceoryx2_futex),
+                ),
             ];
             for (name, s, c) in paths {
                 let Some(s) = s else { continue };
                 let (cc, cs) = c.map(|c| (c.client_us, c.server_us)).unwrap_or((0.0, 0.0));
                 let _ = writeln!(
                     t,
-                    "{:<16} {:<13} {:>9.2} {:>9.2} {:>9.2} {:>9.2} {:>10.2} {:>8} {:>10.2} {:>10.2}",
-                    mode.json_key(), name, s.p50_us, s.p90_us, s.p99_us, s.p999_us, s.max_us, s.count, cc, cs
+                    "{:<16} {:<14} {:>9.2} {:>9.2} {:>9.2} {:>9.2} {:>10.2} {:>8} {:>10.2} {:>10.2}",
+                    mode.json_key(),
+                    name,
+                    s.p50_us,
+                    s.p90_us,
+                    s.p99_us,
+                    s.p999_us,
+                    s.max_us,
+                    s.count,
+                    cc,
+                    cs
                 );
             }
         }
     };
-    head(&mut t, "round trips, back to back, idle machine (cpu = CPU us per round trip, requester / answerer)");
+    head(
+        &mut t,
+        "round trips, back to back, idle machine (cpu = CPU us per round trip, requester / answerer)",
+    );
     rows(&mut t, &r.idle);
-    head(&mut t, &format!("paced: one round trip every {} us (CPU cost of waiting between decisions)", r.paced.gap_us));
+    head(
+        &mut t,
+        &format!(
+            "paced: one round trip every {} us (CPU cost of waiting between decisions)",
+            r.paced.gap_us
+        ),
+    );
     rows(&mut t, &r.paced.modes);
     if let Some(l) = &r.loaded {
-        head(&mut t, &format!("loaded: {} spinner processes on {} cpus, back to back", l.load_processes, m.cpus));
+        head(
+            &mut t,
+            &format!(
+                "loaded: {} spinner processes on {} cpus, back to back",
+                l.load_processes, m.cpus
+            ),
+        );
         rows(&mut t, &l.modes);
     }
     if !r.refresh.is_empty() {
-        let _ = writeln!(t, "\nlibrary refresh: publish -> controller's first answer from the new epoch");
-        let _ = writeln!(t, "{:>12} {:>9} {:>9} {:>9} {:>10} {:>6} {:>12}", "bytes", "p50 us", "p90 us", "p99 us", "max us", "count", "validate us");
+        let _ = writeln!(
+            t,
+            "\nlibrary refresh: publish -> controller's first answer from the new epoch"
+        );
+        let _ = writeln!(
+            t,
+            "{:>12} {:>9} {:>9} {:>9} {:>10} {:>6} {:>12}",
+            "bytes", "p50 us", "p90 us", "p99 us", "max us", "count", "validate us"
+        );
         for row in &r.refresh {
             let s = row.latency;
             let _ = writeln!(
                 t,
                 "{:>12} {:>9.2} {:>9.2} {:>9.2} {:>10.2} {:>6} {:>12.2}",
-                row.bytes, s.p50_us, s.p90_us, s.p99_us, s.max_us, s.count, row.validate_in_process_us
+                row.bytes,
+                s.p50_us,
+                s.p90_us,
+                s.p99_us,
+                s.max_us,
+                s.count,
+                row.validate_in_process_us
             );
         }
     }
@@ -248,16 +331,38 @@ pub fn table(r: &Report) -> String {
     let _ = writeln!(t, "\nratios (target):");
     let ratio = |t: &mut String, name: &str, x: &Option<super::output::Ratio>| match x {
         Some(x) => {
-            let _ = writeln!(t, "  {name:<40} {:>8.3}  (<= {})  {}", x.value, x.target, if x.ok { "ok" } else { "MISSED" });
+            let _ = writeln!(
+                t,
+                "  {name:<40} {:>8.3}  (<= {})  {}",
+                x.value,
+                x.target,
+                if x.ok { "ok" } else { "MISSED" }
+            );
         }
         None => {
             let _ = writeln!(t, "  {name:<40} not measured");
         }
     };
-    ratio(&mut t, "busy decision p50 / raw iceoryx2 p50", &r.ratios.busy_decision_p50_over_raw_p50);
-    ratio(&mut t, "busy decision p99 / raw iceoryx2 p99", &r.ratios.busy_decision_p99_over_raw_p99);
-    ratio(&mut t, "blocking decision p50 / unix socket p50", &r.ratios.blocking_decision_p50_over_uds_p50);
-    ratio(&mut t, "refresh 10 MB p50 (us)", &r.ratios.refresh_10mb_p50_us);
+    ratio(
+        &mut t,
+        "busy decision p50 / raw iceoryx2 p50",
+        &r.ratios.busy_decision_p50_over_raw_p50,
+    );
+    ratio(
+        &mut t,
+        "busy decision p99 / raw iceoryx2 p99",
+        &r.ratios.busy_decision_p99_over_raw_p99,
+    );
+    ratio(
+        &mut t,
+        "blocking decision p50 / unix socket p50",
+        &r.ratios.blocking_decision_p50_over_uds_p50,
+    );
+    ratio(
+        &mut t,
+        "refresh 10 MB p50 (us)",
+        &r.ratios.refresh_10mb_p50_us,
+    );
     for n in &r.notes {
         let _ = writeln!(t, "note: {n}");
     }

@@ -28,7 +28,12 @@ struct Wire {
 
 impl Wire {
     fn new(s: UnixStream, mode: WaitMode, spin: Duration) -> Result<Self> {
-        let mut w = Self { s, mode, spin, nonblocking: false };
+        let mut w = Self {
+            s,
+            mode,
+            spin,
+            nonblocking: false,
+        };
         w.set_nonblocking(mode != WaitMode::Block)?;
         Ok(w)
     }
@@ -88,7 +93,13 @@ impl Wire {
 /// The answering side (`rover bench latency-peer --kind uds`): accept one
 /// connection, echo the sequence number in a `resp_len`-byte answer to every
 /// `req_len`-byte request, return when the requester hangs up.
-pub fn serve(path: &Path, req_len: usize, resp_len: usize, mode: WaitMode, spin: Duration) -> Result<()> {
+pub fn serve(
+    path: &Path,
+    req_len: usize,
+    resp_len: usize,
+    mode: WaitMode,
+    spin: Duration,
+) -> Result<()> {
     let _ = std::fs::remove_file(path);
     let listener = UnixListener::bind(path).with_context(|| format!("bind {}", path.display()))?;
     let (s, _) = listener.accept().context("accept")?;
@@ -110,7 +121,14 @@ pub struct UdsClient {
 }
 
 impl UdsClient {
-    pub fn connect(path: &Path, req_len: usize, resp_len: usize, mode: WaitMode, spin: Duration, timeout: Duration) -> Result<Self> {
+    pub fn connect(
+        path: &Path,
+        req_len: usize,
+        resp_len: usize,
+        mode: WaitMode,
+        spin: Duration,
+        timeout: Duration,
+    ) -> Result<Self> {
         let t0 = Instant::now();
         let s = loop {
             match UnixStream::connect(path) {
@@ -121,7 +139,11 @@ impl UdsClient {
                 Err(_) => std::thread::sleep(Duration::from_millis(5)),
             }
         };
-        Ok(Self { w: Wire::new(s, mode, spin)?, req: vec![0u8; req_len], resp: vec![0u8; resp_len] })
+        Ok(Self {
+            w: Wire::new(s, mode, spin)?,
+            req: vec![0u8; req_len],
+            resp: vec![0u8; resp_len],
+        })
     }
 
     pub fn round_trip(&mut self, seq: u64) -> Result<()> {
@@ -133,7 +155,10 @@ impl UdsClient {
         let mut got = [0u8; 8];
         got.copy_from_slice(&self.resp[..8]);
         if u64::from_le_bytes(got) != seq {
-            bail!("unix socket: answer {} to request {seq}", u64::from_le_bytes(got));
+            bail!(
+                "unix socket: answer {} to request {seq}",
+                u64::from_le_bytes(got)
+            );
         }
         Ok(())
     }

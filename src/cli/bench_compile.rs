@@ -41,7 +41,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         let m = super::solve::load_mission(mission)?;
         let mdp = mdp_export::flatten(&m, &Grid::new(&m));
         let f = fs::File::create(file).with_context(|| format!("creating {}", file.display()))?;
-        mdp_export::write(&mdp, &mut BufWriter::new(f)).with_context(|| format!("writing {}", file.display()))?;
+        mdp_export::write(&mdp, &mut BufWriter::new(f))
+            .with_context(|| format!("writing {}", file.display()))?;
         eprintln!(
             "wrote {}: {} states, {} actions, horizon {}, {} transitions",
             file.display(),
@@ -54,10 +55,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let fine = figure2::fine_mission();
-    for u in figure2::UNITS {
+    for u in figure2::UNITS.into_iter().chain(figure2::EXTRA_UNITS) {
         let path = args.out.join(format!("figure2-unit{u}.toml"));
-        fs::write(&path, toml_out::mission_toml(&figure2::coarse_mission(&fine, u)))
-            .with_context(|| format!("writing {}", path.display()))?;
+        fs::write(
+            &path,
+            toml_out::mission_toml(&figure2::coarse_mission(&fine, u)),
+        )
+        .with_context(|| format!("writing {}", path.display()))?;
     }
     let peak = machine::peak();
     let rows = figure2::sweep(args.repeats);
@@ -65,7 +69,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     plot::figure2_svg(&rows, &svg).context("drawing the Figure 2 plot")?;
     let unit1 = &rows[0];
     let fraction = unit1.backups_per_s / peak.fma_per_s;
-    let scale = if args.no_scaling { Vec::new() } else { scaling::scaling(args.repeats.min(3)) };
+    let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    let scale = if args.no_scaling {
+        Vec::new()
+    } else {
+        scaling::scaling(args.repeats.min(3))
+    };
     let rss = machine::peak_rss_bytes();
     if args.json {
         let out = serde_json::json!({
@@ -77,17 +86,22 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             "peak_rss_bytes": rss,
             "plot": svg,
             "repeats": args.repeats,
+            "loadavg": load.trim(),
         });
         println!("{}", serde_json::to_string(&out).context("serialising")?);
         return Ok(ExitCode::SUCCESS);
     }
     println!("Figure 2 sweep: 1 PRU, 3 levels x (5 modules + skip), 10,000 time units, 101 qualities (median of {})", args.repeats);
-    println!("{:>5} {:>11} {:>11} {:>13} {:>11} {:>13} {:>12}", "unit", "ms", "states", "policy bytes", "value loss", "backups", "backups/s");
+    println!(
+        "{:>5} {:>11} {:>9} {:>11} {:>13} {:>11} {:>13} {:>12}",
+        "unit", "ms", "cpu ms", "states", "policy bytes", "value loss", "backups", "backups/s"
+    );
     for r in &rows {
         println!(
-            "{:>5} {:>11.3} {:>11} {:>13} {:>10.3}% {:>13} {:>12.3e}",
+            "{:>5} {:>11.3} {:>9.3} {:>11} {:>13} {:>10.3}% {:>13} {:>12.3e}",
             r.unit,
             r.seconds * 1e3,
+            r.cpu_seconds * 1e3,
             r.states,
             r.policy_bytes,
             r.value_loss * 100.0,
@@ -101,15 +115,39 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     );
     if !scale.is_empty() {
         println!("\nScaling (median of {}):", args.repeats.min(3));
-        println!("{:<18} {:>10} {:>4} {:>11} {:>10} {:>13} {:>12} {:>10}", "case", "activities", "res", "grid", "seconds", "backups", "backups/s", "peak MB");
+        println!(
+            "{:<18} {:>10} {:>4} {:>11} {:>10} {:>10} {:>13} {:>12} {:>10}",
+            "case",
+            "activities",
+            "res",
+            "grid",
+            "seconds",
+            "cpu s",
+            "backups",
+            "backups/s",
+            "peak MB"
+        );
         for r in &scale {
             println!(
-                "{:<18} {:>10} {:>4} {:>11} {:>10.4} {:>13} {:>12.3e} {:>10.1}",
-                r.case, r.activities, r.resources, r.grid_states, r.seconds, r.backups, r.backups_per_s,
+                "{:<18} {:>10} {:>4} {:>11} {:>10.4} {:>10.4} {:>13} {:>12.3e} {:>10.1}",
+                r.case,
+                r.activities,
+                r.resources,
+                r.grid_states,
+                r.seconds,
+                r.cpu_seconds,
+                r.backups,
+                r.backups_per_s,
                 r.peak_rss_bytes as f64 / 1e6
             );
         }
     }
-    println!("\npeak RSS {:.1} MB; plot {}; instances {}/figure2-unit*.toml", rss as f64 / 1e6, svg.display(), args.out.display());
+    println!("load average during the run: {}", load.trim());
+    println!(
+        "\npeak RSS {:.1} MB; plot {}; instances {}/figure2-unit*.toml",
+        rss as f64 / 1e6,
+        svg.display(),
+        args.out.display()
+    );
     Ok(ExitCode::SUCCESS)
 }

@@ -62,10 +62,20 @@ pub fn run(a: Args) -> Result<ExitCode> {
         gap: Duration::from_micros(a.gap_us),
         spin: Duration::from_micros(a.spin_us),
     };
-    let loaded = Plan { samples: (samples / 10).max(10), paced_samples: 0, ..plan };
-    let out = a.out.unwrap_or_else(|| PathBuf::from("target/bench-latency"));
+    let loaded = Plan {
+        samples: (samples / 10).max(10),
+        paced_samples: 0,
+        ..plan
+    };
+    let out = a
+        .out
+        .unwrap_or_else(|| PathBuf::from("target/bench-latency"));
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    let modes = if a.modes.is_empty() { WaitMode::ALL.to_vec() } else { a.modes.clone() };
+    let modes = if a.modes.is_empty() {
+        WaitMode::ALL.to_vec()
+    } else {
+        a.modes.clone()
+    };
     let opts = Options {
         plan,
         loaded: (!a.no_load).then_some(loaded),
@@ -76,7 +86,8 @@ pub fn run(a: Args) -> Result<ExitCode> {
     };
     let report = suite::run(&opts)?;
     let json = serde_json::to_string_pretty(&report)?;
-    std::fs::write(out.join("report.json"), &json).with_context(|| format!("writing {}", out.join("report.json").display()))?;
+    std::fs::write(out.join("report.json"), &json)
+        .with_context(|| format!("writing {}", out.join("report.json").display()))?;
     let table = suite::table(&report);
     if a.json {
         eprint!("{table}");

@@ -54,10 +54,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         return Err(super::user_error("--regions must be in 1..=256"));
     }
     if args.output.is_none() && !args.report {
-        return Err(super::user_error("nothing to do: give -o FILE and/or --report"));
+        return Err(super::user_error(
+            "nothing to do: give -o FILE and/or --report",
+        ));
     }
     if m.activities.is_empty() || m.plan.is_empty() {
-        return Err(super::user_error("the mission has no activities or no plan"));
+        return Err(super::user_error(
+            "the mission has no activities or no plan",
+        ));
     }
     let grid = Grid::new(&m);
     let quiet = args.json;
@@ -91,15 +95,30 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         progress("solving the plan exactly (for measurement only)");
         let plan = solve_plan(&m, &grid);
         let mut kinds = vec![DEFAULT_ESTIMATOR];
-        kinds.extend(EstimatorKind::ALL.into_iter().filter(|&k| k != DEFAULT_ESTIMATOR));
-        let rep = report(&m, &grid, &training, &plan, &STANDARD_REGIONS, &kinds, &mut progress);
+        kinds.extend(
+            EstimatorKind::ALL
+                .into_iter()
+                .filter(|&k| k != DEFAULT_ESTIMATOR),
+        );
+        let rep = report(
+            &m,
+            &grid,
+            &training,
+            &plan,
+            &STANDARD_REGIONS,
+            &kinds,
+            &mut progress,
+        );
         if !args.json {
             print_report(&rep);
         }
         out["report"] = serde_json::to_value(&rep).context("serialising the report")?;
     }
     if args.json {
-        println!("{}", serde_json::to_string(&out).context("serialising the result")?);
+        println!(
+            "{}",
+            serde_json::to_string(&out).context("serialising the result")?
+        );
     } else {
         println!(
             "{}: {} regions, estimator {}, {} table bytes ({} per published library), training value kept {:.4}",
@@ -115,8 +134,17 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
 }
 
 fn print_report(rep: &rover_compiler::region::report::Report) {
-    println!("mission {}: optimal {:.4}, myopic {:.4} ({:.2} %)", rep.mission, rep.optimal, rep.myopic, 100.0 * rep.myopic / rep.optimal);
-    println!("{:<22} {:>12} {:>9} {:>12} {:>10} {:>9}", "controller", "value", "% opt", "table bytes", "compile s", "oracle %");
+    println!(
+        "mission {}: optimal {:.4}, myopic {:.4} ({:.2} %)",
+        rep.mission,
+        rep.optimal,
+        rep.myopic,
+        100.0 * rep.myopic / rep.optimal
+    );
+    println!(
+        "{:<22} {:>12} {:>9} {:>12} {:>10} {:>9}",
+        "controller", "value", "% opt", "table bytes", "compile s", "oracle %"
+    );
     for c in &rep.controllers {
         println!(
             "{:<22} {:>12.4} {:>9.3} {:>12} {:>10.2} {:>9.3}",
@@ -128,12 +156,23 @@ fn print_report(rep: &rover_compiler::region::report::Report) {
             100.0 * c.training_value_kept
         );
     }
-    println!("{:<10} {:>12} {:>12} {:>12} {:>14} {:>7}", "estimator", "OC rel err", "V rel err", "OC est us", "region pick us", "points");
+    println!(
+        "{:<10} {:>12} {:>12} {:>12} {:>14} {:>7}",
+        "estimator", "OC rel err", "V rel err", "OC est us", "region pick us", "points"
+    );
     for e in &rep.estimators {
         println!(
             "{:<10} {:>12.4} {:>12.4} {:>12.3} {:>14.3} {:>7}",
-            e.estimator, e.oc_relative_error, e.value_relative_error, e.oc_estimate_us, e.region_choice_us, e.points
+            e.estimator,
+            e.oc_relative_error,
+            e.value_relative_error,
+            e.oc_estimate_us,
+            e.region_choice_us,
+            e.points
         );
     }
-    println!("policy lookup (table_for_activity + decide in a library blob): {:.1} ns", rep.policy_lookup_ns);
+    println!(
+        "policy lookup (table_for_activity + decide in a library blob): {:.1} ns",
+        rep.policy_lookup_ns
+    );
 }

@@ -48,21 +48,27 @@ pub fn build_controller(
 }
 
 /// The regions helper's hook (see TEAM.md); `Ok(None)` if the name is not theirs.
+/// A malformed region name (e.g. `regions:x`) is the user's error.
 fn region_controller(
-    _name: &str,
-    _mission: &Mission,
-    _grid: &Grid,
-    _plan: &PlanSolution,
+    name: &str,
+    mission: &Mission,
+    grid: &Grid,
+    plan: &PlanSolution,
 ) -> anyhow::Result<Option<Box<dyn Controller>>> {
-    Ok(None)
+    rover_compiler::region::controller_by_name(name, mission, grid, plan)
+        .map_err(|e| super::user_error(format!("{e:#}")))
 }
 
 fn region_names() -> Vec<String> {
-    Vec::new()
+    rover_compiler::region::standard_names()
 }
 
 fn known_names() -> Vec<String> {
-    BASE_NAMES.iter().map(|s| s.to_string()).chain(region_names()).collect()
+    BASE_NAMES
+        .iter()
+        .map(|s| s.to_string())
+        .chain(region_names())
+        .collect()
 }
 
 struct Row {
@@ -84,7 +90,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     };
     let mut rows = Vec::new();
     for name in &names {
-        let c = build_controller(name, &m, &grid, &plan).with_context(|| format!("controller {name}"))?;
+        let c = build_controller(name, &m, &grid, &plan)
+            .with_context(|| format!("controller {name}"))?;
         let value = evaluate_plan(&m, &grid, c.as_ref());
         rows.push(Row {
             name: name.clone(),
@@ -109,10 +116,17 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         } else {
             serde_json::json!({ "controller": rows[0].name, "value": rows[0].value, "optimal": optimal })
         };
-        println!("{}", serde_json::to_string(&out).context("serialising the result")?);
+        println!(
+            "{}",
+            serde_json::to_string(&out).context("serialising the result")?
+        );
         return Ok(ExitCode::SUCCESS);
     }
-    println!("mission {} ({}): optimal value {optimal:.6}", m.name, args.mission.display());
+    println!(
+        "mission {} ({}): optimal value {optimal:.6}",
+        m.name,
+        args.mission.display()
+    );
     println!(
         "{:<24} {:>14} {:>10} {:>14} {:>12}",
         "controller", "value", "fraction", "library bytes", "compile s"
@@ -124,7 +138,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             r.value,
             100.0 * fraction(r.value),
             r.bytes.map(|b| b.to_string()).unwrap_or_else(|| "-".into()),
-            r.seconds.map(|s| format!("{s:.4}")).unwrap_or_else(|| "-".into()),
+            r.seconds
+                .map(|s| format!("{s:.4}"))
+                .unwrap_or_else(|| "-".into()),
         );
     }
     Ok(ExitCode::SUCCESS)

@@ -33,10 +33,19 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let sol = solve_plan(&m, &grid);
     let r0 = grid.flat(&grid.point(&m.initial()));
     let value = sol.v_star[0][r0];
-    tracing::info!(states = sol.states, seconds = sol.seconds, "solved {}", m.name);
+    tracing::info!(
+        states = sol.states,
+        seconds = sol.seconds,
+        "solved {}",
+        m.name
+    );
     if args.json {
-        let out = serde_json::json!({ "value": value, "states": sol.states, "seconds": sol.seconds });
-        println!("{}", serde_json::to_string(&out).context("serialising the result")?);
+        let out =
+            serde_json::json!({ "value": value, "states": sol.states, "seconds": sol.seconds });
+        println!(
+            "{}",
+            serde_json::to_string(&out).context("serialising the result")?
+        );
         return Ok(ExitCode::SUCCESS);
     }
     println!("mission    {} ({})", m.name, args.mission.display());
@@ -50,11 +59,19 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .resources
         .iter()
         .zip(&grid.dims)
-        .map(|(r, d)| format!("{} {} {} (step {}, {} grid points)", r.name, r.initial, r.unit, r.step, d))
+        .map(|(r, d)| {
+            format!(
+                "{} {} {} (step {}, {} grid points)",
+                r.name, r.initial, r.unit, r.step, d
+            )
+        })
         .collect();
     println!("resources  {}", dims.join(", "));
     println!("value      {value:.6}  (optimal expected total reward from the initial allocation)");
-    println!("states     {}  (decision states [activity, level, quality, resources] solved)", sol.states);
+    println!(
+        "states     {}  (decision states [activity, level, quality, resources] solved)",
+        sol.states
+    );
     println!("time       {:.3} ms", sol.seconds * 1e3);
     Ok(ExitCode::SUCCESS)
 }

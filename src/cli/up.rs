@@ -84,5 +84,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let outcome = monitor::run_set(&args, &set)?;
     let summary = summary::build(&args, &set, &outcome)?;
     report::write_and_print(&args, &set, &summary)?;
-    Ok(if outcome.interrupted { ExitCode::from(130) } else { ExitCode::SUCCESS })
+    Ok(if outcome.interrupted {
+        ExitCode::from(130)
+    } else {
+        ExitCode::SUCCESS
+    })
 }

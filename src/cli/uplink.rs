@@ -9,7 +9,9 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use rover_model::mission;
 use rover_model::msg::{Expect, PlanUpdate, Progress};
-use rover_model::transport::{create_node, Namespace, Receiver, Role, Sender, Topic, WaitMode, Waiter};
+use rover_model::transport::{
+    create_node, Namespace, Receiver, Role, Sender, Topic, WaitMode, Waiter,
+};
 
 use super::user_error;
 
@@ -35,15 +37,24 @@ fn newest_run_dir() -> Option<PathBuf> {
         .map(|e| e.path())
         .filter(|p| p.join("set.json").is_file())
         .collect();
-    dirs.sort_by_key(|p| std::fs::metadata(p.join("set.json")).and_then(|m| m.modified()).ok());
+    dirs.sort_by_key(|p| {
+        std::fs::metadata(p.join("set.json"))
+            .and_then(|m| m.modified())
+            .ok()
+    });
     dirs.pop()
 }
 
 fn read_set(run_dir: &Path) -> anyhow::Result<(String, PathBuf)> {
     let path = run_dir.join("set.json");
-    let text = std::fs::read_to_string(&path)
-        .map_err(|e| user_error(format!("{} is not a running set's directory: {e}", run_dir.display())))?;
-    let v: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+    let text = std::fs::read_to_string(&path).map_err(|e| {
+        user_error(format!(
+            "{} is not a running set's directory: {e}",
+            run_dir.display()
+        ))
+    })?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
     let ns = v["ns"].as_str().context("set.json has no ns")?.to_string();
     let mission = PathBuf::from(v["mission"].as_str().context("set.json has no mission")?);
     Ok((ns, mission))
@@ -52,7 +63,8 @@ fn read_set(run_dir: &Path) -> anyhow::Result<(String, PathBuf)> {
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let run_dir = match &args.run_dir {
         Some(d) => d.clone(),
-        None => newest_run_dir().ok_or_else(|| user_error("no running set found under runs/; give --run-dir"))?,
+        None => newest_run_dir()
+            .ok_or_else(|| user_error("no running set found under runs/; give --run-dir"))?,
     };
     let (ns, mission_path) = read_set(&run_dir)?;
     let m = mission::load(&mission_path).map_err(|e| user_error(format!("{e}")))?;
@@ -65,7 +77,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .duration_since(std::time::UNIX_EPOCH)
         .unwrap_or_default();
     let update_id = (now.as_nanos() as u64).max(1);
-    let update = PlanUpdate::new(hash, update_id, &plan).map_err(|e| user_error(format!("plan: {e}")))?;
+    let update =
+        PlanUpdate::new(hash, update_id, &plan).map_err(|e| user_error(format!("plan: {e}")))?;
 
     let ns = Namespace::new(&ns)?;
     let node = create_node(Role::Monitor).context("creating the iceoryx2 node")?;
@@ -82,14 +95,17 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         if start.elapsed() > timeout {
             break None;
         }
-        let got = waiter.wait_for(Duration::from_millis(100), || -> anyhow::Result<Option<Progress>> {
-            while let Some(p) = progress.try_recv()? {
-                if p.validate(&ex).is_ok() && p.last_update_id == update_id {
-                    return Ok(Some(p));
+        let got = waiter.wait_for(
+            Duration::from_millis(100),
+            || -> anyhow::Result<Option<Progress>> {
+                while let Some(p) = progress.try_recv()? {
+                    if p.validate(&ex).is_ok() && p.last_update_id == update_id {
+                        return Ok(Some(p));
+                    }
                 }
-            }
-            Ok(None)
-        })?;
+                Ok(None)
+            },
+        )?;
         if got.is_some() {
             break got;
         }

@@ -18,6 +18,7 @@ mod policy;
 mod slot;
 mod sys;
 
+pub mod soak;
 pub mod test_roles;
 
 use std::path::{Path, PathBuf};
@@ -26,8 +27,11 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 
+#[allow(unused_imports)]
 pub use iceoryx::{cleanup_dead_nodes, NodeCleanup};
+#[allow(unused_imports)]
 pub use parent_watch::{watch_parent, ORPHAN_EXIT, PARENT_ENV};
+#[allow(unused_imports)]
 pub use policy::{Budget, RestartPolicy};
 pub use signals::install_signal_handlers;
 
@@ -248,11 +252,13 @@ impl Supervisor {
     }
 
     /// The run directory.
+    #[allow(dead_code)]
     pub fn run_dir(&self) -> &Path {
         &self.run_dir
     }
 
     /// The log file of a role.
+    #[allow(dead_code)]
     pub fn log_path(&self, role: &str) -> PathBuf {
         self.run_dir.join("logs").join(format!("{role}.log"))
     }

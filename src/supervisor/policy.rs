@@ -41,7 +41,7 @@ impl Default for RestartPolicy {
             budget: 10,
             window: Duration::from_secs(10),
             budget_counts_kills: false,
-            hang_deadline: Some(Duration::from_secs(1)),
+            hang_deadline: Some(Duration::from_secs(3)),
             iceoryx_config: None,
             clean_dead_nodes: true,
         }

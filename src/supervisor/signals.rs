@@ -14,8 +14,9 @@ pub fn install_signal_handlers() -> Arc<AtomicBool> {
     for sig in [SIGINT, SIGTERM, SIGHUP] {
         // Order matters: the conditional shutdown sees the flag as it was before this
         // signal, so only a *second* signal exits.
-        if let Err(e) = signal_hook::flag::register_conditional_shutdown(sig, 130, Arc::clone(&flag))
-            .and_then(|_| signal_hook::flag::register(sig, Arc::clone(&flag)))
+        if let Err(e) =
+            signal_hook::flag::register_conditional_shutdown(sig, 130, Arc::clone(&flag))
+                .and_then(|_| signal_hook::flag::register(sig, Arc::clone(&flag)))
         {
             tracing::warn!("cannot install a handler for signal {sig}: {e}");
         }

@@ -55,7 +55,15 @@ fn check(rc: libc::c_int) -> io::Result<bool> {
 /// Only async-signal-safe calls (prctl, getppid) are made here.
 pub fn pdeathsig_in_child(expected_parent: u32) -> io::Result<()> {
     // SAFETY: prctl(PR_SET_PDEATHSIG, sig) takes integers only and is async-signal-safe.
-    let rc = unsafe { libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL as libc::c_ulong, 0, 0, 0) };
+    let rc = unsafe {
+        libc::prctl(
+            libc::PR_SET_PDEATHSIG,
+            libc::SIGKILL as libc::c_ulong,
+            0,
+            0,
+            0,
+        )
+    };
     if rc != 0 {
         return Err(io::Error::last_os_error());
     }

@@ -31,6 +31,8 @@ pub enum FaultCommand {
     FaultSleep(SleepArgs),
     #[command(hide = true, name = "supervise-test")]
     SuperviseTest(SuperviseArgs),
+    /// Soak test: random SIGKILLs into repeated `rover up` runs for minutes.
+    Soak(super::soak::Args),
 }
 
 #[derive(clap::Args, Debug)]
@@ -107,7 +109,11 @@ pub fn run(cmd: FaultCommand) -> anyhow::Result<ExitCode> {
         FaultCommand::FaultHang(_) => "fault-hang",
         FaultCommand::FaultSleep(_) => "fault-sleep",
         FaultCommand::SuperviseTest(_) => "supervise-test",
+        FaultCommand::Soak(_) => "soak",
     };
+    if let FaultCommand::Soak(a) = cmd {
+        return super::soak::run(a);
+    }
     crate::logging::init(name);
     match cmd {
         FaultCommand::FaultCrash(a) => {
@@ -123,6 +129,7 @@ pub fn run(cmd: FaultCommand) -> anyhow::Result<ExitCode> {
             sleep(a)
         }
         FaultCommand::SuperviseTest(a) => supervise(a),
+        FaultCommand::Soak(a) => super::soak::run(a),
     }
 }
 
@@ -271,8 +278,13 @@ fn supervise(a: SuperviseArgs) -> anyhow::Result<ExitCode> {
         .iter()
         .map(|r| {
             let mut words = r.split_whitespace();
-            let role: &'static str =
-                Box::leak(words.next().context("empty --role")?.to_string().into_boxed_str());
+            let role: &'static str = Box::leak(
+                words
+                    .next()
+                    .context("empty --role")?
+                    .to_string()
+                    .into_boxed_str(),
+            );
             Ok(RoleSpec::new(role, words.map(String::from)))
         })
         .collect::<anyhow::Result<Vec<_>>>()?;
@@ -292,7 +304,11 @@ fn supervise(a: SuperviseArgs) -> anyhow::Result<ExitCode> {
         let _ = writeln!(o, "{v}");
         let _ = o.flush();
     };
-    let pids: Vec<_> = sup.pids().iter().map(|(r, p)| serde_json::json!([r, p])).collect();
+    let pids: Vec<_> = sup
+        .pids()
+        .iter()
+        .map(|(r, p)| serde_json::json!([r, p]))
+        .collect();
     print(serde_json::json!({"event": "started", "supervisor": std::process::id(), "pids": pids}));
     let started = Instant::now();
     let for_ms = a.for_ms.map(Duration::from_millis);
@@ -303,7 +319,11 @@ fn supervise(a: SuperviseArgs) -> anyhow::Result<ExitCode> {
         std::thread::sleep(Duration::from_millis(10));
     }
     let st = sup.stats().clone();
-    let mut rec: Vec<u64> = st.recovery_times.iter().map(|d| d.as_micros() as u64).collect();
+    let mut rec: Vec<u64> = st
+        .recovery_times
+        .iter()
+        .map(|d| d.as_micros() as u64)
+        .collect();
     rec.sort_unstable();
     print(serde_json::json!({
         "event": "summary", "restarts": st.restarts, "kills": st.kills, "hangs": st.hangs,

@@ -43,14 +43,17 @@ pub fn parse(out: &Output) -> serde_json::Value {
         out.status,
         String::from_utf8_lossy(&out.stderr)
     );
-    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
-        panic!("bad JSON ({e}):\n{}", String::from_utf8_lossy(&out.stdout))
-    })
+    serde_json::from_slice(&out.stdout)
+        .unwrap_or_else(|e| panic!("bad JSON ({e}):\n{}", String::from_utf8_lossy(&out.stdout)))
 }
 
 pub fn journal(dir: &Path) -> Vec<Record> {
     let rec = Journal::<Record>::read(&dir.join("journal")).expect("reading the journal");
-    assert_eq!(rec.truncated_bytes, 0, "journal has a torn tail: {:?}", rec.reason);
+    assert_eq!(
+        rec.truncated_bytes, 0,
+        "journal has a torn tail: {:?}",
+        rec.reason
+    );
     rec.records
 }
 
@@ -59,7 +62,9 @@ pub fn log(dir: &Path, role: &str) -> String {
 }
 
 pub fn f(v: &serde_json::Value, key: &str) -> f64 {
-    v[key].as_f64().unwrap_or_else(|| panic!("summary has no number {key}: {v}"))
+    v[key]
+        .as_f64()
+        .unwrap_or_else(|| panic!("summary has no number {key}: {v}"))
 }
 
 /// Per-episode rewards, decisions and fallback decisions recomputed from the journal.
@@ -83,7 +88,10 @@ pub fn from_journal(records: &[Record]) -> FromJournal {
             Record::EpisodeStart { .. } => episode_sum = 0.0,
             Record::ActivityDone { reward, .. } => episode_sum += reward,
             Record::EpisodeEnd { reward, .. } => {
-                assert!((reward - episode_sum).abs() < 1e-9, "episode reward {reward} != sum of activities {episode_sum}");
+                assert!(
+                    (reward - episode_sum).abs() < 1e-9,
+                    "episode reward {reward} != sum of activities {episode_sum}"
+                );
                 j.rewards.push(*reward);
             }
             Record::Step(s) => {
@@ -106,12 +114,24 @@ pub fn check_invariants(records: &[Record], initial: &[u64]) {
     let mut seen = std::collections::HashSet::new();
     for r in records {
         if let Record::Step(s) = r {
-            assert!(seen.insert((s.episode, s.position, s.level)), "step {:?} journaled twice", (s.episode, s.position, s.level));
+            assert!(
+                seen.insert((s.episode, s.position, s.level)),
+                "step {:?} journaled twice",
+                (s.episode, s.position, s.level)
+            );
             if s.command_id != 0 {
-                assert!(ids.insert(s.command_id), "command {} completed twice", s.command_id);
+                assert!(
+                    ids.insert(s.command_id),
+                    "command {} completed twice",
+                    s.command_id
+                );
             }
             for (a, &i) in s.resources_after.iter().zip(initial) {
-                assert!(*a <= i, "resources {:?} above the allocation", s.resources_after);
+                assert!(
+                    *a <= i,
+                    "resources {:?} above the allocation",
+                    s.resources_after
+                );
             }
         }
     }

@@ -7,6 +7,8 @@
 //! leftover processes, sending signals.
 #![allow(dead_code)]
 
+pub mod journal_check;
+
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -176,7 +178,11 @@ impl Supervised {
     }
 
     /// Wait for the next event satisfying `pred` (events before it are kept in `seen`).
-    pub fn wait_event(&mut self, deadline: Duration, pred: impl Fn(&Value) -> bool) -> Option<Value> {
+    pub fn wait_event(
+        &mut self,
+        deadline: Duration,
+        pred: impl Fn(&Value) -> bool,
+    ) -> Option<Value> {
         let end = Instant::now() + deadline;
         loop {
             let left = end.saturating_duration_since(Instant::now());

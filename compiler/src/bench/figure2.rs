@@ -6,15 +6,19 @@
 
 use std::collections::BTreeMap;
 
-use rover_model::{ActivityType, Grid, Level, Mission, Module, Outcome, PlanEntry, QualityRange, Resource};
+use rover_model::{
+    ActivityType, Grid, Level, Mission, Module, Outcome, PlanEntry, QualityRange, Resource,
+};
 use serde::Serialize;
 
-use super::median_time;
+use super::median_times;
 use crate::evaluate::evaluate_pru;
 use crate::pru::discretise;
 use crate::solve::{plan_backups, solve_plan, solve_plan_terminal, PolicyTable};
 
 pub const UNITS: [u64; 5] = [1, 10, 20, 40, 80];
+/// Extra units written as mission files for the mdptoolbox comparison.
+pub const EXTRA_UNITS: [u64; 2] = [2, 5];
 const Q: usize = 101;
 const ALLOCATION: u64 = 10_000;
 
@@ -68,7 +72,9 @@ pub fn fine_mission() -> Mission {
         activities: vec![ActivityType {
             name: "task".into(),
             // convex reward: high quality is worth disproportionately more
-            reward: (0..Q).map(|q| 10.0 * (q as f64 / 100.0).powf(1.5)).collect(),
+            reward: (0..Q)
+                .map(|q| 10.0 * (q as f64 / 100.0).powf(1.5))
+                .collect(),
             levels,
         }],
         plan: vec![PlanEntry {
@@ -102,7 +108,10 @@ pub fn coarse_mission(fine: &Mission, u: u64) -> Mission {
     for (act, fine_act) in m.activities.iter_mut().zip(&fine.activities) {
         act.reward = (0..nq)
             .map(|qc| {
-                let v: Vec<f64> = members(qc).into_iter().map(|q| fine_act.reward[q]).collect();
+                let v: Vec<f64> = members(qc)
+                    .into_iter()
+                    .map(|q| fine_act.reward[q])
+                    .collect();
                 v.iter().sum::<f64>() / v.len() as f64
             })
             .collect();
@@ -114,7 +123,8 @@ pub fn coarse_mission(fine: &Mission, u: u64) -> Mission {
                     let mut agg: BTreeMap<(usize, Vec<u64>), f64> = BTreeMap::new();
                     for &q in &bucket {
                         for o in fine_module.outcomes_from(q) {
-                            *agg.entry((map(o.q), o.use_.clone())).or_default() += o.p / bucket.len() as f64;
+                            *agg.entry((map(o.q), o.use_.clone())).or_default() +=
+                                o.p / bucket.len() as f64;
                         }
                     }
                     rows.extend(agg.into_iter().map(|((q, use_), p)| Outcome {
@@ -152,6 +162,8 @@ pub struct SweepRow {
     pub unit: u64,
     /// Median wall time of the solve (discretisation included), seconds.
     pub seconds: f64,
+    /// CPU seconds (all threads) of the median run.
+    pub cpu_seconds: f64,
     pub states: usize,
     pub policy_bytes: usize,
     /// `1 - V(coarse policy in the fine model) / V*(fine)` at the initial allocation.
@@ -175,7 +187,7 @@ pub fn sweep(repeats: usize) -> Vec<SweepRow> {
     for u in UNITS {
         let m = coarse_mission(&fine, u);
         let grid = Grid::new(&m);
-        let (seconds, sol) = median_time(repeats, || solve_plan(&m, &grid));
+        let (seconds, cpu_seconds, sol) = median_times(repeats, || solve_plan(&m, &grid));
         let backups = plan_backups(&m, &discretise(&m, &grid), &grid);
         let lifted = lift_policy(&sol.policies[0], u, fine_grid.len());
         let value = evaluate_pru(&fine_prus[0], &fine_grid, &lifted, &fine_w)[r0];
@@ -185,6 +197,7 @@ pub fn sweep(repeats: usize) -> Vec<SweepRow> {
         rows.push(SweepRow {
             unit: u,
             seconds,
+            cpu_seconds,
             states: sol.states,
             policy_bytes: sol.policies.iter().map(|p| p.bytes()).sum(),
             value_loss: 1.0 - value / optimum,

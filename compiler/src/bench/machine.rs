@@ -19,7 +19,9 @@ pub struct Peak {
 }
 
 pub fn peak() -> Peak {
-    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    let cores = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
     let ghz = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
         .and_then(|s| {
@@ -54,4 +56,16 @@ pub fn peak_rss_bytes() -> u64 {
     }
     // Linux reports kilobytes.
     usage.ru_maxrss.max(0) as u64 * 1024
+}
+
+/// CPU time of this process so far (user + system, all threads), seconds.
+pub fn cpu_seconds() -> f64 {
+    // SAFETY: as in `peak_rss_bytes`: getrusage fills a plain C struct we own.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    // SAFETY: RUSAGE_SELF with a valid pointer to an rusage struct.
+    if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut usage) } != 0 {
+        return 0.0;
+    }
+    let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    tv(usage.ru_utime) + tv(usage.ru_stime)
 }

@@ -71,7 +71,11 @@ pub fn flatten(m: &Mission, grid: &Grid) -> FlatMdp {
                 for r in 0..s {
                     let from = base + r;
                     if l == levels {
-                        let to = if i + 1 == n { end } else { row_id[&(i + 1, 0, 0)] * s + r };
+                        let to = if i + 1 == n {
+                            end
+                        } else {
+                            row_id[&(i + 1, 0, 0)] * s + r
+                        };
                         for a in 0..actions {
                             transitions.push((a as u32, from as u32, to as u32, 1.0));
                             rewards[from * actions + a] = e.weight * pru.reward[q];
@@ -84,7 +88,8 @@ pub fn flatten(m: &Mission, grid: &Grid) -> FlatMdp {
                         match module {
                             Some(b) if b.admits(&point) => {
                                 for o in &b.outcomes {
-                                    let to = row_id[&(i, l + 1, o.q_out)] * s + r - grid.flat(&o.cost);
+                                    let to =
+                                        row_id[&(i, l + 1, o.q_out)] * s + r - grid.flat(&o.cost);
                                     transitions.push((a as u32, from as u32, to as u32, o.p));
                                 }
                             }
@@ -106,7 +111,11 @@ pub fn flatten(m: &Mission, grid: &Grid) -> FlatMdp {
     FlatMdp {
         states,
         actions,
-        horizon: m.plan.iter().map(|e| prus[e.activity].level_count() + 1).sum::<usize>(),
+        horizon: m
+            .plan
+            .iter()
+            .map(|e| prus[e.activity].level_count() + 1)
+            .sum::<usize>(),
         initial: row_id.get(&(0, 0, 0)).map(|id| id * s + r0).unwrap_or(end),
         transitions,
         rewards,
@@ -115,7 +124,13 @@ pub fn flatten(m: &Mission, grid: &Grid) -> FlatMdp {
 
 pub fn write(mdp: &FlatMdp, out: &mut impl Write) -> std::io::Result<()> {
     out.write_all(b"RVRMDP1\0")?;
-    for v in [mdp.states, mdp.actions, mdp.horizon, mdp.initial, mdp.transitions.len()] {
+    for v in [
+        mdp.states,
+        mdp.actions,
+        mdp.horizon,
+        mdp.initial,
+        mdp.transitions.len(),
+    ] {
         out.write_all(&(v as u64).to_le_bytes())?;
     }
     for &(a, f, t, p) in &mdp.transitions {

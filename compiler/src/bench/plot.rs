@@ -14,7 +14,12 @@ pub fn figure2_svg(rows: &[SweepRow], path: &Path) -> anyhow::Result<()> {
     let n = rows.len() as i32;
     let labels: Vec<String> = rows.iter().map(|r| r.unit.to_string()).collect();
     let max_ms = rows.iter().map(|r| r.seconds * 1e3).fold(1.0, f64::max) * 2.0;
-    let min_ms = rows.iter().map(|r| r.seconds * 1e3).fold(f64::INFINITY, f64::min).max(1e-3) / 2.0;
+    let min_ms = rows
+        .iter()
+        .map(|r| r.seconds * 1e3)
+        .fold(f64::INFINITY, f64::min)
+        .max(1e-3)
+        / 2.0;
     {
         let mut c = ChartBuilder::on(&left)
             .caption("policy construction time (ms, log)", ("sans-serif", 18))
@@ -28,11 +33,18 @@ pub fn figure2_svg(rows: &[SweepRow], path: &Path) -> anyhow::Result<()> {
             .x_desc("unit size")
             .draw()?;
         c.draw_series(rows.iter().enumerate().map(|(i, r)| {
-            Rectangle::new([(i as i32, min_ms), (i as i32 + 1, r.seconds * 1e3)], BLUE.mix(0.8).filled())
+            Rectangle::new(
+                [(i as i32, min_ms), (i as i32 + 1, r.seconds * 1e3)],
+                BLUE.mix(0.8).filled(),
+            )
         }))?;
     }
     {
-        let max_loss = rows.iter().map(|r| r.value_loss * 100.0).fold(1.0, f64::max) * 1.2;
+        let max_loss = rows
+            .iter()
+            .map(|r| r.value_loss * 100.0)
+            .fold(1.0, f64::max)
+            * 1.2;
         let mut c = ChartBuilder::on(&right)
             .caption("value loss vs precise policy (%)", ("sans-serif", 18))
             .margin(12)
@@ -45,7 +57,10 @@ pub fn figure2_svg(rows: &[SweepRow], path: &Path) -> anyhow::Result<()> {
             .x_desc("unit size")
             .draw()?;
         c.draw_series(rows.iter().enumerate().map(|(i, r)| {
-            Rectangle::new([(i as i32, 0.0), (i as i32 + 1, r.value_loss * 100.0)], RED.mix(0.5).filled())
+            Rectangle::new(
+                [(i as i32, 0.0), (i as i32 + 1, r.value_loss * 100.0)],
+                RED.mix(0.5).filled(),
+            )
         }))?;
     }
     root.present()?;

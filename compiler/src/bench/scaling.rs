@@ -2,10 +2,12 @@
 //! 3, with grid size growing accordingly) and a 100-activity sol built from the
 //! embedded default mission (3 resources). Each figure is the median of `repeats`.
 
-use rover_model::{ActivityType, Grid, Level, Mission, Module, Outcome, PlanEntry, QualityRange, Resource};
+use rover_model::{
+    ActivityType, Grid, Level, Mission, Module, Outcome, PlanEntry, QualityRange, Resource,
+};
 use serde::Serialize;
 
-use super::{machine::peak_rss_bytes, median_time};
+use super::{machine::peak_rss_bytes, median_times};
 use crate::pru::discretise;
 use crate::solve::{plan_backups, solve_plan};
 
@@ -16,6 +18,8 @@ pub struct ScalingRow {
     pub resources: usize,
     pub grid_states: usize,
     pub seconds: f64,
+    /// CPU seconds (all threads) of the median run.
+    pub cpu_seconds: f64,
     pub states: usize,
     pub backups: u64,
     pub backups_per_s: f64,
@@ -46,7 +50,9 @@ pub fn generated_mission(activities: usize, resources: usize, points: u64) -> Mi
     let types = (0..4)
         .map(|a| ActivityType {
             name: format!("type{a}"),
-            reward: (0..nq).map(|q| (q * q) as f64 * (1.0 + a as f64 * 0.5)).collect(),
+            reward: (0..nq)
+                .map(|q| (q * q) as f64 * (1.0 + a as f64 * 0.5))
+                .collect(),
             levels: (0..3)
                 .map(|l| Level {
                     name: format!("l{l}"),
@@ -65,7 +71,10 @@ pub fn generated_mission(activities: usize, resources: usize, points: u64) -> Mi
                                     });
                                 }
                             }
-                            Module { name: format!("m{j}"), outcomes }
+                            Module {
+                                name: format!("m{j}"),
+                                outcomes,
+                            }
                         })
                         .collect(),
                 })
@@ -85,7 +94,10 @@ pub fn generated_mission(activities: usize, resources: usize, points: u64) -> Mi
             .collect(),
         activities: types,
         plan: (0..activities)
-            .map(|i| PlanEntry { activity: i % 4, weight: 1.0 })
+            .map(|i| PlanEntry {
+                activity: i % 4,
+                weight: 1.0,
+            })
             .collect(),
     }
 }
@@ -101,7 +113,7 @@ pub fn sol_of(n: usize) -> Mission {
 
 fn measure(case: &str, m: &Mission, repeats: usize) -> ScalingRow {
     let grid = Grid::new(m);
-    let (seconds, sol) = median_time(repeats, || solve_plan(m, &grid));
+    let (seconds, cpu_seconds, sol) = median_times(repeats, || solve_plan(m, &grid));
     let backups = plan_backups(m, &discretise(m, &grid), &grid);
     ScalingRow {
         case: case.into(),
@@ -109,6 +121,7 @@ fn measure(case: &str, m: &Mission, repeats: usize) -> ScalingRow {
         resources: m.resources.len(),
         grid_states: grid.len(),
         seconds,
+        cpu_seconds,
         states: sol.states,
         backups,
         backups_per_s: backups as f64 / seconds,
@@ -122,10 +135,18 @@ const POINTS: [u64; 3] = [2001, 150, 40];
 pub fn scaling(repeats: usize) -> Vec<ScalingRow> {
     let mut rows = Vec::new();
     for n in [10, 100, 1000] {
-        rows.push(measure("plan-length", &generated_mission(n, 2, POINTS[1]), repeats));
+        rows.push(measure(
+            "plan-length",
+            &generated_mission(n, 2, POINTS[1]),
+            repeats,
+        ));
     }
     for k in 1..=3 {
-        rows.push(measure("resources", &generated_mission(100, k, POINTS[k - 1]), repeats));
+        rows.push(measure(
+            "resources",
+            &generated_mission(100, k, POINTS[k - 1]),
+            repeats,
+        ));
     }
     rows.push(measure("sol-default-x100", &sol_of(100), repeats));
     rows

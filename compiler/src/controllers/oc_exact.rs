@@ -28,10 +28,10 @@ use rover_model::{Grid, Mission};
 use super::{table_bytes, Controller};
 use crate::oc::oc_terminal;
 use crate::pru::{discretise, Pru};
-use crate::solve::{solve_pru, PlanSolution, PolicyTable};
+use crate::solve::{solve_pru_tol, tie_tolerance, PlanSolution, PolicyTable};
 
 /// Box states per position up to which every start vector is solved.
-pub const FULL_BUDGET: f64 = 2e7;
+pub const FULL_BUDGET: f64 = 3e6;
 /// Start vectors solved per position above the budget.
 pub const SAMPLED_STARTS: usize = 8;
 
@@ -53,7 +53,11 @@ impl OcExact {
         let states = grid.len();
         let mut tables = Vec::new();
         let mut keys = Vec::new();
-        let box_states: f64 = grid.dims.iter().map(|&d| (d * (d + 1)) as f64 / 2.0).product();
+        let box_states: f64 = grid
+            .dims
+            .iter()
+            .map(|&d| (d * (d + 1)) as f64 / 2.0)
+            .product();
         let r0 = grid.flat(&grid.point(&mission.initial()));
         let starts: Vec<usize> = if box_states <= FULL_BUDGET {
             (0..states).collect()
@@ -65,7 +69,11 @@ impl OcExact {
             s.push(r0);
             s.sort_unstable();
             s.dedup();
-            tracing::info!(box_states, solved = s.len(), "oc-exact: sampling start vectors");
+            tracing::info!(
+                box_states,
+                solved = s.len(),
+                "oc-exact: sampling start vectors"
+            );
             s
         };
         let sampled = (starts.len() < states).then_some(starts.len());
@@ -131,7 +139,8 @@ fn box_policy(
     for q in 0..pru.qualities {
         w.extend(map.iter().map(|&r| full_w[q * states + r]));
     }
-    let sol = solve_pru(pru, &sub, &w);
+    // break near-ties with the full grid's tolerance, as the optimal solve did
+    let sol = solve_pru_tol(pru, &sub, &w, tie_tolerance(&full_w));
     let mut same = true;
     'outer: for l in 0..pru.level_count() {
         for q in (0..pru.qualities).filter(|&q| pru.reachable[l][q]) {

@@ -64,7 +64,13 @@ impl LagrangeOc {
                             .map(|d| mu_min * (ln_rho * ((c / strides[d]) % m) as f64).exp())
                             .collect();
                         pts.iter()
-                            .map(|(x, v)| v - x.iter().zip(&mu).map(|(&xi, mi)| xi as f64 * mi).sum::<f64>())
+                            .map(|(x, v)| {
+                                v - x
+                                    .iter()
+                                    .zip(&mu)
+                                    .map(|(&xi, mi)| xi as f64 * mi)
+                                    .sum::<f64>()
+                            })
                             .fold(f64::NEG_INFINITY, f64::max)
                     })
                     .collect()
@@ -78,6 +84,20 @@ impl LagrangeOc {
             h,
             strides,
         }
+    }
+
+    /// Shape check for a deserialised estimator (so a bad store cannot index out of range).
+    pub fn check(&self, types: usize, k: usize) -> Result<(), String> {
+        let cells = self.m.checked_pow(self.k as u32).unwrap_or(usize::MAX);
+        if self.k != k
+            || self.m < 2
+            || self.strides.len() != k
+            || self.h.len() != types
+            || self.h.iter().any(|h| h.len() != cells)
+        {
+            return Err("lagrange estimator does not match the mission".into());
+        }
+        Ok(())
     }
 
     fn shifts(&self, s: &PlanSummary) -> Vec<(usize, f64, i64)> {
@@ -113,7 +133,13 @@ impl LagrangeOc {
     }
 
     /// Minimise the dual over the index grid from `j` (coordinate-wise search).
-    fn minimise(&self, groups: &[(usize, f64, i64)], j: &mut [i64], r: &[usize], wide: bool) -> f64 {
+    fn minimise(
+        &self,
+        groups: &[(usize, f64, i64)],
+        j: &mut [i64],
+        r: &[usize],
+        wide: bool,
+    ) -> f64 {
         let (lo0, hi0) = self.bounds(groups);
         let mut best = self.dual(groups, j, r);
         for _sweep in 0..8 {
@@ -196,10 +222,18 @@ impl LagrangeOc {
         let groups = self.shifts(s);
         let mut j = self.start(&groups);
         self.minimise(&groups, &mut j, r, true);
-        j.iter().map(|&x| self.mu_min * (self.ln_rho * x as f64).exp()).collect()
+        j.iter()
+            .map(|&x| self.mu_min * (self.ln_rho * x as f64).exp())
+            .collect()
     }
 
-    pub fn probe_values(&self, s: &PlanSummary, r_now: &[usize], probes: &[Vec<usize>], out: &mut [f64]) -> f64 {
+    pub fn probe_values(
+        &self,
+        s: &PlanSummary,
+        r_now: &[usize],
+        probes: &[Vec<usize>],
+        out: &mut [f64],
+    ) -> f64 {
         if s.len == 0 {
             out.fill(0.0);
             return 0.0;

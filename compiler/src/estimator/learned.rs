@@ -33,7 +33,10 @@ pub struct LearnedOc {
 }
 
 fn class_of(len: usize) -> usize {
-    LEN_CLASSES.iter().position(|&c| len <= c).unwrap_or(LEN_CLASSES.len() - 1)
+    LEN_CLASSES
+        .iter()
+        .position(|&c| len <= c)
+        .unwrap_or(LEN_CLASSES.len() - 1)
 }
 
 impl LearnedOc {
@@ -86,7 +89,11 @@ impl LearnedOc {
             for (d, &p) in pos.iter().enumerate().take(k) {
                 let lo = (p.floor() as usize).min(self.bins - 2);
                 let t = p - lo as f64;
-                let (c, wd) = if mask >> d & 1 == 1 { (lo + 1, t) } else { (lo, 1.0 - t) };
+                let (c, wd) = if mask >> d & 1 == 1 {
+                    (lo + 1, t)
+                } else {
+                    (lo, 1.0 - t)
+                };
                 idx = idx * self.bins + c;
                 w *= wd;
             }
@@ -95,7 +102,10 @@ impl LearnedOc {
     }
 
     /// Fit from `(remaining plan, r, exact V*)` samples.
-    pub fn fit<'a>(model: &TypeModel, samples: impl IntoIterator<Item = (&'a PlanSummary, &'a [usize], f64)>) -> LearnedOc {
+    pub fn fit<'a>(
+        model: &TypeModel,
+        samples: impl IntoIterator<Item = (&'a PlanSummary, &'a [usize], f64)>,
+    ) -> LearnedOc {
         let mut e = LearnedOc::empty(model);
         let cells = e.table[0].len();
         let mut num = vec![vec![0.0; cells]; LEN_CLASSES.len()];
@@ -186,6 +196,22 @@ impl LearnedOc {
             stride *= self.bins;
         }
         t
+    }
+
+    /// Shape check for a deserialised estimator (so a bad store cannot index out of range).
+    pub fn check(&self, types: usize, k: usize) -> Result<(), String> {
+        let cells = self.bins.checked_pow(self.k as u32).unwrap_or(usize::MAX);
+        let ok = self.k == k
+            && self.bins >= 2
+            && self.demand.len() == types
+            && self.demand.iter().all(|d| d.len() == k)
+            && self.top.len() == types
+            && self.table.len() == LEN_CLASSES.len()
+            && self.table.iter().all(|t| t.len() == cells);
+        if !ok {
+            return Err("learned estimator does not match the mission".into());
+        }
+        Ok(())
     }
 
     pub fn value_to_go(&self, s: &PlanSummary, r: &[usize]) -> f64 {

@@ -90,6 +90,14 @@ impl Estimator {
         }
     }
 
+    /// Shape check after deserialisation.
+    pub fn check(&self, types: usize, k: usize) -> Result<(), String> {
+        match self {
+            Estimator::Lagrange(e) => e.check(types, k),
+            Estimator::Learned(e) => e.check(types, k),
+        }
+    }
+
     /// Estimated `V*(remaining, r)` at grid point `r`.
     pub fn value_to_go(&self, remaining: &PlanSummary, r: &[usize]) -> f64 {
         match self {
@@ -100,7 +108,13 @@ impl Estimator {
 
     /// Estimated value-to-go at `r_now - probes[p]` (clamped at 0) into `out[p]`;
     /// returns the estimate at `r_now` itself.
-    pub fn probe_values(&self, remaining: &PlanSummary, r_now: &[usize], probes: &[Vec<usize>], out: &mut [f64]) -> f64 {
+    pub fn probe_values(
+        &self,
+        remaining: &PlanSummary,
+        r_now: &[usize],
+        probes: &[Vec<usize>],
+        out: &mut [f64],
+    ) -> f64 {
         match self {
             Estimator::Lagrange(e) => e.probe_values(remaining, r_now, probes, out),
             Estimator::Learned(e) => {
@@ -119,7 +133,13 @@ impl Estimator {
 
     /// `out[p] = OC(r_now, probes[p])`: estimated value lost by the rest of the plan if
     /// the resources go from `r_now` down by `probes[p]` (clamped at 0).
-    pub fn oc(&self, remaining: &PlanSummary, r_now: &[usize], probes: &[Vec<usize>], out: &mut [f64]) {
+    pub fn oc(
+        &self,
+        remaining: &PlanSummary,
+        r_now: &[usize],
+        probes: &[Vec<usize>],
+        out: &mut [f64],
+    ) {
         let v0 = self.probe_values(remaining, r_now, probes, out);
         for o in out.iter_mut() {
             *o = v0 - *o;

@@ -9,7 +9,9 @@ use rover_model::{Grid, Mission, PlanEntry};
 
 use super::RegionStore;
 use crate::estimator::{Estimator, EstimatorKind, LagrangeOc, LearnedOc, PlanSummary, TypeModel};
-use crate::region::cluster::{curve_of, prototype_policies, situations, value_matrix, Situation, ValueMatrix};
+use crate::region::cluster::{
+    curve_of, prototype_policies, situations, value_matrix, Situation, ValueMatrix,
+};
 use crate::region::samples::{sample_plans, SampleConfig, SamplePlan};
 
 /// Size of the training problem.
@@ -46,7 +48,12 @@ pub struct Training {
 }
 
 impl Training {
-    pub fn build(mission: &Mission, grid: &Grid, config: TrainingConfig, progress: &mut dyn FnMut(&str)) -> Training {
+    pub fn build(
+        mission: &Mission,
+        grid: &Grid,
+        config: TrainingConfig,
+        progress: &mut dyn FnMut(&str),
+    ) -> Training {
         let start = Instant::now();
         let model = TypeModel::new(mission, grid);
         progress(&format!(
@@ -115,9 +122,11 @@ impl Training {
             EstimatorKind::Lagrange => Estimator::Lagrange(LagrangeOc::build(&self.model)),
             EstimatorKind::Learned => {
                 let data = self.value_samples();
-                let it = data
-                    .iter()
-                    .flat_map(|(s, pts, vals)| pts.iter().zip(vals).map(move |(p, &v)| (s, p.as_slice(), v)));
+                let it = data.iter().flat_map(|(s, pts, vals)| {
+                    pts.iter()
+                        .zip(vals)
+                        .map(move |(p, &v)| (s, p.as_slice(), v))
+                });
                 Estimator::Learned(LearnedOc::fit(&self.model, it))
             }
         }
@@ -128,8 +137,12 @@ impl Training {
         let start = Instant::now();
         let chosen = self.matrix.choose(n);
         let kept = self.matrix.objective(&chosen) / self.matrix.exact_objective().max(1e-300);
-        let prototypes: Vec<Vec<f64>> = chosen.iter().map(|&c| self.candidates[c].clone()).collect();
-        let tables = prototypes.iter().map(|p| prototype_policies(&self.model, p)).collect();
+        let prototypes: Vec<Vec<f64>> =
+            chosen.iter().map(|&c| self.candidates[c].clone()).collect();
+        let tables = prototypes
+            .iter()
+            .map(|p| prototype_policies(&self.model, p))
+            .collect();
         let estimator = self.estimator(kind);
         RegionStore {
             format_version: super::STORE_FORMAT_VERSION,

@@ -52,12 +52,23 @@ pub struct RegionStore {
 
 impl RegionStore {
     /// Build for `n_regions` regions and the given estimator (progress goes to tracing).
-    pub fn build(mission: &Mission, grid: &Grid, n_regions: usize, estimator: EstimatorKind) -> anyhow::Result<RegionStore> {
+    pub fn build(
+        mission: &Mission,
+        grid: &Grid,
+        n_regions: usize,
+        estimator: EstimatorKind,
+    ) -> anyhow::Result<RegionStore> {
         anyhow::ensure!(n_regions >= 1, "need at least one region");
-        anyhow::ensure!(!mission.activities.is_empty(), "mission has no activity types");
-        let training = Training::build(mission, grid, TrainingConfig::for_mission(mission), &mut |m| {
-            tracing::info!("{m}")
-        });
+        anyhow::ensure!(
+            !mission.activities.is_empty(),
+            "mission has no activity types"
+        );
+        let training = Training::build(
+            mission,
+            grid,
+            TrainingConfig::for_mission(mission),
+            &mut |m| tracing::info!("{m}"),
+        );
         Ok(training.store(mission, n_regions, estimator))
     }
 
@@ -77,7 +88,9 @@ impl RegionStore {
             return 0;
         };
         let summary = PlanSummary::new(&remaining_plan[1..]);
-        let r = self.grid.unflat(resources_flat.min(self.grid.len().saturating_sub(1)));
+        let r = self
+            .grid
+            .unflat(resources_flat.min(self.grid.len().saturating_sub(1)));
         self.region_for_summary(cur.activity, cur.weight, &summary, &r)
     }
 
@@ -89,8 +102,17 @@ impl RegionStore {
     /// for that start state (what the prototypes were chosen for); with an estimate,
     /// an error in the OC costs only second order, because every candidate policy is
     /// already optimal for some nearby OC.
-    pub fn region_for_summary(&self, activity: usize, weight: f64, rest: &PlanSummary, r: &[usize]) -> u32 {
-        if self.prototypes.len() <= 1 || activity >= self.module_counts.len() || self.prus.is_empty() {
+    pub fn region_for_summary(
+        &self,
+        activity: usize,
+        weight: f64,
+        rest: &PlanSummary,
+        r: &[usize],
+    ) -> u32 {
+        if self.prototypes.len() <= 1
+            || activity >= self.module_counts.len()
+            || self.prus.is_empty()
+        {
             return 0;
         }
         let pru = &self.prus[activity];
@@ -98,7 +120,16 @@ impl RegionStore {
         let mut cache: Vec<(usize, f64)> = Vec::with_capacity(64);
         let mut best = (f64::NEG_INFINITY, 0u32);
         for (k, tables) in self.tables.iter().enumerate() {
-            let v = self.lookahead(pru, &tables[activity], weight, rest, 0, 0, start, &mut cache);
+            let v = self.lookahead(
+                pru,
+                &tables[activity],
+                weight,
+                rest,
+                0,
+                0,
+                start,
+                &mut cache,
+            );
             if v > best.0 {
                 best = (v, k as u32);
             }
@@ -136,7 +167,18 @@ impl RegionStore {
             Some(b) if j != 0 && b.admits(&self.grid.unflat(r)) => b
                 .outcomes
                 .iter()
-                .map(|o| o.p * self.lookahead(pru, policy, weight, rest, l + 1, o.q_out, r - o.offset, cache))
+                .map(|o| {
+                    o.p * self.lookahead(
+                        pru,
+                        policy,
+                        weight,
+                        rest,
+                        l + 1,
+                        o.q_out,
+                        r - o.offset,
+                        cache,
+                    )
+                })
                 .sum(),
             _ => self.lookahead(pru, policy, weight, rest, l + 1, 0, r, cache),
         }
@@ -169,12 +211,19 @@ impl RegionStore {
 
     /// Bytes of region `region`'s library blob (0 if there is no such region).
     pub fn library_len(&self, region: u32) -> usize {
-        self.builder(region, 0).map(|b| b.encoded_len()).unwrap_or(0)
+        self.builder(region, 0)
+            .map(|b| b.encoded_len())
+            .unwrap_or(0)
     }
 
     /// Write region `region`'s library (one table per activity type) into `out`, which
     /// must be exactly `library_len(region)` bytes (for example a loaned sample).
-    pub fn write_library(&self, region: u32, epoch: u64, out: &mut [u8]) -> Result<usize, LibraryError> {
+    pub fn write_library(
+        &self,
+        region: u32,
+        epoch: u64,
+        out: &mut [u8],
+    ) -> Result<usize, LibraryError> {
         self.builder(region, epoch)?.write_into(out)
     }
 

@@ -25,11 +25,19 @@ pub enum StoreError {
     #[error("{path}: not a library store (bad magic)")]
     BadMagic { path: PathBuf },
     #[error("{path}: unsupported store format version {found} (this build reads {supported})")]
-    UnsupportedVersion { path: PathBuf, found: u32, supported: u32 },
+    UnsupportedVersion {
+        path: PathBuf,
+        found: u32,
+        supported: u32,
+    },
     #[error("{path}: store checksum mismatch (file corrupted)")]
     ChecksumMismatch { path: PathBuf },
     #[error("{path}: store built for mission {found:#018x}, this mission is {expected:#018x}")]
-    MissionMismatch { path: PathBuf, expected: u64, found: u64 },
+    MissionMismatch {
+        path: PathBuf,
+        expected: u64,
+        found: u64,
+    },
     #[error("{path}: store built for another resource grid")]
     GridMismatch { path: PathBuf },
     #[error("{path}: malformed store: {reason}")]
@@ -108,10 +116,11 @@ impl RegionStore {
                 found: env.mission_hash,
             });
         }
-        let mut store: RegionStore = postcard::from_bytes(&env.payload).map_err(|e| StoreError::Malformed {
-            path: p(),
-            reason: e.to_string(),
-        })?;
+        let mut store: RegionStore =
+            postcard::from_bytes(&env.payload).map_err(|e| StoreError::Malformed {
+                path: p(),
+                reason: e.to_string(),
+            })?;
         if store.mission_hash != expected || store.format_version != STORE_FORMAT_VERSION {
             return Err(StoreError::Malformed {
                 path: p(),
@@ -121,7 +130,9 @@ impl RegionStore {
         if store.grid != Grid::new(mission) {
             return Err(StoreError::GridMismatch { path: p() });
         }
-        store.check_shape().map_err(|reason| StoreError::Malformed { path: p(), reason })?;
+        store
+            .check_shape()
+            .map_err(|reason| StoreError::Malformed { path: p(), reason })?;
         store.prus = crate::pru::discretise(mission, &store.grid);
         Ok(store)
     }
@@ -137,9 +148,16 @@ impl RegionStore {
         if self.prototypes.iter().any(|p| p.len() != states) {
             return Err("prototype of wrong length".into());
         }
-        if self.probes.len() != types || self.probes.iter().flatten().any(|d| d.len() != self.grid.dims.len()) {
+        if self.probes.len() != types
+            || self
+                .probes
+                .iter()
+                .flatten()
+                .any(|d| d.len() != self.grid.dims.len())
+        {
             return Err("probe sets do not match the types or the grid".into());
         }
+        self.estimator.check(types, self.grid.dims.len())?;
         for region in &self.tables {
             if region.len() != types {
                 return Err("a region lacks a table for some activity type".into());

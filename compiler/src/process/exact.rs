@@ -15,11 +15,18 @@ pub struct ExactCache {
 }
 
 fn key(plan: &[PlanEntry]) -> Vec<(usize, u64)> {
-    plan.iter().map(|e| (e.activity, e.weight.to_bits())).collect()
+    plan.iter()
+        .map(|e| (e.activity, e.weight.to_bits()))
+        .collect()
 }
 
 impl ExactCache {
-    pub fn solution(&mut self, mission: &Mission, grid: &Grid, plan: &[PlanEntry]) -> &PlanSolution {
+    pub fn solution(
+        &mut self,
+        mission: &Mission,
+        grid: &Grid,
+        plan: &[PlanEntry],
+    ) -> &PlanSolution {
         self.solved.entry(key(plan)).or_insert_with(|| {
             let mut m = mission.clone();
             m.plan = plan.to_vec();

@@ -19,14 +19,23 @@ pub fn load_or_build(
     run_dir: &Path,
 ) -> anyhow::Result<RegionStore> {
     if let Some(p) = given {
-        let s = RegionStore::load(p, mission).with_context(|| format!("loading the region store {}", p.display()))?;
-        info!("compiler loaded region store {} ({} regions)", p.display(), s.region_count());
+        let s = RegionStore::load(p, mission)
+            .with_context(|| format!("loading the region store {}", p.display()))?;
+        info!(
+            "compiler loaded region store {} ({} regions)",
+            p.display(),
+            s.region_count()
+        );
         return Ok(s);
     }
     let cached = super::super::process::region_store_path(run_dir);
     if let Ok(s) = RegionStore::load(&cached, mission) {
         if s.region_count() == n && s.estimator_kind() == estimator {
-            info!("compiler reloaded its region store {} ({} regions)", cached.display(), n);
+            info!(
+                "compiler reloaded its region store {} ({} regions)",
+                cached.display(),
+                n
+            );
             return Ok(s);
         }
     }

@@ -5,7 +5,9 @@ use std::time::Duration;
 use anyhow::Context;
 use rover_model::library::LibraryMode;
 use rover_model::msg::{CompilerAck, Expect, Progress};
-use rover_model::transport::{create_node, store, LibraryPublisher, Receiver, Role, Sender, StopFlag, Topic, Waiter};
+use rover_model::transport::{
+    create_node, store, LibraryPublisher, Receiver, Role, Sender, StopFlag, Topic, Waiter,
+};
 use rover_model::{heartbeat, Grid, Mission, PlanEntry};
 use tracing::{debug, info, warn};
 
@@ -73,7 +75,10 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
     if let Some(p) = waiter.wait_for(Duration::from_millis(20), || progress.try_recv())? {
         absorb(&ex, &p, &mut seen, &mut rejected);
     }
-    info!("compiler up on {} (policy {policy}, last stored epoch {epoch})", ns.as_str());
+    info!(
+        "compiler up on {} (policy {policy}, last stored epoch {epoch})",
+        ns.as_str()
+    );
     let mut published: Option<Published> = None;
     let mut refreshes = 0u64;
     let mut last_ack: Option<(u64, u64, usize)> = None;
@@ -103,14 +108,23 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
         // library itself, so the controller has it before the next request).
         let at = (seen.episode, seen.plan_version, seen.position);
         if let (Some(p), true) = (&published, last_ack != Some(at)) {
-            acks.send(&CompilerAck::new(hash, at.0, at.1, at.2 as u32, epoch, p.region))?;
+            acks.send(&CompilerAck::new(
+                hash,
+                at.0,
+                at.1,
+                at.2 as u32,
+                epoch,
+                p.region,
+            ))?;
             last_ack = Some(at);
         }
         let _ = publisher.update_connections();
         heartbeat::beat();
         session.wait_until(IDLE, || progress.has_data().unwrap_or(true))?;
     }
-    info!("compiler stopping: {refreshes} libraries published, {rejected} progress messages rejected");
+    info!(
+        "compiler stopping: {refreshes} libraries published, {rejected} progress messages rejected"
+    );
     Ok(())
 }
 
@@ -131,17 +145,29 @@ fn absorb(ex: &Expect<'_>, p: &Progress, seen: &mut Seen, rejected: &mut u64) {
 }
 
 /// Whether a new library is needed, and why.
-fn wanted(mode: &mut Mode, mission: &Mission, grid: &Grid, seen: &Seen, last: Option<&Published>) -> Option<String> {
+fn wanted(
+    mode: &mut Mode,
+    mission: &Mission,
+    grid: &Grid,
+    seen: &Seen,
+    last: Option<&Published>,
+) -> Option<String> {
     let Some(last) = last else {
         return Some("start-up".into());
     };
     match mode {
         Mode::Exact(_) => (seen.plan_version != last.plan_version).then(|| {
-            format!("plan version {} -> {}", last.plan_version, seen.plan_version)
+            format!(
+                "plan version {} -> {}",
+                last.plan_version, seen.plan_version
+            )
         }),
         Mode::Regions(store) => {
             let region = region_now(store, mission, grid, seen)?;
-            debug!("compiler: OC re-estimated at position {}: region {region}", seen.position);
+            debug!(
+                "compiler: OC re-estimated at position {}: region {region}",
+                seen.position
+            );
             (region != last.region).then(|| {
                 format!(
                     "OC estimate moved from region {} to region {region} at position {}",

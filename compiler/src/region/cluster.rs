@@ -149,7 +149,13 @@ pub fn value_matrix(
 fn argmax(items: impl ParallelIterator<Item = (f64, usize)>) -> (f64, usize) {
     items.reduce(
         || (f64::NEG_INFINITY, usize::MAX),
-        |a, b| if b.0 > a.0 || (b.0 == a.0 && b.1 < a.1) { b } else { a },
+        |a, b| {
+            if b.0 > a.0 || (b.0 == a.0 && b.1 < a.1) {
+                b
+            } else {
+                a
+            }
+        },
     )
 }
 
@@ -178,13 +184,22 @@ impl ValueMatrix {
         let mut best = vec![f64::NEG_INFINITY; customers];
         let mut set: Vec<usize> = Vec::with_capacity(n);
         while set.len() < n {
-            let pick = argmax((0..self.candidates).into_par_iter().filter(|c| !set.contains(c)).map(|c| {
-                let v = &self.value[c];
-                let gain: f64 = (0..customers)
-                    .map(|i| self.mass[i] * (v[i].max(best[i]) - if best[i].is_finite() { best[i] } else { 0.0 }))
-                    .sum();
-                (gain, c)
-            }));
+            let pick = argmax(
+                (0..self.candidates)
+                    .into_par_iter()
+                    .filter(|c| !set.contains(c))
+                    .map(|c| {
+                        let v = &self.value[c];
+                        let gain: f64 = (0..customers)
+                            .map(|i| {
+                                self.mass[i]
+                                    * (v[i].max(best[i])
+                                        - if best[i].is_finite() { best[i] } else { 0.0 })
+                            })
+                            .sum();
+                        (gain, c)
+                    }),
+            );
             if pick.1 == usize::MAX {
                 break;
             }
@@ -196,15 +211,32 @@ impl ValueMatrix {
         let mut current = self.objective(&set);
         for p in 0..set.len() {
             // Best over the set without position p.
-            let others: Vec<usize> = set.iter().enumerate().filter(|&(q, _)| q != p).map(|(_, &c)| c).collect();
-            let rest: Vec<f64> = (0..customers)
-                .map(|i| others.iter().map(|&c| self.value[c][i]).fold(f64::NEG_INFINITY, f64::max))
+            let others: Vec<usize> = set
+                .iter()
+                .enumerate()
+                .filter(|&(q, _)| q != p)
+                .map(|(_, &c)| c)
                 .collect();
-            let trial = argmax((0..self.candidates).into_par_iter().filter(|c| !set.contains(c)).map(|c| {
-                let v = &self.value[c];
-                let obj: f64 = (0..customers).map(|i| self.mass[i] * v[i].max(rest[i])).sum();
-                (obj, c)
-            }));
+            let rest: Vec<f64> = (0..customers)
+                .map(|i| {
+                    others
+                        .iter()
+                        .map(|&c| self.value[c][i])
+                        .fold(f64::NEG_INFINITY, f64::max)
+                })
+                .collect();
+            let trial = argmax(
+                (0..self.candidates)
+                    .into_par_iter()
+                    .filter(|c| !set.contains(c))
+                    .map(|c| {
+                        let v = &self.value[c];
+                        let obj: f64 = (0..customers)
+                            .map(|i| self.mass[i] * v[i].max(rest[i]))
+                            .sum();
+                        (obj, c)
+                    }),
+            );
             if trial.1 != usize::MAX && trial.0 > current + 1e-12 * current.abs() {
                 set[p] = trial.1;
                 current = trial.0;

@@ -5,13 +5,19 @@
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rover_model::{ActivityType, Level, Mission, Module, Outcome, PlanEntry, QualityRange, Resource};
+use rover_model::{
+    ActivityType, Level, Mission, Module, Outcome, PlanEntry, QualityRange, Resource,
+};
 
 const Q: usize = 4;
 
 fn module(rng: &mut ChaCha8Rng, k: usize, tier: usize, first_level: bool) -> Module {
     let mut outcomes = Vec::new();
-    let ranges: &[(usize, usize)] = if first_level { &[(0, 3)] } else { &[(0, 1), (2, 3)] };
+    let ranges: &[(usize, usize)] = if first_level {
+        &[(0, 3)]
+    } else {
+        &[(0, 1), (2, 3)]
+    };
     for &(lo, hi) in ranges {
         let bonus = usize::from(lo >= 2);
         let good = (tier + bonus).min(Q - 1);
@@ -19,19 +25,46 @@ fn module(rng: &mut ChaCha8Rng, k: usize, tier: usize, first_level: bool) -> Mod
         let p = rng.gen_range(0.5..0.9);
         // The good outcome is the cheaper one half of the time: uncertainty in both
         // quality and consumption, as in the paper's module descriptors.
-        let base: Vec<u64> = (0..k).map(|_| rng.gen_range(tier as u64..=2 * tier as u64 + 1)).collect();
-        let extra: Vec<u64> = base.iter().map(|&b| b + rng.gen_range(1..=tier as u64 + 2)).collect();
-        let (ug, ub) = if rng.gen_bool(0.5) { (base, extra) } else { (extra, base) };
-        outcomes.push(Outcome { from: QualityRange { lo, hi }, q: good, p, use_: ug });
-        outcomes.push(Outcome { from: QualityRange { lo, hi }, q: bad.min(Q - 1), p: 1.0 - p, use_: ub });
+        let base: Vec<u64> = (0..k)
+            .map(|_| rng.gen_range(tier as u64..=2 * tier as u64 + 1))
+            .collect();
+        let extra: Vec<u64> = base
+            .iter()
+            .map(|&b| b + rng.gen_range(1..=tier as u64 + 2))
+            .collect();
+        let (ug, ub) = if rng.gen_bool(0.5) {
+            (base, extra)
+        } else {
+            (extra, base)
+        };
+        outcomes.push(Outcome {
+            from: QualityRange { lo, hi },
+            q: good,
+            p,
+            use_: ug,
+        });
+        outcomes.push(Outcome {
+            from: QualityRange { lo, hi },
+            q: bad.min(Q - 1),
+            p: 1.0 - p,
+            use_: ub,
+        });
     }
-    Module { name: format!("tier{tier}"), outcomes }
+    Module {
+        name: format!("tier{tier}"),
+        outcomes,
+    }
 }
 
 fn activity(rng: &mut ChaCha8Rng, k: usize, idx: usize) -> ActivityType {
     let levels = rng.gen_range(2..=3);
     let scale = rng.gen_range(1.0..6.0);
-    let reward = vec![0.0, scale, scale * rng.gen_range(2.0..3.0), scale * rng.gen_range(3.5..6.0)];
+    let reward = vec![
+        0.0,
+        scale,
+        scale * rng.gen_range(2.0..3.0),
+        scale * rng.gen_range(3.5..6.0),
+    ];
     ActivityType {
         name: format!("act{idx}"),
         reward,
@@ -56,7 +89,13 @@ fn activity(rng: &mut ChaCha8Rng, k: usize, idx: usize) -> ActivityType {
 fn heavy_use(a: &ActivityType, r: usize) -> u64 {
     a.levels
         .iter()
-        .map(|l| l.modules.iter().flat_map(|m| m.outcomes.iter().map(|o| o.use_[r])).max().unwrap_or(0))
+        .map(|l| {
+            l.modules
+                .iter()
+                .flat_map(|m| m.outcomes.iter().map(|o| o.use_[r]))
+                .max()
+                .unwrap_or(0)
+        })
         .sum()
 }
 
@@ -75,13 +114,21 @@ pub fn random_tight_mission(seed: u64, n: usize) -> Mission {
     let tight = rng.gen_range(0.3..0.6);
     let resources = (0..k)
         .map(|r| {
-            let demand: u64 = plan.iter().map(|e| heavy_use(&activities[e.activity], r)).sum();
+            let demand: u64 = plan
+                .iter()
+                .map(|e| heavy_use(&activities[e.activity], r))
+                .sum();
             let initial = ((demand as f64 * tight) as u64).max(4);
             // Keep the grid small enough for tests: at most ~120 points (1 resource)
             // or ~36 per resource (2 resources).
             let cap = if k == 1 { 120 } else { 36 };
             let step = initial.div_ceil(cap).max(1);
-            Resource { name: format!("res{r}"), unit: "u".into(), initial, step }
+            Resource {
+                name: format!("res{r}"),
+                unit: "u".into(),
+                initial,
+                step,
+            }
         })
         .collect();
     Mission {

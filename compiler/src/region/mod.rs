@@ -7,8 +7,8 @@
 pub mod cluster;
 pub mod controller;
 pub mod heldout;
-pub mod report;
 pub mod occupancy;
+pub mod report;
 pub mod samples;
 
 use std::collections::HashMap;
@@ -29,10 +29,17 @@ pub const DEFAULT_ESTIMATOR: EstimatorKind = EstimatorKind::Lagrange;
 
 /// Names `rover evaluate --controller all` lists after the base controllers.
 pub fn standard_names() -> Vec<String> {
-    let mut names: Vec<String> = STANDARD_REGIONS.iter().map(|n| format!("regions:{n}")).collect();
+    let mut names: Vec<String> = STANDARD_REGIONS
+        .iter()
+        .map(|n| format!("regions:{n}"))
+        .collect();
     for kind in EstimatorKind::ALL {
         if kind != DEFAULT_ESTIMATOR {
-            names.extend(STANDARD_REGIONS.iter().map(|n| format!("regions:{n}:{}", kind.name())));
+            names.extend(
+                STANDARD_REGIONS
+                    .iter()
+                    .map(|n| format!("regions:{n}:{}", kind.name())),
+            );
         }
     }
     names
@@ -45,11 +52,10 @@ pub fn parse_name(name: &str) -> anyhow::Result<Option<(usize, EstimatorKind)>> 
         return Ok(None);
     };
     let mut parts = rest.splitn(2, ':');
-    let n: usize = parts
-        .next()
-        .unwrap_or("")
-        .parse()
-        .map_err(|_| anyhow::anyhow!("`{name}`: expected regions:N with N a positive integer"))?;
+    let n: usize =
+        parts.next().unwrap_or("").parse().map_err(|_| {
+            anyhow::anyhow!("`{name}`: expected regions:N with N a positive integer")
+        })?;
     anyhow::ensure!((1..=256).contains(&n), "`{name}`: N must be in 1..=256");
     let kind = match parts.next() {
         None => DEFAULT_ESTIMATOR,
@@ -67,15 +73,19 @@ pub fn parse_name(name: &str) -> anyhow::Result<Option<(usize, EstimatorKind)>> 
 /// of one `rover evaluate --controller all` shares it. Keyed by the model hash and the
 /// grid, never by the plan's solution.
 pub fn training_for(mission: &Mission, grid: &Grid) -> Arc<Training> {
-    static CACHE: OnceLock<Mutex<HashMap<(u64, Vec<usize>, usize), Arc<Training>>>> = OnceLock::new();
+    static CACHE: OnceLock<Mutex<HashMap<(u64, Vec<usize>, usize), Arc<Training>>>> =
+        OnceLock::new();
     let key = (mission.model_hash(), grid.dims.clone(), mission.plan.len());
     let cache = CACHE.get_or_init(|| Mutex::new(HashMap::new()));
     if let Some(t) = cache.lock().map(|c| c.get(&key).cloned()).ok().flatten() {
         return t;
     }
-    let t = Arc::new(Training::build(mission, grid, TrainingConfig::for_mission(mission), &mut |m| {
-        tracing::info!("regions: {m}")
-    }));
+    let t = Arc::new(Training::build(
+        mission,
+        grid,
+        TrainingConfig::for_mission(mission),
+        &mut |m| tracing::info!("regions: {m}"),
+    ));
     if let Ok(mut c) = cache.lock() {
         c.insert(key, t.clone());
     }

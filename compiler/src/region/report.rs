@@ -58,7 +58,13 @@ pub struct Report {
 
 /// Start states of each plan position weighted by the optimal policy's occupancy
 /// (top `per_position` states).
-fn likely_starts(mission: &Mission, grid: &Grid, training: &Training, plan: &PlanSolution, per_position: usize) -> Vec<Vec<(usize, f64)>> {
+fn likely_starts(
+    mission: &Mission,
+    grid: &Grid,
+    training: &Training,
+    plan: &PlanSolution,
+    per_position: usize,
+) -> Vec<Vec<(usize, f64)>> {
     let mut occ: Vec<f64> = vec![0.0; grid.len()];
     occ[grid.flat(&grid.point(&mission.initial()))] = 1.0;
     let mut out = Vec::new();
@@ -67,12 +73,22 @@ fn likely_starts(mission: &Mission, grid: &Grid, training: &Training, plan: &Pla
         idx.sort_by(|&a, &b| occ[b].total_cmp(&occ[a]));
         idx.truncate(per_position);
         out.push(idx.iter().map(|&r| (r, occ[r])).collect());
-        occ = forward(&training.model.prus[e.activity], grid, &plan.policies[i], &occ);
+        occ = forward(
+            &training.model.prus[e.activity],
+            grid,
+            &plan.policies[i],
+            &occ,
+        );
     }
     out
 }
 
-pub fn estimator_report(mission: &Mission, training: &Training, store: &RegionStore, plan: &PlanSolution) -> EstimatorReport {
+pub fn estimator_report(
+    mission: &Mission,
+    training: &Training,
+    store: &RegionStore,
+    plan: &PlanSolution,
+) -> EstimatorReport {
     let grid = &training.model.grid;
     let starts = likely_starts(mission, grid, training, plan, 16);
     let (mut err_oc, mut abs_oc, mut err_v, mut abs_v, mut points) = (0.0, 0.0, 0.0, 0.0, 0usize);

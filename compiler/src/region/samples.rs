@@ -61,7 +61,12 @@ fn draw_weight(rng: &mut ChaCha8Rng, base: &[f64]) -> f64 {
     b * (rng.gen_range(-0.223f64..0.223)).exp()
 }
 
-pub fn random_plan(rng: &mut ChaCha8Rng, types: usize, len: usize, weights: &[f64]) -> Vec<PlanEntry> {
+pub fn random_plan(
+    rng: &mut ChaCha8Rng,
+    types: usize,
+    len: usize,
+    weights: &[f64],
+) -> Vec<PlanEntry> {
     (0..len)
         .map(|_| PlanEntry {
             activity: rng.gen_range(0..types),
@@ -96,7 +101,12 @@ pub fn solve_sample(mission: &Mission, model: &TypeModel, plan: Vec<PlanEntry>) 
     occ[grid.flat(&grid.point(&mission.initial()))] = 1.0;
     let mut occupancy = vec![occ];
     for (j, e) in m.plan.iter().enumerate() {
-        let next = forward(&model.prus[e.activity], grid, &sol.policies[j], &occupancy[j]);
+        let next = forward(
+            &model.prus[e.activity],
+            grid,
+            &sol.policies[j],
+            &occupancy[j],
+        );
         occupancy.push(next);
     }
     SamplePlan {

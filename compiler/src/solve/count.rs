@@ -29,5 +29,9 @@ pub fn pru_backups(pru: &Pru, grid: &Grid) -> u64 {
 
 /// Backups of a whole plan solve.
 pub fn plan_backups(mission: &Mission, prus: &[Pru], grid: &Grid) -> u64 {
-    mission.plan.iter().map(|e| pru_backups(&prus[e.activity], grid)).sum()
+    mission
+        .plan
+        .iter()
+        .map(|e| pru_backups(&prus[e.activity], grid))
+        .sum()
 }

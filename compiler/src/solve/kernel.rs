@@ -91,16 +91,23 @@ pub fn accumulate_outcomes(next: &[f64], taps: &[Tap], start: usize, acc: &mut [
 /// The best module at every state of one line: `row[t]`/`pol[t]` for the states
 /// `line_start + t`, `t in 0..row.len()`. Module 0 (skip) is `next[line_start + t]`
 /// and always admissible; `mods[j - 1]` is module `j`. A module replaces the incumbent
-/// only if strictly better (lowest index wins ties).
-pub fn best_line(next: &[f64], line_start: usize, mods: &[LineModule<'_>], row: &mut [f64], pol: &mut [u8]) {
+/// only if better by more than `tol` (lowest index wins ties and near-ties).
+pub fn best_line(
+    next: &[f64],
+    line_start: usize,
+    mods: &[LineModule<'_>],
+    tol: f64,
+    row: &mut [f64],
+    pol: &mut [u8],
+) {
     match isa() {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: the CPU supports avx512f and fma (checked by `isa()` at run time).
-        Isa::Avx512 => unsafe { best_line_avx512(next, line_start, mods, row, pol) },
+        Isa::Avx512 => unsafe { best_line_avx512(next, line_start, mods, tol, row, pol) },
         #[cfg(target_arch = "x86_64")]
         // SAFETY: the CPU supports avx2 and fma (checked by `isa()` at run time).
-        Isa::Avx2 => unsafe { best_line_avx2(next, line_start, mods, row, pol) },
-        _ => best_line_generic::<false>(next, line_start, mods, row, pol),
+        Isa::Avx2 => unsafe { best_line_avx2(next, line_start, mods, tol, row, pol) },
+        _ => best_line_generic::<false>(next, line_start, mods, tol, row, pol),
     }
 }
 
@@ -118,14 +125,28 @@ unsafe fn accumulate_avx2(next: &[f64], taps: &[Tap], start: usize, acc: &mut [f
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx2,fma")]
-unsafe fn best_line_avx512(next: &[f64], line_start: usize, mods: &[LineModule<'_>], row: &mut [f64], pol: &mut [u8]) {
-    best_line_generic::<true>(next, line_start, mods, row, pol)
+unsafe fn best_line_avx512(
+    next: &[f64],
+    line_start: usize,
+    mods: &[LineModule<'_>],
+    tol: f64,
+    row: &mut [f64],
+    pol: &mut [u8],
+) {
+    best_line_generic::<true>(next, line_start, mods, tol, row, pol)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn best_line_avx2(next: &[f64], line_start: usize, mods: &[LineModule<'_>], row: &mut [f64], pol: &mut [u8]) {
-    best_line_generic::<true>(next, line_start, mods, row, pol)
+unsafe fn best_line_avx2(
+    next: &[f64],
+    line_start: usize,
+    mods: &[LineModule<'_>],
+    tol: f64,
+    row: &mut [f64],
+    pol: &mut [u8],
+) {
+    best_line_generic::<true>(next, line_start, mods, tol, row, pol)
 }
 
 /// `p * v + a`, fused when the instruction set has FMA (without it `mul_add` would be
@@ -172,6 +193,7 @@ fn best_line_generic<const FMA: bool>(
     next: &[f64],
     line_start: usize,
     mods: &[LineModule<'_>],
+    tol: f64,
     row: &mut [f64],
     pol: &mut [u8],
 ) {
@@ -179,15 +201,15 @@ fn best_line_generic<const FMA: bool>(
     let mut c = 0;
     // Long lines (one resource, or a long innermost resource): wide blocks.
     while c + 64 <= len {
-        block::<FMA, 64>(next, line_start, c, mods, row, pol);
+        block::<FMA, 64>(next, line_start, c, mods, tol, row, pol);
         c += 64;
     }
     while c + 8 <= len {
-        block::<FMA, 8>(next, line_start, c, mods, row, pol);
+        block::<FMA, 8>(next, line_start, c, mods, tol, row, pol);
         c += 8;
     }
     if c < len {
-        scalar(next, line_start, c, len, mods, row, pol, madd::<FMA>);
+        scalar(next, line_start, c, len, mods, tol, row, pol, madd::<FMA>);
     }
 }
 
@@ -198,6 +220,7 @@ fn block<const FMA: bool, const B: usize>(
     line_start: usize,
     c: usize,
     mods: &[LineModule<'_>],
+    tol: f64,
     row: &mut [f64],
     pol: &mut [u8],
 ) {
@@ -220,7 +243,7 @@ fn block<const FMA: bool, const B: usize>(
         }
         let jj = (j + 1) as u8;
         for t in 0..B {
-            let better = a[t] > best[t];
+            let better = a[t] > best[t] + tol;
             best[t] = if better { a[t] } else { best[t] };
             arg[t] = if better { jj } else { arg[t] };
         }
@@ -230,7 +253,7 @@ fn block<const FMA: bool, const B: usize>(
     if partial {
         // Modules admissible from inside the block: redo the block state by state,
         // in module order, so the tie rule stays exact.
-        scalar(next, line_start, c, c + B, mods, row, pol, madd::<FMA>);
+        scalar(next, line_start, c, c + B, mods, tol, row, pol, madd::<FMA>);
     }
 }
 
@@ -243,6 +266,7 @@ fn scalar(
     from: usize,
     to: usize,
     mods: &[LineModule<'_>],
+    tol: f64,
     row: &mut [f64],
     pol: &mut [u8],
     madd: impl Fn(f64, f64, f64) -> f64,
@@ -259,7 +283,7 @@ fn scalar(
             for tap in m.taps {
                 a = madd(tap.p, next[(tap.base + at as isize) as usize], a);
             }
-            if a > best {
+            if a > best + tol {
                 best = a;
                 arg = (j + 1) as u8;
             }

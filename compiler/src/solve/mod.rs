@@ -2,8 +2,9 @@
 //! ([`solve_pru`]) and the whole plan backward over activities ([`solve_plan`]).
 //!
 //! Ties between modules are broken towards the **lowest module index** (skip first):
-//! a module replaces the incumbent only if its value is strictly greater. This makes
-//! every policy table deterministic for a given floating-point evaluation order.
+//! a module replaces the incumbent only if its value is greater by more than a tiny
+//! tolerance (`TIE_RELATIVE` x the spread of the terminal values), so exact ties that
+//! rounding would otherwise split at random go to the lowest index, deterministically.
 
 mod boxes;
 mod count;
@@ -11,11 +12,13 @@ mod kernel;
 mod plan;
 mod single;
 
-pub use count::{plan_backups, pru_backups};
 pub use boxes::{for_each_line, for_each_segment, Segment};
+pub use count::{plan_backups, pru_backups};
 pub use kernel::{accumulate_outcomes, best_line, isa_lanes, isa_name, LineModule, Tap};
 pub use plan::{solve_plan, solve_plan_with, terminal as solve_plan_terminal, PlanSolution};
-pub use single::{solve_pru, solve_pru_levels, taps, PruLevels};
+pub use single::{
+    solve_pru, solve_pru_levels, solve_pru_tol, taps, tie_tolerance, PruLevels, TIE_RELATIVE,
+};
 
 use serde::{Deserialize, Serialize};
 

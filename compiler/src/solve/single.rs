@@ -8,6 +8,29 @@ use super::kernel::{best_line, LineModule, Tap};
 use super::{for_each_line, PolicyTable, PruSolution};
 use crate::pru::{Branch, Pru};
 
+/// Near-ties: a module must beat the incumbent by more than `TIE_RELATIVE` times the
+/// spread (max - min) of the terminal values to replace it. The spread is invariant
+/// under adding a constant to the terminal, so the OC-policy (terminal shifted by
+/// `V*(i+1, r_start)`) breaks exact ties exactly like the optimal policy instead of by
+/// rounding noise (Theorem 3 then holds decision by decision, not only in value). The
+/// value given up is at most this tolerance per decision: far below the 1e-9 the
+/// values are checked to.
+pub const TIE_RELATIVE: f64 = 1e-12;
+
+/// The near-tie tolerance of a terminal (see [`TIE_RELATIVE`]).
+pub fn tie_tolerance(terminal: &[f64]) -> f64 {
+    let (lo, hi) = terminal
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
+            (lo.min(v), hi.max(v))
+        });
+    if hi > lo {
+        TIE_RELATIVE * (hi - lo)
+    } else {
+        0.0
+    }
+}
+
 /// Rows x states of a level below which it is solved on one thread.
 const PARALLEL_STATES: usize = 1 << 14;
 
@@ -22,8 +45,15 @@ pub struct PruLevels {
 
 /// Solve one PRU with terminal value `terminal[q * states + r] = W(q, r)`.
 pub fn solve_pru(pru: &Pru, grid: &Grid, terminal: &[f64]) -> PruSolution {
+    solve_pru_tol(pru, grid, terminal, tie_tolerance(terminal))
+}
+
+/// [`solve_pru`] with an explicit near-tie tolerance (for solves on a sub-box of the
+/// grid that must break ties like the full-grid solve: pass the full terminal's
+/// [`tie_tolerance`]).
+pub fn solve_pru_tol(pru: &Pru, grid: &Grid, terminal: &[f64], tol: f64) -> PruSolution {
     let mut value0 = Vec::new();
-    let policy = backward(pru, grid, terminal, |l, v| {
+    let policy = backward(pru, grid, terminal, tol, |l, v| {
         if l == 0 {
             value0 = v[..grid.len()].to_vec();
         }
@@ -36,7 +66,9 @@ pub fn solve_pru_levels(pru: &Pru, grid: &Grid, terminal: &[f64]) -> PruLevels {
     let levels = pru.level_count();
     let mut values = vec![Vec::new(); levels + 1];
     values[levels] = terminal.to_vec();
-    let policy = backward(pru, grid, terminal, |l, v| values[l] = v.to_vec());
+    let policy = backward(pru, grid, terminal, tie_tolerance(terminal), |l, v| {
+        values[l] = v.to_vec()
+    });
     PruLevels { values, policy }
 }
 
@@ -46,6 +78,7 @@ fn backward(
     pru: &Pru,
     grid: &Grid,
     terminal: &[f64],
+    tol: f64,
     mut seen: impl FnMut(usize, &[f64]),
 ) -> PolicyTable {
     let states = grid.len();
@@ -75,7 +108,7 @@ fn backward(
                 return;
             }
             let modules = pru.levels[l].modules.iter().map(|m| &m.branches[q]);
-            best_row(grid, next, modules, row, pol);
+            best_row(grid, next, tol, modules, row, pol);
         };
         // Threads only pay off on big rows: small PRUs stay on the calling thread.
         if states * reach.iter().filter(|&&x| x).count() >= PARALLEL_STATES {
@@ -115,6 +148,7 @@ pub fn taps(branch: &Branch, grid: &Grid) -> Vec<Tap> {
 fn best_row<'a>(
     grid: &Grid,
     next: &[f64],
+    tol: f64,
     mut modules: impl Iterator<Item = &'a Branch>,
     row: &mut [f64],
     pol: &mut [u8],
@@ -131,9 +165,20 @@ fn best_row<'a>(
         for (b, t) in branches.iter().zip(&all_taps) {
             let w = &b.worst;
             let outer_ok = (0..inner).all(|k| w[k] <= point[k]);
-            let lo = if outer_ok && !b.outcomes.is_empty() { w[inner].min(line) } else { line };
+            let lo = if outer_ok && !b.outcomes.is_empty() {
+                w[inner].min(line)
+            } else {
+                line
+            };
             mods.push(LineModule { taps: t, lo });
         }
-        best_line(next, start, &mods, &mut row[start..start + line], &mut pol[start..start + line]);
+        best_line(
+            next,
+            start,
+            &mods,
+            tol,
+            &mut row[start..start + line],
+            &mut pol[start..start + line],
+        );
     });
 }

@@ -7,7 +7,9 @@ use std::collections::HashMap;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rover_model::{ActivityType, Level, Mission, Module, Outcome, PlanEntry, QualityRange, Resource};
+use rover_model::{
+    ActivityType, Level, Mission, Module, Outcome, PlanEntry, QualityRange, Resource,
+};
 
 /// A random small valid mission: 1-3 resources with steps above 1, quality-dependent
 /// rows, 1-4 plan entries.
@@ -19,7 +21,11 @@ pub fn random_mission(seed: u64) -> Mission {
 /// vector blocks (64 states) and their partial-block paths are exercised.
 pub fn random_mission_shaped(seed: u64, long: bool) -> Mission {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let nres = if long { rng.gen_range(1..=2) } else { rng.gen_range(1..=3) };
+    let nres = if long {
+        rng.gen_range(1..=2)
+    } else {
+        rng.gen_range(1..=3)
+    };
     let max_initial = [14u64, 9, 5][nres - 1];
     let mut resources: Vec<Resource> = (0..nres)
         .map(|k| Resource {
@@ -93,7 +99,10 @@ fn random_module(rng: &mut ChaCha8Rng, j: usize, nq: usize, nres: usize, scale: 
                 q: rng.gen_range(0..nq),
                 p: w / total,
                 use_: (0..nres)
-                    .map(|k| rng.gen_range(0..=6) * if k == nres - 1 { scale } else { 1 } + rng.gen_range(0..scale))
+                    .map(|k| {
+                        rng.gen_range(0..=6) * if k == nres - 1 { scale } else { 1 }
+                            + rng.gen_range(0..scale)
+                    })
                     .collect(),
             });
         }
@@ -240,7 +249,14 @@ impl<'a> Brute<'a> {
 
     /// Expected value of running module j in [l, q, r] then acting optimally; None if
     /// the module is not admissible.
-    pub fn module_value(&mut self, i: usize, l: usize, q: usize, r: &[usize], j: usize) -> Option<f64> {
+    pub fn module_value(
+        &mut self,
+        i: usize,
+        l: usize,
+        q: usize,
+        r: &[usize],
+        j: usize,
+    ) -> Option<f64> {
         let a = self.g.m.plan[i].activity;
         if !self.g.admissible(a, l, j, q, r) {
             return None;

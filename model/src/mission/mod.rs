@@ -133,13 +133,15 @@ impl Mission {
 }
 
 mod error;
+mod extended;
 mod hash;
-mod parse;
+pub(crate) mod parse;
 mod plan;
-mod reader;
+pub(crate) mod reader;
 pub mod validate;
 
 pub use error::{MissionError, Problem};
+pub use extended::{load_extended, parse_extended_str};
 pub use parse::{load, parse_str};
 pub use plan::plan_from_str;
 

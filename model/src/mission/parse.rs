@@ -41,6 +41,36 @@ const ACTIVITY_KEYS: &[&str] = &["name", "reward", "level"];
 const LEVEL_KEYS: &[&str] = &["name", "module"];
 const MODULE_KEYS: &[&str] = &["name", "outcomes"];
 const OUTCOME_KEYS: &[&str] = &["from", "q", "p", "use"];
+// Extension keys (crate::ext), with the extension each belongs to: accepted by
+// `load_extended` only; the base loader refuses them so nothing ignores them silently.
+const RESOURCE_EXT_KEYS: &[(&str, &str)] = &[("capacity", "renewable resources")];
+const LEVEL_EXT_KEYS: &[(&str, &str)] = &[("abort", "abort"), ("retries", "bounded retries")];
+const OUTCOME_EXT_KEYS: &[(&str, &str)] = &[("renew", "renewable resources")];
+
+/// Unknown-key check of one table. Extension keys are allowed only in extended
+/// mode; in base mode each one present is reported once, as an extension.
+fn check_keys(rd: &mut Reader<'_>, tab: Tab<'_>, entry: &str, base: &[&str], ext: &[(&str, &str)]) {
+    let mut allowed = base.to_vec();
+    allowed.extend(ext.iter().map(|(k, _)| *k));
+    rd.check_keys(tab, entry, &allowed);
+    if rd.extended {
+        return;
+    }
+    for (key, what) in ext {
+        if tab.table.contains_key(key) {
+            let span = rd.span_of(tab, key);
+            rd.report(
+                &span,
+                entry,
+                format!(
+                    "`{key}` is an extension key ({what}); this file needs the extended model \
+                     and solver (rover_model::mission::load_extended), the base model refuses it \
+                     rather than ignore it"
+                ),
+            );
+        }
+    }
+}
 
 /// Parse TOML text into a document, or the syntax error as a problem.
 pub(crate) fn document(text: &str, origin: &str) -> Result<ImDocument<String>, MissionError> {
@@ -59,15 +89,35 @@ pub(crate) fn document(text: &str, origin: &str) -> Result<ImDocument<String>, M
     })
 }
 
-/// Read, parse and validate a mission file.
+/// Read, parse and validate a mission file (extension keys are refused).
 pub fn load(path: &Path) -> Result<Mission, MissionError> {
+    let (text, origin) = read_text(path)?;
+    parse_str(&text, &origin)
+}
+
+/// Parse and validate mission text; `origin` names it in errors (usually the path).
+/// Extension keys are refused (see [`crate::ext`]).
+pub fn parse_str(text: &str, origin: &str) -> Result<Mission, MissionError> {
+    let doc = document(text, origin)?;
+    let mut rd = Reader::new(origin, text);
+    let mission = parse_doc(&doc, &mut rd, origin);
+    if rd.problems.is_empty() {
+        Ok(mission)
+    } else {
+        Err(MissionError::Invalid(rd.problems))
+    }
+}
+
+/// Read a file as UTF-8 text (its problems named like the others); returns the text
+/// and the origin used in messages.
+pub(crate) fn read_text(path: &Path) -> Result<(String, String), MissionError> {
     let origin = path.display().to_string();
     let bytes = std::fs::read(path).map_err(|source| MissionError::Io {
         path: origin.clone(),
         source,
     })?;
     match String::from_utf8(bytes) {
-        Ok(text) => parse_str(&text, &origin),
+        Ok(text) => Ok((text, origin)),
         Err(e) => Err(MissionError::Invalid(vec![Problem {
             origin,
             line: None,
@@ -80,10 +130,10 @@ pub fn load(path: &Path) -> Result<Mission, MissionError> {
     }
 }
 
-/// Parse and validate mission text; `origin` names it in errors (usually the path).
-pub fn parse_str(text: &str, origin: &str) -> Result<Mission, MissionError> {
-    let doc = document(text, origin)?;
-    let mut rd = Reader::new(origin, text);
+/// The base model of a parsed document; problems go to `rd` (the returned mission is
+/// meaningful only when none were reported). `rd.extended` decides whether the
+/// extension keys are accepted (their values are read by `crate::ext::parse`).
+pub(crate) fn parse_doc(doc: &ImDocument<String>, rd: &mut Reader<'_>, origin: &str) -> Mission {
     let root = Tab {
         table: doc.as_table() as &dyn TableLike,
         start: None,
@@ -112,28 +162,24 @@ pub fn parse_str(text: &str, origin: &str) -> Result<Mission, MissionError> {
         }
     });
 
-    let resources = parse_resources(&mut rd, root);
+    let resources = parse_resources(rd, root);
     let n_resources = resources.as_ref().map(|r| r.len());
-    let activities = parse_activities(&mut rd, root, quality_levels, n_resources);
+    let activities = parse_activities(rd, root, quality_levels, n_resources);
 
     let names: Vec<String> = activities.iter().map(|a| a.name.clone()).collect();
-    let plan = parse_plan_entries(&mut rd, root, &names);
+    let plan = parse_plan_entries(rd, root, &names);
 
-    if rd.problems.is_empty() {
-        Ok(Mission {
-            name,
-            // Both are Some when no problem was reported.
-            quality_levels: quality_levels.unwrap_or(0),
-            resources: resources.unwrap_or_default(),
-            activities,
-            plan,
-        })
-    } else {
-        Err(MissionError::Invalid(rd.problems))
+    Mission {
+        name,
+        // Both are Some when no problem was reported.
+        quality_levels: quality_levels.unwrap_or(0),
+        resources: resources.unwrap_or_default(),
+        activities,
+        plan,
     }
 }
 
-fn entry_name(kind: &str, name: Option<&str>, index: usize) -> String {
+pub(crate) fn entry_name(kind: &str, name: Option<&str>, index: usize) -> String {
     match name {
         Some(n) => format!("{kind} {n:?}"),
         None => format!("{kind} {}", index + 1),
@@ -173,7 +219,7 @@ fn report_duplicates(rd: &mut Reader<'_>, kind: &str, parent: &str, items: &[(St
     }
 }
 
-fn join(parent: &str, child: &str) -> String {
+pub(crate) fn join(parent: &str, child: &str) -> String {
     if parent.is_empty() {
         child.to_string()
     } else {
@@ -201,7 +247,7 @@ fn parse_resources(rd: &mut Reader<'_>, root: Tab<'_>) -> Option<Vec<Resource>> 
     for (i, &tab) in tabs.iter().enumerate() {
         let raw_name = tab.table.get("name").and_then(|n| n.as_str());
         let entry = entry_name("resource", raw_name, i);
-        rd.check_keys(tab, &entry, RESOURCE_KEYS);
+        check_keys(rd, tab, &entry, RESOURCE_KEYS, RESOURCE_EXT_KEYS);
         let name = name_of(rd, tab, &entry, true);
         let unit = rd.string(tab, &entry, "unit", false).unwrap_or_default();
         let initial = rd.uint(tab, &entry, "initial", true);
@@ -346,7 +392,7 @@ fn parse_levels(
     for (i, &tab) in tabs.iter().enumerate() {
         let raw_name = tab.table.get("name").and_then(|n| n.as_str());
         let entry = join(parent, &entry_name("level", raw_name, i));
-        rd.check_keys(tab, &entry, LEVEL_KEYS);
+        check_keys(rd, tab, &entry, LEVEL_KEYS, LEVEL_EXT_KEYS);
         let name = match tab.table.get("name") {
             None => Some(format!("level {}", i + 1)),
             Some(_) => name_of(rd, tab, &entry, false),
@@ -434,7 +480,7 @@ fn parse_outcomes(
     for (i, &row) in rows.iter().enumerate() {
         let entry = join(parent, &format!("outcome row {}", i + 1));
         let before = rd.problems.len();
-        rd.check_keys(row, &entry, OUTCOME_KEYS);
+        check_keys(rd, row, &entry, OUTCOME_KEYS, OUTCOME_EXT_KEYS);
         let from = parse_from(rd, row, &entry, quality_levels);
         let q = rd
             .uint(row, &entry, "q", true)

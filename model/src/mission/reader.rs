@@ -27,6 +27,9 @@ pub(crate) struct Reader<'a> {
     origin: &'a str,
     line_starts: Vec<usize>,
     pub problems: Vec<Problem>,
+    /// Accept the extension keys of [`crate::ext`] (set by `load_extended`); when
+    /// false they are refused as needing the extended solver.
+    pub extended: bool,
 }
 
 impl<'a> Reader<'a> {
@@ -37,6 +40,7 @@ impl<'a> Reader<'a> {
             origin,
             line_starts,
             problems: Vec::new(),
+            extended: false,
         }
     }
 

@@ -92,7 +92,13 @@ impl Command {
 }
 
 impl Outcome {
-    pub fn new(cmd: &Command, status: OutcomeStatus, quality_out: u32, used: &[u64], sim_time_us: u64) -> Outcome {
+    pub fn new(
+        cmd: &Command,
+        status: OutcomeStatus,
+        quality_out: u32,
+        used: &[u64],
+        sim_time_us: u64,
+    ) -> Outcome {
         Outcome {
             version: PROTOCOL_VERSION,
             status: status as u32,
@@ -115,7 +121,11 @@ impl Outcome {
     pub fn validate(&self, ex: &Expect<'_>, cmd: &Command) -> Result<OutcomeStatus, MsgError> {
         ex.header(self.version, self.mission_hash)?;
         if self.command_id != cmd.command_id || self.episode != cmd.episode {
-            return Err(MsgError::out_of_range("command id", self.command_id, cmd.command_id));
+            return Err(MsgError::out_of_range(
+                "command id",
+                self.command_id,
+                cmd.command_id,
+            ));
         }
         let n = ex.resources(self.n_resources)?;
         ex.quality(self.quality_out)?;

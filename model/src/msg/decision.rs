@@ -99,7 +99,11 @@ impl DecisionRequest {
         let n = ex.resources(self.n_resources)?;
         let levels = ex.activity(self.activity)?;
         if self.level as usize >= levels {
-            return Err(MsgError::out_of_range("level", self.level as u64, levels as u64));
+            return Err(MsgError::out_of_range(
+                "level",
+                self.level as u64,
+                levels as u64,
+            ));
         }
         ex.quality(self.quality)?;
         ex.amounts(n, &self.resources)
@@ -107,7 +111,13 @@ impl DecisionRequest {
 }
 
 impl DecisionResponse {
-    pub fn new(req: &DecisionRequest, status: DecisionStatus, epoch: u64, region: u32, module: u32) -> Self {
+    pub fn new(
+        req: &DecisionRequest,
+        status: DecisionStatus,
+        epoch: u64,
+        region: u32,
+        module: u32,
+    ) -> Self {
         DecisionResponse {
             version: PROTOCOL_VERSION,
             status: status as u32,
@@ -125,7 +135,11 @@ impl DecisionResponse {
 
     /// The executive's side: the answer to `req`, with a module admissible-by-index
     /// for the request's level. Returns the status (module checked only when `Ok`).
-    pub fn validate(&self, ex: &Expect<'_>, req: &DecisionRequest) -> Result<DecisionStatus, MsgError> {
+    pub fn validate(
+        &self,
+        ex: &Expect<'_>,
+        req: &DecisionRequest,
+    ) -> Result<DecisionStatus, MsgError> {
         ex.header(self.version, self.mission_hash)?;
         if self.seq != req.seq {
             return Err(MsgError::out_of_range("seq", self.seq, req.seq));

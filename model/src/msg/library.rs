@@ -26,7 +26,14 @@ pub struct LibraryHeaderMsg {
 }
 
 impl LibraryHeaderMsg {
-    pub fn new(mode: u32, mission_hash: u64, epoch: u64, plan_version: u64, blob_len: usize, region: u32) -> Self {
+    pub fn new(
+        mode: u32,
+        mission_hash: u64,
+        epoch: u64,
+        plan_version: u64,
+        blob_len: usize,
+        region: u32,
+    ) -> Self {
         LibraryHeaderMsg {
             version: PROTOCOL_VERSION,
             mode,
@@ -54,7 +61,11 @@ impl LibraryHeaderMsg {
             });
         }
         if self.blob_len as usize > payload_len {
-            return Err(MsgError::out_of_range("blob length", self.blob_len, payload_len as u64));
+            return Err(MsgError::out_of_range(
+                "blob length",
+                self.blob_len,
+                payload_len as u64,
+            ));
         }
         if self.mode != 1 && self.mode != 2 {
             return Err(MsgError::bad("library mode", self.mode.to_string()));

@@ -63,7 +63,11 @@ impl<'a> Expect<'a> {
     pub fn resources(&self, n: u32) -> Result<usize, MsgError> {
         let expected = self.mission.resources.len();
         if n as usize != expected || expected > MAX_RESOURCES {
-            return Err(MsgError::out_of_range("resource count", n as u64, expected as u64));
+            return Err(MsgError::out_of_range(
+                "resource count",
+                n as u64,
+                expected as u64,
+            ));
         }
         Ok(expected)
     }
@@ -75,7 +79,11 @@ impl<'a> Expect<'a> {
             .activities
             .get(activity as usize)
             .map(|a| a.levels.len())
-            .ok_or(MsgError::out_of_range("activity", activity as u64, n as u64))
+            .ok_or(MsgError::out_of_range(
+                "activity",
+                activity as u64,
+                n as u64,
+            ))
     }
 
     /// A (activity, level, module) triple; returns nothing but checks every index.
@@ -84,9 +92,14 @@ impl<'a> Expect<'a> {
         if level as usize >= levels {
             return Err(MsgError::out_of_range("level", level as u64, levels as u64));
         }
-        let count = self.mission.activities[activity as usize].levels[level as usize].module_count();
+        let count =
+            self.mission.activities[activity as usize].levels[level as usize].module_count();
         if module as usize >= count {
-            return Err(MsgError::out_of_range("module", module as u64, count as u64));
+            return Err(MsgError::out_of_range(
+                "module",
+                module as u64,
+                count as u64,
+            ));
         }
         Ok(())
     }
@@ -102,7 +115,12 @@ impl<'a> Expect<'a> {
     /// Resource amounts: none above the allocation r0, unused slots zero.
     pub fn amounts(&self, n: usize, amounts: &[u64; MAX_RESOURCES]) -> Result<(), MsgError> {
         for (i, &a) in amounts.iter().enumerate() {
-            let limit = self.mission.resources.get(i).map(|r| r.initial).unwrap_or(0);
+            let limit = self
+                .mission
+                .resources
+                .get(i)
+                .map(|r| r.initial)
+                .unwrap_or(0);
             if (i < n && a > limit) || (i >= n && a != 0) {
                 return Err(MsgError::out_of_range("resource amount", a, limit));
             }

@@ -31,7 +31,11 @@ pub struct PlanMsg {
 impl PlanMsg {
     pub fn from_plan(plan: &[PlanEntry]) -> Result<PlanMsg, MsgError> {
         if plan.len() > MAX_PLAN {
-            return Err(MsgError::out_of_range("plan length", plan.len() as u64, MAX_PLAN as u64));
+            return Err(MsgError::out_of_range(
+                "plan length",
+                plan.len() as u64,
+                MAX_PLAN as u64,
+            ));
         }
         let mut msg = PlanMsg {
             len: plan.len() as u32,
@@ -53,7 +57,11 @@ impl PlanMsg {
     pub fn to_plan(&self, ex: &Expect<'_>) -> Result<Vec<PlanEntry>, MsgError> {
         let len = self.len as usize;
         if len > MAX_PLAN {
-            return Err(MsgError::out_of_range("plan length", len as u64, MAX_PLAN as u64));
+            return Err(MsgError::out_of_range(
+                "plan length",
+                len as u64,
+                MAX_PLAN as u64,
+            ));
         }
         self.entries[..len]
             .iter()
@@ -87,7 +95,11 @@ pub struct PlanUpdate {
 }
 
 impl PlanUpdate {
-    pub fn new(mission_hash: u64, update_id: u64, plan: &[PlanEntry]) -> Result<PlanUpdate, MsgError> {
+    pub fn new(
+        mission_hash: u64,
+        update_id: u64,
+        plan: &[PlanEntry],
+    ) -> Result<PlanUpdate, MsgError> {
         Ok(PlanUpdate {
             version: PROTOCOL_VERSION,
             reserved: 0,

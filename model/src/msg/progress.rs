@@ -101,7 +101,11 @@ impl Progress {
             ));
         }
         if self.episodes_done > self.runs {
-            return Err(MsgError::out_of_range("episodes done", self.episodes_done, self.runs));
+            return Err(MsgError::out_of_range(
+                "episodes done",
+                self.episodes_done,
+                self.runs,
+            ));
         }
         Ok(plan)
     }
@@ -126,7 +130,14 @@ pub struct CompilerAck {
 }
 
 impl CompilerAck {
-    pub fn new(mission_hash: u64, episode: u64, plan_version: u64, position: u32, epoch: u64, region: u32) -> Self {
+    pub fn new(
+        mission_hash: u64,
+        episode: u64,
+        plan_version: u64,
+        position: u32,
+        epoch: u64,
+        region: u32,
+    ) -> Self {
         CompilerAck {
             version: PROTOCOL_VERSION,
             region,
@@ -142,7 +153,11 @@ impl CompilerAck {
     pub fn validate(&self, ex: &Expect<'_>) -> Result<(), MsgError> {
         ex.header(self.version, self.mission_hash)?;
         if self.position as usize > super::MAX_PLAN {
-            return Err(MsgError::out_of_range("position", self.position as u64, super::MAX_PLAN as u64));
+            return Err(MsgError::out_of_range(
+                "position",
+                self.position as u64,
+                super::MAX_PLAN as u64,
+            ));
         }
         Ok(())
     }

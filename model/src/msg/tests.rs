@@ -1,7 +1,9 @@
 //! Validation of every message against a small mission built in code.
 
 use super::*;
-use crate::mission::{ActivityType, Level, Module, Outcome as Row, PlanEntry, QualityRange, Resource};
+use crate::mission::{
+    ActivityType, Level, Module, Outcome as Row, PlanEntry, QualityRange, Resource,
+};
 
 fn mission() -> Mission {
     let module = Module {
@@ -17,15 +19,31 @@ fn mission() -> Mission {
         name: "t".into(),
         quality_levels: 3,
         resources: vec![
-            Resource { name: "time".into(), unit: "s".into(), initial: 10, step: 1 },
-            Resource { name: "energy".into(), unit: "Wh".into(), initial: 5, step: 1 },
+            Resource {
+                name: "time".into(),
+                unit: "s".into(),
+                initial: 10,
+                step: 1,
+            },
+            Resource {
+                name: "energy".into(),
+                unit: "Wh".into(),
+                initial: 5,
+                step: 1,
+            },
         ],
         activities: vec![ActivityType {
             name: "a".into(),
             reward: vec![0.0, 1.0, 2.0],
-            levels: vec![Level { name: "l".into(), modules: vec![module] }],
+            levels: vec![Level {
+                name: "l".into(),
+                modules: vec![module],
+            }],
         }],
-        plan: vec![PlanEntry { activity: 0, weight: 1.0 }],
+        plan: vec![PlanEntry {
+            activity: 0,
+            weight: 1.0,
+        }],
     }
 }
 
@@ -42,7 +60,10 @@ fn decision_request_checks_every_field() {
     assert!(matches!(bad.validate(&ex), Err(MsgError::Version { .. })));
     let mut bad = ok;
     bad.mission_hash = 1;
-    assert!(matches!(bad.validate(&ex), Err(MsgError::MissionHash { .. })));
+    assert!(matches!(
+        bad.validate(&ex),
+        Err(MsgError::MissionHash { .. })
+    ));
     for f in [
         |r: &mut DecisionRequest| r.activity = 1,
         |r: &mut DecisionRequest| r.level = 1,
@@ -53,7 +74,10 @@ fn decision_request_checks_every_field() {
     ] {
         let mut bad = ok;
         f(&mut bad);
-        assert!(matches!(bad.validate(&ex), Err(MsgError::OutOfRange { .. })), "{bad:?}");
+        assert!(
+            matches!(bad.validate(&ex), Err(MsgError::OutOfRange { .. })),
+            "{bad:?}"
+        );
     }
 }
 
@@ -121,7 +145,20 @@ fn plans_round_trip_and_refuse_bad_entries() {
     let mut bad = up;
     bad.plan.len = MAX_PLAN as u32 + 1;
     assert!(bad.validate(&ex).is_err());
-    let p = Progress::new(HASH, RunState::Running, 0, 0, 1, 1, 0, 1, &[3, 2], &[3, 2], &m.plan).unwrap();
+    let p = Progress::new(
+        HASH,
+        RunState::Running,
+        0,
+        0,
+        1,
+        1,
+        0,
+        1,
+        &[3, 2],
+        &[3, 2],
+        &m.plan,
+    )
+    .unwrap();
     assert_eq!(p.validate(&ex).unwrap(), m.plan);
     let mut bad = p;
     bad.plan_position = 2;

@@ -66,9 +66,17 @@ impl PendingDecision {
 }
 
 impl DecisionClient {
-    pub fn open(node: &IpcNode, ns: &Namespace, wait: WaitMode, spin: Duration) -> Result<Self, TransportError> {
+    pub fn open(
+        node: &IpcNode,
+        ns: &Namespace,
+        wait: WaitMode,
+        spin: Duration,
+    ) -> Result<Self, TransportError> {
         let service = open_service(node, ns)?;
-        let client = service.client_builder().create().map_err(ipc("client create"))?;
+        let client = service
+            .client_builder()
+            .create()
+            .map_err(ipc("client create"))?;
         let mut controller = Waker::open(node, ns, Role::Controller)?;
         controller.set_quiet(wait == WaitMode::Busy);
         Ok(DecisionClient {
@@ -82,18 +90,29 @@ impl DecisionClient {
     pub fn send(&self, req: &DecisionRequest) -> Result<PendingDecision, TransportError> {
         let pending = self.client.send_copy(*req).map_err(ipc("send request"))?;
         let _ = self.controller.wake();
-        Ok(PendingDecision { pending, seq: req.seq })
+        Ok(PendingDecision {
+            pending,
+            seq: req.seq,
+        })
     }
 
     /// Wait for the answer of `pending` until `deadline` (from now) has passed.
-    pub fn wait(&self, pending: &PendingDecision, deadline: Duration) -> Result<DecisionResponse, TransportError> {
+    pub fn wait(
+        &self,
+        pending: &PendingDecision,
+        deadline: Duration,
+    ) -> Result<DecisionResponse, TransportError> {
         self.waiter
             .wait_for(deadline, || pending.try_take())?
             .ok_or(TransportError::Timeout(deadline))
     }
 
     /// Round trip: send, then wait at most `deadline`.
-    pub fn decide(&mut self, req: &DecisionRequest, deadline: Duration) -> Result<DecisionResponse, TransportError> {
+    pub fn decide(
+        &mut self,
+        req: &DecisionRequest,
+        deadline: Duration,
+    ) -> Result<DecisionResponse, TransportError> {
         let pending = self.send(req)?;
         self.wait(&pending, deadline)
     }
@@ -109,7 +128,10 @@ pub struct DecisionServer {
 impl DecisionServer {
     pub fn open(node: &IpcNode, ns: &Namespace) -> Result<Self, TransportError> {
         let service = open_service(node, ns)?;
-        let server = service.server_builder().create().map_err(ipc("server create"))?;
+        let server = service
+            .server_builder()
+            .create()
+            .map_err(ipc("server create"))?;
         Ok(DecisionServer {
             server,
             responded: Waker::open_named(node, ns, RESPONSE_EVENT)?,
@@ -121,7 +143,10 @@ impl DecisionServer {
     }
 
     /// Answer every pending request with `decide`; returns how many were answered.
-    pub fn serve(&self, mut decide: impl FnMut(&DecisionRequest) -> DecisionResponse) -> Result<usize, TransportError> {
+    pub fn serve(
+        &self,
+        mut decide: impl FnMut(&DecisionRequest) -> DecisionResponse,
+    ) -> Result<usize, TransportError> {
         let mut n = 0;
         while let Some(active) = self.server.receive().map_err(ipc("receive request"))? {
             let resp = decide(active.payload());

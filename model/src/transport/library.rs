@@ -19,7 +19,11 @@ pub const LIBRARY_ALIGN: usize = 64;
 
 pub type LibrarySample = Sample<ipc::Service, [u8], LibraryHeaderMsg>;
 
-type Factory = iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, [u8], LibraryHeaderMsg>;
+type Factory = iceoryx2::service::port_factory::publish_subscribe::PortFactory<
+    ipc::Service,
+    [u8],
+    LibraryHeaderMsg,
+>;
 
 fn open_service(node: &IpcNode, ns: &Namespace) -> Result<Factory, TransportError> {
     let align = Alignment::new(LIBRARY_ALIGN).ok_or(TransportError::Ipc {
@@ -51,7 +55,11 @@ pub struct LibraryPublisher {
 impl LibraryPublisher {
     /// `initial_max_bytes`: the first sample size to reserve; larger libraries grow the
     /// segment (power of two).
-    pub fn open(node: &IpcNode, ns: &Namespace, initial_max_bytes: usize) -> Result<Self, TransportError> {
+    pub fn open(
+        node: &IpcNode,
+        ns: &Namespace,
+        initial_max_bytes: usize,
+    ) -> Result<Self, TransportError> {
         let service = open_service(node, ns)?;
         let publisher = service
             .publisher_builder()
@@ -75,7 +83,10 @@ impl LibraryPublisher {
         len: usize,
         fill: impl FnOnce(&mut [u8]) -> Result<(), E>,
     ) -> Result<Result<(), E>, TransportError> {
-        let mut sample = self.publisher.loan_slice(len).map_err(ipc("library loan"))?;
+        let mut sample = self
+            .publisher
+            .loan_slice(len)
+            .map_err(ipc("library loan"))?;
         *sample.user_header_mut() = header;
         if let Err(e) = fill(sample.payload_mut()) {
             return Ok(Err(e));
@@ -88,7 +99,11 @@ impl LibraryPublisher {
     }
 
     /// Publish a copy of `blob`.
-    pub fn publish_bytes(&self, header: LibraryHeaderMsg, blob: &[u8]) -> Result<(), TransportError> {
+    pub fn publish_bytes(
+        &self,
+        header: LibraryHeaderMsg,
+        blob: &[u8],
+    ) -> Result<(), TransportError> {
         self.publish::<()>(header, blob.len(), |buf| {
             buf.copy_from_slice(blob);
             Ok(())
@@ -101,7 +116,9 @@ impl LibraryPublisher {
 
     /// Hand the history sample to subscribers that connected since the last send.
     pub fn update_connections(&self) -> Result<(), TransportError> {
-        self.publisher.update_connections().map_err(ipc("library update connections"))
+        self.publisher
+            .update_connections()
+            .map_err(ipc("library update connections"))
     }
 }
 
@@ -135,6 +152,8 @@ impl LibrarySubscriber {
     }
 
     pub fn has_data(&self) -> Result<bool, TransportError> {
-        self.subscriber.has_samples().map_err(ipc("library has samples"))
+        self.subscriber
+            .has_samples()
+            .map_err(ipc("library has samples"))
     }
 }

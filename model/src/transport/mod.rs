@@ -13,8 +13,8 @@ mod library;
 mod names;
 mod node;
 mod pubsub;
-pub mod store;
 mod role;
+pub mod store;
 mod wait;
 
 pub use decision::{DecisionClient, DecisionServer, PendingDecision};

@@ -39,7 +39,9 @@ impl Namespace {
     pub fn new(ns: &str) -> Result<Namespace, TransportError> {
         let ok = !ns.is_empty()
             && ns.len() <= 100
-            && ns.chars().all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c));
+            && ns
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c));
         if !ok {
             return Err(TransportError::Name {
                 name: ns.to_string(),

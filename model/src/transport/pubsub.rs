@@ -18,15 +18,40 @@ pub struct Topic {
 }
 
 impl Topic {
-    pub const COMMAND: Topic = Topic { name: "command", history: 0, buffer: 16 };
-    pub const OUTCOME: Topic = Topic { name: "outcome", history: 0, buffer: 16 };
-    pub const PROGRESS: Topic = Topic { name: "progress", history: 1, buffer: 4 };
-    pub const UPLINK: Topic = Topic { name: "uplink", history: 1, buffer: 4 };
-    pub const ACK: Topic = Topic { name: "compiler-ack", history: 1, buffer: 4 };
-    pub const TELEMETRY: Topic = Topic { name: "telemetry", history: 1, buffer: 4 };
+    pub const COMMAND: Topic = Topic {
+        name: "command",
+        history: 0,
+        buffer: 16,
+    };
+    pub const OUTCOME: Topic = Topic {
+        name: "outcome",
+        history: 0,
+        buffer: 16,
+    };
+    pub const PROGRESS: Topic = Topic {
+        name: "progress",
+        history: 1,
+        buffer: 4,
+    };
+    pub const UPLINK: Topic = Topic {
+        name: "uplink",
+        history: 1,
+        buffer: 4,
+    };
+    pub const ACK: Topic = Topic {
+        name: "compiler-ack",
+        history: 1,
+        buffer: 4,
+    };
+    pub const TELEMETRY: Topic = Topic {
+        name: "telemetry",
+        history: 1,
+        buffer: 4,
+    };
 }
 
-type Factory<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
+type Factory<T> =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
 
 fn open_topic<T>(node: &IpcNode, ns: &Namespace, topic: Topic) -> Result<Factory<T>, TransportError>
 where
@@ -53,7 +78,12 @@ pub struct Sender<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> {
 }
 
 impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Sender<T> {
-    pub fn open(node: &IpcNode, ns: &Namespace, topic: Topic, wake: &[Role]) -> Result<Self, TransportError> {
+    pub fn open(
+        node: &IpcNode,
+        ns: &Namespace,
+        topic: Topic,
+        wake: &[Role],
+    ) -> Result<Self, TransportError> {
         let service = open_topic::<T>(node, ns, topic)?;
         let publisher = service
             .publisher_builder()
@@ -79,7 +109,9 @@ impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Sender<T> {
     /// Connect subscribers that appeared since the last send (a late or restarted
     /// subscriber gets the history only then).
     pub fn update_connections(&self) -> Result<(), TransportError> {
-        self.publisher.update_connections().map_err(ipc("update connections"))
+        self.publisher
+            .update_connections()
+            .map_err(ipc("update connections"))
     }
 }
 

@@ -41,7 +41,12 @@ pub fn list(run_dir: &Path) -> Vec<(u64, u64, PathBuf)> {
 }
 
 /// Save a published blob; prune older entries.
-pub fn save(run_dir: &Path, epoch: u64, plan_version: u64, blob: &[u8]) -> Result<PathBuf, LibraryError> {
+pub fn save(
+    run_dir: &Path,
+    epoch: u64,
+    plan_version: u64,
+    blob: &[u8],
+) -> Result<PathBuf, LibraryError> {
     let d = dir(run_dir);
     std::fs::create_dir_all(&d).map_err(|source| LibraryError::Io {
         path: d.clone(),

@@ -81,9 +81,16 @@ impl Waker {
         Self::open_named(node, ns, &format!("event/{}", target.name()))
     }
 
-    pub(crate) fn open_named(node: &IpcNode, ns: &Namespace, name: &str) -> Result<Waker, TransportError> {
+    pub(crate) fn open_named(
+        node: &IpcNode,
+        ns: &Namespace,
+        name: &str,
+    ) -> Result<Waker, TransportError> {
         let service = open_event(node, ns, name)?;
-        let notifier = service.notifier_builder().create().map_err(ipc("notifier create"))?;
+        let notifier = service
+            .notifier_builder()
+            .create()
+            .map_err(ipc("notifier create"))?;
         Ok(Waker {
             notifier,
             quiet: QUIET_SENDERS.load(Ordering::Relaxed),
@@ -130,7 +137,13 @@ pub struct Waiter {
 
 impl Waiter {
     /// The waiter of `role`'s own wake event.
-    pub fn open(node: &IpcNode, ns: &Namespace, role: Role, mode: WaitMode, spin: Duration) -> Result<Waiter, TransportError> {
+    pub fn open(
+        node: &IpcNode,
+        ns: &Namespace,
+        role: Role,
+        mode: WaitMode,
+        spin: Duration,
+    ) -> Result<Waiter, TransportError> {
         Self::open_named(node, ns, &format!("event/{}", role.name()), mode, spin)
     }
 
@@ -142,7 +155,10 @@ impl Waiter {
         spin: Duration,
     ) -> Result<Waiter, TransportError> {
         let service = open_event(node, ns, name)?;
-        let listener = service.listener_builder().create().map_err(ipc("listener create"))?;
+        let listener = service
+            .listener_builder()
+            .create()
+            .map_err(ipc("listener create"))?;
         let waitset = WaitSetBuilder::new()
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
@@ -179,9 +195,16 @@ impl Waiter {
     pub fn session(&self) -> Result<WaitSession<'_>, TransportError> {
         let guard = match self.mode {
             WaitMode::Busy => None,
-            _ => Some(self.waitset.attach_notification(&self.listener).map_err(ipc("waitset attach"))?),
+            _ => Some(
+                self.waitset
+                    .attach_notification(&self.listener)
+                    .map_err(ipc("waitset attach"))?,
+            ),
         };
-        Ok(WaitSession { waiter: self, guard })
+        Ok(WaitSession {
+            waiter: self,
+            guard,
+        })
     }
 
     fn wait_with<'w, T, E>(
@@ -209,7 +232,11 @@ impl Waiter {
                 WaitMode::Spin if elapsed < self.spin => std::hint::spin_loop(),
                 _ => {
                     if guard.is_none() {
-                        *guard = Some(self.waitset.attach_notification(&self.listener).map_err(ipc("waitset attach"))?);
+                        *guard = Some(
+                            self.waitset
+                                .attach_notification(&self.listener)
+                                .map_err(ipc("waitset attach"))?,
+                        );
                     }
                     if let Some(g) = guard.as_ref() {
                         self.block(g, timeout - elapsed)?;
@@ -220,7 +247,11 @@ impl Waiter {
     }
 
     /// Block on the WaitSet for at most `timeout`; consumes the wake-ups that ended it.
-    fn block(&self, guard: &WaitSetGuard<'_, '_, ipc::Service>, timeout: Duration) -> Result<(), TransportError> {
+    fn block(
+        &self,
+        guard: &WaitSetGuard<'_, '_, ipc::Service>,
+        timeout: Duration,
+    ) -> Result<(), TransportError> {
         self.waitset
             .wait_and_process_once_with_timeout(
                 |id| {
@@ -236,7 +267,11 @@ impl Waiter {
     }
 
     /// Wait until `ready` is true or `timeout` passed (see [`Waiter::wait_for`]).
-    pub fn wait_until(&self, timeout: Duration, mut ready: impl FnMut() -> bool) -> Result<bool, TransportError> {
+    pub fn wait_until(
+        &self,
+        timeout: Duration,
+        mut ready: impl FnMut() -> bool,
+    ) -> Result<bool, TransportError> {
         Ok(self
             .wait_for::<(), TransportError>(timeout, || Ok(ready().then_some(())))?
             .is_some())
@@ -264,7 +299,11 @@ impl WaitSession<'_> {
     }
 
     /// As [`Waiter::wait_until`].
-    pub fn wait_until(&mut self, timeout: Duration, mut ready: impl FnMut() -> bool) -> Result<bool, TransportError> {
+    pub fn wait_until(
+        &mut self,
+        timeout: Duration,
+        mut ready: impl FnMut() -> bool,
+    ) -> Result<bool, TransportError> {
         Ok(self
             .wait_for::<(), TransportError>(timeout, || Ok(ready().then_some(())))?
             .is_some())

@@ -38,7 +38,10 @@ pub fn run_set(args: &Args, set: &Set) -> anyhow::Result<SetOutcome> {
     info!(
         "process set started in {} ({})",
         set.run_dir.display(),
-        pids.iter().map(|(r, p)| format!("{r} {p}")).collect::<Vec<_>>().join(", ")
+        pids.iter()
+            .map(|(r, p)| format!("{r} {p}"))
+            .collect::<Vec<_>>()
+            .join(", ")
     );
     let timeout = Duration::from_secs(args.timeout_s);
     let (mut connected, mut done, mut interrupted) = (false, false, false);
@@ -46,13 +49,18 @@ pub fn run_set(args: &Args, set: &Set) -> anyhow::Result<SetOutcome> {
     while !done {
         for ev in sup.poll() {
             match &ev {
-                SupervisorEvent::GaveUp { .. } | SupervisorEvent::SpawnFailed { .. } => warn!("{ev:?}"),
+                SupervisorEvent::GaveUp { .. } | SupervisorEvent::SpawnFailed { .. } => {
+                    warn!("{ev:?}")
+                }
                 _ => info!("{ev:?}"),
             }
         }
         if sup.gave_up() {
             let _ = sup.stop(Duration::from_secs(2));
-            anyhow::bail!("a role exhausted its restart budget; see {}/logs", set.run_dir.display());
+            anyhow::bail!(
+                "a role exhausted its restart budget; see {}/logs",
+                set.run_dir.display()
+            );
         }
         if stop.load(Ordering::Relaxed) {
             warn!("signal received: stopping the set");
@@ -61,7 +69,10 @@ pub fn run_set(args: &Args, set: &Set) -> anyhow::Result<SetOutcome> {
         }
         if start.elapsed() > timeout {
             let _ = sup.stop(Duration::from_secs(2));
-            anyhow::bail!("the runs did not complete within {timeout:?}; see {}/logs", set.run_dir.display());
+            anyhow::bail!(
+                "the runs did not complete within {timeout:?}; see {}/logs",
+                set.run_dir.display()
+            );
         }
         while let Some(p) = progress.try_recv()? {
             if p.validate(&ex).is_err() {
@@ -82,7 +93,9 @@ pub fn run_set(args: &Args, set: &Set) -> anyhow::Result<SetOutcome> {
                 done = true;
             }
         }
-        waiter.wait_until(Duration::from_millis(20), || progress.has_data().unwrap_or(true))?;
+        waiter.wait_until(Duration::from_millis(20), || {
+            progress.has_data().unwrap_or(true)
+        })?;
     }
     let wall_seconds = start.elapsed().as_secs_f64();
     let out = SetOutcome {
@@ -93,8 +106,14 @@ pub fn run_set(args: &Args, set: &Set) -> anyhow::Result<SetOutcome> {
         interrupted,
         pids,
         wall_seconds,
-        recovery_ms: sup.stats().recovery_times.iter().map(|d| d.as_secs_f64() * 1e3).collect(),
+        recovery_ms: sup
+            .stats()
+            .recovery_times
+            .iter()
+            .map(|d| d.as_secs_f64() * 1e3)
+            .collect(),
     };
-    sup.stop(Duration::from_secs(3)).context("stopping the process set")?;
+    sup.stop(Duration::from_secs(3))
+        .context("stopping the process set")?;
     Ok(out)
 }

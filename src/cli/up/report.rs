@@ -14,7 +14,10 @@ pub fn write_and_print(args: &Args, set: &Set, s: &Summary) -> anyhow::Result<()
         println!("{json}");
         return Ok(());
     }
-    println!("mission {} — policy {} — {} run(s) in {:.2} s", s.mission, s.policy, s.runs, s.wall_seconds);
+    println!(
+        "mission {} — policy {} — {} run(s) in {:.2} s",
+        s.mission, s.policy, s.runs, s.wall_seconds
+    );
     for a in &s.activities {
         println!(
             "  {:>3} {:<16} modules [{}] qualities {:?} -> quality {} reward {:.3}",
@@ -30,7 +33,10 @@ pub fn write_and_print(args: &Args, set: &Set, s: &Summary) -> anyhow::Result<()
         .expected_value
         .map(|v| format!("{v:.4}"))
         .unwrap_or_else(|| "n/a".into());
-    println!("  mean reward      {:.4} ± {:.4} (standard error)", s.mean_reward, s.stderr);
+    println!(
+        "  mean reward      {:.4} ± {:.4} (standard error)",
+        s.mean_reward, s.stderr
+    );
     println!("  expected value   {ev} (exact evaluation of the policy)");
     println!(
         "  decisions        {} ({} by fallback, {} skipped as not fitting)",
@@ -40,14 +46,20 @@ pub fn write_and_print(args: &Args, set: &Set, s: &Summary) -> anyhow::Result<()
         "  library          {} refreshes published, {} switches served, {} plan updates",
         s.library_refreshes, s.library_switches, s.plan_updates
     );
-    println!("  restarts         {} ({} kills, {} hangs)", s.restarts, s.kills, s.hangs);
+    println!(
+        "  restarts         {} ({} kills, {} hangs)",
+        s.restarts, s.kills, s.hangs
+    );
     let l = &s.decision_latency_us;
     println!(
         "  decision latency p50 {:.1} us, p90 {:.1} us, p99 {:.1} us, max {:.1} us ({} answered by the controller)",
         l.p50, l.p90, l.p99, l.max, l.count
     );
     let t = &s.step_us;
-    println!("  plan step        p50 {:.1} us, p99 {:.1} us, max {:.1} us", t.p50, t.p99, t.max);
+    println!(
+        "  plan step        p50 {:.1} us, p99 {:.1} us, max {:.1} us",
+        t.p50, t.p99, t.max
+    );
     println!("  run directory    {}", s.run_dir);
     Ok(())
 }

@@ -28,20 +28,28 @@ fn default_run_dir() -> PathBuf {
 pub fn prepare(args: &Args) -> anyhow::Result<Set> {
     let (text, origin) = match &args.mission {
         Some(p) => (
-            std::fs::read_to_string(p).map_err(|e| user_error(format!("cannot read mission {}: {e}", p.display())))?,
+            std::fs::read_to_string(p)
+                .map_err(|e| user_error(format!("cannot read mission {}: {e}", p.display())))?,
             p.display().to_string(),
         ),
-        None => (mission::DEFAULT_MISSION.to_string(), mission::DEFAULT_MISSION_ORIGIN.to_string()),
+        None => (
+            mission::DEFAULT_MISSION.to_string(),
+            mission::DEFAULT_MISSION_ORIGIN.to_string(),
+        ),
     };
     let m = mission::parse_str(&text, &origin).map_err(|e| user_error(format!("{e}")))?;
-    rover_compiler::process::Policy::parse(&args.policy).map_err(|e| user_error(format!("{e:#}")))?;
+    rover_compiler::process::Policy::parse(&args.policy)
+        .map_err(|e| user_error(format!("{e:#}")))?;
     if args.runs == 0 {
         return Err(user_error("--runs must be at least 1"));
     }
     for (what, p) in [("scenario", &args.scenario), ("store", &args.store)] {
         if let Some(p) = p {
             if !p.is_file() {
-                return Err(user_error(format!("{what} file {} does not exist", p.display())));
+                return Err(user_error(format!(
+                    "{what} file {} does not exist",
+                    p.display()
+                )));
             }
         }
     }
@@ -49,11 +57,16 @@ pub fn prepare(args: &Args) -> anyhow::Result<Set> {
     std::fs::create_dir_all(&run_dir).with_context(|| format!("creating {}", run_dir.display()))?;
     let run_dir = run_dir.canonicalize().unwrap_or(run_dir);
     let mission_file = run_dir.join("mission.toml");
-    std::fs::write(&mission_file, &text).with_context(|| format!("writing {}", mission_file.display()))?;
+    std::fs::write(&mission_file, &text)
+        .with_context(|| format!("writing {}", mission_file.display()))?;
     let now = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .unwrap_or_default();
-    let ns = format!("up-{}-{}", std::process::id(), now.as_millis() % 1_000_000_000);
+    let ns = format!(
+        "up-{}-{}",
+        std::process::id(),
+        now.as_millis() % 1_000_000_000
+    );
 
     let common = |v: &mut Vec<String>| {
         v.extend([
@@ -69,7 +82,12 @@ pub fn prepare(args: &Args) -> anyhow::Result<Set> {
             args.spin_us.to_string(),
         ])
     };
-    let abs = |p: &PathBuf| p.canonicalize().unwrap_or_else(|_| p.clone()).display().to_string();
+    let abs = |p: &PathBuf| {
+        p.canonicalize()
+            .unwrap_or_else(|_| p.clone())
+            .display()
+            .to_string()
+    };
     let mut controller = Vec::new();
     common(&mut controller);
     let mut compiler = Vec::new();
@@ -80,7 +98,12 @@ pub fn prepare(args: &Args) -> anyhow::Result<Set> {
     }
     let mut sim = Vec::new();
     common(&mut sim);
-    sim.extend(["--seed".into(), args.seed.to_string(), "--speed".into(), args.speed.to_string()]);
+    sim.extend([
+        "--seed".into(),
+        args.seed.to_string(),
+        "--speed".into(),
+        args.speed.to_string(),
+    ]);
     if let Some(s) = &args.scenario {
         sim.extend(["--scenario".into(), abs(s)]);
     }
@@ -106,8 +129,11 @@ pub fn prepare(args: &Args) -> anyhow::Result<Set> {
         "policy": args.policy,
         "args": roles.iter().map(|r| (r.role.to_string(), serde_json::json!(r.args))).collect::<serde_json::Map<_, _>>(),
     });
-    std::fs::write(run_dir.join("set.json"), serde_json::to_string_pretty(&set_json)?)
-        .context("writing set.json")?;
+    std::fs::write(
+        run_dir.join("set.json"),
+        serde_json::to_string_pretty(&set_json)?,
+    )
+    .context("writing set.json")?;
     let hash = m.model_hash();
     Ok(Set {
         mission: m,

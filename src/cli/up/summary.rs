@@ -86,7 +86,8 @@ fn percentiles(h: &Histogram<u64>) -> Percentiles {
 
 pub fn build(args: &Args, set: &Set, out: &SetOutcome) -> anyhow::Result<Summary> {
     let jpath = set.run_dir.join(rover_executive::JOURNAL);
-    let rec = Journal::<Record>::read(&jpath).with_context(|| format!("reading the journal {}", jpath.display()))?;
+    let rec = Journal::<Record>::read(&jpath)
+        .with_context(|| format!("reading the journal {}", jpath.display()))?;
     let m = &set.mission;
     let mut rewards = Vec::new();
     let mut decisions = 0u64;
@@ -130,13 +131,18 @@ pub fn build(args: &Args, set: &Set, out: &SetOutcome) -> anyhow::Result<Summary
                 reward,
             } => {
                 let a = &m.activities[*activity as usize];
-                let steps: Vec<&&Step> = current.iter().filter(|s| s.position == *position).collect();
+                let steps: Vec<&&Step> =
+                    current.iter().filter(|s| s.position == *position).collect();
                 activities.push(ActivityLine {
                     position: *position,
                     activity: a.name.clone(),
                     modules: steps
                         .iter()
-                        .map(|s| a.levels[s.level as usize].module_name(s.module as usize).to_string())
+                        .map(|s| {
+                            a.levels[s.level as usize]
+                                .module_name(s.module as usize)
+                                .to_string()
+                        })
                         .collect(),
                     qualities: steps.iter().map(|s| s.quality_out).collect(),
                     quality: *quality,
@@ -150,7 +156,11 @@ pub fn build(args: &Args, set: &Set, out: &SetOutcome) -> anyhow::Result<Summary
         }
     }
     let n = rewards.len() as f64;
-    let mean = if n > 0.0 { rewards.iter().sum::<f64>() / n } else { 0.0 };
+    let mean = if n > 0.0 {
+        rewards.iter().sum::<f64>() / n
+    } else {
+        0.0
+    };
     let stderr = if n > 1.0 {
         let var = rewards.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / (n - 1.0);
         (var / n).sqrt()
@@ -174,7 +184,11 @@ pub fn build(args: &Args, set: &Set, out: &SetOutcome) -> anyhow::Result<Summary
         library_switches: switches,
         plan_updates,
         restarts: out.restarts,
-        restarts_by_role: out.restarts_by_role.iter().map(|(r, n)| (r.to_string(), serde_json::json!(n))).collect(),
+        restarts_by_role: out
+            .restarts_by_role
+            .iter()
+            .map(|(r, n)| (r.to_string(), serde_json::json!(n)))
+            .collect(),
         kills: out.kills,
         hangs: out.hangs,
         decision_latency_us: percentiles(&lat),
@@ -183,8 +197,16 @@ pub fn build(args: &Args, set: &Set, out: &SetOutcome) -> anyhow::Result<Summary
         journal_records: rec.records.len(),
         journal_truncated_bytes: rec.truncated_bytes,
         run_dir: set.run_dir.display().to_string(),
-        pids: out.pids.iter().map(|(r, p)| (r.to_string(), serde_json::json!(p))).collect(),
-        activities: if args.runs == 1 { activities } else { Vec::new() },
+        pids: out
+            .pids
+            .iter()
+            .map(|(r, p)| (r.to_string(), serde_json::json!(p)))
+            .collect(),
+        activities: if args.runs == 1 {
+            activities
+        } else {
+            Vec::new()
+        },
     })
 }
 
@@ -201,7 +223,10 @@ fn expected_value(args: &Args, set: &Set) -> Option<f64> {
             sol.v_star.first().and_then(|v| v.get(r0)).copied()
         }
         Policy::Regions { .. } => {
-            let path = args.store.clone().unwrap_or_else(|| region_store_path(&set.run_dir));
+            let path = args
+                .store
+                .clone()
+                .unwrap_or_else(|| region_store_path(&set.run_dir));
             let store = rover_compiler::library::RegionStore::load(&path, m).ok()?;
             let c = rover_compiler::region::RegionController::new(store, m);
             Some(rover_compiler::evaluate::evaluate_plan(m, &grid, &c))

@@ -1,0 +1,30 @@
+//! An exact solver for the extended model of `rover_model::ext` (renewable resources,
+//! abort, bounded retries; issue 8), separate from the fast base solver in
+//! [`crate::solve`] and written plainly: it is the reference for the extensions, and
+//! with [`rover_model::ext::Extensions::none`] it gives the base solver's values
+//! (checked by `compiler/tests/ext_base.rs`).
+//!
+//! - [`solve`]: optimal values `V*(i, r)` and policies per (level, attempt, quality, r);
+//! - [`evaluate`]: the exact value of any [`ExtController`] in the extended world, e.g.
+//!   [`BaseInExt`], the base model's optimal policy run where renewals, aborts and
+//!   retries really happen — the yardstick for "the value an extension adds";
+//! - [`solve_file`]: both on a mission file, with timings and policy sizes.
+
+mod evaluate;
+mod model;
+mod report;
+mod solve;
+
+pub use evaluate::{evaluate, evaluate_values, BaseInExt, ExtController};
+pub use model::{discretise, ext_grid, step, ExtBranch, ExtLevel, ExtOutcome, ExtPru, Step};
+pub use report::{solve_file, solve_report, ExtReport};
+pub use solve::{solve, ExtPolicy, ExtSolution};
+
+/// Why the extended model cannot be solved.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ExtError {
+    #[error("the extensions do not match the mission (resource count or descriptor shape)")]
+    Mismatch,
+    #[error("the resource grid up to the capacities is too large to index")]
+    TooLarge,
+}

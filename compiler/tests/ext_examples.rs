@@ -1,0 +1,66 @@
+//! The example missions of the extensions: each loads, its extended optimum matches
+//! the brute force, and the extension adds value over the base model's optimal policy
+//! run in the same (extended) world. Prints the figures of issue 8
+//! (`cargo test --release -p rover-compiler --test ext_examples -- --nocapture`).
+
+mod ext_common;
+
+use std::path::Path;
+
+use ext_common::{close, Brute};
+use rover_compiler::ext::solve_file;
+use rover_model::mission::load_extended;
+
+fn example(name: &str, extension: &str) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../missions")
+        .join(name);
+    let report = solve_file(&path).expect("solves");
+    println!("{report}");
+    assert_eq!(report.extensions, vec![extension], "{name}");
+    assert!(
+        report.value_added > 0.1,
+        "{name}: adds only {}",
+        report.value_added
+    );
+    assert!(report.base_in_ext_value <= report.ext_value + 1e-9);
+    let (m, ext) = load_extended(&path).expect("loads");
+    let mut bf = Brute::new(&m, &ext);
+    let want = bf.plan_value(0, &bf.start());
+    assert!(
+        close(report.ext_value, want, 1e-9),
+        "{name}: {} != brute force {want}",
+        report.ext_value
+    );
+}
+
+#[test]
+fn renewable_example() {
+    example("ext-renewable.toml", "renewable");
+}
+
+#[test]
+fn abort_example() {
+    example("ext-abort.toml", "abort");
+}
+
+#[test]
+fn retry_example() {
+    example("ext-retry.toml", "retries");
+}
+
+/// Figures only (no assertion on time): the plain extended solver against the fast
+/// base solver on shipped base missions, where both solve the same model.
+/// `cargo test --release -p rover-compiler --test ext_examples -- --ignored --nocapture`
+#[test]
+#[ignore = "measurement, prints figures"]
+fn figures_on_base_missions() {
+    for name in ["picture-demo.toml", "risky.toml", "sol-default.toml"] {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../missions")
+            .join(name);
+        let report = solve_file(&path).expect("solves");
+        println!("{report}");
+        assert!(close(report.ext_value, report.base_model_value, 1e-9));
+    }
+}

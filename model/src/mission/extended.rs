@@ -1,0 +1,34 @@
+//! The loader of missions that may use the extension keys of [`crate::ext`].
+
+use std::path::Path;
+
+use super::error::MissionError;
+use super::parse::{document, parse_doc, read_text};
+use super::reader::Reader;
+use super::Mission;
+use crate::ext::{parse::read, Extensions};
+
+/// Read, parse and validate a mission file that may use extension keys; for a base
+/// file the extensions are [`Extensions::none`] and the mission is what [`super::load`]
+/// gives.
+pub fn load_extended(path: &Path) -> Result<(Mission, Extensions), MissionError> {
+    let (text, origin) = read_text(path)?;
+    parse_extended_str(&text, &origin)
+}
+
+/// [`load_extended`] on text; `origin` names it in errors.
+pub fn parse_extended_str(text: &str, origin: &str) -> Result<(Mission, Extensions), MissionError> {
+    let doc = document(text, origin)?;
+    let mut rd = Reader::new(origin, text);
+    rd.extended = true;
+    let mission = parse_doc(&doc, &mut rd, origin);
+    if !rd.problems.is_empty() {
+        return Err(MissionError::Invalid(rd.problems));
+    }
+    let ext = read(&doc, &mut rd, &mission);
+    if rd.problems.is_empty() {
+        Ok((mission, ext))
+    } else {
+        Err(MissionError::Invalid(rd.problems))
+    }
+}

@@ -1,0 +1,155 @@
+//! The extension keys (rover_model::ext): the base loader refuses them one problem per
+//! key, the extended loader reads them, base files mean the same under both loaders,
+//! and every validation rule of the extension keys names its entry.
+
+use std::path::Path;
+
+use rover_model::ext::Extensions;
+use rover_model::mission::{load, load_extended, parse_extended_str, parse_str};
+
+const BASE: &str = r#"
+quality_levels = 2
+[[resource]]
+name = "time"
+initial = 10
+[[resource]]
+name = "energy"
+initial = 5
+CAPACITY
+[[activity]]
+name = "a"
+reward = [0.0, 1.0]
+[[activity.level]]
+name = "l1"
+LEVEL
+[[activity.level.module]]
+name = "m"
+outcomes = [ { q = 1, p = 1.0, use = [2, 1] ROW } ]
+[[plan]]
+activity = "a"
+"#;
+
+fn text(capacity: &str, level: &str, row: &str) -> String {
+    BASE.replace("CAPACITY", capacity)
+        .replace("LEVEL", level)
+        .replace("ROW", row)
+}
+
+fn messages(e: &rover_model::mission::MissionError) -> Vec<String> {
+    e.problems().iter().map(|p| p.to_string()).collect()
+}
+
+#[test]
+fn base_loader_refuses_each_extension_key_once() {
+    let t = text(
+        "capacity = 9",
+        "abort = true\nretries = 2",
+        ", renew = [0, 3]",
+    );
+    let e = parse_str(&t, "x.toml").expect_err("extension keys must be refused");
+    let m = messages(&e);
+    assert_eq!(m.len(), 4, "{m:#?}");
+    for key in ["capacity", "abort", "retries", "renew"] {
+        let hits: Vec<_> = m
+            .iter()
+            .filter(|l| l.contains(&format!("`{key}` is an extension key")))
+            .collect();
+        assert_eq!(hits.len(), 1, "{key}: {m:#?}");
+        assert!(hits[0].starts_with("x.toml:"), "{}", hits[0]);
+    }
+    assert!(m.iter().any(|l| l.contains("resource \"energy\"")));
+    assert!(m
+        .iter()
+        .any(|l| l.contains("activity \"a\" / level \"l1\" / module \"m\" / outcome row 1")));
+}
+
+#[test]
+fn extended_loader_reads_the_keys() {
+    let t = text(
+        "capacity = 9",
+        "abort = true\nretries = 2",
+        ", renew = [0, 3]",
+    );
+    let (m, ext) = parse_extended_str(&t, "x.toml").expect("valid extended file");
+    assert!(ext.fits(&m));
+    assert_eq!(ext.capacity, vec![10, 9]);
+    assert_eq!(ext.renewable, vec![false, true]);
+    let l = ext.level(0, 0);
+    assert!(l.abort);
+    assert_eq!(l.retries, 2);
+    assert_eq!(ext.renew(0, 0, 1, 0), Some(&[0u64, 3][..]));
+    assert_eq!(ext.renew(0, 0, 0, 0), None, "skip renews nothing");
+    assert_eq!(ext.keys_used(), vec!["renewable", "abort", "retries"]);
+    // The base part is what the base loader gives for the file without the keys.
+    assert_eq!(
+        m,
+        parse_str(&text("", "", ""), "x.toml").expect("base file")
+    );
+}
+
+#[test]
+fn base_files_mean_the_same_under_both_loaders() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../missions");
+    let mut n = 0;
+    for entry in std::fs::read_dir(&dir).expect("missions dir") {
+        let path = entry.expect("entry").path();
+        let name = path
+            .file_name()
+            .and_then(|n| n.to_str())
+            .unwrap_or("")
+            .to_string();
+        if !name.ends_with(".toml") {
+            continue;
+        }
+        let (m, ext) = load_extended(&path).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert!(ext.fits(&m), "{name}");
+        if name.starts_with("ext-") {
+            assert!(!ext.is_none(), "{name} should use an extension");
+            let e = load(&path).expect_err("base loader refuses extension files");
+            assert!(e.to_string().contains("is an extension key"), "{name}: {e}");
+        } else {
+            assert_eq!(ext, Extensions::none(&m), "{name}");
+            assert_eq!(load(&path).expect("base file"), m, "{name}");
+            n += 1;
+        }
+    }
+    assert!(n >= 3);
+}
+
+fn one_problem(t: &str, needle: &str) {
+    let e = parse_extended_str(t, "x.toml").expect_err("invalid");
+    let m = messages(&e);
+    assert_eq!(m.len(), 1, "{m:#?}");
+    assert!(m[0].contains(needle), "{m:#?} should mention {needle:?}");
+    assert!(m[0].starts_with("x.toml:"), "{}", m[0]);
+}
+
+#[test]
+fn extension_values_are_validated() {
+    one_problem(&text("capacity = 4", "", ""), "below `initial` = 5");
+    one_problem(&text("capacity = -1", "", ""), "non-negative integer");
+    one_problem(&text("", "", ", renew = [0, 3]"), "no `capacity`");
+    one_problem(
+        &text("capacity = 9", "", ", renew = [0]"),
+        "`renew` has 1 values",
+    );
+    one_problem(
+        &text("capacity = 9", "", ", renew = [0, 1.5]"),
+        "`renew` element 2",
+    );
+    one_problem(&text("", "abort = 1", ""), "`abort` must be true or false");
+    one_problem(&text("", "retries = 17", ""), "out of range 0..=16");
+    one_problem(&text("", "retries = -2", ""), "non-negative integer");
+    one_problem(&text("", "retry = 2", ""), "unknown key `retry`");
+    one_problem(
+        &text("capacity = 9223372036854775807", "", ""),
+        "too large to index",
+    );
+}
+
+#[test]
+fn base_problems_come_first_and_still_name_entries() {
+    let t = text("capacity = 9", "", ", renew = [0, 3]").replace("p = 1.0", "p = 0.5");
+    let e = parse_extended_str(&t, "x.toml").expect_err("probabilities do not sum to 1");
+    assert!(e.to_string().contains("sum to 0.5"), "{e}");
+}
