@@ -41,9 +41,9 @@ fn check(mission: &str) {
     assert_eq!(s["decisions"].as_u64(), Some(j.decisions));
 }
 
-// One test per shipped mission. The long plans (36 and 100 steps: 30k-100k journaled,
-// fsync'd steps for 400 runs) take minutes on a loaded machine; they are ignored by
-// default and run with `cargo test --release --test e2e_exact -- --ignored`.
+// One test per shipped base mission. The long plans (36 and 100 steps: 30k-100k
+// journaled, fsync'd steps for 400 runs) take about 40 s together on an idle 2-core
+// machine, minutes on a loaded one.
 #[test]
 fn picture_demo() {
     check("picture-demo");
@@ -70,13 +70,11 @@ fn risky() {
 }
 
 #[test]
-#[ignore = "long: 36 plan steps x 400 runs"]
 fn tight_long() {
     check("tight-long");
 }
 
 #[test]
-#[ignore = "long: 100 plan steps x 400 runs"]
 fn sol_100() {
     check("sol-100");
 }
