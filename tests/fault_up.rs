@@ -165,7 +165,12 @@ fn run_with_kills(
         summary["kills"].as_u64().unwrap() >= kills.saturating_sub(1),
         "{summary}"
     );
-    assert!(summary["restarts"].as_u64().unwrap() >= summary["kills"].as_u64().unwrap());
+    // Every kill is restarted, except one that lands while `rover up` is already
+    // stopping the set after the last episode: that process is not needed any more.
+    assert!(
+        summary["restarts"].as_u64().unwrap() + 1 >= summary["kills"].as_u64().unwrap(),
+        "{summary}"
+    );
     let facts = check_run_dir(&run_dir, runs);
     check_summary(&summary, &facts);
     // Kills do not bias the reward: within 5 standard errors of the expected value.
@@ -211,7 +216,9 @@ fn any_process_killed_every_fraction_of_a_second() {
     run_with_kills(
         "kill-any",
         &["executive", "controller", "sim", "compiler"],
-        20,
+        // 40 kills about 150 ms apart need about 6 s of mission: 200 episodes of the
+        // default sol, at about 0.05-0.1 s each on an idle machine.
+        200,
         150,
         40,
     );
