@@ -6,6 +6,7 @@
 //! change. Every published library is also saved to the library store on disk.
 
 mod exact;
+pub mod ext;
 mod policy;
 mod publish;
 mod regions;

@@ -6,8 +6,10 @@
 
 mod admit;
 mod decide;
+pub mod ext;
 pub mod journal;
 pub mod record;
+pub mod repair;
 mod run;
 pub mod state;
 

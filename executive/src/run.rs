@@ -1,5 +1,8 @@
 //! The executive's main loop: episodes, activities, levels.
 
+mod ext;
+mod repair;
+
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
@@ -25,7 +28,11 @@ const IDLE: Duration = Duration::from_millis(50);
 
 struct Exec<'m> {
     args: Args,
+    /// The mission as the file says; messages are checked against `rm.wire`.
     mission: &'m Mission,
+    rm: &'m rover_model::ext_wire::RoleMission,
+    /// Check the plan for repair at the next activity boundary (`run/repair.rs`).
+    repair_check: bool,
     hash: u64,
     grid: Grid,
     stop: StopFlag,
@@ -44,8 +51,13 @@ struct Exec<'m> {
 
 pub(crate) fn run(args: Args) -> anyhow::Result<()> {
     let stop = StopFlag::install().context("installing signal handlers")?;
-    let (mission, hash) = args.role.load_mission().context("loading the mission")?;
-    let grid = Grid::new(&mission);
+    let rm = args
+        .role
+        .load_role_mission()
+        .context("loading the mission")?;
+    let (mission, hash) = (rm.mission.clone(), rm.hash);
+    // The wire mission's grid: the extended grid up to the capacities (issue 8).
+    let grid = Grid::new(&rm.wire);
     let ns = args.role.namespace()?;
     rover_model::transport::set_process_wait_mode(args.role.wait);
     std::fs::create_dir_all(&args.role.run_dir)
@@ -110,6 +122,8 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
         )?,
         args,
         mission: &mission,
+        repair_check: state.last_update_id != 0,
+        rm: &rm,
         hash,
         grid,
         stop,
@@ -123,7 +137,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
 
 impl Exec<'_> {
     fn ex(&self) -> Expect<'_> {
-        Expect::new(self.mission, self.hash)
+        Expect::new(&self.rm.wire, self.hash)
     }
 
     fn record(&mut self, rec: Record) -> anyhow::Result<()> {
@@ -167,7 +181,7 @@ impl Exec<'_> {
             resources: &probe_budget,
         };
         let stop = self.stop.clone();
-        let ex = Expect::new(self.mission, ex_hash);
+        let ex = Expect::new(&self.rm.wire, ex_hash);
         let ok = self.decider.wait_for_controller(
             &ex,
             &q,
@@ -181,7 +195,7 @@ impl Exec<'_> {
             );
         }
         self.decider
-            .refresh_library(self.mission, self.hash, &self.grid)?;
+            .refresh_library(&self.rm.wire, self.hash, &self.grid)?;
         info!(
             "executive connected on {}: {} runs, deadline {} us, wait {}",
             self.args.role.ns,
@@ -243,6 +257,10 @@ impl Exec<'_> {
             }
             if self.state.level == 0 && self.state.in_flight.is_none() {
                 self.take_plan_updates()?;
+                if self.repair_if_needed()? {
+                    self.publish(RunState::Running)?;
+                    self.sync_plan()?;
+                }
                 self.publish(RunState::Running)?;
                 self.sync_region()?;
                 if self.state.position >= self.state.plan.len() {
@@ -283,10 +301,13 @@ impl Exec<'_> {
     }
 
     fn step(&mut self, entry: &PlanEntry) -> anyhow::Result<()> {
+        if self.rm.extended() {
+            return self.ext_step(entry);
+        }
         let t0 = Instant::now();
         heartbeat::beat();
         self.decider
-            .refresh_library(self.mission, self.hash, &self.grid)?;
+            .refresh_library(&self.rm.wire, self.hash, &self.grid)?;
         let (activity, level, quality) = (entry.activity, self.state.level, self.state.quality);
         let flight = match self.state.in_flight.clone() {
             Some(f) => {
@@ -308,7 +329,7 @@ impl Exec<'_> {
                 };
                 let (mission, grid) = (self.mission, &self.grid);
                 let (left, gb) = (self.state.resources.clone(), self.state.budget.clone());
-                let ex = Expect::new(mission, self.hash);
+                let ex = Expect::new(&self.rm.wire, self.hash);
                 let d = self.decider.decide(&ex, &q, || {
                     conservative(mission, grid, activity, level, quality, &left, &gb)
                 })?;
@@ -399,6 +420,14 @@ impl Exec<'_> {
             .map(|(&b, &u)| b.saturating_sub(u))
             .collect();
         let budget = budget_after(&self.grid, &self.state.budget, &used, &after);
+        self.note_perturbation(
+            activity,
+            level,
+            flight.module,
+            flight.quality_in,
+            out.quality_out,
+            &used,
+        );
         let step = Step {
             episode: self.state.episode,
             position: self.state.position as u32,
@@ -427,7 +456,7 @@ impl Exec<'_> {
         let resend = Duration::from_millis(self.args.resend_ms.max(1));
         loop {
             self.commands.send(cmd)?;
-            let ex = Expect::new(self.mission, self.hash);
+            let ex = Expect::new(&self.rm.wire, self.hash);
             let (outcomes, rejected) = (&self.outcomes, &mut self.rejected);
             let got = self
                 .waiter
@@ -515,6 +544,9 @@ impl Exec<'_> {
             changed = true;
         }
         if changed {
+            // Before the plan is announced, so the set sees the repaired plan only.
+            self.repair_check = true;
+            self.repair_if_needed()?;
             self.publish(RunState::Running)?;
             self.sync_plan()?;
         }
@@ -535,7 +567,7 @@ impl Exec<'_> {
             self.state.position as u32,
         );
         let limit = Duration::from_millis(self.args.region_sync_ms);
-        let ex = Expect::new(self.mission, self.hash);
+        let ex = Expect::new(&self.rm.wire, self.hash);
         let (acks, rejected) = (&self.acks, &mut self.rejected);
         let start = Instant::now();
         let mut ack = None;
@@ -567,7 +599,7 @@ impl Exec<'_> {
         let start = Instant::now();
         while self.decider.lib.epoch() < ack.epoch && start.elapsed() < limit {
             self.decider
-                .refresh_library(self.mission, self.hash, &self.grid)?;
+                .refresh_library(&self.rm.wire, self.hash, &self.grid)?;
             let libs = &self.decider.libs;
             self.waiter
                 .wait_until(Duration::from_millis(5), || libs.has_data().unwrap_or(true))?;
@@ -588,7 +620,7 @@ impl Exec<'_> {
         let limit = Duration::from_millis(self.args.plan_sync_ms);
         while start.elapsed() < limit && !self.stop.stopped() {
             self.decider
-                .refresh_library(self.mission, self.hash, &self.grid)?;
+                .refresh_library(&self.rm.wire, self.hash, &self.grid)?;
             if self.decider.lib.held.as_ref().map(|h| h.plan_version()) == Some(want) {
                 info!(
                     "executive: library for plan version {want} in force after {:?}",

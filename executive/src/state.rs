@@ -33,6 +33,8 @@ pub struct State {
     /// Levels done in the activity under way.
     pub level: usize,
     pub quality: usize,
+    /// Attempts already made at the level under way (extension `retries`; else 0).
+    pub attempt: usize,
     /// Resources actually left (base units); never negative.
     pub resources: Vec<u64>,
     /// Conservative grid budget (grid units): what the policies were compiled for.
@@ -56,6 +58,7 @@ impl State {
             position: 0,
             level: 0,
             quality: 0,
+            attempt: 0,
             resources: mission.initial(),
             budget: initial_budget(mission, grid),
             reward: 0.0,
@@ -77,6 +80,7 @@ impl State {
                 self.position = 0;
                 self.level = 0;
                 self.quality = 0;
+                self.attempt = 0;
                 self.resources = mission.initial();
                 self.budget = initial_budget(mission, grid);
                 self.reward = 0.0;
@@ -134,25 +138,32 @@ impl State {
                 self.budget = budget_after.clone();
                 self.quality = *quality_out as usize;
                 self.level += 1;
+                self.attempt = 0;
             }
             Record::ActivityDone { reward, .. } => {
                 self.reward += reward;
                 self.position += 1;
                 self.level = 0;
                 self.quality = 0;
+                self.attempt = 0;
             }
             Record::EpisodeEnd { .. } => {
                 self.in_episode = false;
                 self.episodes_done += 1;
                 self.episode += 1;
             }
+            Record::Ext(e) => crate::ext::apply(self, e),
         }
     }
 }
 
+/// The grid point of the allocation: the top of the grid for a base mission; below it
+/// when the grid reaches up to a renewable resource's capacity (extensions).
 pub fn initial_budget(mission: &Mission, grid: &Grid) -> Vec<u64> {
-    let _ = mission;
-    grid.dims.iter().map(|&d| (d - 1) as u64).collect()
+    grid.point(&mission.initial())
+        .into_iter()
+        .map(|p| p as u64)
+        .collect()
 }
 
 /// The budget after using `used`: the grid model's `g - ceil(use/step)`, never above

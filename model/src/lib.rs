@@ -6,6 +6,7 @@
 //! lives here and nowhere else.
 
 pub mod ext;
+pub mod ext_wire;
 pub mod grid;
 pub mod heartbeat;
 pub mod library;

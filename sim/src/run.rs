@@ -40,7 +40,12 @@ struct Hardware {
 
 pub(crate) fn run(args: Args) -> anyhow::Result<()> {
     let stop = StopFlag::install().context("installing signal handlers")?;
-    let (mission, hash) = args.role.load_mission().context("loading the mission")?;
+    // The wire mission: the real one for a base file (extensions: `crate::ext`).
+    let rm = args
+        .role
+        .load_role_mission()
+        .context("loading the mission")?;
+    let (mission, hash) = (rm.wire.clone(), rm.hash);
     let scenario = match &args.scenario {
         Some(p) => Scenario::load(p, &mission)?,
         None => Scenario::default(),
@@ -106,10 +111,14 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
                     "sim: command {} is a repeat; answering the recorded outcome",
                     cmd.command_id
                 );
-                outcomes.send(o)?;
+                outcomes.send(&crate::ext::with_renewal(&rm, seed, &cmd, *o))?;
                 continue;
             }
-            let out = execute(&mission, &scenario, seed, &cmd, &mut hw, args.speed);
+            let mut out = execute(&mission, &scenario, seed, &cmd, &mut hw, args.speed);
+            if rm.extended() {
+                out = crate::ext::with_renewal(&rm, seed, &cmd, out);
+                hw.left = crate::ext::left_after(&rm, &cmd, &out);
+            }
             let rec = Executed {
                 command_id: cmd.command_id,
                 episode: cmd.episode,
@@ -201,5 +210,7 @@ fn to_outcome(r: &Executed, hash: u64, n: usize) -> Outcome {
         n_resources: n as u32,
         used: r.used,
         sim_time_us: r.sim_time_us,
+        // Not journaled: `crate::ext::with_renewal` re-derives it on a repeat.
+        renewed: [0; MAX_RESOURCES],
     }
 }

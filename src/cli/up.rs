@@ -6,6 +6,7 @@
 //! prints the summary, computed from the executive's journal (`RUN_DIR/journal`), also
 //! written to `RUN_DIR/summary.json`.
 
+mod ext;
 mod monitor;
 mod report;
 mod setup;

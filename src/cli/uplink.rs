@@ -67,12 +67,15 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             .ok_or_else(|| user_error("no running set found under runs/; give --run-dir"))?,
     };
     let (ns, mission_path) = read_set(&run_dir)?;
-    let m = mission::load(&mission_path).map_err(|e| user_error(format!("{e}")))?;
+    // Extension files too (issue 8): the set runs on their wire mission and hash.
+    let rm =
+        rover_model::ext_wire::load(Some(&mission_path)).map_err(|e| user_error(format!("{e}")))?;
+    let m = rm.wire.clone();
     let text = std::fs::read_to_string(&args.plan)
         .map_err(|e| user_error(format!("cannot read plan {}: {e}", args.plan.display())))?;
     let plan = mission::plan_from_str(&text, &args.plan.display().to_string(), &m)
         .map_err(|e| user_error(format!("{e}")))?;
-    let hash = m.model_hash();
+    let hash = rm.hash;
     let now = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .unwrap_or_default();
@@ -97,10 +100,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         }
         let got = waiter.wait_for(
             Duration::from_millis(100),
-            || -> anyhow::Result<Option<Progress>> {
+            || -> anyhow::Result<Option<(Progress, Vec<rover_model::PlanEntry>)>> {
                 while let Some(p) = progress.try_recv()? {
-                    if p.validate(&ex).is_ok() && p.last_update_id == update_id {
-                        return Ok(Some(p));
+                    match p.validate(&ex) {
+                        Ok(inforce) if p.last_update_id == update_id => {
+                            return Ok(Some((p, inforce)))
+                        }
+                        _ => {}
                     }
                 }
                 Ok(None)
@@ -112,14 +118,26 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         let _ = sender.update_connections();
     };
     match applied {
-        Some(p) => {
+        Some((p, inforce)) => {
+            // The executive may have repaired an infeasible update (issue 8): the plan
+            // in force then differs from what was sent.
+            let rest = inforce.get(p.plan_position as usize..).unwrap_or_default();
+            let repaired = rest != plan.as_slice();
             if args.json {
                 println!(
                     "{}",
                     serde_json::json!({"applied": true, "update_id": update_id, "plan_version": p.plan_version,
-                        "position": p.plan_position, "activities": plan.len()})
+                        "position": p.plan_position, "activities": plan.len(), "repaired": repaired,
+                        "activities_in_force": rest.len()})
                 );
             } else {
+                if repaired {
+                    println!(
+                        "the executive repaired the update (see its log and the summary's repairs): {} of {} activities in force",
+                        rest.len(),
+                        plan.len()
+                    );
+                }
                 println!(
                     "plan update {update_id} applied at plan position {} ({} activities, plan version {})",
                     p.plan_position,

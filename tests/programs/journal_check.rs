@@ -78,6 +78,11 @@ pub fn check_run_dir(run_dir: &Path, runs: u64) -> JournalFacts {
                 plan = p.iter().map(|(a, _)| *a as usize).collect();
             }
             Record::Commanded { .. } => {}
+            // Extension steps and plan repairs (issue 8): a repair replaces the plan.
+            Record::Ext(rover_executive::ext::ExtRecord::Repair(r)) => {
+                plan = r.plan.iter().map(|(a, _)| *a as usize).collect();
+            }
+            Record::Ext(_) => {}
             Record::Step(s) => {
                 assert_eq!(
                     Some(s.episode),

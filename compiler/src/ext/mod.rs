@@ -11,6 +11,7 @@
 //! - [`solve_file`]: both on a mission file, with timings and policy sizes.
 
 mod evaluate;
+pub mod export;
 mod model;
 mod report;
 mod solve;

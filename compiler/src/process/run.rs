@@ -32,12 +32,19 @@ struct Seen {
 
 enum Mode {
     Exact(ExactCache),
+    /// An extension mission (issue 8): exact only, see `super::ext`.
+    Ext(Box<super::ext::ExtCache>),
     Regions(Box<RegionStore>),
 }
 
 pub(crate) fn run(args: Args) -> anyhow::Result<()> {
     let stop = StopFlag::install().context("installing signal handlers")?;
-    let (mission, hash) = args.role.load_mission().context("loading the mission")?;
+    let rm = args
+        .role
+        .load_role_mission()
+        .context("loading the mission")?;
+    // The wire mission (the mission itself for a base file, see `ext_wire`).
+    let (mission, hash) = (rm.wire.clone(), rm.hash);
     let policy = Policy::parse(&args.policy)?;
     let grid = Grid::new(&mission);
     let ns = args.role.namespace()?;
@@ -45,6 +52,8 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
     let run_dir = args.role.run_dir.clone();
     std::fs::create_dir_all(&run_dir).ok();
     let mut mode = match policy {
+        Policy::Exact if rm.extended() => Mode::Ext(Box::new(super::ext::ExtCache::new(rm))),
+        Policy::Regions { .. } if rm.extended() => anyhow::bail!(super::ext::REGIONS_REFUSED),
         Policy::Exact => Mode::Exact(ExactCache::default()),
         Policy::Regions { n, estimator } => Mode::Regions(Box::new(regions::load_or_build(
             &mission,
@@ -156,7 +165,7 @@ fn wanted(
         return Some("start-up".into());
     };
     match mode {
-        Mode::Exact(_) => (seen.plan_version != last.plan_version).then(|| {
+        Mode::Exact(_) | Mode::Ext(_) => (seen.plan_version != last.plan_version).then(|| {
             format!(
                 "plan version {} -> {}",
                 last.plan_version, seen.plan_version
@@ -198,6 +207,11 @@ fn build(
             let blob = exact::library(mission, grid, hash, epoch, &seen.plan, sol)?;
             Ok((blob, 0, LibraryMode::ExactPerPosition))
         }
+        Mode::Ext(cache) => Ok((
+            cache.library(epoch, &seen.plan)?,
+            0,
+            LibraryMode::ExactPerPosition,
+        )),
         Mode::Regions(store) => {
             let region = region_now(store, mission, grid, seen).unwrap_or(0);
             let blob = store.library(region, epoch)?;

@@ -59,7 +59,7 @@ impl OutcomeStatus {
 /// What executing command `command_id` did.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
-#[type_name("rover.Outcome.v1")]
+#[type_name("rover.Outcome.v2")]
 pub struct Outcome {
     pub version: u32,
     pub status: u32,
@@ -71,6 +71,9 @@ pub struct Outcome {
     pub used: [u64; MAX_RESOURCES],
     /// The sim's hardware clock after the module (microseconds of simulated time).
     pub sim_time_us: u64,
+    /// Renewed amounts (extension `renew`, issue 8; base units, before the capacity
+    /// clamp the executive applies); zero for base missions and aborted modules.
+    pub renewed: [u64; MAX_RESOURCES],
 }
 
 impl Command {
@@ -109,7 +112,14 @@ impl Outcome {
             n_resources: cmd.n_resources,
             used: super::to_wire(used),
             sim_time_us,
+            renewed: [0; MAX_RESOURCES],
         }
+    }
+
+    /// The same outcome with the renewal of an extended mission.
+    pub fn with_renewed(mut self, renewed: &[u64]) -> Outcome {
+        self.renewed = super::to_wire(renewed);
+        self
     }
 
     pub fn status(&self) -> Option<OutcomeStatus> {
@@ -136,6 +146,13 @@ impl Outcome {
             let limit = if i < n { cmd.resources_before[i] } else { 0 };
             if self.used[i] > limit {
                 return Err(MsgError::out_of_range("resource used", self.used[i], limit));
+            }
+            if i >= n && self.renewed[i] != 0 {
+                return Err(MsgError::out_of_range(
+                    "resource renewed",
+                    self.renewed[i],
+                    0,
+                ));
             }
         }
         Ok(status)

@@ -6,7 +6,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use super::{Namespace, TransportError, WaitMode};
-use crate::mission::{self, Mission, MissionError};
+use crate::mission::{Mission, MissionError};
 
 /// Options common to `rover executive|controller|sim|compiler`.
 #[derive(clap::Args, Debug, Clone)]
@@ -38,13 +38,16 @@ impl RoleArgs {
     }
 
     /// Load the mission (file or embedded default) and its model hash.
+    /// An extended file (issue 8) gives its wire mission and hash (`crate::ext_wire`):
+    /// what every message and library is checked against.
     pub fn load_mission(&self) -> Result<(Mission, u64), MissionError> {
-        let m = match &self.mission {
-            Some(p) => mission::load(p)?,
-            None => mission::parse_str(mission::DEFAULT_MISSION, mission::DEFAULT_MISSION_ORIGIN)?,
-        };
-        let h = m.model_hash();
-        Ok((m, h))
+        let rm = self.load_role_mission()?;
+        Ok((rm.wire, rm.hash))
+    }
+
+    /// The mission with its extensions and wire mission (`crate::ext_wire`).
+    pub fn load_role_mission(&self) -> Result<crate::ext_wire::RoleMission, MissionError> {
+        crate::ext_wire::load(self.mission.as_deref())
     }
 
     /// The arguments as a command line (for the supervisor).

@@ -30,7 +30,7 @@ pub fn run_set(args: &Args, set: &Set) -> anyhow::Result<SetOutcome> {
     let node = create_node(Role::Monitor).context("creating the monitor's iceoryx2 node")?;
     let progress = Receiver::<Progress>::open(&node, &ns, Topic::PROGRESS)?;
     let waiter = Waiter::open(&node, &ns, Role::Monitor, WaitMode::Block, Duration::ZERO)?;
-    let ex = Expect::new(&set.mission, set.hash);
+    let ex = Expect::new(&set.rm.wire, set.hash);
     let start = Instant::now();
     let mut sup = Supervisor::start(&set.run_dir, set.roles.clone(), RestartPolicy::default())
         .context("starting the process set")?;

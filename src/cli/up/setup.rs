@@ -11,7 +11,11 @@ use crate::cli::user_error;
 use crate::supervisor::RoleSpec;
 
 pub struct Set {
+    /// The mission as the file says.
     pub mission: Mission,
+    /// Its extensions and wire mission (issue 8; `wire == mission` for a base file).
+    pub rm: rover_model::ext_wire::RoleMission,
+    /// The wire hash every message carries.
     pub hash: u64,
     pub run_dir: PathBuf,
     pub ns: String,
@@ -37,9 +41,12 @@ pub fn prepare(args: &Args) -> anyhow::Result<Set> {
             mission::DEFAULT_MISSION_ORIGIN.to_string(),
         ),
     };
-    let m = mission::parse_str(&text, &origin).map_err(|e| user_error(format!("{e}")))?;
-    rover_compiler::process::Policy::parse(&args.policy)
+    let rm =
+        rover_model::ext_wire::parse(&text, &origin).map_err(|e| user_error(format!("{e}")))?;
+    let m = rm.mission.clone();
+    let policy = rover_compiler::process::Policy::parse(&args.policy)
         .map_err(|e| user_error(format!("{e:#}")))?;
+    super::ext::check_policy(&rm, policy)?;
     if args.runs == 0 {
         return Err(user_error("--runs must be at least 1"));
     }
@@ -134,9 +141,10 @@ pub fn prepare(args: &Args) -> anyhow::Result<Set> {
         serde_json::to_string_pretty(&set_json)?,
     )
     .context("writing set.json")?;
-    let hash = m.model_hash();
+    let hash = rm.hash;
     Ok(Set {
         mission: m,
+        rm,
         hash,
         run_dir,
         ns,

@@ -60,6 +60,11 @@ pub struct Summary {
     pub pids: serde_json::Value,
     /// Single run only: what each activity did.
     pub activities: Vec<ActivityLine>,
+    /// Extension missions only (issue 8): what renewals, aborts and retries did.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub extensions: Option<super::ext::ExtSummary>,
+    /// Plan repairs by the executive (issue 8), with what was dropped and why.
+    pub repairs: Vec<super::ext::RepairLine>,
 }
 
 fn percentiles(h: &Histogram<u64>) -> Percentiles {
@@ -99,9 +104,30 @@ pub fn build(args: &Args, set: &Set, out: &SetOutcome) -> anyhow::Result<Summary
     let mut lat = Histogram::<u64>::new_with_bounds(1, 3_600_000_000_000, 3)?;
     let mut step = Histogram::<u64>::new_with_bounds(1, 3_600_000_000_000, 3)?;
     let mut activities: Vec<ActivityLine> = Vec::new();
-    let mut current: Vec<&Step> = Vec::new();
+    let mut current: Vec<Step> = Vec::new();
+    let mut ext = super::ext::ExtSummary::new(&set.rm);
+    let mut repairs = Vec::new();
     for r in &rec.records {
-        match r {
+        // An extension step counts as a step; it and a repair also feed the extra keys.
+        let r = match r {
+            Record::Ext(e) => match super::ext::step_of(e) {
+                Some(es) => {
+                    if let Some(x) = ext.as_mut() {
+                        x.absorb(es);
+                    }
+                    std::borrow::Cow::Owned(Record::Step(es.step.clone()))
+                }
+                None => {
+                    if let rover_executive::ext::ExtRecord::Repair(rp) = e {
+                        plan_updates += 1;
+                        repairs.push(super::ext::repair_line(m, rp));
+                    }
+                    continue;
+                }
+            },
+            other => std::borrow::Cow::Borrowed(other),
+        };
+        match r.as_ref() {
             Record::Step(s) => {
                 decisions += 1;
                 if s.source != DecisionSource::Controller {
@@ -120,7 +146,7 @@ pub fn build(args: &Args, set: &Set, out: &SetOutcome) -> anyhow::Result<Summary
                 }
                 step.saturating_record(s.step_ns.max(1));
                 if s.episode == 0 {
-                    current.push(s);
+                    current.push(s.clone());
                 }
             }
             Record::ActivityDone {
@@ -131,7 +157,7 @@ pub fn build(args: &Args, set: &Set, out: &SetOutcome) -> anyhow::Result<Summary
                 reward,
             } => {
                 let a = &m.activities[*activity as usize];
-                let steps: Vec<&&Step> =
+                let steps: Vec<&Step> =
                     current.iter().filter(|s| s.position == *position).collect();
                 activities.push(ActivityLine {
                     position: *position,
@@ -207,6 +233,8 @@ pub fn build(args: &Args, set: &Set, out: &SetOutcome) -> anyhow::Result<Summary
         } else {
             Vec::new()
         },
+        extensions: ext,
+        repairs,
     })
 }
 
@@ -215,6 +243,9 @@ pub fn build(args: &Args, set: &Set, out: &SetOutcome) -> anyhow::Result<Summary
 /// controller in regions mode.
 fn expected_value(args: &Args, set: &Set) -> Option<f64> {
     let m = &set.mission;
+    if set.rm.extended() {
+        return super::ext::expected_value(&set.rm);
+    }
     let grid = Grid::new(m);
     let r0 = grid.flat(&grid.point(&m.initial()));
     match Policy::parse(&args.policy).ok()? {
