@@ -1,0 +1,234 @@
+//! Extension missions through the real process set (issue 8): `rover up M --policy
+//! exact` on the renewable, abort and retry missions. The Monte-Carlo mean of 400 runs
+//! lies within 4 standard errors of the extended solver's exact value; the journal's
+//! resource accounting follows the extension semantics (renewals clamped at the
+//! capacity, aborts spending what was left, never negative); `--policy regions:N` is
+//! refused; and a mission whose executive and sim are SIGKILLed mid-run still
+//! completes every run with the same accounting and an unbiased mean.
+
+mod e2e_common;
+use e2e_common::*;
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use rover_executive::ext::ExtRecord;
+use rover_executive::record::Record;
+
+/// Journal invariants of an extension mission: per episode, every extension step
+/// starts from the previous step's resources, ends at `min(before - used + renewed,
+/// capacity)`, never above the capacity; aborted steps have quality 0 and renew
+/// nothing; each (episode, position, level, attempt) is journaled once.
+fn check_ext_journal(records: &[Record], mission: &Path) -> (u64, u64) {
+    let rm = rover_model::ext_wire::load(Some(mission)).unwrap();
+    let cap = rm.ext.capacity.clone();
+    let mut left = rm.mission.initial();
+    let mut seen = std::collections::BTreeSet::new();
+    let (mut steps, mut aborted) = (0u64, 0u64);
+    for r in records {
+        match r {
+            Record::EpisodeStart { .. } => left = rm.mission.initial(),
+            Record::Step(_) => panic!("a base step in an extension mission's journal"),
+            Record::Ext(ExtRecord::Step(e)) => {
+                let s = &e.step;
+                assert!(
+                    seen.insert((s.episode, s.position, s.level, e.attempt)),
+                    "attempt journaled twice: {e:?}"
+                );
+                for k in 0..left.len() {
+                    assert!(
+                        s.used[k] <= left[k],
+                        "used more than left: {e:?} (left {left:?})"
+                    );
+                    let want = (left[k] - s.used[k] + e.renewed[k]).min(cap[k]);
+                    assert_eq!(s.resources_after[k], want, "accounting of {e:?}");
+                    assert!(s.resources_after[k] <= cap[k]);
+                }
+                if s.status == rover_model::msg::OutcomeStatus::Aborted as u32 {
+                    aborted += 1;
+                    assert_eq!(s.quality_out, 0);
+                    assert!(e.renewed.iter().all(|&x| x == 0));
+                }
+                left = s.resources_after.clone();
+                steps += 1;
+            }
+            Record::EpisodeEnd { resources_left, .. } => assert_eq!(resources_left, &left),
+            _ => {}
+        }
+    }
+    (steps, aborted)
+}
+
+fn check(mission: &str) -> serde_json::Value {
+    let dir = run_dir(&format!("ext-{mission}"));
+    let path = root().join("missions").join(format!("{mission}.toml"));
+    let s = up(
+        &[
+            path.to_str().unwrap(),
+            "--policy",
+            "exact",
+            "--runs",
+            "400",
+            "--seed",
+            "11",
+        ],
+        &dir,
+    );
+    let (mean, se, ev) = (
+        f(&s, "mean_reward"),
+        f(&s, "stderr"),
+        f(&s, "expected_value"),
+    );
+    eprintln!(
+        "{mission}: mean {mean:.4} ± {se:.4}, exact extended value {ev:.4}, z = {:.2}; {}",
+        (mean - ev) / se.max(1e-12),
+        s["extensions"]
+    );
+    let rm = rover_model::ext_wire::load(Some(&path)).unwrap();
+    let exact = rover_compiler::ext::solve(&rm.mission, &rm.ext)
+        .unwrap()
+        .value;
+    assert!(
+        (ev - exact).abs() < 1e-9,
+        "summary's expected value {ev} vs {exact}"
+    );
+    assert_eq!(s["runs"].as_u64(), Some(400));
+    assert!(
+        (mean - ev).abs() <= 4.0 * se + 1e-9,
+        "{mission}: mean {mean} vs expected {ev}, stderr {se}"
+    );
+    let records = journal(&dir);
+    let (steps, aborted) = check_ext_journal(&records, &path);
+    assert_eq!(s["decisions"].as_u64(), Some(steps));
+    assert_eq!(s["extensions"]["attempts"].as_u64(), Some(steps));
+    assert_eq!(s["extensions"]["aborted"].as_u64(), Some(aborted));
+    s
+}
+
+#[test]
+fn renewable_matches_the_exact_extended_value() {
+    let s = check("ext-renewable");
+    // The recharge is used (the base model would skip it).
+    assert!(s["extensions"]["renewals"].as_u64().unwrap() > 0, "{s}");
+}
+
+#[test]
+fn abort_matches_the_exact_extended_value() {
+    let s = check("ext-abort");
+    assert!(s["extensions"]["aborted"].as_u64().unwrap() > 0, "{s}");
+}
+
+#[test]
+fn retry_matches_the_exact_extended_value() {
+    let s = check("ext-retry");
+    assert!(s["extensions"]["retries"].as_u64().unwrap() > 0, "{s}");
+}
+
+#[test]
+fn regions_policy_is_refused_on_an_extension_file() {
+    let path = root().join("missions/ext-retry.toml");
+    let out = rover()
+        .args(["up", path.to_str().unwrap(), "--policy", "regions:4"])
+        .arg("--run-dir")
+        .arg(run_dir("ext-regions"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--policy regions:N is not available"), "{err}");
+}
+
+/// Pids of `rover <role> ... --run-dir DIR ...` processes.
+fn role_pids(dir: &Path, role: &str) -> Vec<u32> {
+    let want = dir.display().to_string();
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let Ok(cmd) = std::fs::read(format!("/proc/{pid}/cmdline")) else {
+            continue;
+        };
+        let args: Vec<String> = cmd
+            .split(|&b| b == 0)
+            .map(|a| String::from_utf8_lossy(a).into_owned())
+            .collect();
+        if args.get(1).map(String::as_str) == Some(role) && args.iter().any(|a| a == &want) {
+            out.push(pid);
+        }
+    }
+    out
+}
+
+fn ext_steps(dir: &Path) -> usize {
+    rover_executive::journal::Journal::<Record>::read(&dir.join("journal"))
+        .map(|j| {
+            j.records
+                .iter()
+                .filter(|r| matches!(r, Record::Ext(_)))
+                .count()
+        })
+        .unwrap_or(0)
+}
+
+/// SIGKILL the executive twice and the sim once in the middle of a retry mission:
+/// the set restarts them, the executive resumes from its journal (attempts included),
+/// every run completes once, the accounting holds and the mean stays unbiased.
+#[test]
+fn killed_mid_ext_mission_resumes_exactly() {
+    let dir = run_dir("ext-kill");
+    let path = root().join("missions/ext-retry.toml");
+    let child = rover()
+        .args(["up", path.to_str().unwrap(), "--policy", "exact"])
+        .args([
+            "--runs",
+            "300",
+            "--seed",
+            "5",
+            "--json",
+            "--timeout-s",
+            "400",
+        ])
+        .arg("--run-dir")
+        .arg(&dir)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    let mut kills = 0;
+    for (role, at) in [("executive", 150), ("sim", 400), ("executive", 700)] {
+        while ext_steps(&dir) < at {
+            assert!(start.elapsed() < Duration::from_secs(300), "no progress");
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        for pid in role_pids(&dir, role) {
+            let ok = std::process::Command::new("kill")
+                .args(["-KILL", &pid.to_string()])
+                .status()
+                .unwrap()
+                .success();
+            kills += u32::from(ok);
+        }
+    }
+    let out = child.wait_with_output().unwrap();
+    let s = parse(&out);
+    assert!(kills >= 3, "only {kills} kills landed");
+    assert_eq!(s["runs"].as_u64(), Some(300));
+    assert!(s["restarts"].as_u64().unwrap() >= 3, "{s}");
+    let records = journal(&dir);
+    let (steps, _) = check_ext_journal(&records, &path);
+    let ends = records
+        .iter()
+        .filter(|r| matches!(r, Record::EpisodeEnd { .. }))
+        .count();
+    assert_eq!(ends, 300);
+    assert_eq!(s["decisions"].as_u64(), Some(steps));
+    let (mean, se, ev) = (
+        f(&s, "mean_reward"),
+        f(&s, "stderr"),
+        f(&s, "expected_value"),
+    );
+    eprintln!("ext-retry with kills: mean {mean:.4} ± {se:.4}, exact {ev:.4}");
+    assert!((mean - ev).abs() <= 4.0 * se + 1e-9);
+}
