@@ -112,3 +112,48 @@ fn an_infeasible_uplink_is_repaired() {
     assert_eq!(s["runs"], 1);
     assert!(log(&dir, "executive").contains("plan repair: dropped position 2"));
 }
+
+/// A perturbation (the sim's truth departs from the descriptors) that leaves no
+/// remaining activity able to start: the executive notices the unexplained outcome,
+/// drops them at the next boundary with the reason, and the episode ends cleanly.
+#[test]
+fn a_perturbation_that_exhausts_the_plan_is_repaired() {
+    let dir = run_dir("repair-perturb");
+    let mission = root().join("missions/repair-order.toml");
+    let scenario = root().join("tests/data/scenario-repair.toml");
+    let s = up(
+        &[
+            mission.to_str().unwrap(),
+            "--policy",
+            "exact",
+            "--runs",
+            "3",
+            "--scenario",
+            scenario.to_str().unwrap(),
+        ],
+        &dir,
+    );
+    let repairs = s["repairs"].as_array().unwrap();
+    assert_eq!(repairs.len(), 3, "one repair per episode: {s}");
+    for r in repairs {
+        assert_eq!(r["at_position"], 1);
+        assert_eq!(r["resources"], serde_json::json!([31]));
+        let dropped: Vec<&str> = r["dropped"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|d| d["activity"].as_str().unwrap())
+            .collect();
+        assert_eq!(dropped, ["prime-target", "filler"]);
+        assert_eq!(r["after"], serde_json::json!([]));
+    }
+    // Calibrate's reward only; nothing ran after it; resources never negative.
+    assert!((f(&s, "mean_reward") - 20.0).abs() < 1e-9, "{s}");
+    let records = journal(&dir);
+    check_invariants(&records, &[1000]);
+    let done = records
+        .iter()
+        .filter(|r| matches!(r, Record::ActivityDone { .. }))
+        .count();
+    assert_eq!(done, 3);
+}
