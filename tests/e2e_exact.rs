@@ -79,24 +79,12 @@ fn sol_100() {
     check("sol-100");
 }
 
-// Extension missions (renewable resources, abort, retry keys): the process set runs
-// the base model of DESIGN section 2; not checked yet.
-#[test]
-#[ignore = "extension mission: not supported by the process set yet"]
-fn ext_abort() {
-    check("ext-abort");
-}
+// Extension missions (renewable resources, abort, retry keys) are checked against
+// the extended solver's exact value by tests/e2e_ext.rs.
 
 #[test]
-#[ignore = "extension mission: not supported by the process set yet"]
-fn ext_renewable() {
-    check("ext-renewable");
-}
-
-#[test]
-#[ignore = "extension mission: not supported by the process set yet"]
-fn ext_retry() {
-    check("ext-retry");
+fn repair_order() {
+    check("repair-order");
 }
 
 /// Missions added to missions/ later must be listed above.
@@ -113,6 +101,7 @@ fn every_shipped_mission_has_a_test() {
         "ext-abort",
         "ext-renewable",
         "ext-retry",
+        "repair-order",
     ];
     for e in std::fs::read_dir(root().join("missions"))
         .unwrap()
