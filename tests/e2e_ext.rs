@@ -232,3 +232,60 @@ fn killed_mid_ext_mission_resumes_exactly() {
     eprintln!("ext-retry with kills: mean {mean:.4} ± {se:.4}, exact {ev:.4}");
     assert!((mean - ev).abs() <= 4.0 * se + 1e-9);
 }
+
+/// A plan update on an extension mission: the compiler re-solves the extended plan
+/// and publishes its library; the executive applies the update between activities
+/// and completes with the extension accounting intact.
+#[test]
+fn an_uplink_on_an_extension_mission_is_applied() {
+    let dir = run_dir("ext-uplink");
+    let path = root().join("missions/ext-renewable.toml");
+    let child = rover()
+        .args(["up", path.to_str().unwrap(), "--policy", "exact"])
+        .args(["--speed", "50", "--json", "--run-dir"])
+        .arg(&dir)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    while ext_steps(&dir) < 1 {
+        assert!(start.elapsed() < Duration::from_secs(60), "never started");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let out = rover()
+        .arg("uplink")
+        .arg(root().join("tests/data/uplink-ext-renewable.toml"))
+        .args(["--json", "--run-dir"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let up: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(up["applied"], true, "{up}");
+    assert_eq!(up["repaired"], false, "{up}");
+    let s = parse(&child.wait_with_output().unwrap());
+    assert_eq!(s["plan_updates"], 1, "{s}");
+    assert!(s["library_refreshes"].as_u64().unwrap() >= 2, "{s}");
+    let records = journal(&dir);
+    check_ext_journal(&records, &path);
+    let (at, plan) = records
+        .iter()
+        .find_map(|r| match r {
+            Record::PlanChange {
+                at_position, plan, ..
+            } => Some((*at_position as usize, plan.clone())),
+            _ => None,
+        })
+        .unwrap();
+    assert_eq!(plan.len(), at + 3);
+    let done = records
+        .iter()
+        .filter(|r| matches!(r, Record::ActivityDone { .. }))
+        .count();
+    assert_eq!(done, at + 3);
+}
