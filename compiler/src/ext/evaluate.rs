@@ -6,6 +6,7 @@ use rover_model::ext::Extensions;
 use rover_model::{Grid, Mission};
 
 use super::solve::{module_value, prepare, terminal};
+use super::unbounded;
 use super::ExtError;
 use crate::solve::PlanSolution;
 
@@ -60,6 +61,9 @@ pub fn evaluate_values(
     ext: &Extensions,
     c: &dyn ExtController,
 ) -> Result<(Vec<Vec<f64>>, usize), ExtError> {
+    if ext.is_structured() {
+        return Err(ExtError::Structured);
+    }
     let (grid, prus, start) = prepare(mission, ext)?;
     let n = mission.plan.len();
     let states = grid.len();
@@ -72,6 +76,13 @@ pub fn evaluate_values(
         let nq = pru.reward.len();
         let mut next = terminal(pru, entry.weight, &values[i + 1]);
         for (l, level) in pru.levels.iter().enumerate().rev() {
+            if level.unbounded {
+                let choose = |q: usize, r: usize| c.decide(i, l, 0, q, r);
+                let (values, _, _) =
+                    unbounded::solve_level(level, &grid, &points, &next, Some(&choose))?;
+                next = values;
+                continue;
+            }
             let mut by_attempt = vec![vec![0.0; nq * states]; level.retries + 1];
             for a in (0..=level.retries).rev() {
                 let (done, later) = by_attempt.split_at_mut(a + 1);

@@ -14,11 +14,13 @@ mod evaluate;
 mod model;
 mod report;
 mod solve;
+mod unbounded;
 
 pub use evaluate::{evaluate, evaluate_values, BaseInExt, ExtController};
 pub use model::{discretise, ext_grid, step, ExtBranch, ExtLevel, ExtOutcome, ExtPru, Step};
 pub use report::{solve_file, solve_report, ExtReport};
 pub use solve::{solve, ExtPolicy, ExtSolution};
+pub use unbounded::{FIXED_POINT_TOLERANCE, MAX_SWEEPS, SELF_LOOP_LIMIT};
 
 /// Why the extended model cannot be solved.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -27,4 +29,10 @@ pub enum ExtError {
     Mismatch,
     #[error("the resource grid up to the capacities is too large to index")]
     TooLarge,
+    #[error("the mission uses task graphs or a partially ordered plan: solve it with `ext::solve_structured`")]
+    Structured,
+    #[error("the fixed point of an unbounded-retry level did not converge in {0} sweeps")]
+    NoConvergence(usize),
+    #[error("the exact solver's state space is too large ({0}); use an approximation")]
+    TooManyStates(String),
 }

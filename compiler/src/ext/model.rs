@@ -33,6 +33,8 @@ pub struct ExtLevel {
     pub modules: Vec<Vec<ExtBranch>>,
     pub abort: bool,
     pub retries: usize,
+    /// `retries = "unbounded"`: one stationary row, solved as a fixed point.
+    pub unbounded: bool,
 }
 
 /// One activity type of the extended model.
@@ -143,7 +145,8 @@ pub fn discretise(mission: &Mission, ext: &Extensions, grid: &Grid) -> Vec<ExtPr
                     ExtLevel {
                         modules,
                         abort: le.abort,
-                        retries: le.retries as usize,
+                        retries: if le.unbounded { 0 } else { le.retries as usize },
+                        unbounded: le.unbounded,
                     }
                 })
                 .collect(),

@@ -7,7 +7,8 @@
 //! Level `l` with `retries = K` has states `(a, q, r)`, `a in 0..=K` attempts used:
 //! `V_l(a, q, r) = max_j Σ p · next`, where `next` is `V_l(a+1, q, r')` when `j` is a
 //! declared module, the outcome's quality is 0 and `a < K`, and `V_{l+1}(0, q', r')`
-//! otherwise (`V_L(0, q, r) = W(q, r)`).
+//! otherwise (`V_L(0, q, r) = W(q, r)`). A level with `retries = "unbounded"` has one
+//! stationary row, solved as a fixed point by [`super::unbounded`].
 
 use std::time::Instant;
 
@@ -15,6 +16,7 @@ use rover_model::ext::Extensions;
 use rover_model::{Grid, Mission};
 
 use super::model::{discretise, ext_grid, step, ExtLevel, ExtPru};
+use super::unbounded;
 use super::ExtError;
 use crate::solve::PolicyTable;
 
@@ -28,8 +30,13 @@ pub struct ExtPolicy {
 }
 
 impl ExtPolicy {
+    /// The module at level `l`, attempt `a` (0 = first), input quality `q`, flat `r`.
+    /// `a` is clamped to the level's rows, so an unbounded level (one stationary row)
+    /// answers for any attempt number.
     pub fn decide(&self, l: usize, a: usize, q: usize, r: usize) -> u8 {
-        self.table.decide(self.row_of[l] + a, q, r)
+        let end = self.row_of.get(l + 1).copied().unwrap_or(self.table.levels);
+        let rows = end.saturating_sub(self.row_of[l]).max(1);
+        self.table.decide(self.row_of[l] + a.min(rows - 1), q, r)
     }
 }
 
@@ -82,8 +89,13 @@ pub(crate) fn prepare(
     Ok((grid, prus, start))
 }
 
-/// Solve the extended plan exactly.
+/// Solve the extended plan exactly (renewable resources, abort, bounded and unbounded
+/// retries). A mission with task graphs or a partially ordered plan needs a different
+/// controller state: [`ExtError::Structured`] (see `ext::solve_structured`).
 pub fn solve(mission: &Mission, ext: &Extensions) -> Result<ExtSolution, ExtError> {
+    if ext.is_structured() {
+        return Err(ExtError::Structured);
+    }
     let t0 = Instant::now();
     let (grid, prus, start) = prepare(mission, ext)?;
     let n = mission.plan.len();
@@ -97,7 +109,7 @@ pub fn solve(mission: &Mission, ext: &Extensions) -> Result<ExtSolution, ExtErro
         let entry = &mission.plan[i];
         let pru = prus.get(entry.activity).ok_or(ExtError::Mismatch)?;
         let w = terminal(pru, entry.weight, &v_star[i + 1]);
-        let (v0, policy, count) = solve_pru(pru, &grid, &points, &w);
+        let (v0, policy, count) = solve_pru(pru, &grid, &points, &w)?;
         solved = solved.saturating_add(count);
         v_star[i] = v0;
         policies.push(policy);
@@ -117,12 +129,12 @@ pub fn solve(mission: &Mission, ext: &Extensions) -> Result<ExtSolution, ExtErro
 }
 
 /// One activity: `V_0(0, 0, r)` for every `r`, the policy, the states solved.
-fn solve_pru(
+pub(crate) fn solve_pru(
     pru: &ExtPru,
     grid: &Grid,
     points: &[Vec<usize>],
     terminal: &[f64],
-) -> (Vec<f64>, ExtPolicy, usize) {
+) -> Result<(Vec<f64>, ExtPolicy, usize), ExtError> {
     let states = grid.len();
     let nq = pru.reward.len();
     let mut row_of = Vec::with_capacity(pru.levels.len());
@@ -135,6 +147,16 @@ fn solve_pru(
     // `next` holds V_{l+1}(attempt 0, q, r) as [q * states + r].
     let mut next = terminal.to_vec();
     for (l, level) in pru.levels.iter().enumerate().rev() {
+        if level.unbounded {
+            let (values, decisions, _) = unbounded::solve_level(level, grid, points, &next, None)?;
+            for q in 0..nq {
+                table
+                    .row_mut(row_of[l], q)
+                    .copy_from_slice(&decisions[q * states..(q + 1) * states]);
+            }
+            next = values;
+            continue;
+        }
         // values[a] = V_l(a, ·, ·); filled from the last attempt down.
         let mut values = vec![vec![0.0; nq * states]; level.retries + 1];
         for a in (0..=level.retries).rev() {
@@ -153,7 +175,7 @@ fn solve_pru(
     }
     next.truncate(states);
     let count = (rows * nq).saturating_mul(states);
-    (next, ExtPolicy { row_of, table }, count)
+    Ok((next, ExtPolicy { row_of, table }, count))
 }
 
 /// The best module at `(l, a, q, point)` and its value.

@@ -27,6 +27,36 @@
 //!   output quality is 0 (failure, aborts included) the controller may attempt the level
 //!   again, with any module, from the same input quality, up to `K` more times; the MDP
 //!   state carries the attempt number. Choosing skip always ends the level.
+//! - level `retries = "unbounded"`: the same without a bound ([`LevelExt::unbounded`]):
+//!   an infinite-horizon problem per level, solved as a fixed point (the attempt number
+//!   is not part of the state). An attempt that would come back to the very same state
+//!   with probability 1 (every applicable row fails and costs nothing on the grid) can
+//!   never make progress and is not admissible there. See `rover_compiler::ext` for the
+//!   method and its tolerance.
+//! - level `after = ["name", ..]` / `after_any = ["name", ..]` (**task graph**): an
+//!   activity in which any level has one of these keys is a task graph (a DAG) instead
+//!   of a sequence ([`TaskGraph`]). A level is *ready* once every level it names is
+//!   finished (run or skipped); the controller chooses which ready level runs next, and
+//!   its module. The input quality of a level is the *minimum* of the output qualities
+//!   of its `after` levels (all are needed), or the *maximum* over its `after_any`
+//!   levels (alternatives: any one suffices, a skipped one outputs 0 and so does not
+//!   count); a level naming none is a root (input quality 0, ready at the start). Names
+//!   must be of *earlier* levels of the same activity (so the file order is a
+//!   topological order and no cycle can be written), a level has at most one of the two
+//!   keys, and the last level is the only sink: every other level is named by some
+//!   later level (its quality would otherwise be lost). The activity's final quality is
+//!   the last level's output quality. At most [`MAX_GRAPH_LEVELS`] levels; `retries`
+//!   is not allowed in a task graph. The MDP state of a graph activity is the set of
+//!   finished levels plus the output qualities still needed by an unfinished level.
+//!   Read by the base loader, the same levels are the sequence in file order (the
+//!   "linearised" activity the figures compare against).
+//! - plan entry `id = "name"` and `after = ["id", ..]` (**partially ordered plan**):
+//!   when any `[[plan]]` entry has `after`, the plan is a partial order
+//!   ([`PlanOrder`]): an entry may run once every entry it names has run, and the
+//!   controller also chooses which ready entry runs next. Entries without `after` have
+//!   no predecessor. `after` names `id`s of *earlier* entries (the file order is always
+//!   one legal order: the base model's reading of the same file). `id`s are unique and
+//!   non-empty; an `id` alone only labels the entry.
 
 pub mod parse;
 
@@ -34,6 +64,84 @@ use crate::mission::Mission;
 
 /// Bound on `retries` per level: the state space grows with `K + 1`.
 pub const MAX_RETRIES: u32 = 16;
+
+/// Levels of one task-graph activity (the state holds a bitmask of finished levels).
+pub const MAX_GRAPH_LEVELS: usize = 16;
+
+/// Entries of a partially ordered plan (a bitmask of done entries). The exact solver
+/// has its own, smaller, limit on the number of reachable sets of done entries.
+pub const MAX_PARTIAL_PLAN: usize = 64;
+
+/// How a task-graph level combines the output qualities of the levels it names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Join {
+    /// `after`: every named level is needed; input quality = the minimum.
+    #[default]
+    All,
+    /// `after_any`: alternatives; input quality = the maximum.
+    Any,
+}
+
+/// The DAG of one activity type (levels indexed as in [`Mission`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct TaskGraph {
+    /// Per level, the earlier levels it names (sorted, no duplicates; empty = root).
+    pub preds: Vec<Vec<usize>>,
+    /// Per level, how the named levels' qualities combine.
+    pub join: Vec<Join>,
+}
+
+impl TaskGraph {
+    /// Bitmask of the predecessors of level `l`.
+    pub fn pred_mask(&self, l: usize) -> u32 {
+        self.preds
+            .get(l)
+            .map_or(0, |p| p.iter().fold(0, |m, &k| m | (1u32 << k)))
+    }
+
+    /// Is the graph well formed for `levels` levels (earlier predecessors, last level
+    /// the only sink, at most [`MAX_GRAPH_LEVELS`])?
+    pub fn is_valid(&self, levels: usize) -> bool {
+        let n = self.preds.len();
+        let mut used = vec![false; n];
+        for (l, p) in self.preds.iter().enumerate() {
+            for &k in p {
+                if k >= l {
+                    return false;
+                }
+                used[k] = true;
+            }
+        }
+        n == levels
+            && self.join.len() == n
+            && (1..=MAX_GRAPH_LEVELS).contains(&n)
+            && used.iter().take(n - 1).all(|&u| u)
+    }
+}
+
+/// The precedence constraints of a partially ordered plan (indexed like
+/// [`Mission::plan`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct PlanOrder {
+    /// Per entry, the `id` the file gave it.
+    pub ids: Vec<Option<String>>,
+    /// Per entry, the earlier entries it must follow (sorted, no duplicates).
+    pub after: Vec<Vec<usize>>,
+}
+
+impl PlanOrder {
+    /// Bitmask of the predecessors of entry `i` (plans of at most 64 entries).
+    pub fn pred_mask(&self, i: usize) -> u64 {
+        self.after
+            .get(i)
+            .map_or(0, |p| p.iter().fold(0, |m, &k| m | (1u64 << k)))
+    }
+
+    /// Number of precedence edges.
+    pub fn edges(&self) -> usize {
+        self.after.iter().map(Vec::len).sum()
+    }
+}
 
 /// Extension data of one mission, indexed like the [`Mission`] it was parsed with.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -44,6 +152,10 @@ pub struct Extensions {
     pub renewable: Vec<bool>,
     /// Per activity type, per level.
     pub activities: Vec<Vec<LevelExt>>,
+    /// Per activity type, its task graph (`None`: the levels are a sequence).
+    pub graphs: Vec<Option<TaskGraph>>,
+    /// The plan's precedence constraints (`None`: the plan is totally ordered).
+    pub order: Option<PlanOrder>,
 }
 
 /// Extension keys of one level.
@@ -54,6 +166,16 @@ pub struct LevelExt {
     /// Per declared module (index `j - 1`), per outcome row (in file order), the
     /// renewal per resource in base units; all zeros when the row has no `renew`.
     pub renew: Vec<Vec<Vec<u64>>>,
+    /// `retries = "unbounded"` (then `retries` is 0 and ignored).
+    pub unbounded: bool,
+}
+
+impl LevelExt {
+    /// May a failed attempt number `a` (0-based: `a` attempts already failed before
+    /// this one) be followed by another attempt?
+    pub fn may_retry(&self, a: u32) -> bool {
+        self.unbounded || a < self.retries
+    }
 }
 
 impl Extensions {
@@ -77,10 +199,13 @@ impl Extensions {
                                 .iter()
                                 .map(|m| vec![vec![0; nres]; m.outcomes.len()])
                                 .collect(),
+                            unbounded: false,
                         })
                         .collect()
                 })
                 .collect(),
+            graphs: vec![None; mission.activities.len()],
+            order: None,
         }
     }
 
@@ -89,7 +214,8 @@ impl Extensions {
         self.keys_used().is_empty()
     }
 
-    /// Names of the extensions in use (for reports): `renewable`, `abort`, `retries`.
+    /// Names of the extensions in use (for reports): `renewable`, `abort`, `retries`,
+    /// `unbounded-retries`, `task-graph`, `partial-order`.
     pub fn keys_used(&self) -> Vec<&'static str> {
         let levels = || self.activities.iter().flatten();
         let mut out = Vec::new();
@@ -104,6 +230,15 @@ impl Extensions {
         }
         if levels().any(|l| l.retries > 0) {
             out.push("retries");
+        }
+        if levels().any(|l| l.unbounded) {
+            out.push("unbounded-retries");
+        }
+        if self.graphs.iter().any(Option::is_some) {
+            out.push("task-graph");
+        }
+        if self.order.is_some() {
+            out.push("partial-order");
         }
         out
     }
@@ -127,11 +262,42 @@ impl Extensions {
             .unwrap_or_default()
     }
 
+    /// Does any activity type use a task graph, or the plan a partial order? (Such
+    /// missions need the general solver, not the per-position policies.)
+    pub fn is_structured(&self) -> bool {
+        self.graphs.iter().any(Option::is_some) || self.order.is_some()
+    }
+
     /// Does this extension fit `mission` (same resource count and descriptor shape)?
     /// True for everything [`crate::mission::load_extended`] returns.
     pub fn fits(&self, mission: &Mission) -> bool {
         let nres = mission.resources.len();
-        self.capacity.len() == nres
+        let graphs_fit = self.graphs.len() == mission.activities.len()
+            && self.graphs.iter().zip(&mission.activities).enumerate().all(
+                |(a, (g, act))| match g {
+                    None => true,
+                    Some(g) => {
+                        g.is_valid(act.levels.len())
+                            && self
+                                .activities
+                                .get(a)
+                                .is_some_and(|ls| ls.iter().all(|l| l.retries == 0 && !l.unbounded))
+                    }
+                },
+            );
+        let order_fits = self.order.as_ref().is_none_or(|o| {
+            let n = mission.plan.len();
+            o.after.len() == n
+                && o.ids.len() == n
+                && n <= 64
+                && o.after
+                    .iter()
+                    .enumerate()
+                    .all(|(i, p)| p.iter().all(|&k| k < i))
+        });
+        graphs_fit
+            && order_fits
+            && self.capacity.len() == nres
             && self.renewable.len() == nres
             && self
                 .capacity
@@ -147,6 +313,7 @@ impl Extensions {
                     la.len() == a.levels.len()
                         && la.iter().zip(&a.levels).all(|(le, l)| {
                             le.retries <= MAX_RETRIES
+                                && !(le.unbounded && le.retries > 0)
                                 && le.renew.len() == l.modules.len()
                                 && le.renew.iter().zip(&l.modules).all(|(rows, m)| {
                                     rows.len() == m.outcomes.len()

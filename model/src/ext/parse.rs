@@ -7,7 +7,10 @@
 
 use toml_edit::{ImDocument, TableLike, Value};
 
-use super::{Extensions, LevelExt, MAX_RETRIES};
+use super::{
+    Extensions, Join, LevelExt, PlanOrder, TaskGraph, MAX_GRAPH_LEVELS, MAX_PARTIAL_PLAN,
+    MAX_RETRIES,
+};
 use crate::mission::parse::{entry_name, join};
 use crate::mission::reader::{describe, Reader, Tab};
 use crate::mission::validate;
@@ -54,6 +57,8 @@ pub(crate) fn read(doc: &ImDocument<String>, rd: &mut Reader<'_>, mission: &Miss
     for (a, (&act, at)) in acts.iter().zip(&mission.activities).enumerate() {
         let parent = entry_name("activity", Some(&at.name), a);
         let levels = rd.tables(act, &parent, "level", true).unwrap_or_default();
+        let names: Vec<&str> = at.levels.iter().map(|l| l.name.as_str()).collect();
+        ext.graphs[a] = read_graph(rd, act, &levels, &parent, &names);
         for (l, (&lvl, level)) in levels.iter().zip(&at.levels).enumerate() {
             let entry = join(&parent, &entry_name("level", Some(&level.name), l));
             let le = &mut ext.activities[a][l];
@@ -73,7 +78,268 @@ pub(crate) fn read(doc: &ImDocument<String>, rd: &mut Reader<'_>, mission: &Miss
             }
         }
     }
+    if ext.graphs.iter().any(Option::is_some) {
+        check_graph_levels(rd, &acts, mission, &ext);
+    }
+    ext.order = read_order(rd, root, mission);
     ext
+}
+
+/// `retries` is not part of the task-graph model: report it on graph activities.
+fn check_graph_levels(rd: &mut Reader<'_>, acts: &[Tab<'_>], mission: &Mission, ext: &Extensions) {
+    for (a, (&act, at)) in acts.iter().zip(&mission.activities).enumerate() {
+        if ext.graphs[a].is_none() {
+            continue;
+        }
+        let parent = entry_name("activity", Some(&at.name), a);
+        let levels = rd.tables(act, &parent, "level", true).unwrap_or_default();
+        for (l, (&lvl, level)) in levels.iter().zip(&at.levels).enumerate() {
+            let le = &ext.activities[a][l];
+            if le.retries > 0 || le.unbounded {
+                let entry = join(&parent, &entry_name("level", Some(&level.name), l));
+                let span = rd.span_of(lvl, "retries");
+                rd.report(
+                    &span,
+                    &entry,
+                    "`retries` is not supported in a task graph (an activity whose levels use `after`/`after_any`)",
+                );
+            }
+        }
+    }
+}
+
+/// A list of names (`after = ["a", "b"]`), each with its span; `None` after a report.
+fn read_names(
+    rd: &mut Reader<'_>,
+    tab: Tab<'_>,
+    entry: &str,
+    key: &str,
+) -> Option<Vec<(String, Option<std::ops::Range<usize>>)>> {
+    let arr = rd.array(tab, entry, key, false)?;
+    let mut out = Vec::new();
+    let mut ok = true;
+    for (k, v) in arr.iter().enumerate() {
+        match v.as_str() {
+            Some(s) => out.push((s.to_string(), v.span())),
+            None => {
+                rd.report(
+                    &v.span(),
+                    entry,
+                    format!(
+                        "`{key}` element {} must be a name (a string), not {}",
+                        k + 1,
+                        describe(v)
+                    ),
+                );
+                ok = false;
+            }
+        }
+    }
+    ok.then_some(out)
+}
+
+/// Resolve `names` against `known[..before]`; report unknown, later and repeated names.
+fn resolve(
+    rd: &mut Reader<'_>,
+    entry: &str,
+    key: &str,
+    what: &str,
+    names: &[(String, Option<std::ops::Range<usize>>)],
+    known: &[Option<&str>],
+    before: usize,
+) -> Option<Vec<usize>> {
+    let mut out = Vec::new();
+    let mut ok = true;
+    for (name, span) in names {
+        match known.iter().position(|k| *k == Some(name.as_str())) {
+            Some(k) if k < before => {
+                if out.contains(&k) {
+                    rd.report(span, entry, format!("`{key}` names {what} {name:?} twice"));
+                    ok = false;
+                } else {
+                    out.push(k);
+                }
+            }
+            Some(_) => {
+                rd.report(
+                    span,
+                    entry,
+                    format!(
+                        "`{key}` names {what} {name:?}, which is not earlier in the file; list {what}s so that each comes after those it names (this also rules out cycles)"
+                    ),
+                );
+                ok = false;
+            }
+            None => {
+                let list: Vec<String> = known[..before]
+                    .iter()
+                    .flatten()
+                    .map(|k| format!("{k:?}"))
+                    .collect();
+                rd.report(
+                    span,
+                    entry,
+                    format!(
+                        "`{key}` names unknown {what} {name:?} (earlier {what}s: {})",
+                        if list.is_empty() {
+                            "none".to_string()
+                        } else {
+                            list.join(", ")
+                        }
+                    ),
+                );
+                ok = false;
+            }
+        }
+    }
+    out.sort_unstable();
+    ok.then_some(out)
+}
+
+/// The task graph of one activity, if any of its levels has `after`/`after_any`.
+fn read_graph(
+    rd: &mut Reader<'_>,
+    act: Tab<'_>,
+    levels: &[Tab<'_>],
+    parent: &str,
+    names: &[&str],
+) -> Option<TaskGraph> {
+    let uses = levels
+        .iter()
+        .any(|t| t.table.contains_key("after") || t.table.contains_key("after_any"));
+    if !uses {
+        return None;
+    }
+    let known: Vec<Option<&str>> = names.iter().map(|n| Some(*n)).collect();
+    let mut graph = TaskGraph {
+        preds: vec![Vec::new(); levels.len()],
+        join: vec![Join::All; levels.len()],
+    };
+    let mut ok = true;
+    for (l, &lvl) in levels.iter().enumerate() {
+        let entry = join(parent, &entry_name("level", names.get(l).copied(), l));
+        let all = lvl.table.contains_key("after");
+        let any = lvl.table.contains_key("after_any");
+        if all && any {
+            let span = rd.span_of(lvl, "after_any");
+            rd.report(
+                &span,
+                &entry,
+                "a level has `after` (all needed, minimum quality) or `after_any` (alternatives, maximum quality), not both",
+            );
+            ok = false;
+            continue;
+        }
+        let key = if any { "after_any" } else { "after" };
+        if !(all || any) {
+            continue;
+        }
+        graph.join[l] = if any { Join::Any } else { Join::All };
+        match read_names(rd, lvl, &entry, key)
+            .and_then(|n| resolve(rd, &entry, key, "level", &n, &known, l))
+        {
+            Some(p) => graph.preds[l] = p,
+            None => ok = false,
+        }
+    }
+    if levels.len() > MAX_GRAPH_LEVELS {
+        let span = rd.span_of(act, "level");
+        rd.report(
+            &span,
+            parent,
+            format!(
+                "a task graph has at most {MAX_GRAPH_LEVELS} levels, this one {} (the state holds a bitmask of finished levels)",
+                levels.len()
+            ),
+        );
+        ok = false;
+    }
+    if ok {
+        let n = levels.len();
+        let mut used = vec![false; n];
+        for p in &graph.preds {
+            for &k in p {
+                used[k] = true;
+            }
+        }
+        for (l, &u) in used.iter().enumerate().take(n.saturating_sub(1)) {
+            if !u {
+                let entry = join(parent, &entry_name("level", names.get(l).copied(), l));
+                rd.report(
+                    &levels[l].span(),
+                    &entry,
+                    "no later level names this level in `after`/`after_any`: in a task graph the last level is the only sink (it gives the activity's quality), so this level's quality would be lost",
+                );
+                ok = false;
+            }
+        }
+    }
+    ok.then_some(graph)
+}
+
+/// The plan's precedence constraints, if any entry has `after`.
+fn read_order(rd: &mut Reader<'_>, root: Tab<'_>, mission: &Mission) -> Option<PlanOrder> {
+    let tabs = rd.tables(root, "", "plan", true).unwrap_or_default();
+    let mut ids: Vec<Option<String>> = Vec::new();
+    let mut ok = true;
+    for (i, &tab) in tabs.iter().enumerate() {
+        let entry = format!("plan entry {}", i + 1);
+        let id = if tab.table.contains_key("id") {
+            match rd.string(tab, &entry, "id", false) {
+                Some(s) if s.trim().is_empty() => {
+                    let span = rd.span_of(tab, "id");
+                    rd.report(&span, &entry, "`id` must not be empty");
+                    ok = false;
+                    None
+                }
+                Some(s) => {
+                    if ids.iter().any(|x| x.as_deref() == Some(s.as_str())) {
+                        let span = rd.span_of(tab, "id");
+                        rd.report(&span, &entry, format!("duplicate plan `id` {s:?}"));
+                        ok = false;
+                    }
+                    Some(s)
+                }
+                None => {
+                    ok = false;
+                    None
+                }
+            }
+        } else {
+            None
+        };
+        ids.push(id);
+    }
+    if !tabs.iter().any(|t| t.table.contains_key("after")) {
+        return None;
+    }
+    let known: Vec<Option<&str>> = ids.iter().map(|s| s.as_deref()).collect();
+    let mut after = vec![Vec::new(); tabs.len()];
+    for (i, &tab) in tabs.iter().enumerate() {
+        if !tab.table.contains_key("after") {
+            continue;
+        }
+        let entry = format!("plan entry {}", i + 1);
+        match read_names(rd, tab, &entry, "after")
+            .and_then(|n| resolve(rd, &entry, "after", "plan id", &n, &known, i))
+        {
+            Some(p) => after[i] = p,
+            None => ok = false,
+        }
+    }
+    if mission.plan.len() > MAX_PARTIAL_PLAN {
+        let span = rd.span_of(root, "plan");
+        rd.report(
+            &span,
+            "",
+            format!(
+                "a partially ordered plan has at most {MAX_PARTIAL_PLAN} entries, this one {}",
+                mission.plan.len()
+            ),
+        );
+        ok = false;
+    }
+    (ok && after.len() == mission.plan.len()).then_some(PlanOrder { ids, after })
 }
 
 fn read_level(rd: &mut Reader<'_>, lvl: Tab<'_>, entry: &str, le: &mut LevelExt) {
@@ -87,7 +353,20 @@ fn read_level(rd: &mut Reader<'_>, lvl: Tab<'_>, entry: &str, le: &mut LevelExt)
             ),
         }
     }
-    if let Some(k) = rd.uint(lvl, entry, "retries", false) {
+    if let Some(Value::String(s)) = lvl.table.get("retries").and_then(|i| i.as_value()) {
+        if s.value() == "unbounded" {
+            le.unbounded = true;
+        } else {
+            rd.report(
+                &s.span(),
+                entry,
+                format!(
+                    "`retries` must be a count 0..={MAX_RETRIES} or \"unbounded\", not {:?}",
+                    s.value()
+                ),
+            );
+        }
+    } else if let Some(k) = rd.uint(lvl, entry, "retries", false) {
         match u32::try_from(k) {
             Ok(k) if k <= MAX_RETRIES => le.retries = k,
             _ => {

@@ -44,12 +44,23 @@ const OUTCOME_KEYS: &[&str] = &["from", "q", "p", "use"];
 // Extension keys (crate::ext), with the extension each belongs to: accepted by
 // `load_extended` only; the base loader refuses them so nothing ignores them silently.
 const RESOURCE_EXT_KEYS: &[(&str, &str)] = &[("capacity", "renewable resources")];
-const LEVEL_EXT_KEYS: &[(&str, &str)] = &[("abort", "abort"), ("retries", "bounded retries")];
+const LEVEL_EXT_KEYS: &[(&str, &str)] = &[
+    ("abort", "abort"),
+    ("retries", "bounded retries"),
+    ("after", "task graphs"),
+    ("after_any", "task graphs"),
+];
 const OUTCOME_EXT_KEYS: &[(&str, &str)] = &[("renew", "renewable resources")];
 
 /// Unknown-key check of one table. Extension keys are allowed only in extended
 /// mode; in base mode each one present is reported once, as an extension.
-fn check_keys(rd: &mut Reader<'_>, tab: Tab<'_>, entry: &str, base: &[&str], ext: &[(&str, &str)]) {
+pub(crate) fn check_keys(
+    rd: &mut Reader<'_>,
+    tab: Tab<'_>,
+    entry: &str,
+    base: &[&str],
+    ext: &[(&str, &str)],
+) {
     let mut allowed = base.to_vec();
     allowed.extend(ext.iter().map(|(k, _)| *k));
     rd.check_keys(tab, entry, &allowed);

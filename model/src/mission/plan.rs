@@ -10,6 +10,11 @@ use super::reader::{Reader, Tab};
 use super::{Mission, PlanEntry};
 
 const PLAN_KEYS: &[&str] = &["activity", "weight"];
+// Extension keys (crate::ext): accepted by `load_extended` only.
+const PLAN_EXT_KEYS: &[(&str, &str)] = &[
+    ("id", "partially ordered plans"),
+    ("after", "partially ordered plans"),
+];
 
 /// Parse an uplinked plan file (only `[[plan]]` tables); activity names are resolved
 /// against `mission`'s activity types. Same rules as a mission's plan: non-empty,
@@ -66,7 +71,7 @@ pub(crate) fn parse_plan_entries(
     let mut out = Vec::new();
     for (i, &tab) in tabs.iter().enumerate() {
         let entry = format!("plan entry {}", i + 1);
-        rd.check_keys(tab, &entry, PLAN_KEYS);
+        super::parse::check_keys(rd, tab, &entry, PLAN_KEYS, PLAN_EXT_KEYS);
         let activity = rd.string(tab, &entry, "activity", true).and_then(|name| {
             match activities.iter().position(|a| *a == name) {
                 Some(index) => Some(index),
