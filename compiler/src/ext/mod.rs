@@ -11,15 +11,18 @@
 //! - [`solve_file`]: both on a mission file, with timings and policy sizes.
 
 mod evaluate;
+pub mod graph;
 mod model;
 mod report;
 mod solve;
+pub mod structured;
 mod unbounded;
 
 pub use evaluate::{evaluate, evaluate_values, BaseInExt, ExtController};
 pub use model::{discretise, ext_grid, step, ExtBranch, ExtLevel, ExtOutcome, ExtPru, Step};
 pub use report::{solve_file, solve_report, ExtReport};
 pub use solve::{solve, ExtPolicy, ExtSolution};
+pub use structured::{solve_structured, StructuredSolution};
 pub use unbounded::{FIXED_POINT_TOLERANCE, MAX_SWEEPS, SELF_LOOP_LIMIT};
 
 /// Why the extended model cannot be solved.

@@ -6,6 +6,8 @@
 
 use std::collections::HashMap;
 
+pub mod structured;
+
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rover_model::ext::{Extensions, LevelExt};
@@ -81,7 +83,7 @@ pub fn random_mission(rng: &mut ChaCha8Rng, big_uses: bool) -> Mission {
 
 /// Rewards mostly increasing in quality (as in real missions, so modules are worth
 /// running), sometimes arbitrary.
-fn random_reward(rng: &mut ChaCha8Rng, nq: usize) -> Vec<f64> {
+pub fn random_reward(rng: &mut ChaCha8Rng, nq: usize) -> Vec<f64> {
     let mut u: Vec<f64> = (0..nq).map(|_| rng.gen_range(0.0..10.0)).collect();
     if rng.gen_bool(0.9) {
         u.sort_by(f64::total_cmp);
@@ -90,7 +92,13 @@ fn random_reward(rng: &mut ChaCha8Rng, nq: usize) -> Vec<f64> {
     u
 }
 
-fn random_module(rng: &mut ChaCha8Rng, j: usize, nq: usize, nres: usize, big_uses: bool) -> Module {
+pub fn random_module(
+    rng: &mut ChaCha8Rng,
+    j: usize,
+    nq: usize,
+    nres: usize,
+    big_uses: bool,
+) -> Module {
     // Split the input qualities into 1-2 ranges, each with its own rows.
     let cut = if nq > 1 && rng.gen_bool(0.5) {
         rng.gen_range(1..nq)
