@@ -99,6 +99,26 @@ fn ext_retry() {
     check("ext-retry");
 }
 
+// Task graphs, partially ordered plans, unbounded retries (ext-model): solved offline
+// by rover_compiler::ext (`rover solve`/`evaluate`); not run by the process set.
+#[test]
+#[ignore = "extension mission: not supported by the process set yet"]
+fn ext_graph() {
+    check("ext-graph");
+}
+
+#[test]
+#[ignore = "extension mission: not supported by the process set yet"]
+fn ext_partial() {
+    check("ext-partial");
+}
+
+#[test]
+#[ignore = "extension mission: not supported by the process set yet"]
+fn ext_unbounded() {
+    check("ext-unbounded");
+}
+
 /// Missions added to missions/ later must be listed above.
 #[test]
 fn every_shipped_mission_has_a_test() {
@@ -113,6 +133,9 @@ fn every_shipped_mission_has_a_test() {
         "ext-abort",
         "ext-renewable",
         "ext-retry",
+        "ext-graph",
+        "ext-partial",
+        "ext-unbounded",
     ];
     for e in std::fs::read_dir(root().join("missions"))
         .unwrap()

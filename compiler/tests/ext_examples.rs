@@ -64,3 +64,74 @@ fn figures_on_base_missions() {
         assert!(close(report.ext_value, report.base_model_value, 1e-9));
     }
 }
+
+#[test]
+fn unbounded_example() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../missions/ext-unbounded.toml");
+    let report = solve_file(&path).expect("solves");
+    println!("{report}");
+    assert_eq!(report.extensions, vec!["unbounded-retries"]);
+    let (m, ext) = load_extended(&path).expect("loads");
+    // The bounded optima rise to the unbounded one as K grows (brute force).
+    let mut last = f64::NEG_INFINITY;
+    for k in [0u32, 1, 2, 4, 8, 16, 32, 64] {
+        let mut b = ext.clone();
+        for le in b.activities.iter_mut().flatten() {
+            if le.unbounded {
+                le.unbounded = false;
+                le.retries = k;
+            }
+        }
+        let mut bf = Brute::new(&m, &b);
+        let v = bf.plan_value(0, &bf.start());
+        println!(
+            "  retries = {k:>2}: optimum {v:.9} (unbounded {:.9})",
+            report.ext_value
+        );
+        assert!(v >= last - 1e-12 && v <= report.ext_value + 1e-9);
+        last = v;
+    }
+    assert!(
+        close(last, report.ext_value, 1e-9),
+        "K=64 {last} vs {}",
+        report.ext_value
+    );
+}
+
+fn structured_example(name: &str, extension: &str) -> rover_compiler::ext::ExtReport {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../missions")
+        .join(name);
+    let report = solve_file(&path).expect("solves");
+    println!("{report}");
+    assert_eq!(report.extensions, vec![extension], "{name}");
+    assert_eq!(report.method, Some("exact"));
+    assert!(
+        report.value_added > 0.1,
+        "{name}: adds only {}",
+        report.value_added
+    );
+    let (m, ext) = load_extended(&path).expect("loads");
+    let mut bf = ext_common::structured::BruteS::new(&m, &ext);
+    let want = bf.plan(0, &bf.start());
+    assert!(
+        close(report.ext_value, want, 1e-9),
+        "{name}: {} != brute force {want}",
+        report.ext_value
+    );
+    report
+}
+
+#[test]
+fn task_graph_example() {
+    structured_example("ext-graph.toml", "task-graph");
+}
+
+#[test]
+fn partial_order_example() {
+    let r = structured_example("ext-partial.toml", "partial-order");
+    let o = r.orders.expect("order figures");
+    assert!(o.best_fixed_value.unwrap() <= r.ext_value + 1e-9);
+    assert!(o.greedy_value <= r.ext_value + 1e-9);
+    assert!(close(o.file_order_value, r.base_in_ext_value, 1e-9));
+}

@@ -102,7 +102,8 @@ fn task_graphs_match_brute_force() {
 
 #[test]
 fn partial_order_plans_match_brute_force() {
-    let (mut total_loss, mut lost, mut beats_file, mut checked) = (0.0, 0, 0, 0);
+    let (mut total_loss, mut lost, mut beats_file, mut checked, mut beats_fixed) =
+        (0.0, 0, 0, 0, 0);
     for seed in 0..MISSIONS {
         let mut g = ext_common::rng(seed ^ 0x7000);
         let (m, ext) = random_structured(&mut g, true, seed % 2 == 0);
@@ -149,11 +150,11 @@ fn partial_order_plans_match_brute_force() {
         total_loss += (exact.value - gv) / scale;
         lost += usize::from(exact.value - gv > 1e-9);
         checked += 1;
-        let _ = best_fixed;
+        beats_fixed += usize::from(exact.value > best_fixed + 1e-9);
     }
     println!(
-        "{checked} partially ordered plans: exact beats file order on {beats_file}; greedy order \
-         loses on {lost}, mean relative loss {:.4}%",
+        "{checked} partially ordered plans: exact beats file order on {beats_file}, the best fixed \
+         order on {beats_fixed}; greedy order loses on {lost}, mean relative loss {:.4}%",
         100.0 * total_loss / checked as f64
     );
     assert!(beats_file > 20, "{beats_file}");

@@ -153,3 +153,150 @@ fn base_problems_come_first_and_still_name_entries() {
     let e = parse_extended_str(&t, "x.toml").expect_err("probabilities do not sum to 1");
     assert!(e.to_string().contains("sum to 0.5"), "{e}");
 }
+
+/// A three-level activity and a three-entry plan for the task-graph, partial-order and
+/// unbounded-retry keys (`L1`..`L3` are extra keys of the levels, `P1`..`P3` of the
+/// plan entries).
+const GRAPH: &str = r#"
+quality_levels = 3
+[[resource]]
+name = "time"
+initial = 10
+[[activity]]
+name = "a"
+reward = [0.0, 1.0, 2.0]
+[[activity.level]]
+name = "x"
+L1
+[[activity.level.module]]
+name = "m"
+outcomes = [ { q = 1, p = 1.0, use = [1] } ]
+[[activity.level]]
+name = "y"
+L2
+[[activity.level.module]]
+name = "m"
+outcomes = [ { q = 2, p = 1.0, use = [2] } ]
+[[activity.level]]
+name = "z"
+L3
+[[activity.level.module]]
+name = "m"
+outcomes = [ { q = 2, p = 1.0, use = [1] } ]
+[[plan]]
+activity = "a"
+P1
+[[plan]]
+activity = "a"
+P2
+[[plan]]
+activity = "a"
+P3
+"#;
+
+fn graph_text(levels: [&str; 3], plan: [&str; 3]) -> String {
+    let mut t = GRAPH.to_string();
+    for (k, v) in levels.iter().enumerate() {
+        t = t.replace(&format!("L{}", k + 1), v);
+    }
+    for (k, v) in plan.iter().enumerate() {
+        t = t.replace(&format!("P{}", k + 1), v);
+    }
+    t
+}
+
+#[test]
+fn task_graph_partial_order_and_unbounded_keys_are_read() {
+    let t = graph_text(
+        ["retries = \"unbounded\"", "", "after_any = [\"x\", \"y\"]"],
+        ["id = \"first\"", "id = \"second\"", "after = [\"first\"]"],
+    );
+    // A level with `retries` is not allowed in a task graph: move it to a plain file.
+    let e = parse_extended_str(&t, "x.toml").expect_err("retries inside a task graph");
+    assert!(
+        e.to_string().contains("not supported in a task graph"),
+        "{e}"
+    );
+    let t = graph_text(
+        ["", "", "after_any = [\"x\", \"y\"]"],
+        ["id = \"first\"", "id = \"second\"", "after = [\"first\"]"],
+    );
+    let (m, ext) = parse_extended_str(&t, "x.toml").expect("valid");
+    assert!(ext.fits(&m));
+    let g = ext.graphs[0].as_ref().expect("graph");
+    assert_eq!(g.preds, vec![vec![], vec![], vec![0, 1]]);
+    assert_eq!(g.join[2], rover_model::ext::Join::Any);
+    let o = ext.order.as_ref().expect("partial order");
+    assert_eq!(o.after, vec![vec![], vec![], vec![0]]);
+    assert_eq!(o.ids[1].as_deref(), Some("second"));
+    assert_eq!(ext.keys_used(), vec!["task-graph", "partial-order"]);
+    // The base loader refuses each key once.
+    let e = parse_str(&t, "x.toml").expect_err("extension keys");
+    let msgs = messages(&e);
+    assert_eq!(msgs.len(), 4, "{msgs:#?}");
+    assert!(msgs.iter().all(|l| l.contains("is an extension key")));
+    // Unbounded retries in a sequence activity.
+    let t = graph_text(["retries = \"unbounded\"", "", ""], ["", "", ""]);
+    let (m, ext) = parse_extended_str(&t, "x.toml").expect("valid");
+    assert!(ext.fits(&m) && ext.activities[0][0].unbounded && ext.activities[0][0].may_retry(99));
+    assert_eq!(ext.keys_used(), vec!["unbounded-retries"]);
+    // An `id` alone only labels: the plan stays totally ordered.
+    let t = graph_text(["", "", ""], ["id = \"a\"", "", ""]);
+    let (_, ext) = parse_extended_str(&t, "x.toml").expect("valid");
+    assert!(ext.order.is_none() && ext.is_none());
+}
+
+#[test]
+fn task_graph_and_plan_order_rules_name_their_entries() {
+    let p = ["", "", ""];
+    one_problem(
+        &graph_text(["", "after = [\"z\"]", "after = [\"x\", \"y\"]"], p),
+        "not earlier in the file",
+    );
+    one_problem(
+        &graph_text(["", "after = [\"w\"]", "after = [\"x\", \"y\"]"], p),
+        "unknown level \"w\"",
+    );
+    one_problem(
+        &graph_text(["", "after = [\"x\", \"x\"]", "after = [\"y\"]"], p),
+        "twice",
+    );
+    one_problem(
+        &graph_text(["", "after = [1]", "after = [\"x\", \"y\"]"], p),
+        "must be a name",
+    );
+    one_problem(
+        &graph_text(["", "after = [\"x\"]", "after = [\"x\"]"], p),
+        "only sink",
+    );
+    one_problem(
+        &graph_text(
+            [
+                "",
+                "after = [\"x\"]",
+                "after = [\"y\"]\nafter_any = [\"x\"]",
+            ],
+            p,
+        ),
+        "not both",
+    );
+    one_problem(
+        &graph_text(["", "", ""], ["", "", "after = [\"nope\"]"]),
+        "unknown plan id \"nope\"",
+    );
+    one_problem(
+        &graph_text(
+            ["", "", ""],
+            ["id = \"a\"", "id = \"a\"", "after = [\"a\"]"],
+        ),
+        "duplicate plan `id`",
+    );
+    one_problem(
+        &graph_text(["", "", ""], ["after = [\"b\"]", "id = \"b\"", ""]),
+        "not earlier in the file",
+    );
+    one_problem(
+        &graph_text(["retries = \"forever\"", "", ""], p),
+        "or \"unbounded\"",
+    );
+}

@@ -2,7 +2,9 @@
 //!
 //! Human output: `OK` and a one-paragraph summary on stdout (plus `warning:` lines for
 //! legal but suspicious features), or every problem, one per line, on stderr and exit
-//! status 1. `--json` prints exactly `{"ok": bool, "errors": [...]}` on stdout.
+//! status 1. `--json` prints exactly `{"ok": bool, "errors": [...]}` on stdout, plus
+//! `"extensions": [...]` when the file uses extension keys (issue 8: the file is read
+//! with `load_extended`, which means exactly the base model for a base file).
 use std::{path::PathBuf, process::ExitCode};
 
 use rover_model::mission::{self, validate, Mission};
@@ -22,18 +24,21 @@ pub struct Args {
 struct CheckJson {
     ok: bool,
     errors: Vec<String>,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    extensions: Vec<&'static str>,
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let result = mission::load(&args.mission);
+    let result = mission::load_extended(&args.mission);
     if args.json {
-        let errors = match &result {
-            Ok(_) => Vec::new(),
-            Err(e) => e.lines(),
+        let (errors, extensions) = match &result {
+            Ok((_, ext)) => (Vec::new(), ext.keys_used()),
+            Err(e) => (e.lines(), Vec::new()),
         };
         let out = CheckJson {
             ok: result.is_ok(),
             errors,
+            extensions,
         };
         println!("{}", serde_json::to_string(&out)?);
         return match result {
@@ -45,9 +50,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         };
     }
     match result {
-        Ok(m) => {
+        Ok((m, ext)) => {
             println!("OK {}", args.mission.display());
             println!("{}", summary(&m));
+            if !ext.is_none() {
+                println!("{}", extension_summary(&ext));
+            }
             for w in validate::warnings(&m) {
                 println!("warning: {w}");
             }
@@ -125,6 +133,22 @@ pub fn summary(m: &Mission) -> String {
     )
 }
 
+/// One line naming the extensions a file uses (it needs the extended solver).
+pub fn extension_summary(ext: &rover_model::ext::Extensions) -> String {
+    let mut parts: Vec<String> = ext.keys_used().iter().map(|s| s.to_string()).collect();
+    let graphs = ext.graphs.iter().flatten().count();
+    if graphs > 0 {
+        parts.push(format!("{} task-graph activity type(s)", graphs));
+    }
+    if let Some(o) = &ext.order {
+        parts.push(format!("{} precedence edge(s) in the plan", o.edges()));
+    }
+    format!(
+        "Extensions (issue 8; solved by the extended solver, `rover solve`/`evaluate` dispatch to it): {}.",
+        parts.join(", ")
+    )
+}
+
 fn count(n: usize, one: &str, many: &str) -> String {
     format!("{n} {}", if n == 1 { one } else { many })
 }
@@ -152,6 +176,7 @@ mod tests {
         let out = CheckJson {
             ok: false,
             errors: vec!["a.toml:3: x: y".into()],
+            extensions: Vec::new(),
         };
         assert_eq!(
             serde_json::to_string(&out).unwrap(),

@@ -79,6 +79,11 @@ struct Row {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    // Files with extension keys (issue 8) go to the extended solver.
+    if let Some(code) = super::solve::evaluate_extended(&args.mission, &args.controller, args.json)?
+    {
+        return Ok(code);
+    }
     let m = super::solve::load_mission(&args.mission)?;
     let grid = Grid::new(&m);
     let plan = solve_plan(&m, &grid);

@@ -5,10 +5,16 @@
 //! the initial grid point, `states` the number of decision states `[i, l, q, r]`
 //! solved (reachable `(l, q)` rows only: see `PlanSolution::states`), `seconds` the
 //! solver's wall time (mission loading excluded).
+//!
+//! A file that uses extension keys (issue 8) is solved by `rover_compiler::ext`
+//! instead: the same three keys (`states` counts that solver's decision states),
+//! plus `extensions` and, for task graphs / partial orders, `method`.
 use std::{path::PathBuf, process::ExitCode};
 
 use anyhow::Context;
+use rover_compiler::ext;
 use rover_compiler::solve::solve_plan;
+use rover_model::ext::Extensions;
 use rover_model::{mission, Grid, Mission};
 
 /// Compile the optimal policy of a mission (backward induction over the whole plan)
@@ -27,8 +33,16 @@ pub fn load_mission(path: &std::path::Path) -> anyhow::Result<Mission> {
     mission::load(path).map_err(|e| super::user_error(e.to_string()))
 }
 
+/// Load a mission that may use extension keys; problems are user errors (exit 1).
+pub fn load_extended_mission(path: &std::path::Path) -> anyhow::Result<(Mission, Extensions)> {
+    mission::load_extended(path).map_err(|e| super::user_error(e.to_string()))
+}
+
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let m = load_mission(&args.mission)?;
+    let (m, extensions) = load_extended_mission(&args.mission)?;
+    if !extensions.is_none() {
+        return run_extended(&args, &m, &extensions);
+    }
     let grid = Grid::new(&m);
     let sol = solve_plan(&m, &grid);
     let r0 = grid.flat(&grid.point(&m.initial()));
@@ -74,4 +88,126 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     );
     println!("time       {:.3} ms", sol.seconds * 1e3);
     Ok(ExitCode::SUCCESS)
+}
+
+/// `rover solve` on a file with extension keys.
+fn run_extended(args: &Args, m: &Mission, e: &Extensions) -> anyhow::Result<ExitCode> {
+    let (value, states, seconds, bytes, method) = if e.is_structured() {
+        let sol = ext::solve_structured(m, e).context("solving the structured model")?;
+        (
+            sol.value,
+            sol.states,
+            sol.seconds,
+            sol.policy_bytes,
+            Some(sol.method.name()),
+        )
+    } else {
+        let sol = ext::solve(m, e).context("solving the extended model")?;
+        (sol.value, sol.states, sol.seconds, sol.policy_bytes, None)
+    };
+    tracing::info!(states, seconds, "solved {} (extended)", m.name);
+    if args.json {
+        let mut out = serde_json::json!({
+            "value": value, "states": states, "seconds": seconds,
+            "extensions": e.keys_used(),
+        });
+        if let Some(method) = method {
+            out["method"] = serde_json::json!(method);
+        }
+        println!(
+            "{}",
+            serde_json::to_string(&out).context("serialising the result")?
+        );
+        return Ok(ExitCode::SUCCESS);
+    }
+    println!("mission    {} ({})", m.name, args.mission.display());
+    println!("extensions {}", e.keys_used().join(", "));
+    println!("value      {value:.6}  (optimal expected total reward of the extended model)");
+    if let Some(method) = method {
+        println!("method     {method}");
+    }
+    println!("states     {states}  (decision states of the extended solver)");
+    println!("policy     {bytes} bytes");
+    println!("time       {:.3} ms", seconds * 1e3);
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Controllers `rover evaluate` knows on extension files.
+const EXT_CONTROLLERS: &[&str] = &[
+    "optimal",
+    "base",
+    "file-order",
+    "greedy-order",
+    "best-fixed-order",
+];
+
+/// `rover evaluate` on a file with extension keys: `Ok(None)` for a base file (the
+/// caller goes on with the base controllers). Controllers: `optimal` (the extended
+/// optimum), `base` (the base model's optimal policy, or for task graphs / partial
+/// orders the linearised mission's, run in the extended world), and for partially
+/// ordered plans `file-order`, `greedy-order`, `best-fixed-order` (fixed orders solved
+/// exactly); `all` lists those that apply.
+pub fn evaluate_extended(
+    path: &std::path::Path,
+    controller: &str,
+    json: bool,
+) -> anyhow::Result<Option<ExitCode>> {
+    let (m, e) = load_extended_mission(path)?;
+    if e.is_none() {
+        return Ok(None);
+    }
+    let report = ext::solve_report(&m, &e).context("solving the extended model")?;
+    let mut rows: Vec<(&str, f64)> = vec![
+        ("optimal", report.ext_value),
+        ("base", report.base_in_ext_value),
+    ];
+    if let Some(o) = &report.orders {
+        rows.push(("file-order", o.file_order_value));
+        rows.push(("greedy-order", o.greedy_value));
+        if let Some(b) = o.best_fixed_value {
+            rows.push(("best-fixed-order", b));
+        }
+    }
+    let optimal = report.ext_value;
+    let chosen: Vec<(&str, f64)> = if controller == "all" {
+        rows
+    } else {
+        match rows.iter().find(|(n, _)| *n == controller) {
+            Some(&r) => vec![r],
+            None => {
+                return Err(super::user_error(format!(
+                    "controller `{controller}` is not available on this extension mission (known: {}, all)",
+                    EXT_CONTROLLERS.join(", ")
+                )))
+            }
+        }
+    };
+    let fraction = |v: f64| if optimal != 0.0 { v / optimal } else { 1.0 };
+    if json {
+        let out = if controller == "all" {
+            let list: Vec<_> = chosen
+                .iter()
+                .map(|(n, v)| serde_json::json!({"controller": n, "value": v, "fraction": fraction(*v)}))
+                .collect();
+            serde_json::json!({ "optimal": optimal, "controllers": list, "extensions": report.extensions })
+        } else {
+            serde_json::json!({ "controller": chosen[0].0, "value": chosen[0].1, "optimal": optimal })
+        };
+        println!(
+            "{}",
+            serde_json::to_string(&out).context("serialising the result")?
+        );
+        return Ok(Some(ExitCode::SUCCESS));
+    }
+    println!(
+        "mission {} ({}; extensions: {}): optimal value {optimal:.6}",
+        m.name,
+        path.display(),
+        report.extensions.join(", ")
+    );
+    println!("{:<24} {:>14} {:>10}", "controller", "value", "fraction");
+    for (n, v) in &chosen {
+        println!("{n:<24} {v:>14.6} {:>9.2}%", 100.0 * fraction(*v));
+    }
+    Ok(Some(ExitCode::SUCCESS))
 }

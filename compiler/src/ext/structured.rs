@@ -552,3 +552,70 @@ pub fn linearised_in_structured(mission: &Mission, ext: &Extensions) -> Result<f
     }
     Ok(v[acts.start])
 }
+
+/// Fixed orders against the exact partial-order solver, for reports.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OrderFigures {
+    /// The exact partial-order optimum (`None` when too large to solve exactly).
+    pub exact_value: Option<f64>,
+    pub exact_seconds: Option<f64>,
+    /// Sets of done entries the exact solver went through.
+    pub exact_sets: Option<usize>,
+    /// The plan in file order (the base model's reading), solved exactly.
+    pub file_order_value: f64,
+    /// The greedy value-per-resource order, solved exactly, and its order.
+    pub greedy_value: f64,
+    pub greedy_order: Vec<usize>,
+    pub greedy_seconds: f64,
+    /// The best of all linear extensions (when there are at most 5040) and their count.
+    pub best_fixed_value: Option<f64>,
+    pub linear_extensions: Option<usize>,
+}
+
+/// [`OrderFigures`] of a partially ordered mission.
+pub fn order_figures(
+    mission: &Mission,
+    ext: &Extensions,
+) -> Result<Option<OrderFigures>, ExtError> {
+    let Some(order) = &ext.order else {
+        return Ok(None);
+    };
+    let acts = Activities::new(mission, ext)?;
+    let n = mission.plan.len();
+    let exact = match solve_partial(mission, &acts, order) {
+        Ok(s) => Some(s),
+        Err(ExtError::TooManyStates(_)) => None,
+        Err(e) => return Err(e),
+    };
+    let exact_sets = exact.as_ref().and_then(|s| match &s.plan {
+        PlanPolicy::Partial { sets, .. } => Some(sets.len()),
+        PlanPolicy::Sequence { .. } => None,
+    });
+    let file: Vec<usize> = (0..n).collect();
+    let file_order_value = solve_order(mission, &acts, &file, Method::Exact)?.value;
+    let t0 = Instant::now();
+    let greedy = greedy_order(mission, &acts, order)?;
+    let greedy_value = solve_order(mission, &acts, &greedy, Method::GreedyOrder)?.value;
+    let greedy_seconds = t0.elapsed().as_secs_f64();
+    let (best_fixed_value, linear_extensions) = match linear_extensions(order, n, 5040) {
+        Some(all) => {
+            let mut best = f64::NEG_INFINITY;
+            for o in &all {
+                best = best.max(solve_order(mission, &acts, o, Method::Exact)?.value);
+            }
+            (Some(best), Some(all.len()))
+        }
+        None => (None, None),
+    };
+    Ok(Some(OrderFigures {
+        exact_value: exact.as_ref().map(|s| s.value),
+        exact_seconds: exact.as_ref().map(|s| s.seconds),
+        exact_sets,
+        file_order_value,
+        greedy_value,
+        greedy_order: greedy,
+        greedy_seconds,
+        best_fixed_value,
+        linear_extensions,
+    }))
+}
