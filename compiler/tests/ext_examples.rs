@@ -135,3 +135,86 @@ fn partial_order_example() {
     assert!(o.greedy_value <= r.ext_value + 1e-9);
     assert!(close(o.file_order_value, r.base_in_ext_value, 1e-9));
 }
+
+/// Figures only (no assertion on time): the exact partial-order solver against the
+/// greedy order as the plan grows. The plan is `ext-partial.toml`'s activities
+/// repeated: entry `k` is activity `k mod 4`, and every sample entry must follow the
+/// drive entry just before it (so one edge per four entries).
+/// `cargo test --release -p rover-compiler --test ext_examples -- --ignored --nocapture partial_scaling`
+#[test]
+#[ignore = "measurement, prints figures"]
+fn partial_scaling() {
+    use rover_compiler::ext::structured::{
+        approximate_order, greedy_order, solve_order, solve_partial, Activities, Method,
+    };
+    use rover_model::ext::PlanOrder;
+    use std::time::Instant;
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../missions/ext-partial.toml");
+    let (base, _) = load_extended(&path).expect("loads");
+    // Types in ext-partial: 0 drive, 1 image, 2 sounding, 3 sample.
+    let kinds = [1usize, 2, 0, 3];
+    println!("entries  sets  exact_value  exact_s  exact_bytes  greedy_value  greedy_s  greedy_bytes  loss%  file_order_value  approx_value  approx_s  approx_loss%");
+    for n in [4usize, 6, 8, 10, 12, 16, 24] {
+        let mut m = base.clone();
+        m.resources[0].initial = 175 * n as u64;
+        m.plan = (0..n)
+            .map(|k| rover_model::PlanEntry {
+                activity: kinds[k % 4],
+                weight: 1.0,
+            })
+            .collect();
+        let mut ext = rover_model::ext::Extensions::none(&m);
+        ext.order = Some(PlanOrder {
+            ids: vec![None; n],
+            after: (0..n)
+                .map(|k| {
+                    if kinds[k % 4] == 3 {
+                        vec![k - 1]
+                    } else {
+                        vec![]
+                    }
+                })
+                .collect(),
+        });
+        let acts = Activities::new(&m, &ext).expect("prepares");
+        let order = ext.order.clone().unwrap();
+        let t0 = Instant::now();
+        let exact = solve_partial(&m, &acts, &order);
+        let exact_s = t0.elapsed().as_secs_f64();
+        let t1 = Instant::now();
+        let g = greedy_order(&m, &acts, &order).expect("greedy");
+        let gs = solve_order(&m, &acts, &g, Method::GreedyOrder).expect("solves");
+        let greedy_s = t1.elapsed().as_secs_f64();
+        let file: Vec<usize> = (0..n).collect();
+        let fv = solve_order(&m, &acts, &file, Method::Exact).unwrap().value;
+        let t2 = Instant::now();
+        let a = approximate_order(&m, &acts, &order).expect("approx");
+        let av = solve_order(&m, &acts, &a, Method::GreedyOrder)
+            .unwrap()
+            .value;
+        let approx_s = t2.elapsed().as_secs_f64();
+        match exact {
+            Ok(e) => {
+                let sets = match &e.plan {
+                    rover_compiler::ext::structured::PlanPolicy::Partial { sets, .. } => sets.len(),
+                    _ => 0,
+                };
+                assert!(gs.value <= e.value + 1e-9);
+                println!(
+                    "{n:>7} {sets:>5} {:>12.4} {exact_s:>8.4} {:>12} {:>13.4} {greedy_s:>9.4} {:>13} {:>6.2} {fv:>17.4} {av:>13.4} {approx_s:>9.4} {:>13.2}",
+                    e.value,
+                    e.policy_bytes,
+                    gs.value,
+                    gs.policy_bytes,
+                    100.0 * (e.value - gs.value) / e.value,
+                    100.0 * (e.value - av) / e.value
+                );
+                assert!(av <= e.value + 1e-9);
+            }
+            Err(err) => println!(
+                "{n:>7}     - {:>12} {exact_s:>8.4} {:>12} {:>13.4} {greedy_s:>9.4} {:>13}      - {fv:>17.4} {av:>13.4} {approx_s:>9.4}             -   ({err})",
+                "-", "-", gs.value, gs.policy_bytes
+            ),
+        }
+    }
+}

@@ -9,8 +9,8 @@ use ext_common::close;
 use ext_common::structured::{random_structured, BruteS};
 use rover_compiler::ext::solve_structured;
 use rover_compiler::ext::structured::{
-    greedy_order, linear_extensions, linearised_in_structured, solve_order, solve_partial,
-    Activities, Method,
+    approximate_order, greedy_order, linear_extensions, linearised_in_structured, solve_order,
+    solve_partial, Activities, Method,
 };
 
 const MISSIONS: u64 = 400;
@@ -104,6 +104,7 @@ fn task_graphs_match_brute_force() {
 fn partial_order_plans_match_brute_force() {
     let (mut total_loss, mut lost, mut beats_file, mut checked, mut beats_fixed) =
         (0.0, 0, 0, 0, 0);
+    let (mut approx_loss, mut approx_lost) = (0.0, 0);
     for seed in 0..MISSIONS {
         let mut g = ext_common::rng(seed ^ 0x7000);
         let (m, ext) = random_structured(&mut g, true, seed % 2 == 0);
@@ -146,7 +147,20 @@ fn partial_order_plans_match_brute_force() {
             .unwrap()
             .value;
         assert!(gv <= exact.value + 1e-9 * exact.value.abs().max(1.0));
+        let a = approximate_order(&m, &acts, &order).expect("approx");
+        assert!(
+            orders.contains(&a),
+            "seed {seed}: {a:?} is not a linear extension"
+        );
+        let av = solve_order(&m, &acts, &a, Method::GreedyOrder)
+            .unwrap()
+            .value;
+        assert!(
+            av >= gv.max(file_v) - 1e-9 && av <= exact.value + 1e-9 * exact.value.abs().max(1.0)
+        );
+        approx_lost += usize::from(exact.value - av > 1e-9);
         let scale = exact.value.abs().max(1e-12);
+        approx_loss += (exact.value - av) / scale;
         total_loss += (exact.value - gv) / scale;
         lost += usize::from(exact.value - gv > 1e-9);
         checked += 1;
@@ -154,8 +168,10 @@ fn partial_order_plans_match_brute_force() {
     }
     println!(
         "{checked} partially ordered plans: exact beats file order on {beats_file}, the best fixed \
-         order on {beats_fixed}; greedy order loses on {lost}, mean relative loss {:.4}%",
-        100.0 * total_loss / checked as f64
+         order on {beats_fixed}; greedy order loses on {lost}, mean relative loss {:.4}%; \
+         approximate order loses on {approx_lost}, mean relative loss {:.4}%",
+        100.0 * total_loss / checked as f64,
+        100.0 * approx_loss / checked as f64
     );
     assert!(beats_file > 20, "{beats_file}");
 }

@@ -1,5 +1,6 @@
 //! An exact solver for the extended model of `rover_model::ext` (renewable resources,
-//! abort, bounded retries; issue 8), separate from the fast base solver in
+//! abort, bounded and unbounded retries, task graphs, partially ordered plans; issue
+//! 8), separate from the fast base solver in
 //! [`crate::solve`] and written plainly: it is the reference for the extensions, and
 //! with [`rover_model::ext::Extensions::none`] it gives the base solver's values
 //! (checked by `compiler/tests/ext_base.rs`).
@@ -9,6 +10,12 @@
 //!   [`BaseInExt`], the base model's optimal policy run where renewals, aborts and
 //!   retries really happen — the yardstick for "the value an extension adds";
 //! - [`solve_file`]: both on a mission file, with timings and policy sizes.
+//! - `retries = "unbounded"`: a fixed point per level (`unbounded`, tolerance
+//!   [`FIXED_POINT_TOLERANCE`]), inside [`solve`] and [`evaluate`];
+//! - task graphs and partially ordered plans need another controller state (set of
+//!   finished levels, set of done plan entries): [`solve`] refuses them
+//!   ([`ExtError::Structured`]) and [`solve_structured`] solves them ([`graph`],
+//!   [`structured`]: exact subset DP, fixed orders, the greedy approximation).
 
 mod evaluate;
 pub mod graph;

@@ -186,7 +186,7 @@ impl fmt::Display for ExtReport {
             let opt = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.6}"));
             write!(
                 f,
-                "\n  plan orders  exact {} ({} sets of done entries), file order {:.6}, best fixed order {} (of {} orders), greedy order {:.6} {:?} ({:.6} s)",
+                "\n  plan orders  exact {} ({} sets of done entries), file order {:.6}, best fixed order {} (of {} orders), greedy order {:.6} {:?} ({:.6} s), approximate order {:.6} {:?} ({:.6} s)",
                 opt(o.exact_value),
                 o.exact_sets.map_or("-".to_string(), |n| n.to_string()),
                 o.file_order_value,
@@ -194,7 +194,10 @@ impl fmt::Display for ExtReport {
                 o.linear_extensions.map_or("-".to_string(), |n| n.to_string()),
                 o.greedy_value,
                 o.greedy_order,
-                o.greedy_seconds
+                o.greedy_seconds,
+                o.approx_value,
+                o.approx_order,
+                o.approx_seconds
             )?;
         }
         Ok(())

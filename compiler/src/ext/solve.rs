@@ -69,14 +69,6 @@ pub(crate) fn terminal(pru: &ExtPru, weight: f64, next: &[f64]) -> Vec<f64> {
 
 /// Check the pair, build the grid and the discretised model (structured missions
 /// included: the caller decides whether it can run them).
-pub(crate) fn prepare_any(
-    mission: &Mission,
-    ext: &Extensions,
-) -> Result<(Grid, Vec<ExtPru>, usize), ExtError> {
-    prepare(mission, ext)
-}
-
-/// Check the pair, build the grid and the discretised model.
 pub(crate) fn prepare(
     mission: &Mission,
     ext: &Extensions,

@@ -14,8 +14,14 @@
 //!   (`weight·V_i(r0)` with nothing after it) divided by the expected fraction of the
 //!   resources it consumes under that policy (exact evaluation, averaged over the
 //!   resources, floored at 1e-9); among the ready entries the highest ratio runs first
-//!   (ties: file order). The order is then solved exactly as a fixed plan. Its loss is
-//!   measured against the exact solver where the exact one is feasible.
+//!   (ties: file order). The order is then solved exactly as a fixed plan.
+//! - **Approximation used beyond the exact limit ([`approximate_order`])**: the better
+//!   of the greedy order and the file order, then improved by adjacent swaps (each
+//!   legal swap of two neighbours is solved exactly as a fixed plan; the best strict
+//!   improvement is kept; until none improves, at most `n` passes): `O(n)` fixed-plan
+//!   solves per pass. The losses of both are measured against the exact solver where
+//!   the exact one is feasible (`compiler/tests/ext_structured.rs`,
+//!   `ext_examples::partial_scaling`).
 
 use std::collections::HashMap;
 use std::time::Instant;
@@ -25,7 +31,7 @@ use rover_model::{Grid, Mission};
 
 use super::graph::{solve_graph, GraphPolicy, GraphStates};
 use super::model::ExtPru;
-use super::solve::{module_value, prepare_any, solve_pru, terminal};
+use super::solve::{module_value, prepare, solve_pru, terminal};
 use super::{unbounded, ExtError, ExtPolicy};
 
 /// Most activity solves (ideal x ready entry) the exact partial-order solver does.
@@ -58,7 +64,7 @@ pub struct Activities {
 
 impl Activities {
     pub fn new(mission: &Mission, ext: &Extensions) -> Result<Activities, ExtError> {
-        let (grid, prus, start) = prepare_any(mission, ext)?;
+        let (grid, prus, start) = prepare(mission, ext)?;
         let graphs = ext
             .graphs
             .iter()
@@ -267,7 +273,7 @@ impl PlanPolicy {
 pub enum Method {
     /// Exact (a totally ordered plan, or the exact partial-order solver).
     Exact,
-    /// The greedy value-per-resource order, solved exactly as a fixed plan.
+    /// The approximate order ([`approximate_order`]), solved exactly as a fixed plan.
     GreedyOrder,
 }
 
@@ -275,7 +281,7 @@ impl Method {
     pub fn name(self) -> &'static str {
         match self {
             Method::Exact => "exact",
-            Method::GreedyOrder => "greedy-order",
+            Method::GreedyOrder => "approximate-order",
         }
     }
 }
@@ -455,6 +461,47 @@ pub fn greedy_order(
     Ok(out)
 }
 
+/// The approximation used beyond the exact limit (see the module doc): the better of
+/// the greedy and the file order, improved by legal adjacent swaps.
+pub fn approximate_order(
+    mission: &Mission,
+    acts: &Activities,
+    order: &PlanOrder,
+) -> Result<Vec<usize>, ExtError> {
+    let n = mission.plan.len();
+    let value = |o: &[usize]| -> Result<f64, ExtError> {
+        Ok(acts.solve_sequence(mission, o)?.0[0][acts.start])
+    };
+    let greedy = greedy_order(mission, acts, order)?;
+    let file: Vec<usize> = (0..n).collect();
+    let (gv, fv) = (value(&greedy)?, value(&file)?);
+    let (mut cur, mut best) = if gv >= fv { (greedy, gv) } else { (file, fv) };
+    for _ in 0..n {
+        let mut found: Option<(Vec<usize>, f64)> = None;
+        for k in 0..n.saturating_sub(1) {
+            // Swapping neighbours is legal unless the second must follow the first.
+            if order.after[cur[k + 1]].contains(&cur[k]) {
+                continue;
+            }
+            let mut o = cur.clone();
+            o.swap(k, k + 1);
+            let v = value(&o)?;
+            let bar = found.as_ref().map_or(best, |f| f.1);
+            if v > bar + 1e-12 * bar.abs().max(1.0) {
+                found = Some((o, v));
+            }
+        }
+        match found {
+            Some((o, v)) => {
+                cur = o;
+                best = v;
+            }
+            None => break,
+        }
+    }
+    Ok(cur)
+}
+
 /// Every linear extension of `order`, or `None` beyond `limit` of them.
 pub fn linear_extensions(order: &PlanOrder, n: usize, limit: usize) -> Option<Vec<Vec<usize>>> {
     fn rec(
@@ -499,7 +546,7 @@ pub fn solve_structured(
         Some(order) => match solve_partial(mission, &acts, order) {
             Err(ExtError::TooManyStates(_)) => {
                 let t0 = Instant::now();
-                let g = greedy_order(mission, &acts, order)?;
+                let g = approximate_order(mission, &acts, order)?;
                 let mut sol = solve_order(mission, &acts, &g, Method::GreedyOrder)?;
                 sol.seconds = t0.elapsed().as_secs_f64();
                 Ok(sol)
@@ -567,6 +614,10 @@ pub struct OrderFigures {
     pub greedy_value: f64,
     pub greedy_order: Vec<usize>,
     pub greedy_seconds: f64,
+    /// The approximation used beyond the exact limit, solved exactly, and its order.
+    pub approx_value: f64,
+    pub approx_order: Vec<usize>,
+    pub approx_seconds: f64,
     /// The best of all linear extensions (when there are at most 5040) and their count.
     pub best_fixed_value: Option<f64>,
     pub linear_extensions: Option<usize>,
@@ -597,6 +648,10 @@ pub fn order_figures(
     let greedy = greedy_order(mission, &acts, order)?;
     let greedy_value = solve_order(mission, &acts, &greedy, Method::GreedyOrder)?.value;
     let greedy_seconds = t0.elapsed().as_secs_f64();
+    let t1 = Instant::now();
+    let approx = approximate_order(mission, &acts, order)?;
+    let approx_value = solve_order(mission, &acts, &approx, Method::GreedyOrder)?.value;
+    let approx_seconds = t1.elapsed().as_secs_f64();
     let (best_fixed_value, linear_extensions) = match linear_extensions(order, n, 5040) {
         Some(all) => {
             let mut best = f64::NEG_INFINITY;
@@ -615,6 +670,9 @@ pub fn order_figures(
         greedy_value,
         greedy_order: greedy,
         greedy_seconds,
+        approx_value,
+        approx_order: approx,
+        approx_seconds,
         best_fixed_value,
         linear_extensions,
     }))
