@@ -218,3 +218,108 @@ fn partial_scaling() {
         }
     }
 }
+
+/// Figures only (no assertion on time): a task graph's states, solve time and policy
+/// size as it widens: `k` alternative roots (each a scoop that works with p = 0.5)
+/// joined by `after_any` into one analysis level, against the same levels as a
+/// sequence (the base model).
+/// `cargo test --release -p rover-compiler --test ext_examples -- --ignored --nocapture graph_scaling`
+#[test]
+#[ignore = "measurement, prints figures"]
+fn graph_scaling() {
+    use rover_compiler::ext::{solve, solve_structured};
+    use rover_model::ext::{Extensions, Join, TaskGraph};
+    use rover_model::{
+        ActivityType, Level, Mission, Module, Outcome, PlanEntry, QualityRange, Resource,
+    };
+    println!("alternatives  graph_states_per_entry  ext_states  ext_s  ext_bytes  value  seq_states  seq_s  seq_bytes  seq_value");
+    for k in 1..=8usize {
+        let all = QualityRange { lo: 0, hi: 2 };
+        let scoop = |c: u64| Module {
+            name: "scoop".into(),
+            outcomes: vec![
+                Outcome {
+                    from: all,
+                    q: 2,
+                    p: 0.5,
+                    use_: vec![c],
+                },
+                Outcome {
+                    from: all,
+                    q: 0,
+                    p: 0.5,
+                    use_: vec![c],
+                },
+            ],
+        };
+        let mut levels: Vec<Level> = (0..k)
+            .map(|i| Level {
+                name: format!("try{i}"),
+                modules: vec![scoop(10 + 5 * i as u64)],
+            })
+            .collect();
+        levels.push(Level {
+            name: "analyse".into(),
+            modules: vec![Module {
+                name: "analyse".into(),
+                outcomes: vec![
+                    Outcome {
+                        from: QualityRange { lo: 2, hi: 2 },
+                        q: 2,
+                        p: 1.0,
+                        use_: vec![10],
+                    },
+                    Outcome {
+                        from: QualityRange { lo: 0, hi: 1 },
+                        q: 0,
+                        p: 1.0,
+                        use_: vec![0],
+                    },
+                ],
+            }],
+        });
+        let m = Mission {
+            name: format!("graph-{k}"),
+            quality_levels: 3,
+            resources: vec![Resource {
+                name: "time".into(),
+                unit: "s".into(),
+                initial: 400,
+                step: 1,
+            }],
+            activities: vec![ActivityType {
+                name: "sample".into(),
+                reward: vec![0.0, 1.0, 10.0],
+                levels,
+            }],
+            plan: (0..3)
+                .map(|_| PlanEntry {
+                    activity: 0,
+                    weight: 1.0,
+                })
+                .collect(),
+        };
+        let mut ext = Extensions::none(&m);
+        let mut preds = vec![Vec::new(); k + 1];
+        preds[k] = (0..k).collect();
+        let mut join = vec![Join::All; k + 1];
+        join[k] = Join::Any;
+        ext.graphs[0] = Some(TaskGraph { preds, join });
+        let g = solve_structured(&m, &ext).expect("solves");
+        let lin = solve(&m, &Extensions::none(&m)).expect("solves");
+        let gs = rover_compiler::ext::graph::GraphStates::new(ext.graphs[0].as_ref().unwrap(), 3);
+        println!(
+            "{k:>12} {:>23} {:>11} {:>6.4} {:>10} {:>6.3} {:>11} {:>6.4} {:>10} {:>9.3}",
+            gs.len(),
+            g.states,
+            g.seconds,
+            g.policy_bytes,
+            g.value,
+            lin.states,
+            lin.seconds,
+            lin.policy_bytes,
+            lin.value
+        );
+        assert!(g.value + 1e-9 >= lin.value);
+    }
+}
