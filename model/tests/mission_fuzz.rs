@@ -99,6 +99,9 @@ const KEYS: &[&str] = &[
     "renew",
     "abort",
     "retries",
+    "after",
+    "after_any",
+    "id",
 ];
 
 fn mutation() -> impl Strategy<Value = Mutation> {

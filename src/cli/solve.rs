@@ -211,3 +211,26 @@ pub fn evaluate_extended(
     }
     Ok(Some(ExitCode::SUCCESS))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn mission(name: &str) -> PathBuf {
+        PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("missions")
+            .join(name)
+    }
+
+    #[test]
+    fn evaluate_dispatches_only_extension_files() {
+        // A base file goes on to the base controllers.
+        let base = evaluate_extended(&mission("picture-demo.toml"), "optimal", true);
+        assert!(matches!(base, Ok(None)));
+        // An extension file is answered here; an unknown controller is a user error.
+        let ext = evaluate_extended(&mission("ext-partial.toml"), "file-order", true);
+        assert!(matches!(ext, Ok(Some(_))));
+        let bad = evaluate_extended(&mission("ext-graph.toml"), "regions:8", true);
+        assert!(bad.is_err());
+    }
+}

@@ -53,6 +53,9 @@ impl ActPolicy {
     }
 }
 
+/// A solved fixed order: values per position, policies per position, states solved.
+pub type Sequence = (Vec<Vec<f64>>, Vec<ActPolicy>, usize);
+
 /// The discretised activities of a mission, with the frontier states of its graphs.
 pub struct Activities {
     pub grid: Grid,
@@ -131,11 +134,7 @@ impl Activities {
 
     /// A fixed plan order (entry indices): values `v[k][r]` from position `k` of the
     /// order, policies per position, states solved.
-    pub fn solve_sequence(
-        &self,
-        mission: &Mission,
-        order: &[usize],
-    ) -> Result<(Vec<Vec<f64>>, Vec<ActPolicy>, usize), ExtError> {
+    pub fn solve_sequence(&self, mission: &Mission, order: &[usize]) -> Result<Sequence, ExtError> {
         let n = order.len();
         let mut v = vec![Vec::new(); n + 1];
         v[n] = vec![0.0; self.grid.len()];
