@@ -4,8 +4,9 @@
 //! State of a graph activity: the set of finished levels (bitmask) and the output
 //! qualities still needed, i.e. of the finished levels that some unfinished level names
 //! (and of the last level, which gives the activity's quality); the qualities of the
-//! other finished levels can no longer matter, so they are set to 0 (canonical form)
-//! and equal states are merged. The states reachable from "nothing finished" are
+//! other finished levels can no longer matter, so they are set to 0, and several
+//! finished levels that feed only one unfinished level keep only their min / max
+//! (canonical form, see `GraphStates::canon`); equal states are merged. The states reachable from "nothing finished" are
 //! enumerated once per activity type ([`GraphStates`]); every transition finishes one
 //! more level, so they are solved backward by decreasing number of finished levels.
 
@@ -72,12 +73,8 @@ impl GraphStates {
         gs
     }
 
-    fn intern(&mut self, done: u32, mut quals: Vec<u8>) -> usize {
-        for (k, q) in quals.iter_mut().enumerate() {
-            if done & (1 << k) == 0 || !self.needed(done, k) {
-                *q = 0;
-            }
-        }
+    fn intern(&mut self, done: u32, quals: Vec<u8>) -> usize {
+        let quals = self.canon(done, &quals);
         if let Some(&s) = self.index.get(&(done, quals.clone())) {
             return s;
         }
@@ -86,6 +83,54 @@ impl GraphStates {
         self.quals.push(quals.clone());
         self.index.insert((done, quals), s);
         s
+    }
+
+    /// The canonical form of the outputs `quals` when `done` are finished: 0 for the
+    /// levels whose quality can no longer matter; and where several finished levels
+    /// feed only one unfinished level `l` (and not the activity's quality), only their
+    /// minimum (`after`) or maximum (`after_any`) can matter to `l`'s input, so it is
+    /// kept on the first of them and the others are set to the neutral value (`Q-1`
+    /// for a minimum, 0 for a maximum). This merges states that differ only in which
+    /// alternative succeeded (without it `k` alternatives give about `4^k` states).
+    fn canon(&self, done: u32, quals: &[u8]) -> Vec<u8> {
+        let mut q: Vec<u8> = quals.to_vec();
+        for (k, x) in q.iter_mut().enumerate() {
+            if done & (1 << k) == 0 || !self.needed(done, k) {
+                *x = 0;
+            }
+        }
+        let top = u8::try_from(self.nq.saturating_sub(1)).unwrap_or(u8::MAX);
+        for l in 0..self.levels {
+            if done & (1 << l) != 0 {
+                continue;
+            }
+            let exclusive: Vec<usize> = self.graph.preds[l]
+                .iter()
+                .copied()
+                .filter(|&k| {
+                    done & (1 << k) != 0
+                        && k + 1 != self.levels
+                        && self
+                            .graph
+                            .preds
+                            .iter()
+                            .enumerate()
+                            .all(|(m, p)| m == l || done & (1 << m) != 0 || !p.contains(&k))
+                })
+                .collect();
+            if exclusive.len() < 2 {
+                continue;
+            }
+            let vals = exclusive.iter().map(|&k| q[k]);
+            let (keep, neutral) = match self.graph.join[l] {
+                Join::All => (vals.min().unwrap_or(0), top),
+                Join::Any => (vals.max().unwrap_or(0), 0),
+            };
+            for (n, &k) in exclusive.iter().enumerate() {
+                q[k] = if n == 0 { keep } else { neutral };
+            }
+        }
+        q
     }
 
     /// Is finished level `k`'s quality still needed when `done` are finished?
@@ -137,11 +182,7 @@ impl GraphStates {
     pub fn find(&self, done: u32, quals: &[u8]) -> Option<usize> {
         let mut key: Vec<u8> = quals.to_vec();
         key.resize(self.levels, 0);
-        for (k, q) in key.iter_mut().enumerate() {
-            if done & (1 << k) == 0 || !self.needed(done, k) {
-                *q = 0;
-            }
-        }
+        let key = self.canon(done, &key);
         self.index.get(&(done, key)).copied()
     }
 
