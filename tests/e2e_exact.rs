@@ -87,6 +87,21 @@ fn repair_order() {
     check("repair-order");
 }
 
+// Task graphs and partially ordered plans: solved offline by rover_compiler::ext
+// (`rover solve`/`evaluate`); not run by the process set (unbounded retries are
+// checked by tests/e2e_ext.rs).
+#[test]
+#[ignore = "extension mission: not supported by the process set yet"]
+fn ext_graph() {
+    check("ext-graph");
+}
+
+#[test]
+#[ignore = "extension mission: not supported by the process set yet"]
+fn ext_partial() {
+    check("ext-partial");
+}
+
 /// Missions added to missions/ later must be listed above.
 #[test]
 fn every_shipped_mission_has_a_test() {
@@ -102,6 +117,9 @@ fn every_shipped_mission_has_a_test() {
         "ext-renewable",
         "ext-retry",
         "repair-order",
+        "ext-graph",
+        "ext-partial",
+        "ext-unbounded",
     ];
     for e in std::fs::read_dir(root().join("missions"))
         .unwrap()

@@ -125,6 +125,14 @@ fn retry_matches_the_exact_extended_value() {
 }
 
 #[test]
+fn unbounded_retries_match_the_exact_extended_value() {
+    let s = check("ext-unbounded");
+    // With no bound the executive retries beyond any fixed K the wire mission could
+    // hold: one stationary row per level serves every attempt.
+    assert!(s["extensions"]["retries"].as_u64().unwrap() > 0, "{s}");
+}
+
+#[test]
 fn regions_policy_is_refused_on_an_extension_file() {
     let path = root().join("missions/ext-retry.toml");
     let out = rover()

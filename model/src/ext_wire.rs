@@ -24,7 +24,7 @@ use crate::ext::Extensions;
 use crate::mission::{self, Mission, MissionError, Problem};
 
 /// The extensions the process set runs; other keys are refused with a clear error.
-pub const SUPPORTED: [&str; 3] = ["renewable", "abort", "retries"];
+pub const SUPPORTED: [&str; 4] = ["renewable", "abort", "retries", "unbounded-retries"];
 
 /// A mission as a process role loads it.
 #[derive(Debug, Clone)]
@@ -46,7 +46,14 @@ impl RoleMission {
 
     /// Wire row of `(activity, level, attempt)` (see [`row_of`]).
     pub fn row(&self, activity: usize, level: usize, attempt: usize) -> usize {
-        row_of(&self.ext, activity, level) + attempt
+        // An unbounded level is stationary: one row serves every attempt.
+        let rows = self
+            .ext
+            .activities
+            .get(activity)
+            .and_then(|a| a.get(level))
+            .map_or(0, |l| l.retries as usize);
+        row_of(&self.ext, activity, level) + attempt.min(rows)
     }
 
     /// Real `(level, attempt)` of wire row `row` of `activity` (`None` out of range).
@@ -112,6 +119,7 @@ fn ext_hash(ext: &Extensions, base: u64) -> u64 {
         for l in levels {
             put(u64::from(l.abort));
             put(u64::from(l.retries));
+            put(u64::from(l.unbounded));
             for rows in &l.renew {
                 put(rows.len() as u64);
                 for v in rows {

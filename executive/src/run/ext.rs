@@ -145,7 +145,7 @@ impl Exec<'_> {
         };
         let after = left_after(&self.state.resources, &used, &renewed, &rm.ext.capacity);
         let budget = budget_after(&self.grid, &self.state.budget, &used, &renewed, &after);
-        let retry = flight.module != 0 && out.quality_out == 0 && attempt < le.retries as usize;
+        let retry = flight.module != 0 && out.quality_out == 0 && le.may_retry(attempt as u32);
         if out.status() == Some(OutcomeStatus::Aborted) {
             info!(
                 "executive: module {} of {} aborted (resources exhausted), used {used:?}{}",
