@@ -160,15 +160,18 @@ fn run_with_kills(
         summary["restarts"], summary["fallback_decisions"]
     );
     assert!(kills >= 1, "no kill landed (the run was too short?)");
-    // Every kill was seen as a kill and restarted (hang restarts may add more).
+    let n = |k: &str| summary[k].as_u64().unwrap();
+    // Every kill was seen: as a death (`kills`), or, when it hit a process already
+    // told to stop after the last episode, as `killed_while_stopping`. (One kill
+    // may hit a process that had just exited on that SIGTERM.)
     assert!(
-        summary["kills"].as_u64().unwrap() >= kills.saturating_sub(1),
+        n("kills") + n("killed_while_stopping") >= kills.saturating_sub(1),
         "{summary}"
     );
-    // Every kill is restarted, except one that lands while `rover up` is already
-    // stopping the set after the last episode: that process is not needed any more.
+    // Every death was restarted, except those whose restart was still in its
+    // backoff when the last episode ended (`not_restarted`).
     assert!(
-        summary["restarts"].as_u64().unwrap() + 1 >= summary["kills"].as_u64().unwrap(),
+        n("restarts") + n("not_restarted") >= n("kills") + n("hangs"),
         "{summary}"
     );
     let facts = check_run_dir(&run_dir, runs);
@@ -287,8 +290,15 @@ fn a_killed_supervisor_leaves_no_orphans_and_the_mission_resumes() {
     .unwrap()
     .records
     .len();
-    // Resume in the same run directory: the executive continues from its journal.
-    let up = spawn_up(&run_dir, runs, 5);
+    // `rover up --resume`: the executive continues from its journal, with the run's
+    // own options (run.json).
+    let up = Command::new(rover())
+        .args(["up", "--json", "--timeout-s", "240", "--resume"])
+        .arg(&run_dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn rover up --resume");
     let summary = finish(up, &run_dir);
     let facts = check_run_dir(&run_dir, runs);
     assert!(facts.records > before);

@@ -137,6 +137,7 @@ pub(crate) fn serve(args: &Args, mission: &Mission, hash: u64) -> anyhow::Result
     // Start-up: the compiler's published library (history), else the store on disk,
     // else the file given on the command line.
     if let Some(s) = waiter.wait_for(STARTUP_WAIT, || libs.latest())? {
+        rover_model::testhook::point("library");
         lib.offer_sample(s, mission, hash, &grid);
     }
     if lib.held.is_none() {
@@ -166,6 +167,7 @@ pub(crate) fn serve(args: &Args, mission: &Mission, hash: u64) -> anyhow::Result
     while !stop.stopped() {
         // Switch between two decisions, never during one.
         if let Some(s) = libs.latest()? {
+            rover_model::testhook::point("library");
             lib.offer_sample(s, mission, hash, &grid);
         }
         if lib.held.is_none() && last_store_try.elapsed() > Duration::from_millis(500) {
@@ -200,6 +202,7 @@ fn answer(
         warn!("controller rejected decision request seq {}: {e}", req.seq);
         return DecisionResponse::new(req, DecisionStatus::Rejected, lib.epoch(), 0, 0);
     }
+    rover_model::testhook::point("decision");
     match &lib.held {
         Some(h) => {
             let r = h.decide(req);

@@ -11,7 +11,7 @@ use rover_model::msg::{
 use rover_model::transport::{
     create_node, DecisionClient, LibrarySubscriber, Receiver, Role, Sender, StopFlag, Topic, Waiter,
 };
-use rover_model::{heartbeat, Grid, Mission, PlanEntry};
+use rover_model::{heartbeat, testhook, Grid, Mission, PlanEntry};
 use tracing::{debug, info, warn};
 
 use crate::admit::{admissible, conservative};
@@ -74,6 +74,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
     for rec in &recovery.records {
         state.apply(&mission, &grid, rec);
     }
+    command_id_floor(&args.role.run_dir, &mut state, &recovery)?;
     if !recovery.records.is_empty() {
         info!(
             "executive resumed from the journal: {} records, episode {} ({} done), position {}, level {}{}",
@@ -119,6 +120,53 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
         resends: 0,
     };
     exec.main()
+}
+
+/// File holding the lowest command id the executive may issue next (see below).
+const ID_FLOOR: &str = "command-id-floor";
+
+/// Command ids must never repeat: the sim answers a repeated id with the recorded
+/// outcome of the first command that carried it. A journal recovered from damage
+/// lost its records after the damage, and with them the ids of commands the sim may
+/// have executed; the next ids are then taken from a fresh range, above any id ever
+/// issued (the range starts at the wall clock in ms, times 2^20). The floor is kept
+/// (fsync'd) in `command-id-floor`, because the journal, once truncated, looks clean
+/// to the next start.
+fn command_id_floor(
+    run_dir: &std::path::Path,
+    state: &mut State,
+    recovery: &crate::journal::Recovery<Record>,
+) -> anyhow::Result<()> {
+    let path = run_dir.join(ID_FLOOR);
+    if let Some(floor) = std::fs::read_to_string(&path)
+        .ok()
+        .and_then(|s| s.trim().parse::<u64>().ok())
+    {
+        state.next_command_id = state.next_command_id.max(floor);
+    }
+    if recovery.is_clean() {
+        return Ok(());
+    }
+    let now_ms = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap_or_default()
+        .as_millis() as u64;
+    let floor = state.next_command_id.max(now_ms << 20);
+    let tmp = path.with_extension("tmp");
+    let write = || -> std::io::Result<()> {
+        let mut f = std::fs::File::create(&tmp)?;
+        std::io::Write::write_all(&mut f, floor.to_string().as_bytes())?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, &path)
+    };
+    write().with_context(|| format!("writing {}", path.display()))?;
+    state.next_command_id = floor;
+    warn!(
+        "executive: the journal was damaged ({}); {} records kept, the steps after them are redone, new command ids start at {floor}",
+        recovery.reason.as_deref().unwrap_or("?"),
+        recovery.records.len()
+    );
+    Ok(())
 }
 
 impl Exec<'_> {
@@ -259,6 +307,7 @@ impl Exec<'_> {
             }
             let q = self.state.quality;
             let reward = entry.weight * self.mission.activities[entry.activity].reward[q];
+            testhook::point("activity-done");
             self.record(Record::ActivityDone {
                 episode: self.state.episode,
                 position: self.state.position as u32,
@@ -269,6 +318,7 @@ impl Exec<'_> {
         }
         let reward = self.state.reward;
         let left = self.state.resources.clone();
+        testhook::point("episode-end");
         self.record(Record::EpisodeEnd {
             episode: self.state.episode,
             reward,
@@ -309,6 +359,7 @@ impl Exec<'_> {
                 let (mission, grid) = (self.mission, &self.grid);
                 let (left, gb) = (self.state.resources.clone(), self.state.budget.clone());
                 let ex = Expect::new(mission, self.hash);
+                testhook::point("before-decision");
                 let d = self.decider.decide(&ex, &q, || {
                     conservative(mission, grid, activity, level, quality, &left, &gb)
                 })?;
@@ -367,6 +418,7 @@ impl Exec<'_> {
                     epoch: d.epoch,
                     decision_ns: d.ns,
                 })?;
+                testhook::point("commanded");
                 self.state
                     .in_flight
                     .clone()
@@ -390,6 +442,7 @@ impl Exec<'_> {
         let Some(out) = self.execute(&cmd)? else {
             return Ok(()); // stopped; the command stays in flight in the journal
         };
+        testhook::point("outcome");
         let n = self.mission.resources.len();
         let used = out.used[..n].to_vec();
         let after: Vec<u64> = flight
@@ -427,6 +480,7 @@ impl Exec<'_> {
         let resend = Duration::from_millis(self.args.resend_ms.max(1));
         loop {
             self.commands.send(cmd)?;
+            testhook::point("sent");
             let ex = Expect::new(self.mission, self.hash);
             let (outcomes, rejected) = (&self.outcomes, &mut self.rejected);
             let got = self
@@ -434,6 +488,12 @@ impl Exec<'_> {
                 .wait_for(resend, || -> anyhow::Result<Option<Outcome>> {
                     while let Some(o) = outcomes.try_recv()? {
                         if o.command_id != cmd.command_id {
+                            // A late repeat answer is normal; a broken header is not.
+                            if let Err(e) = ex.header(o.version, o.mission_hash) {
+                                *rejected += 1;
+                                warn!("executive rejected an outcome: {e}");
+                                continue;
+                            }
                             debug!(
                                 "executive: dropping outcome of command {} (waiting for {})",
                                 o.command_id, cmd.command_id

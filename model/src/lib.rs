@@ -11,6 +11,7 @@ pub mod heartbeat;
 pub mod library;
 pub mod mission;
 pub mod msg;
+pub mod testhook;
 pub mod transport;
 
 pub use grid::Grid;

@@ -5,6 +5,11 @@
 
 mod run;
 pub mod scenario;
+
+pub use run::Executed;
+
+/// The sim's journal of executed commands, in the run directory.
+pub const SIM_JOURNAL: &str = "sim.journal";
 pub mod truth;
 
 use std::path::PathBuf;

@@ -9,7 +9,7 @@ use std::io::Write;
 use rover_executive::journal::{encode_record, Journal};
 use rover_model::msg::{Command, Expect, Outcome, OutcomeStatus, Telemetry};
 use rover_model::transport::{create_node, Receiver, Role, Sender, StopFlag, Topic, Waiter};
-use rover_model::{heartbeat, Mission, MAX_RESOURCES};
+use rover_model::{heartbeat, testhook, Mission, MAX_RESOURCES};
 use serde::{Deserialize, Serialize};
 use tracing::{info, warn};
 
@@ -21,15 +21,16 @@ const IDLE: Duration = Duration::from_millis(50);
 /// Outcomes remembered in memory for repeats (the journal keeps them all).
 const CACHE: usize = 1 << 16;
 
-/// One executed command, as journaled.
+/// One executed command, as journaled in `RUN_DIR/sim.journal` (read by the fault
+/// tests: each command id executed at most once).
 #[derive(Debug, Clone, Serialize, Deserialize)]
-struct Executed {
-    command_id: u64,
-    episode: u64,
-    status: u32,
-    quality_out: u32,
-    used: [u64; MAX_RESOURCES],
-    sim_time_us: u64,
+pub struct Executed {
+    pub command_id: u64,
+    pub episode: u64,
+    pub status: u32,
+    pub quality_out: u32,
+    pub used: [u64; MAX_RESOURCES],
+    pub sim_time_us: u64,
 }
 
 struct Hardware {
@@ -56,7 +57,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
     let ex = Expect::new(&mission, hash);
 
     std::fs::create_dir_all(&args.role.run_dir).ok();
-    let jpath = args.role.run_dir.join("sim.journal");
+    let jpath = args.role.run_dir.join(crate::SIM_JOURNAL);
     // Open once to recover (a torn tail is cut) and to create the header; then append
     // records without fsync: a killed sim's writes survive in the page cache, and the
     // executive's own journal (fsync'd) is the record of what the mission did.
@@ -109,6 +110,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
                 outcomes.send(o)?;
                 continue;
             }
+            testhook::point("received");
             let out = execute(&mission, &scenario, seed, &cmd, &mut hw, args.speed);
             let rec = Executed {
                 command_id: cmd.command_id,
@@ -129,6 +131,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
                     done.remove(&old);
                 }
             }
+            testhook::point("executed");
             outcomes.send(&out)?;
             let t = Telemetry::new(
                 hash,

@@ -5,8 +5,12 @@
 //! the mission `--runs` times (a fresh episode each, same processes), stops the set and
 //! prints the summary, computed from the executive's journal (`RUN_DIR/journal`), also
 //! written to `RUN_DIR/summary.json`.
+//!
+//! `--resume RUN_DIR` continues an interrupted run (a killed `rover up`, a power cut)
+//! from its journal, with the options recorded in `RUN_DIR/run.json` at its start.
 
 mod monitor;
+mod options;
 mod report;
 mod setup;
 mod summary;
@@ -56,6 +60,15 @@ pub struct Args {
     /// Give up (exit 2) if the runs are not complete after this many seconds.
     #[arg(long, default_value_t = 600)]
     pub timeout_s: u64,
+    /// Continue the mission of an interrupted run from its journal, with the run's
+    /// original mission, seed and options (stored in RUN_DIR/run.json at its start).
+    /// A MISSION given too must be the run's.
+    #[arg(
+        long,
+        value_name = "RUN_DIR",
+        conflicts_with_all = ["run_dir", "runs", "seed", "policy", "scenario", "speed", "wait", "spin_us", "deadline_us", "store"]
+    )]
+    pub resume: Option<PathBuf>,
 }
 
 impl Args {
@@ -74,13 +87,15 @@ impl Args {
             deadline_us: 1000,
             store: None,
             timeout_s: 600,
+            resume: None,
         }
     }
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     crate::logging::init("up");
-    let set = setup::prepare(&args)?;
+    let (args, resume) = options::resolve(args)?;
+    let set = setup::prepare(&args, resume)?;
     let outcome = monitor::run_set(&args, &set)?;
     let summary = summary::build(&args, &set, &outcome)?;
     report::write_and_print(&args, &set, &summary)?;

@@ -13,6 +13,7 @@
 //! death signal follows the thread that forked a child).
 
 mod iceoryx;
+mod inject;
 mod parent_watch;
 mod policy;
 mod slot;
@@ -141,6 +142,13 @@ pub struct SupervisorStats {
     /// For each restart: from the death being seen to the new process's first
     /// heartbeat (its main loop running again).
     pub recovery_times: Vec<Duration>,
+    /// Deaths not followed by a restart because the set was being stopped: the
+    /// process died (and was counted in `kills`/`hangs`/`crashes`) but its restart
+    /// was still in its backoff, or its death was only seen by `stop`.
+    pub not_restarted: u64,
+    /// Children ended by an outside SIGKILL while `stop` was waiting for them to
+    /// exit after its SIGTERM (not counted in `kills`: the set was ending anyway).
+    pub killed_while_stopping: u64,
 }
 
 /// The running process set.
@@ -221,6 +229,7 @@ impl Supervisor {
     }
 
     /// Total restarts so far.
+    #[allow(dead_code)]
     pub fn restarts(&self) -> u64 {
         self.stats.restarts
     }
@@ -264,17 +273,24 @@ impl Supervisor {
     }
 
     /// Stop the set: SIGTERM to every child, wait up to `grace`, SIGKILL the
-    /// stragglers, reap everything, clean their iceoryx2 resources.
-    pub fn stop(mut self, grace: Duration) -> anyhow::Result<()> {
+    /// stragglers, reap everything, clean their iceoryx2 resources. Returns the final
+    /// counters (deaths seen only now are counted, see
+    /// [`SupervisorStats::not_restarted`]).
+    pub fn stop(mut self, grace: Duration) -> anyhow::Result<SupervisorStats> {
+        // Deaths since the last poll: count them like `poll` would, but restart none.
+        let mut events = Vec::new();
+        self.reap(Instant::now(), &mut events);
         for slot in &mut self.slots {
             slot.stopping = true;
             if let SlotState::Waiting { .. } = slot.state {
                 slot.state = SlotState::Stopped;
+                self.stats.not_restarted += 1;
+                tracing::info!(role = slot.spec.role, "not restarted: the set is stopping");
             }
         }
         let running: Vec<u32> = self.pids().into_iter().map(|(_, p)| p).collect();
         if running.is_empty() {
-            return Ok(());
+            return Ok(self.stats.clone());
         }
         if let Some(g) = self.pgid {
             // SIGCONT first so that a stopped child can act on its SIGTERM.
@@ -289,10 +305,11 @@ impl Supervisor {
         loop {
             let mut left = 0;
             for slot in &mut self.slots {
-                if slot.try_reap_stopping()? {
-                    continue;
+                match slot.try_reap_stopping()? {
+                    Some(true) => self.stats.killed_while_stopping += 1,
+                    Some(false) => {}
+                    None => left += 1,
                 }
-                left += 1;
             }
             if left == 0 || Instant::now() >= deadline {
                 break;
@@ -313,7 +330,7 @@ impl Supervisor {
         }
         self.kill_all();
         self.clean_nodes();
-        Ok(())
+        Ok(self.stats.clone())
     }
 
     fn clean_nodes(&mut self) {

@@ -174,18 +174,30 @@ impl Slot {
         Some(death)
     }
 
-    /// During `stop`: reap if exited. `Ok(true)` when nothing is running any more.
-    pub fn try_reap_stopping(&mut self) -> anyhow::Result<bool> {
+    /// During `stop` (after its SIGTERM, before any SIGKILL of ours): reap if exited.
+    /// `None` while still running; `Some(killed)` once nothing runs any more, with
+    /// `killed` true when it was just reaped and had died by an outside SIGKILL.
+    pub fn try_reap_stopping(&mut self) -> anyhow::Result<Option<bool>> {
+        use std::os::unix::process::ExitStatusExt;
         let SlotState::Running(r) = &mut self.state else {
-            return Ok(true);
+            return Ok(Some(false));
         };
         match r.child.try_wait() {
             Ok(Some(status)) => {
-                tracing::info!(role = self.spec.role, pid = r.pid, "stopped ({status})");
+                let killed = status.signal() == Some(libc::SIGKILL);
+                if killed {
+                    tracing::warn!(
+                        role = self.spec.role,
+                        pid = r.pid,
+                        "killed (SIGKILL from outside) while stopping"
+                    );
+                } else {
+                    tracing::info!(role = self.spec.role, pid = r.pid, "stopped ({status})");
+                }
                 self.state = SlotState::Stopped;
-                Ok(true)
+                Ok(Some(killed))
             }
-            Ok(None) => Ok(false),
+            Ok(None) => Ok(None),
             Err(e) => Err(e).with_context(|| format!("cannot wait for {}", self.spec.role)),
         }
     }

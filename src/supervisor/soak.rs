@@ -7,7 +7,7 @@
 //! restarts, recovery percentiles, fallback decisions and runs completed (`--json`).
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, ExitCode, Stdio};
+use std::process::{Child, Command, ExitCode, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
@@ -72,18 +72,32 @@ fn children_of(parent: u32) -> Vec<(&'static str, u32)> {
     out
 }
 
-/// Wait for a heartbeat of `role` from a pid other than `old` (bounded).
-fn recovery(run_dir: &Path, role: &str, old: u32, killed: Instant) -> Option<Duration> {
+/// What became of a kill.
+enum Recovery {
+    /// A new process of the role beat after this long.
+    Recovered(Duration),
+    /// `rover up` ended first (the kill landed while the set was stopping).
+    RunEnded,
+    /// No new process within the bound.
+    TimedOut,
+}
+
+/// Wait for a heartbeat of `role` from a pid other than `old` (bounded), or for
+/// `rover up` to end.
+fn recovery(run_dir: &Path, role: &str, old: u32, killed: Instant, up: &mut Child) -> Recovery {
     let hb = run_dir.join("heartbeat").join(role);
     while killed.elapsed() < Duration::from_secs(20) {
         if let Some(b) = Beat::read(&hb) {
             if b.pid != old {
-                return Some(killed.elapsed());
+                return Recovery::Recovered(killed.elapsed());
             }
+        }
+        if matches!(up.try_wait(), Ok(Some(_))) {
+            return Recovery::RunEnded;
         }
         std::thread::sleep(Duration::from_millis(2));
     }
-    None
+    Recovery::TimedOut
 }
 
 fn pct(sorted: &[f64], q: f64) -> f64 {
@@ -106,6 +120,8 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     let (mut completed, mut failed, mut unrecovered) = (0u64, 0u64, 0u64);
     let mut recov_ms: Vec<f64> = Vec::new();
     let mut summary_kills = 0u64;
+    let mut within_5se = 0u64;
+    let (mut at_run_end, mut not_restarted, mut killed_while_stopping) = (0u64, 0u64, 0u64);
     let mut i = 0;
     while Instant::now() < end {
         i += 1;
@@ -150,9 +166,13 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
             if sys::kill(pid, libc::SIGKILL).unwrap_or(false) {
                 let t = Instant::now();
                 kills += 1;
-                match recovery(&run_dir, role, pid, t) {
-                    Some(d) => recov_ms.push(d.as_secs_f64() * 1e3),
-                    None => unrecovered += 1,
+                match recovery(&run_dir, role, pid, t, &mut up) {
+                    Recovery::Recovered(d) => recov_ms.push(d.as_secs_f64() * 1e3),
+                    Recovery::RunEnded => at_run_end += 1,
+                    Recovery::TimedOut => {
+                        unrecovered += 1;
+                        tracing::error!("run {i}: {role} {pid} killed, no new {role} within 20 s");
+                    }
                 }
             }
         };
@@ -162,8 +182,18 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
                 completed += 1;
                 restarts += s["restarts"].as_u64().unwrap_or(0);
                 summary_kills += s["kills"].as_u64().unwrap_or(0);
+                not_restarted += s["not_restarted"].as_u64().unwrap_or(0);
+                killed_while_stopping += s["killed_while_stopping"].as_u64().unwrap_or(0);
                 fallback += s["fallback_decisions"].as_u64().unwrap_or(0);
                 decisions += s["decisions"].as_u64().unwrap_or(0);
+                let (mean, se) = (s["mean_reward"].as_f64(), s["stderr"].as_f64());
+                if let (Some(mean), Some(se), Some(ev)) = (mean, se, s["expected_value"].as_f64()) {
+                    if (mean - ev).abs() <= 5.0 * se + 1e-9 {
+                        within_5se += 1;
+                    } else {
+                        tracing::error!("run {i}: mean reward {mean} is more than 5 standard errors ({se}) from the expected value {ev}");
+                    }
+                }
                 let _ = std::fs::remove_dir_all(&run_dir);
             }
             _ => {
@@ -181,18 +211,28 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         "kills": kills,
         "kills_seen_by_supervisor": summary_kills,
         "restarts": restarts,
+        // Kills without a restart: the run was already ending. The supervisor saw
+        // them as deaths it did not restart (`not_restarted`, includes hangs and
+        // crashes) or as SIGKILLs during its final stop (`killed_while_stopping`).
+        "kills_at_run_end": at_run_end,
+        "not_restarted": not_restarted,
+        "killed_while_stopping": killed_while_stopping,
+        // kills - (kills seen by the supervisor + kills while stopping): kills that
+        // hit a process already exiting on the final SIGTERM (it died of that).
+        "kills_unaccounted": kills.saturating_sub(summary_kills + killed_while_stopping),
         "unrecovered_kills": unrecovered,
         "recovery_ms": {"count": recov_ms.len(), "p50": pct(&recov_ms, 0.5), "p90": pct(&recov_ms, 0.9),
                         "p99": pct(&recov_ms, 0.99), "max": recov_ms.last().copied().unwrap_or(0.0)},
         "decisions": decisions,
         "fallback_decisions": fallback,
+        "runs_mean_reward_within_5_se": within_5se,
     });
     if a.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         println!(
-            "soak: {} kills, {} restarts, {}/{} runs completed, recovery p50 {:.1} ms p90 {:.1} ms p99 {:.1} ms max {:.1} ms, {} of {} decisions by fallback",
-            kills, restarts, completed, completed + failed,
+            "soak: {} kills ({} at a run's end), {} restarts, {}/{} runs completed, recovery p50 {:.1} ms p90 {:.1} ms p99 {:.1} ms max {:.1} ms, {} of {} decisions by fallback",
+            kills, at_run_end, restarts, completed, completed + failed,
             pct(&recov_ms, 0.5), pct(&recov_ms, 0.9), pct(&recov_ms, 0.99),
             recov_ms.last().copied().unwrap_or(0.0), fallback, decisions
         );

@@ -31,6 +31,8 @@ pub enum FaultCommand {
     FaultSleep(SleepArgs),
     #[command(hide = true, name = "supervise-test")]
     SuperviseTest(SuperviseArgs),
+    #[command(hide = true, name = "fault-inject")]
+    FaultInject(super::inject::InjectArgs),
     /// Soak test: random SIGKILLs into repeated `rover up` runs for minutes.
     Soak(super::soak::Args),
 }
@@ -109,6 +111,7 @@ pub fn run(cmd: FaultCommand) -> anyhow::Result<ExitCode> {
         FaultCommand::FaultHang(_) => "fault-hang",
         FaultCommand::FaultSleep(_) => "fault-sleep",
         FaultCommand::SuperviseTest(_) => "supervise-test",
+        FaultCommand::FaultInject(_) => "fault-inject",
         FaultCommand::Soak(_) => "soak",
     };
     if let FaultCommand::Soak(a) = cmd {
@@ -129,6 +132,7 @@ pub fn run(cmd: FaultCommand) -> anyhow::Result<ExitCode> {
             sleep(a)
         }
         FaultCommand::SuperviseTest(a) => supervise(a),
+        FaultCommand::FaultInject(a) => super::inject::run(a),
         FaultCommand::Soak(a) => super::soak::run(a),
     }
 }

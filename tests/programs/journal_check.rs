@@ -191,3 +191,54 @@ pub fn check_summary(summary: &serde_json::Value, facts: &JournalFacts) {
         facts.records
     );
 }
+
+/// At-most-once at the sim: every command id in `sim.journal` was executed once, and
+/// every step of the executive's journal that carried a command got the sim's
+/// recorded outcome of THAT command (same episode, quality and resources used).
+/// Returns the number of commands the sim executed.
+pub fn check_sim_journal(run_dir: &Path) -> usize {
+    use rover_sim::Executed;
+    let sim = Journal::<Executed>::read(&run_dir.join(rover_sim::SIM_JOURNAL))
+        .expect("readable sim journal");
+    let mut by_id: BTreeMap<u64, &Executed> = BTreeMap::new();
+    for e in &sim.records {
+        assert!(
+            by_id.insert(e.command_id, e).is_none(),
+            "the sim executed command id {} twice",
+            e.command_id
+        );
+    }
+    let rec = Journal::<Record>::read(&run_dir.join("journal")).expect("readable journal");
+    for r in &rec.records {
+        let Record::Step(s) = r else { continue };
+        if s.command_id == 0 {
+            continue;
+        }
+        let e = by_id.get(&s.command_id).unwrap_or_else(|| {
+            panic!(
+                "step with command id {} not in the sim journal",
+                s.command_id
+            )
+        });
+        assert_eq!(e.episode, s.episode, "episode of command {}", s.command_id);
+        assert_eq!(
+            e.quality_out, s.quality_out,
+            "quality of command {}",
+            s.command_id
+        );
+        assert_eq!(
+            &e.used[..s.used.len()],
+            &s.used[..],
+            "resources used by command {}",
+            s.command_id
+        );
+    }
+    sim.records.len()
+}
+
+/// Count the lines of a role's log containing `needle`.
+pub fn log_lines(run_dir: &Path, role: &str, needle: &str) -> usize {
+    std::fs::read_to_string(run_dir.join("logs").join(format!("{role}.log")))
+        .map(|s| s.lines().filter(|l| l.contains(needle)).count())
+        .unwrap_or(0)
+}

@@ -8,6 +8,7 @@
 #![allow(dead_code)]
 
 pub mod journal_check;
+pub mod up;
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};

@@ -28,7 +28,9 @@ pub fn publish(
     reason: &str,
 ) -> anyhow::Result<Published> {
     let header = LibraryHeaderMsg::new(mode as u32, hash, epoch, plan_version, blob.len(), region);
+    rover_model::testhook::point("before-publish");
     publisher.publish_bytes(header, blob)?;
+    rover_model::testhook::point("published");
     info!(
         "compiler refresh: published library epoch {epoch} (region {region}, plan version {plan_version}, position {position}, {} bytes): {reason}",
         blob.len()

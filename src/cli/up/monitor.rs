@@ -22,6 +22,12 @@ pub struct SetOutcome {
     pub pids: Vec<(&'static str, u32)>,
     pub wall_seconds: f64,
     pub recovery_ms: Vec<f64>,
+    /// Deaths not restarted because the set was stopping (see `SupervisorStats`).
+    pub not_restarted: u64,
+    /// Outside SIGKILLs during the final stop (after its SIGTERM).
+    pub killed_while_stopping: u64,
+    /// Progress messages `rover up` refused (failed validation).
+    pub progress_rejected: u64,
 }
 
 pub fn run_set(args: &Args, set: &Set) -> anyhow::Result<SetOutcome> {
@@ -46,6 +52,7 @@ pub fn run_set(args: &Args, set: &Set) -> anyhow::Result<SetOutcome> {
     let timeout = Duration::from_secs(args.timeout_s);
     let (mut connected, mut done, mut interrupted) = (false, false, false);
     let mut last_done = 0;
+    let mut progress_rejected = 0u64;
     while !done {
         for ev in sup.poll() {
             match &ev {
@@ -75,7 +82,9 @@ pub fn run_set(args: &Args, set: &Set) -> anyhow::Result<SetOutcome> {
             );
         }
         while let Some(p) = progress.try_recv()? {
-            if p.validate(&ex).is_err() {
+            if let Err(e) = p.validate(&ex) {
+                progress_rejected += 1;
+                warn!("rover up rejected a progress message: {e}");
                 continue;
             }
             let state = p.run_state();
@@ -98,22 +107,31 @@ pub fn run_set(args: &Args, set: &Set) -> anyhow::Result<SetOutcome> {
         })?;
     }
     let wall_seconds = start.elapsed().as_secs_f64();
-    let out = SetOutcome {
-        restarts: sup.restarts(),
-        restarts_by_role: sup.restarts_by_role(),
-        kills: sup.stats().kills,
-        hangs: sup.stats().hangs,
+    let restarts_by_role = sup.restarts_by_role();
+    let stats = sup
+        .stop(Duration::from_secs(3))
+        .context("stopping the process set")?;
+    if stats.not_restarted > 0 || stats.killed_while_stopping > 0 {
+        info!(
+            "{} death(s) not restarted and {} outside kill(s) while the set was stopping",
+            stats.not_restarted, stats.killed_while_stopping
+        );
+    }
+    Ok(SetOutcome {
+        restarts: stats.restarts,
+        restarts_by_role,
+        kills: stats.kills,
+        hangs: stats.hangs,
         interrupted,
         pids,
         wall_seconds,
-        recovery_ms: sup
-            .stats()
+        recovery_ms: stats
             .recovery_times
             .iter()
             .map(|d| d.as_secs_f64() * 1e3)
             .collect(),
-    };
-    sup.stop(Duration::from_secs(3))
-        .context("stopping the process set")?;
-    Ok(out)
+        not_restarted: stats.not_restarted,
+        killed_while_stopping: stats.killed_while_stopping,
+        progress_rejected,
+    })
 }

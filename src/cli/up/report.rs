@@ -47,9 +47,31 @@ pub fn write_and_print(args: &Args, set: &Set, s: &Summary) -> anyhow::Result<()
         s.library_refreshes, s.library_switches, s.plan_updates
     );
     println!(
-        "  restarts         {} ({} kills, {} hangs)",
-        s.restarts, s.kills, s.hangs
+        "  restarts         {} ({} kills, {} hangs; {} not restarted and {} killed while stopping)",
+        s.restarts, s.kills, s.hangs, s.not_restarted, s.killed_while_stopping
     );
+    let refused: Vec<String> = s
+        .refusals
+        .as_object()
+        .map(|m| {
+            m.iter()
+                .filter(|(_, n)| n.as_u64().unwrap_or(0) > 0)
+                .map(|(r, n)| format!("{r} {n}"))
+                .collect()
+        })
+        .unwrap_or_default();
+    if !refused.is_empty() {
+        println!("  bad input        refused: {}", refused.join(", "));
+    }
+    if let Some(j) = &s.journal_recovery {
+        match &j.reason {
+            None => println!("  resumed          from a clean journal of {} records", j.records),
+            Some(r) => println!(
+                "  resumed          journal damaged: recovered {} records, discarded {} bytes ({r})",
+                j.records, j.truncated_bytes
+            ),
+        }
+    }
     let l = &s.decision_latency_us;
     println!(
         "  decision latency p50 {:.1} us, p90 {:.1} us, p99 {:.1} us, max {:.1} us ({} answered by the controller)",

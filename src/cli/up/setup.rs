@@ -6,6 +6,7 @@ use anyhow::Context;
 use rover_model::mission;
 use rover_model::Mission;
 
+use super::options::{Resume, RunOptions};
 use super::Args;
 use crate::cli::user_error;
 use crate::supervisor::RoleSpec;
@@ -16,6 +17,8 @@ pub struct Set {
     pub run_dir: PathBuf,
     pub ns: String,
     pub roles: Vec<RoleSpec>,
+    /// Set when this is `--resume`: what the journal scan found.
+    pub resume: Option<Resume>,
 }
 
 fn default_run_dir() -> PathBuf {
@@ -25,7 +28,7 @@ fn default_run_dir() -> PathBuf {
     PathBuf::from("runs").join(format!("{}-{}", now.as_secs(), std::process::id()))
 }
 
-pub fn prepare(args: &Args) -> anyhow::Result<Set> {
+pub fn prepare(args: &Args, resume: Option<Resume>) -> anyhow::Result<Set> {
     let (text, origin) = match &args.mission {
         Some(p) => (
             std::fs::read_to_string(p)
@@ -57,8 +60,10 @@ pub fn prepare(args: &Args) -> anyhow::Result<Set> {
     std::fs::create_dir_all(&run_dir).with_context(|| format!("creating {}", run_dir.display()))?;
     let run_dir = run_dir.canonicalize().unwrap_or(run_dir);
     let mission_file = run_dir.join("mission.toml");
-    std::fs::write(&mission_file, &text)
-        .with_context(|| format!("writing {}", mission_file.display()))?;
+    if resume.is_none() {
+        std::fs::write(&mission_file, &text)
+            .with_context(|| format!("writing {}", mission_file.display()))?;
+    }
     let now = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .unwrap_or_default();
@@ -135,11 +140,19 @@ pub fn prepare(args: &Args) -> anyhow::Result<Set> {
     )
     .context("writing set.json")?;
     let hash = m.model_hash();
+    if resume.is_none() {
+        // What `--resume` reproduces (paths absolute, as the roles got them).
+        let mut recorded = args.clone();
+        recorded.scenario = args.scenario.as_ref().map(|p| abs(p).into());
+        recorded.store = args.store.as_ref().map(|p| abs(p).into());
+        RunOptions::of(&recorded, &m.name, hash).write(&run_dir)?;
+    }
     Ok(Set {
         mission: m,
         hash,
         run_dir,
         ns,
         roles,
+        resume,
     })
 }

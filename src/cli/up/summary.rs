@@ -51,6 +51,16 @@ pub struct Summary {
     pub restarts_by_role: serde_json::Value,
     pub kills: u64,
     pub hangs: u64,
+    /// Deaths not restarted because the set was already stopping after the last run.
+    pub not_restarted: u64,
+    /// Outside SIGKILLs that hit a process during the final stop (not in `kills`).
+    pub killed_while_stopping: u64,
+    /// Bad input refused at a process boundary: per role, the refusal lines of its
+    /// log (messages failing validation, libraries refused), plus `up` (progress).
+    pub refusals: serde_json::Value,
+    /// `--resume`: what the journal scan found before the set started.
+    pub resumed: bool,
+    pub journal_recovery: Option<super::options::JournalScan>,
     pub decision_latency_us: Percentiles,
     pub step_us: Percentiles,
     pub wall_seconds: f64,
@@ -191,6 +201,11 @@ pub fn build(args: &Args, set: &Set, out: &SetOutcome) -> anyhow::Result<Summary
             .collect(),
         kills: out.kills,
         hangs: out.hangs,
+        not_restarted: out.not_restarted,
+        killed_while_stopping: out.killed_while_stopping,
+        refusals: refusals(set, out),
+        resumed: set.resume.is_some(),
+        journal_recovery: set.resume.as_ref().map(|r| r.scan.clone()),
         decision_latency_us: percentiles(&lat),
         step_us: percentiles(&step),
         wall_seconds: out.wall_seconds,
@@ -208,6 +223,28 @@ pub fn build(args: &Args, set: &Set, out: &SetOutcome) -> anyhow::Result<Summary
             Vec::new()
         },
     })
+}
+
+/// Refusal lines (warnings with `rejected` or `refused`) in each role's log. The logs
+/// are appended across restarts, so a killed process's refusals are counted too.
+fn refusals(set: &Set, out: &SetOutcome) -> serde_json::Value {
+    let mut m = serde_json::Map::new();
+    for r in &set.roles {
+        let log = set.run_dir.join("logs").join(format!("{}.log", r.role));
+        let n = std::fs::read_to_string(&log)
+            .map(|s| {
+                s.lines()
+                    .filter(|l| {
+                        l.contains(" WARN ")
+                            && (l.contains(" rejected ") || l.contains(" refused "))
+                    })
+                    .count()
+            })
+            .unwrap_or(0);
+        m.insert(r.role.to_string(), serde_json::json!(n));
+    }
+    m.insert("up".into(), serde_json::json!(out.progress_rejected));
+    serde_json::Value::Object(m)
 }
 
 /// The exact expected value of the policy in force for the mission's plan, from the

@@ -1,0 +1,105 @@
+//! Fault-test hook: lets a test pause a role at a named point of its work, so that
+//! the test can SIGKILL it exactly there (issue 6, kills aimed at phases).
+//!
+//! `ROVER_TEST_PAUSE=role:point[:n][,role:point[:n]...]` in the environment of `rover up`
+//! (inherited by every role). When the process whose `ROVER_ROLE` is `role` reaches
+//! [`point`]`(point)` for the `n`-th time (default 1), it creates the marker file
+//! `$ROVER_RUN_DIR/hook-<role>-<point>` holding its pid, logs one line and stops
+//! there forever (without beating: if the test does not kill it, the supervisor's
+//! hang detection does). The marker is created exclusively and never removed, so a
+//! hook fires once per run directory: the restarted process goes on.
+//!
+//! Without the variable [`point`] is one relaxed atomic load.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::OnceLock;
+use std::time::Duration;
+
+/// The environment variable naming the pause points.
+pub const ENV: &str = "ROVER_TEST_PAUSE";
+
+struct Hook {
+    point: String,
+    nth: u64,
+    seen: AtomicU64,
+}
+
+struct Hooks {
+    role: String,
+    run_dir: PathBuf,
+    hooks: Vec<Hook>,
+}
+
+fn hooks() -> Option<&'static Hooks> {
+    static HOOKS: OnceLock<Option<Hooks>> = OnceLock::new();
+    HOOKS
+        .get_or_init(|| {
+            let spec = std::env::var(ENV).ok()?;
+            let role = std::env::var("ROVER_ROLE").ok()?;
+            let run_dir = PathBuf::from(std::env::var_os("ROVER_RUN_DIR")?);
+            let hooks: Vec<Hook> = spec
+                .split(',')
+                .filter_map(|h| {
+                    let mut f = h.trim().split(':');
+                    let (r, p) = (f.next()?, f.next()?);
+                    let nth = f.next().and_then(|n| n.parse().ok()).unwrap_or(1);
+                    (r == role).then(|| Hook {
+                        point: p.to_string(),
+                        nth,
+                        seen: AtomicU64::new(0),
+                    })
+                })
+                .collect();
+            (!hooks.is_empty()).then_some(Hooks {
+                role,
+                run_dir,
+                hooks,
+            })
+        })
+        .as_ref()
+}
+
+/// The marker file of a hook (what a test waits for).
+pub fn marker(run_dir: &std::path::Path, role: &str, point: &str) -> PathBuf {
+    run_dir.join(format!("hook-{role}-{point}"))
+}
+
+/// A named point of a role's work; pauses there if a test asked for it.
+#[inline]
+pub fn point(name: &str) {
+    if let Some(h) = hooks() {
+        pause_if_due(h, name);
+    }
+}
+
+#[cold]
+fn pause_if_due(h: &Hooks, name: &str) {
+    let Some(hook) = h.hooks.iter().find(|k| k.point == name) else {
+        return;
+    };
+    if hook.seen.fetch_add(1, Ordering::Relaxed) + 1 != hook.nth {
+        return;
+    }
+    let path = marker(&h.run_dir, &h.role, name);
+    let Ok(mut f) = std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&path)
+    else {
+        return; // fired already (by a predecessor of this process)
+    };
+    // (stderr: this crate does not log; the supervisor puts stderr in the role log)
+    eprintln!(
+        "rover test hook: {} paused at `{name}` (pid {})",
+        h.role,
+        std::process::id()
+    );
+    let _ = writeln!(f, "{}", std::process::id());
+    let _ = f.sync_all();
+    drop(f);
+    loop {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
