@@ -49,3 +49,131 @@ pub fn cleanup_dead_nodes(config: &Config) -> NodeCleanup {
     }
     out
 }
+
+/// Remove the static files of services of the namespace `service_prefix`
+/// (`rover/<ns>/`) that are stuck in creation: a process SIGKILLed while it was
+/// creating a service leaves the file in its initial state (owner read-write, not yet
+/// made read-only), and every later open of the service then fails with
+/// `HangsInCreation`, forever. Found by `rover soak`: a set whose executive was killed
+/// inside `open_or_create` never recovered. A creator finishes in microseconds; a
+/// file still in that state after `min_age` (at least iceoryx2's own creation
+/// timeout) belongs to a dead one. The next `open_or_create` creates the service anew.
+pub fn cleanup_stuck_services(
+    config: &Config,
+    service_prefix: &str,
+    min_age: std::time::Duration,
+) -> u64 {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = std::path::PathBuf::from(config.global.service_dir().to_string());
+    let suffix = config
+        .global
+        .service
+        .static_config_storage_suffix
+        .to_string();
+    let want = format!("service_name = \"{service_prefix}");
+    let Ok(entries) = std::fs::read_dir(&dir) else {
+        return 0;
+    };
+    let mut removed = 0;
+    for e in entries.flatten() {
+        let name = e.file_name();
+        let Some(name) = name.to_str() else { continue };
+        if !name.ends_with(&suffix) {
+            continue;
+        }
+        let Ok(meta) = e.metadata() else { continue };
+        // 0o600: iceoryx2's INIT_PERMISSIONS; a finished service file is 0o400.
+        if !meta.is_file() || meta.permissions().mode() & 0o777 != 0o600 {
+            continue;
+        }
+        let old = meta
+            .modified()
+            .ok()
+            .and_then(|t| t.elapsed().ok())
+            .is_some_and(|age| age >= min_age);
+        if !old {
+            continue;
+        }
+        let Ok(text) = std::fs::read_to_string(e.path()) else {
+            continue;
+        };
+        if !text.contains(&want) {
+            continue; // another set's (or another program's) service
+        }
+        let service = text
+            .lines()
+            .find(|l| l.starts_with("service_name"))
+            .unwrap_or("?")
+            .to_string();
+        match std::fs::remove_file(e.path()) {
+            Ok(()) => {
+                tracing::warn!(
+                    "removed an iceoryx2 service stuck in creation by a dead process: {service}"
+                );
+                removed += 1;
+            }
+            Err(err) => tracing::warn!("cannot remove the stuck service {service}: {err}"),
+        }
+    }
+    removed
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::os::unix::fs::PermissionsExt;
+    use std::time::{Duration, SystemTime};
+
+    /// A fake static service file in the real service directory.
+    fn fake(
+        dir: &std::path::Path,
+        tag: &str,
+        service: &str,
+        mode: u32,
+        age: Duration,
+    ) -> std::path::PathBuf {
+        let p = dir.join(format!(
+            "iox2_rover_test_{tag}_{}.service",
+            std::process::id()
+        ));
+        std::fs::write(
+            &p,
+            format!("service_hash = \"x\"\nservice_name = \"{service}\"\n"),
+        )
+        .unwrap();
+        let f = std::fs::File::options().write(true).open(&p).unwrap();
+        f.set_modified(SystemTime::now() - age).unwrap();
+        std::fs::set_permissions(&p, std::fs::Permissions::from_mode(mode)).unwrap();
+        p
+    }
+
+    #[test]
+    fn only_old_unfinished_services_of_the_set_are_removed() {
+        let config = iceoryx2::config::Config::global_config().clone();
+        let dir = std::path::PathBuf::from(config.global.service_dir().to_string());
+        std::fs::create_dir_all(&dir).unwrap();
+        let ns = format!("rover/stuck-test-{}/", std::process::id());
+        let old = Duration::from_secs(30);
+        let stuck = fake(&dir, "stuck", &format!("{ns}outcome"), 0o600, old);
+        let young = fake(
+            &dir,
+            "young",
+            &format!("{ns}command"),
+            0o600,
+            Duration::ZERO,
+        );
+        let done = fake(&dir, "done", &format!("{ns}progress"), 0o400, old);
+        let other = fake(&dir, "other", "rover/another-set/outcome", 0o600, old);
+        let removed = cleanup_stuck_services(&config, &ns, Duration::from_secs(5));
+        let exists: Vec<bool> = [&stuck, &young, &done, &other]
+            .iter()
+            .map(|p| p.exists())
+            .collect();
+        for p in [&stuck, &young, &done, &other] {
+            let _ = std::fs::set_permissions(p, std::fs::Permissions::from_mode(0o600));
+            let _ = std::fs::remove_file(p);
+        }
+        assert_eq!(removed, 1);
+        assert_eq!(exists, vec![false, true, true, true]);
+    }
+}

@@ -29,7 +29,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 
 #[allow(unused_imports)]
-pub use iceoryx::{cleanup_dead_nodes, NodeCleanup};
+pub use iceoryx::{cleanup_dead_nodes, cleanup_stuck_services, NodeCleanup};
 #[allow(unused_imports)]
 pub use parent_watch::{watch_parent, ORPHAN_EXIT, PARENT_ENV};
 #[allow(unused_imports)]
@@ -139,6 +139,8 @@ pub struct SupervisorStats {
     pub spawn_failures: u64,
     /// Dead iceoryx2 nodes cleaned.
     pub nodes_cleaned: u64,
+    /// Services of the set left stuck in creation by a killed process, removed.
+    pub stuck_services_removed: u64,
     /// For each restart: from the death being seen to the new process's first
     /// heartbeat (its main loop running again).
     pub recovery_times: Vec<Duration>,
@@ -344,6 +346,13 @@ impl Supervisor {
             .unwrap_or_else(|| iceoryx2::config::Config::global_config().clone());
         let c = cleanup_dead_nodes(&config);
         self.stats.nodes_cleaned += c.removed;
+        if let Some(prefix) = &self.policy.service_prefix {
+            let min_age = config
+                .global
+                .creation_timeout
+                .max(Duration::from_millis(500));
+            self.stats.stuck_services_removed += cleanup_stuck_services(&config, prefix, min_age);
+        }
     }
 
     fn spawn_slot(&mut self, i: usize) -> anyhow::Result<u32> {

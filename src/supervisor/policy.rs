@@ -30,6 +30,10 @@ pub struct RestartPolicy {
     pub iceoryx_config: Option<iceoryx2::config::Config>,
     /// Clean dead iceoryx2 nodes before (re)starting anything.
     pub clean_dead_nodes: bool,
+    /// Service-name prefix of the set (`rover/<ns>/`): its services left stuck in
+    /// creation by a killed process are removed before a restart (see
+    /// `cleanup_stuck_services`). `None`: not done.
+    pub service_prefix: Option<String>,
 }
 
 impl Default for RestartPolicy {
@@ -44,6 +48,7 @@ impl Default for RestartPolicy {
             hang_deadline: Some(Duration::from_secs(3)),
             iceoryx_config: None,
             clean_dead_nodes: true,
+            service_prefix: None,
         }
     }
 }

@@ -38,7 +38,11 @@ pub fn run_set(args: &Args, set: &Set) -> anyhow::Result<SetOutcome> {
     let waiter = Waiter::open(&node, &ns, Role::Monitor, WaitMode::Block, Duration::ZERO)?;
     let ex = Expect::new(&set.mission, set.hash);
     let start = Instant::now();
-    let mut sup = Supervisor::start(&set.run_dir, set.roles.clone(), RestartPolicy::default())
+    let policy = RestartPolicy {
+        service_prefix: Some(format!("{}/", ns.as_str())),
+        ..RestartPolicy::default()
+    };
+    let mut sup = Supervisor::start(&set.run_dir, set.roles.clone(), policy)
         .context("starting the process set")?;
     let pids = sup.pids();
     info!(
@@ -111,6 +115,12 @@ pub fn run_set(args: &Args, set: &Set) -> anyhow::Result<SetOutcome> {
     let stats = sup
         .stop(Duration::from_secs(3))
         .context("stopping the process set")?;
+    if stats.stuck_services_removed > 0 {
+        info!(
+            "{} iceoryx2 service(s) stuck in creation by a killed process were removed",
+            stats.stuck_services_removed
+        );
+    }
     if stats.not_restarted > 0 || stats.killed_while_stopping > 0 {
         info!(
             "{} death(s) not restarted and {} outside kill(s) while the set was stopping",

@@ -58,6 +58,8 @@ pub struct Summary {
     /// Bad input refused at a process boundary: per role, the refusal lines of its
     /// log (messages failing validation, libraries refused), plus `up` (progress).
     pub refusals: serde_json::Value,
+    /// Restart recovery times (a death seen -> the new process's first heartbeat), ms.
+    pub recovery_ms: serde_json::Value,
     /// `--resume`: what the journal scan found before the set started.
     pub resumed: bool,
     pub journal_recovery: Option<super::options::JournalScan>,
@@ -204,6 +206,16 @@ pub fn build(args: &Args, set: &Set, out: &SetOutcome) -> anyhow::Result<Summary
         not_restarted: out.not_restarted,
         killed_while_stopping: out.killed_while_stopping,
         refusals: refusals(set, out),
+        recovery_ms: {
+            let mut v = out.recovery_ms.clone();
+            v.sort_by(f64::total_cmp);
+            let q = |q: f64| {
+                v.get(((v.len().max(1) - 1) as f64 * q).round() as usize)
+                    .copied()
+                    .unwrap_or(0.0)
+            };
+            serde_json::json!({"count": v.len(), "p50": q(0.5), "p90": q(0.9), "max": q(1.0)})
+        },
         resumed: set.resume.is_some(),
         journal_recovery: set.resume.as_ref().map(|r| r.scan.clone()),
         decision_latency_us: percentiles(&lat),
