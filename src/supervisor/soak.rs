@@ -121,6 +121,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     let mut recov_ms: Vec<f64> = Vec::new();
     let mut summary_kills = 0u64;
     let mut within_5se = 0u64;
+    let (mut hangs, mut crashes, mut stuck) = (0u64, 0u64, 0u64);
     let (mut at_run_end, mut not_restarted, mut killed_while_stopping) = (0u64, 0u64, 0u64);
     let mut i = 0;
     while Instant::now() < end {
@@ -183,6 +184,9 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
                 restarts += s["restarts"].as_u64().unwrap_or(0);
                 summary_kills += s["kills"].as_u64().unwrap_or(0);
                 not_restarted += s["not_restarted"].as_u64().unwrap_or(0);
+                hangs += s["hangs"].as_u64().unwrap_or(0);
+                crashes += s["crashes"].as_u64().unwrap_or(0);
+                stuck += s["stuck_services_removed"].as_u64().unwrap_or(0);
                 killed_while_stopping += s["killed_while_stopping"].as_u64().unwrap_or(0);
                 fallback += s["fallback_decisions"].as_u64().unwrap_or(0);
                 decisions += s["decisions"].as_u64().unwrap_or(0);
@@ -215,6 +219,12 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         // them as deaths it did not restart (`not_restarted`, includes hangs and
         // crashes) or as SIGKILLs during its final stop (`killed_while_stopping`).
         "kills_at_run_end": at_run_end,
+        // Other deaths the supervisor restarted: hangs, crashes (a role that died by
+        // itself, e.g. on an iceoryx2 service left stuck in creation by a kill,
+        // removed as `stuck_services_removed`).
+        "hangs": hangs,
+        "crashes": crashes,
+        "stuck_services_removed": stuck,
         "not_restarted": not_restarted,
         "killed_while_stopping": killed_while_stopping,
         // kills - (kills seen by the supervisor + kills while stopping): kills that

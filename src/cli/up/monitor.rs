@@ -28,6 +28,10 @@ pub struct SetOutcome {
     pub killed_while_stopping: u64,
     /// Progress messages `rover up` refused (failed validation).
     pub progress_rejected: u64,
+    /// Deaths by crash signals or exits.
+    pub crashes: u64,
+    /// iceoryx2 services of the set left stuck in creation by a killed process.
+    pub stuck_services_removed: u64,
 }
 
 pub fn run_set(args: &Args, set: &Set) -> anyhow::Result<SetOutcome> {
@@ -143,5 +147,7 @@ pub fn run_set(args: &Args, set: &Set) -> anyhow::Result<SetOutcome> {
         not_restarted: stats.not_restarted,
         killed_while_stopping: stats.killed_while_stopping,
         progress_rejected,
+        crashes: stats.crashes,
+        stuck_services_removed: stats.stuck_services_removed,
     })
 }

@@ -51,6 +51,10 @@ pub struct Summary {
     pub restarts_by_role: serde_json::Value,
     pub kills: u64,
     pub hangs: u64,
+    /// Deaths by a crash signal or an exit (e.g. a role that could not open a service).
+    pub crashes: u64,
+    /// iceoryx2 services left stuck in creation by a killed process, removed.
+    pub stuck_services_removed: u64,
     /// Deaths not restarted because the set was already stopping after the last run.
     pub not_restarted: u64,
     /// Outside SIGKILLs that hit a process during the final stop (not in `kills`).
@@ -203,6 +207,8 @@ pub fn build(args: &Args, set: &Set, out: &SetOutcome) -> anyhow::Result<Summary
             .collect(),
         kills: out.kills,
         hangs: out.hangs,
+        crashes: out.crashes,
+        stuck_services_removed: out.stuck_services_removed,
         not_restarted: out.not_restarted,
         killed_while_stopping: out.killed_while_stopping,
         refusals: refusals(set, out),
