@@ -123,8 +123,17 @@ pub fn run(a: InjectArgs) -> anyhow::Result<ExitCode> {
             n
         }
         kind @ ("library-checksum" | "library-hash" | "library-version") => {
-            let (found, _) = store::load_latest(&a.run_dir);
-            let (pv, blob) = found.context("no library in the run's store yet")?;
+            // The compiler saves to the store right after publishing: wait for it.
+            let start = std::time::Instant::now();
+            let (pv, blob) = loop {
+                if let (Some(found), _) = store::load_latest(&a.run_dir) {
+                    break found;
+                }
+                if start.elapsed() > Duration::from_secs(60) {
+                    bail!("no library in the run's store after 60 s");
+                }
+                std::thread::sleep(Duration::from_millis(20));
+            };
             let publisher = LibraryPublisher::open(&node, &ns, blob.len())?;
             let mut n = 0;
             for i in 0..a.count {
