@@ -13,6 +13,7 @@
 //! death signal follows the thread that forked a child).
 
 mod iceoryx;
+mod inject;
 mod parent_watch;
 mod policy;
 mod slot;
@@ -28,7 +29,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 
 #[allow(unused_imports)]
-pub use iceoryx::{cleanup_dead_nodes, NodeCleanup};
+pub use iceoryx::{cleanup_dead_nodes, cleanup_stuck_services, NodeCleanup};
 #[allow(unused_imports)]
 pub use parent_watch::{watch_parent, ORPHAN_EXIT, PARENT_ENV};
 #[allow(unused_imports)]
@@ -138,9 +139,18 @@ pub struct SupervisorStats {
     pub spawn_failures: u64,
     /// Dead iceoryx2 nodes cleaned.
     pub nodes_cleaned: u64,
+    /// Services of the set left stuck in creation by a killed process, removed.
+    pub stuck_services_removed: u64,
     /// For each restart: from the death being seen to the new process's first
     /// heartbeat (its main loop running again).
     pub recovery_times: Vec<Duration>,
+    /// Deaths not followed by a restart because the set was being stopped: the
+    /// process died (and was counted in `kills`/`hangs`/`crashes`) but its restart
+    /// was still in its backoff, or its death was only seen by `stop`.
+    pub not_restarted: u64,
+    /// Children ended by an outside SIGKILL while `stop` was waiting for them to
+    /// exit after its SIGTERM (not counted in `kills`: the set was ending anyway).
+    pub killed_while_stopping: u64,
 }
 
 /// The running process set.
@@ -221,6 +231,7 @@ impl Supervisor {
     }
 
     /// Total restarts so far.
+    #[allow(dead_code)]
     pub fn restarts(&self) -> u64 {
         self.stats.restarts
     }
@@ -264,17 +275,24 @@ impl Supervisor {
     }
 
     /// Stop the set: SIGTERM to every child, wait up to `grace`, SIGKILL the
-    /// stragglers, reap everything, clean their iceoryx2 resources.
-    pub fn stop(mut self, grace: Duration) -> anyhow::Result<()> {
+    /// stragglers, reap everything, clean their iceoryx2 resources. Returns the final
+    /// counters (deaths seen only now are counted, see
+    /// [`SupervisorStats::not_restarted`]).
+    pub fn stop(mut self, grace: Duration) -> anyhow::Result<SupervisorStats> {
+        // Deaths since the last poll: count them like `poll` would, but restart none.
+        let mut events = Vec::new();
+        self.reap(Instant::now(), &mut events);
         for slot in &mut self.slots {
             slot.stopping = true;
             if let SlotState::Waiting { .. } = slot.state {
                 slot.state = SlotState::Stopped;
+                self.stats.not_restarted += 1;
+                tracing::info!(role = slot.spec.role, "not restarted: the set is stopping");
             }
         }
         let running: Vec<u32> = self.pids().into_iter().map(|(_, p)| p).collect();
         if running.is_empty() {
-            return Ok(());
+            return Ok(self.stats.clone());
         }
         if let Some(g) = self.pgid {
             // SIGCONT first so that a stopped child can act on its SIGTERM.
@@ -289,10 +307,11 @@ impl Supervisor {
         loop {
             let mut left = 0;
             for slot in &mut self.slots {
-                if slot.try_reap_stopping()? {
-                    continue;
+                match slot.try_reap_stopping()? {
+                    Some(true) => self.stats.killed_while_stopping += 1,
+                    Some(false) => {}
+                    None => left += 1,
                 }
-                left += 1;
             }
             if left == 0 || Instant::now() >= deadline {
                 break;
@@ -313,7 +332,7 @@ impl Supervisor {
         }
         self.kill_all();
         self.clean_nodes();
-        Ok(())
+        Ok(self.stats.clone())
     }
 
     fn clean_nodes(&mut self) {
@@ -327,6 +346,13 @@ impl Supervisor {
             .unwrap_or_else(|| iceoryx2::config::Config::global_config().clone());
         let c = cleanup_dead_nodes(&config);
         self.stats.nodes_cleaned += c.removed;
+        if let Some(prefix) = &self.policy.service_prefix {
+            let min_age = config
+                .global
+                .creation_timeout
+                .max(Duration::from_millis(500));
+            self.stats.stuck_services_removed += cleanup_stuck_services(&config, prefix, min_age);
+        }
     }
 
     fn spawn_slot(&mut self, i: usize) -> anyhow::Result<u32> {

@@ -51,6 +51,22 @@ pub struct Summary {
     pub restarts_by_role: serde_json::Value,
     pub kills: u64,
     pub hangs: u64,
+    /// Deaths by a crash signal or an exit (e.g. a role that could not open a service).
+    pub crashes: u64,
+    /// iceoryx2 services left stuck in creation by a killed process, removed.
+    pub stuck_services_removed: u64,
+    /// Deaths not restarted because the set was already stopping after the last run.
+    pub not_restarted: u64,
+    /// Outside SIGKILLs that hit a process during the final stop (not in `kills`).
+    pub killed_while_stopping: u64,
+    /// Bad input refused at a process boundary: per role, the refusal lines of its
+    /// log (messages failing validation, libraries refused), plus `up` (progress).
+    pub refusals: serde_json::Value,
+    /// Restart recovery times (a death seen -> the new process's first heartbeat), ms.
+    pub recovery_ms: serde_json::Value,
+    /// `--resume`: what the journal scan found before the set started.
+    pub resumed: bool,
+    pub journal_recovery: Option<super::options::JournalScan>,
     pub decision_latency_us: Percentiles,
     pub step_us: Percentiles,
     pub wall_seconds: f64,
@@ -217,6 +233,23 @@ pub fn build(args: &Args, set: &Set, out: &SetOutcome) -> anyhow::Result<Summary
             .collect(),
         kills: out.kills,
         hangs: out.hangs,
+        crashes: out.crashes,
+        stuck_services_removed: out.stuck_services_removed,
+        not_restarted: out.not_restarted,
+        killed_while_stopping: out.killed_while_stopping,
+        refusals: refusals(set, out),
+        recovery_ms: {
+            let mut v = out.recovery_ms.clone();
+            v.sort_by(f64::total_cmp);
+            let q = |q: f64| {
+                v.get(((v.len().max(1) - 1) as f64 * q).round() as usize)
+                    .copied()
+                    .unwrap_or(0.0)
+            };
+            serde_json::json!({"count": v.len(), "p50": q(0.5), "p90": q(0.9), "max": q(1.0)})
+        },
+        resumed: set.resume.is_some(),
+        journal_recovery: set.resume.as_ref().map(|r| r.scan.clone()),
         decision_latency_us: percentiles(&lat),
         step_us: percentiles(&step),
         wall_seconds: out.wall_seconds,
@@ -236,6 +269,28 @@ pub fn build(args: &Args, set: &Set, out: &SetOutcome) -> anyhow::Result<Summary
         extensions: ext,
         repairs,
     })
+}
+
+/// Refusal lines (warnings with `rejected` or `refused`) in each role's log. The logs
+/// are appended across restarts, so a killed process's refusals are counted too.
+fn refusals(set: &Set, out: &SetOutcome) -> serde_json::Value {
+    let mut m = serde_json::Map::new();
+    for r in &set.roles {
+        let log = set.run_dir.join("logs").join(format!("{}.log", r.role));
+        let n = std::fs::read_to_string(&log)
+            .map(|s| {
+                s.lines()
+                    .filter(|l| {
+                        l.contains(" WARN ")
+                            && (l.contains(" rejected ") || l.contains(" refused "))
+                    })
+                    .count()
+            })
+            .unwrap_or(0);
+        m.insert(r.role.to_string(), serde_json::json!(n));
+    }
+    m.insert("up".into(), serde_json::json!(out.progress_rejected));
+    serde_json::Value::Object(m)
 }
 
 /// The exact expected value of the policy in force for the mission's plan, from the
