@@ -19,8 +19,8 @@ fn main() {
     let n_regions: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(16);
     let mut kept = 0;
     let mut seed = 1000u64;
-    let mut worst = [1.0f64; 2];
-    let mut sum = [0.0f64; 2];
+    let mut worst = [1.0f64; EstimatorKind::ALL.len() + 1];
+    let mut sum = [0.0f64; EstimatorKind::ALL.len() + 1];
     while kept < count && seed < 1000 + 50 * count as u64 {
         seed += 1;
         let len = 8 + (seed as usize * 7) % 13;
@@ -41,18 +41,33 @@ fn main() {
             grid.len(),
             myo
         );
-        for (i, kind) in EstimatorKind::ALL.into_iter().enumerate() {
+        for (i, kind) in EstimatorKind::ALL
+            .into_iter()
+            .chain([EstimatorKind::Auto])
+            .enumerate()
+        {
             let store = training.store(&m, n_regions, kind);
             let oracle = store.training_value_kept;
+            let choice = store.training_choice_kept;
             let c = RegionController::new(store, &m);
             let f = evaluate_plan(&m, &grid, &c) / opt;
             worst[i] = worst[i].min(f);
             sum[i] += f;
-            line += &format!("  {}:{:.4} (oracle {:.4})", kind.name(), f, oracle);
+            line += &format!(
+                "  {}:{:.4} (oracle {:.4} train {:.4})",
+                kind.name(),
+                f,
+                oracle,
+                choice
+            );
         }
         println!("{line}  [{:.1} s]", t.elapsed().as_secs_f64());
     }
-    for (i, kind) in EstimatorKind::ALL.into_iter().enumerate() {
+    for (i, kind) in EstimatorKind::ALL
+            .into_iter()
+            .chain([EstimatorKind::Auto])
+            .enumerate()
+        {
         println!(
             "regions:{n_regions}:{} over {kept} held-out missions: mean {:.4}, worst {:.4}",
             kind.name(),

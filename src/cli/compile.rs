@@ -27,8 +27,9 @@ pub struct Args {
     /// Number of OC regions (prototype value-to-go curves).
     #[arg(long, default_value_t = 16)]
     pub regions: usize,
-    /// OC estimator used to pick the region: lagrange or learned.
-    #[arg(long, default_value = "lagrange")]
+    /// OC estimator used to pick the region: curves, lagrange, learned, or auto (the
+    /// one whose choice keeps the most value on the training plans).
+    #[arg(long, default_value = "auto")]
     pub estimator: String,
     /// Output file of the library store (written atomically).
     #[arg(short = 'o', long = "output")]
@@ -47,7 +48,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         super::user_error(format!(
             "unknown estimator `{}` (known: {})",
             args.estimator,
-            EstimatorKind::ALL.map(|k| k.name()).join(", ")
+            EstimatorKind::ALL.map(|k| k.name()).join(", ") + ", auto"
         ))
     })?;
     if !(1..=256).contains(&args.regions) {
@@ -78,10 +79,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let mut out = serde_json::json!({
         "mission": m.name,
         "regions": store.region_count(),
-        "estimator": kind.name(),
+        "estimator": store.estimator_kind().name(),
         "table_bytes": store.table_bytes(),
         "library_bytes": store.library_len(0),
         "training_value_kept": store.training_value_kept,
+        "training_choice_kept": store.training_choice_kept,
         "seconds": start.elapsed().as_secs_f64(),
     });
     if let Some(path) = &args.output {
@@ -95,11 +97,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         progress("solving the plan exactly (for measurement only)");
         let plan = solve_plan(&m, &grid);
         let mut kinds = vec![DEFAULT_ESTIMATOR];
-        kinds.extend(
-            EstimatorKind::ALL
-                .into_iter()
-                .filter(|&k| k != DEFAULT_ESTIMATOR),
-        );
+        kinds.extend(EstimatorKind::ALL);
         let rep = report(
             &m,
             &grid,
@@ -121,13 +119,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         );
     } else {
         println!(
-            "{}: {} regions, estimator {}, {} table bytes ({} per published library), training value kept {:.4}",
+            "{}: {} regions, estimator {}, {} table bytes ({} per published library), training value kept {:.4} (oracle choice), {:.4} (estimator choice)",
             m.name,
             store.region_count(),
-            kind.name(),
+            store.estimator_kind().name(),
             store.table_bytes(),
             store.library_len(0),
-            store.training_value_kept
+            store.training_value_kept,
+            store.training_choice_kept
         );
     }
     Ok(ExitCode::SUCCESS)
@@ -142,18 +141,27 @@ fn print_report(rep: &rover_compiler::region::report::Report) {
         100.0 * rep.myopic / rep.optimal
     );
     println!(
-        "{:<22} {:>12} {:>9} {:>12} {:>10} {:>9}",
-        "controller", "value", "% opt", "table bytes", "compile s", "oracle %"
+        "{:<22} {:>9} {:>12} {:>9} {:>12} {:>10} {:>9} {:>9}",
+        "controller",
+        "estimator",
+        "value",
+        "% opt",
+        "table bytes",
+        "compile s",
+        "oracle %",
+        "train %"
     );
     for c in &rep.controllers {
         println!(
-            "{:<22} {:>12.4} {:>9.3} {:>12} {:>10.2} {:>9.3}",
+            "{:<22} {:>9} {:>12.4} {:>9.3} {:>12} {:>10.2} {:>9.3} {:>9.3}",
             c.controller,
+            c.estimator,
             c.value,
             100.0 * c.fraction,
             c.library_bytes,
             c.compile_seconds,
-            100.0 * c.training_value_kept
+            100.0 * c.training_value_kept,
+            100.0 * c.training_choice_kept
         );
     }
     println!(

@@ -13,6 +13,7 @@
 //! - [`lagrange`]: a Lagrangian split of the resources between the remaining
 //!   activities using each activity type's value-when-alone curve (shadow prices).
 
+pub mod curves;
 pub mod lagrange;
 pub mod learned;
 pub mod types;
@@ -20,6 +21,7 @@ pub mod types;
 use rover_model::PlanEntry;
 use serde::{Deserialize, Serialize};
 
+pub use curves::{CurvesOc, CurvesQuery};
 pub use lagrange::LagrangeOc;
 pub use learned::LearnedOc;
 pub use types::TypeModel;
@@ -58,20 +60,33 @@ impl PlanSummary {
 pub enum EstimatorKind {
     Lagrange,
     Learned,
+    Curves,
+    /// Not an estimator: "whichever of [`EstimatorKind::ALL`] keeps the most value on
+    /// the training plans" (chosen per store, offline).
+    Auto,
 }
 
 impl EstimatorKind {
-    pub const ALL: [EstimatorKind; 2] = [EstimatorKind::Lagrange, EstimatorKind::Learned];
+    pub const ALL: [EstimatorKind; 3] = [
+        EstimatorKind::Curves,
+        EstimatorKind::Lagrange,
+        EstimatorKind::Learned,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
             EstimatorKind::Lagrange => "lagrange",
             EstimatorKind::Learned => "learned",
+            EstimatorKind::Curves => "curves",
+            EstimatorKind::Auto => "auto",
         }
     }
 
     pub fn parse(s: &str) -> Option<EstimatorKind> {
-        EstimatorKind::ALL.into_iter().find(|k| k.name() == s)
+        EstimatorKind::ALL
+            .into_iter()
+            .chain([EstimatorKind::Auto])
+            .find(|k| k.name() == s)
     }
 }
 
@@ -80,6 +95,29 @@ impl EstimatorKind {
 pub enum Estimator {
     Lagrange(LagrangeOc),
     Learned(LearnedOc),
+    Curves(CurvesOc),
+}
+
+/// An estimator bound to one remaining plan: what does not depend on `r` is done once
+/// (the neighbour curves, the weight shifts), so the many values one region choice
+/// needs are cheap.
+pub enum Prepared<'a> {
+    Direct(&'a Estimator, &'a PlanSummary),
+    Curves(CurvesQuery<'a>),
+}
+
+impl Prepared<'_> {
+    pub fn value(&self, r: &[usize]) -> f64 {
+        match self {
+            Prepared::Direct(e, s) => e.value_to_go(s, r),
+            Prepared::Curves(q) => q.value(r),
+        }
+    }
+
+    /// Whether a value costs enough to be worth caching (microseconds, not nanoseconds).
+    pub fn is_slow(&self) -> bool {
+        matches!(self, Prepared::Direct(Estimator::Lagrange(_), _))
+    }
 }
 
 impl Estimator {
@@ -87,6 +125,7 @@ impl Estimator {
         match self {
             Estimator::Lagrange(_) => EstimatorKind::Lagrange,
             Estimator::Learned(_) => EstimatorKind::Learned,
+            Estimator::Curves(_) => EstimatorKind::Curves,
         }
     }
 
@@ -95,6 +134,7 @@ impl Estimator {
         match self {
             Estimator::Lagrange(e) => e.check(types, k),
             Estimator::Learned(e) => e.check(types, k),
+            Estimator::Curves(e) => e.check(types, k),
         }
     }
 
@@ -103,6 +143,15 @@ impl Estimator {
         match self {
             Estimator::Lagrange(e) => e.value_to_go(remaining, r),
             Estimator::Learned(e) => e.value_to_go(remaining, r),
+            Estimator::Curves(e) => e.value_to_go(remaining, r),
+        }
+    }
+
+    /// Bind to a remaining plan (see [`Prepared`]).
+    pub fn prepare<'a>(&'a self, remaining: &'a PlanSummary) -> Prepared<'a> {
+        match self {
+            Estimator::Curves(e) => Prepared::Curves(e.query(remaining)),
+            _ => Prepared::Direct(self, remaining),
         }
     }
 
@@ -117,16 +166,17 @@ impl Estimator {
     ) -> f64 {
         match self {
             Estimator::Lagrange(e) => e.probe_values(remaining, r_now, probes, out),
-            Estimator::Learned(e) => {
+            Estimator::Learned(_) | Estimator::Curves(_) => {
+                let q = self.prepare(remaining);
                 let mut pt = [0usize; 4];
                 let pt = &mut pt[..r_now.len()];
                 for (o, d) in out.iter_mut().zip(probes) {
                     for ((p, &x), &y) in pt.iter_mut().zip(r_now).zip(d) {
                         *p = x.saturating_sub(y);
                     }
-                    *o = e.value_to_go(remaining, pt);
+                    *o = q.value(pt);
                 }
-                e.value_to_go(remaining, r_now)
+                q.value(r_now)
             }
         }
     }

@@ -3,12 +3,17 @@
 //! estimator. The expensive part (samples + value matrix) does not depend on N or on
 //! the estimator, so [`Training`] is built once and reused for every `regions:N:E`.
 
+use std::sync::OnceLock;
 use std::time::Instant;
+
+use rayon::prelude::*;
 
 use rover_model::{Grid, Mission, PlanEntry};
 
 use super::RegionStore;
-use crate::estimator::{Estimator, EstimatorKind, LagrangeOc, LearnedOc, PlanSummary, TypeModel};
+use crate::estimator::{
+    CurvesOc, Estimator, EstimatorKind, LagrangeOc, LearnedOc, PlanSummary, TypeModel,
+};
 use crate::region::cluster::{
     curve_of, prototype_policies, situations, value_matrix, Situation, ValueMatrix,
 };
@@ -45,6 +50,8 @@ pub struct Training {
     pub matrix: ValueMatrix,
     pub config: TrainingConfig,
     pub seconds: f64,
+    /// Built estimators (lagrange, learned, curves), on first use.
+    estimators: [OnceLock<Estimator>; 3],
 }
 
 impl Training {
@@ -89,6 +96,7 @@ impl Training {
             matrix,
             config,
             seconds: start.elapsed().as_secs_f64(),
+            estimators: Default::default(),
         }
     }
 
@@ -117,9 +125,24 @@ impl Training {
         out
     }
 
+    /// The estimator of `kind` (built once per training, then shared by every store).
+    /// `Auto` is not an estimator; it gets the default one.
     pub fn estimator(&self, kind: EstimatorKind) -> Estimator {
+        let slot = match kind {
+            EstimatorKind::Lagrange | EstimatorKind::Auto => 0,
+            EstimatorKind::Learned => 1,
+            EstimatorKind::Curves => 2,
+        };
+        self.estimators[slot]
+            .get_or_init(|| self.build_estimator(kind))
+            .clone()
+    }
+
+    fn build_estimator(&self, kind: EstimatorKind) -> Estimator {
         match kind {
-            EstimatorKind::Lagrange => Estimator::Lagrange(LagrangeOc::build(&self.model)),
+            EstimatorKind::Lagrange | EstimatorKind::Auto => {
+                Estimator::Lagrange(LagrangeOc::build(&self.model))
+            }
             EstimatorKind::Learned => {
                 let data = self.value_samples();
                 let it = data.iter().flat_map(|(s, pts, vals)| {
@@ -129,10 +152,62 @@ impl Training {
                 });
                 Estimator::Learned(LearnedOc::fit(&self.model, it))
             }
+            EstimatorKind::Curves => {
+                let summaries: Vec<Vec<PlanSummary>> = self
+                    .samples
+                    .iter()
+                    .map(|s| {
+                        (0..s.plan.len())
+                            .map(|j| PlanSummary::new(&s.plan[j..]))
+                            .collect()
+                    })
+                    .collect();
+                let it = self.samples.iter().zip(&summaries).flat_map(|(s, sums)| {
+                    sums.iter().zip(&s.v_star).map(|(p, v)| (p, v.as_slice()))
+                });
+                Estimator::Curves(CurvesOc::build(&self.model, it))
+            }
         }
     }
 
-    /// The store for `n` regions and estimator `kind`.
+    /// Value kept on the training situations when each start state takes the region
+    /// `store.region_for_summary` picks (the estimator-driven choice), as a fraction of
+    /// the exact value. Uses only the training plans.
+    pub fn choice_kept(&self, store: &RegionStore, chosen: &[usize]) -> f64 {
+        let grid = &self.model.grid;
+        let mut offsets = Vec::with_capacity(self.situations.len());
+        let mut at = 0usize;
+        for t in &self.situations {
+            offsets.push(at);
+            at += t.customers.len();
+        }
+        let total: f64 = self
+            .situations
+            .par_iter()
+            .zip(&offsets)
+            .map(|(t, &off)| {
+                let s = &self.samples[t.sample];
+                let rest = PlanSummary::new(&s.plan[t.pos + 1..]);
+                t.customers
+                    .iter()
+                    .enumerate()
+                    .map(|(ci, &(r, m))| {
+                        let k = store.region_for_summary(
+                            t.activity,
+                            t.weight,
+                            &rest,
+                            &grid.unflat(r),
+                        ) as usize;
+                        m * self.matrix.value[chosen[k.min(chosen.len() - 1)]][off + ci]
+                    })
+                    .sum::<f64>()
+            })
+            .sum();
+        total / self.matrix.exact_objective().max(1e-300)
+    }
+
+    /// The store for `n` regions and estimator `kind`; `Auto` tries every estimator and
+    /// keeps the one whose region choice keeps the most value on the training plans.
     pub fn store(&self, mission: &Mission, n: usize, kind: EstimatorKind) -> RegionStore {
         let start = Instant::now();
         let chosen = self.matrix.choose(n);
@@ -143,13 +218,12 @@ impl Training {
             .iter()
             .map(|p| prototype_policies(&self.model, p))
             .collect();
-        let estimator = self.estimator(kind);
-        RegionStore {
+        let mut store = RegionStore {
             format_version: super::STORE_FORMAT_VERSION,
             mission_hash: mission.model_hash(),
             grid: self.model.grid.clone(),
             qualities: mission.quality_levels,
-            estimator,
+            estimator: self.estimator(kind),
             prototypes,
             tables,
             module_counts: mission
@@ -159,9 +233,34 @@ impl Training {
                 .collect(),
             probes: self.model.probes.clone(),
             training_value_kept: kept,
-            build_seconds: self.seconds + start.elapsed().as_secs_f64(),
+            training_choice_kept: 0.0,
+            build_seconds: 0.0,
             prus: self.model.prus.clone(),
+        };
+        let kinds: Vec<EstimatorKind> = if kind == EstimatorKind::Auto {
+            EstimatorKind::ALL.to_vec()
+        } else {
+            vec![kind]
+        };
+        let mut best: Option<(f64, Estimator)> = None;
+        for k in kinds {
+            store.estimator = self.estimator(k);
+            let v = if n <= 1 {
+                kept
+            } else {
+                self.choice_kept(&store, &chosen)
+            };
+            tracing::debug!("regions:{n}:{}: training choice keeps {v:.5}", k.name());
+            if best.as_ref().map_or(true, |b| v > b.0) {
+                best = Some((v, store.estimator.clone()));
+            }
         }
+        if let Some((v, e)) = best {
+            store.training_choice_kept = v;
+            store.estimator = e;
+        }
+        store.build_seconds = self.seconds + start.elapsed().as_secs_f64();
+        store
     }
 }
 

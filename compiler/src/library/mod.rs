@@ -15,14 +15,14 @@ use rover_model::library::{LibraryBuilder, LibraryError, LibraryMeta, LibraryMod
 use rover_model::{Grid, Mission, PlanEntry};
 use serde::{Deserialize, Serialize};
 
-use crate::estimator::{Estimator, EstimatorKind, PlanSummary};
+use crate::estimator::{Estimator, EstimatorKind, PlanSummary, Prepared};
 use crate::pru::Pru;
 use crate::solve::PolicyTable;
 pub use build::{Training, TrainingConfig};
 pub use store_file::StoreError;
 
 /// Bump on any change of [`RegionStore`]'s fields.
-pub const STORE_FORMAT_VERSION: u32 = 1;
+pub const STORE_FORMAT_VERSION: u32 = 2;
 /// Largest probe set of any type (4 fractions x (K axes + diagonal), K <= 4).
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -44,6 +44,9 @@ pub struct RegionStore {
     /// choice), as a fraction of the exact value: an upper bound of what the
     /// estimator-driven choice can keep on the training plans.
     pub training_value_kept: f64,
+    /// Training value kept with the store's own region choice (its estimator), as a
+    /// fraction of the exact value: what `auto` picks the estimator by.
+    pub training_choice_kept: f64,
     pub build_seconds: f64,
     /// The activity types on the grid (rebuilt from the mission on load, not stored).
     #[serde(skip)]
@@ -117,6 +120,7 @@ impl RegionStore {
         }
         let pru = &self.prus[activity];
         let start = self.grid.flat(r);
+        let vhat = self.estimator.prepare(rest);
         let mut cache: Vec<(usize, f64)> = Vec::with_capacity(64);
         let mut best = (f64::NEG_INFINITY, 0u32);
         for (k, tables) in self.tables.iter().enumerate() {
@@ -124,7 +128,7 @@ impl RegionStore {
                 pru,
                 &tables[activity],
                 weight,
-                rest,
+                &vhat,
                 0,
                 0,
                 start,
@@ -145,20 +149,24 @@ impl RegionStore {
         pru: &Pru,
         policy: &PolicyTable,
         weight: f64,
-        rest: &PlanSummary,
+        vhat: &Prepared<'_>,
         l: usize,
         q: usize,
         r: usize,
         cache: &mut Vec<(usize, f64)>,
     ) -> f64 {
         if l == pru.level_count() {
-            let v = match cache.iter().find(|(x, _)| *x == r) {
-                Some(&(_, v)) => v,
-                None => {
-                    let v = self.estimator.value_to_go(rest, &self.grid.unflat(r));
-                    cache.push((r, v));
-                    v
+            let v = if vhat.is_slow() {
+                match cache.iter().find(|(x, _)| *x == r) {
+                    Some(&(_, v)) => v,
+                    None => {
+                        let v = vhat.value(&self.grid.unflat(r));
+                        cache.push((r, v));
+                        v
+                    }
                 }
+            } else {
+                vhat.value(&self.grid.unflat(r))
             };
             return weight * pru.reward[q] + v;
         }
@@ -172,7 +180,7 @@ impl RegionStore {
                         pru,
                         policy,
                         weight,
-                        rest,
+                        vhat,
                         l + 1,
                         o.q_out,
                         r - o.offset,
@@ -180,7 +188,7 @@ impl RegionStore {
                     )
                 })
                 .sum(),
-            _ => self.lookahead(pru, policy, weight, rest, l + 1, 0, r, cache),
+            _ => self.lookahead(pru, policy, weight, vhat, l + 1, 0, r, cache),
         }
     }
 

@@ -30,7 +30,9 @@ pub fn load_or_build(
     }
     let cached = super::super::process::region_store_path(run_dir);
     if let Ok(s) = RegionStore::load(&cached, mission) {
-        if s.region_count() == n && s.estimator_kind() == estimator {
+        if s.region_count() == n
+            && (estimator == EstimatorKind::Auto || s.estimator_kind() == estimator)
+        {
             info!(
                 "compiler reloaded its region store {} ({} regions)",
                 cached.display(),

@@ -35,9 +35,10 @@ impl RegionController {
                 continue;
             }
             let rest = PlanSummary::new(&mission.plan[i + 1..]);
+            let est = store.estimator.prepare(&rest);
             let vhat: Vec<f64> = (0..states)
                 .into_par_iter()
-                .map(|r| store.estimator.value_to_go(&rest, &grid.unflat(r)))
+                .map(|r| est.value(&grid.unflat(r)))
                 .collect();
             let pru = &store.prus[e.activity];
             let w = solve_plan_terminal(pru, e.weight, &vhat);

@@ -25,7 +25,7 @@ pub use controller::RegionController;
 /// Region counts of the comparison table.
 pub const STANDARD_REGIONS: [usize; 6] = [1, 2, 4, 8, 16, 32];
 /// The estimator of `regions:N` without a suffix.
-pub const DEFAULT_ESTIMATOR: EstimatorKind = EstimatorKind::Lagrange;
+pub const DEFAULT_ESTIMATOR: EstimatorKind = EstimatorKind::Auto;
 
 /// Names `rover evaluate --controller all` lists after the base controllers.
 pub fn standard_names() -> Vec<String> {
@@ -34,7 +34,7 @@ pub fn standard_names() -> Vec<String> {
         .map(|n| format!("regions:{n}"))
         .collect();
     for kind in EstimatorKind::ALL {
-        if kind != DEFAULT_ESTIMATOR {
+        {
             names.extend(
                 STANDARD_REGIONS
                     .iter()
@@ -62,7 +62,7 @@ pub fn parse_name(name: &str) -> anyhow::Result<Option<(usize, EstimatorKind)>> 
         Some(e) => EstimatorKind::parse(e).ok_or_else(|| {
             anyhow::anyhow!(
                 "`{name}`: unknown estimator `{e}` (known: {})",
-                EstimatorKind::ALL.map(|k| k.name()).join(", ")
+                EstimatorKind::ALL.map(|k| k.name()).join(", ") + ", auto"
             )
         })?,
     };

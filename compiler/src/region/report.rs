@@ -36,12 +36,16 @@ pub struct EstimatorReport {
 #[derive(Debug, Clone, Serialize)]
 pub struct ControllerReport {
     pub controller: String,
+    /// The estimator the store uses (for `regions:N`, the one `auto` picked).
+    pub estimator: &'static str,
     pub value: f64,
     pub fraction: f64,
     pub library_bytes: usize,
     pub compile_seconds: f64,
     /// Training value kept with an oracle region choice (upper bound).
     pub training_value_kept: f64,
+    /// Training value kept with the store's estimator-driven region choice.
+    pub training_choice_kept: f64,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -172,20 +176,28 @@ pub fn report(
         for &n in regions {
             progress(&format!("regions:{n}:{}", kind.name()));
             let store = training.store(mission, n, kind);
-            if n == *regions.iter().max().unwrap_or(&n) {
+            if kind != EstimatorKind::Auto && n == *regions.iter().max().unwrap_or(&n) {
                 estimators.push(estimator_report(mission, training, &store, plan));
                 lookup = policy_lookup_ns(&store);
             }
             let kept = store.training_value_kept;
+            let choice = store.training_choice_kept;
+            let estimator = store.estimator_kind().name();
             let c = RegionController::new(store, mission);
             let value = evaluate_plan(mission, grid, &c);
             controllers.push(ControllerReport {
-                controller: format!("regions:{n}:{}", kind.name()),
+                controller: if kind == EstimatorKind::Auto {
+                    format!("regions:{n}")
+                } else {
+                    format!("regions:{n}:{}", kind.name())
+                },
+                estimator,
                 value,
                 fraction: value / optimal,
                 library_bytes: c.store().table_bytes(),
                 compile_seconds: c.store().build_seconds,
                 training_value_kept: kept,
+                training_choice_kept: choice,
             });
         }
     }

@@ -22,15 +22,18 @@ pub struct SampleConfig {
 }
 
 impl SampleConfig {
-    /// A budget of about 400 activity solves (plus at least 6 plans), with plan lengths
-    /// around the mission's so the suffixes cover every remaining length it can have.
+    /// A budget of about 4e7 state backups (400 activity solves on a 10^5-point grid,
+    /// more on small grids: the estimators that learn from samples need many suffixes
+    /// of every length), at least 6 plans, with plan lengths around the mission's so the
+    /// suffixes cover every remaining length it can have.
     pub fn for_mission(mission: &Mission) -> SampleConfig {
         let n = mission.plan.len().max(1);
         let max_len = (n + n / 2).max(8);
         let min_len = (n / 2).max(1);
         let mean = (min_len + max_len) / 2;
+        let states = rover_model::Grid::new(mission).len().max(1);
         SampleConfig {
-            plans: (400 / mean.max(1)).clamp(6, 48),
+            plans: (40_000_000 / (mean.max(1) * states)).clamp(6, 192),
             min_len,
             max_len,
             seed: 0x5eed_0f_0c,
