@@ -64,10 +64,10 @@ fn main() {
         println!("{line}  [{:.1} s]", t.elapsed().as_secs_f64());
     }
     for (i, kind) in EstimatorKind::ALL
-            .into_iter()
-            .chain([EstimatorKind::Auto])
-            .enumerate()
-        {
+        .into_iter()
+        .chain([EstimatorKind::Auto])
+        .enumerate()
+    {
         println!(
             "regions:{n_regions}:{} over {kept} held-out missions: mean {:.4}, worst {:.4}",
             kind.name(),

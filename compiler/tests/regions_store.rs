@@ -132,3 +132,36 @@ fn run_time_region_choice_matches_the_evaluation_controller() {
     );
     assert!(c.library_bytes().unwrap() > 0);
 }
+
+/// The `rover evaluate` cache: a store is built once, then loaded (same tables, same
+/// run-time choices, curves estimator included); a cached file with one flipped bit is
+/// refused by its checksum and rebuilt, never used.
+#[test]
+fn cached_curves_store_is_reused_and_a_corrupted_one_is_rebuilt() {
+    use rover_compiler::region::{cache_path, store_cached};
+    let m = random_tight_mission(1007, 10);
+    let grid = Grid::new(&m);
+    let dir = tmp("cache").parent().unwrap().to_path_buf();
+    let kind = EstimatorKind::Curves;
+    let (a, hit) = store_cached(&m, &grid, 4, kind, Some(&dir));
+    assert!(!hit, "a fresh cache directory cannot hold the store");
+    let (b, hit) = store_cached(&m, &grid, 4, kind, Some(&dir));
+    assert!(hit);
+    assert_eq!(a.tables, b.tables);
+    assert_eq!(b.estimator_kind(), EstimatorKind::Curves);
+    for r in 0..grid.len() {
+        assert_eq!(a.region_for(&m.plan[2..], r), b.region_for(&m.plan[2..], r));
+    }
+    let p = cache_path(&dir, &m, 4, kind);
+    let mut bytes = std::fs::read(&p).unwrap();
+    let i = bytes.len() / 2;
+    bytes[i] ^= 0x10;
+    std::fs::write(&p, &bytes).unwrap();
+    assert!(RegionStore::load(&p, &m).is_err());
+    let (_, hit) = store_cached(&m, &grid, 4, kind, Some(&dir));
+    assert!(!hit, "a corrupted cached store must not be used");
+    assert!(
+        RegionStore::load(&p, &m).is_ok(),
+        "the rebuilt store is cached again"
+    );
+}

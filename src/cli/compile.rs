@@ -29,7 +29,7 @@ pub struct Args {
     pub regions: usize,
     /// OC estimator used to pick the region: curves, lagrange, learned, or auto (the
     /// one whose choice keeps the most value on the training plans).
-    #[arg(long, default_value = "auto")]
+    #[arg(long, default_value = "curves")]
     pub estimator: String,
     /// Output file of the library store (written atomically).
     #[arg(short = 'o', long = "output")]
@@ -97,7 +97,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         progress("solving the plan exactly (for measurement only)");
         let plan = solve_plan(&m, &grid);
         let mut kinds = vec![DEFAULT_ESTIMATOR];
-        kinds.extend(EstimatorKind::ALL);
+        kinds.extend(
+            EstimatorKind::ALL
+                .into_iter()
+                .filter(|&k| k != DEFAULT_ESTIMATOR),
+        );
         let rep = report(
             &m,
             &grid,

@@ -6,7 +6,10 @@
 //! controllers (`rover_compiler::region::standard_names()`); with `--json`:
 //! `{"optimal": v, "controllers": [{"controller", "value", "fraction",
 //! "library_bytes", "compile_seconds"}, ...]}`.
-use std::{path::PathBuf, process::ExitCode};
+use std::{
+    path::{Path, PathBuf},
+    process::ExitCode,
+};
 
 use anyhow::Context;
 use rover_compiler::controllers::{base_controller, Controller, BASE_NAMES};
@@ -26,6 +29,13 @@ pub struct Args {
     /// Print JSON instead of human output.
     #[arg(long)]
     pub json: bool,
+    /// Directory caching the region stores (keyed by mission model hash and training
+    /// parameters; validated on load, written atomically).
+    #[arg(long, default_value = "target/region-cache")]
+    pub cache: PathBuf,
+    /// Build the region stores afresh and do not cache them.
+    #[arg(long)]
+    pub no_cache: bool,
 }
 
 /// Build a controller by name: the base controllers, then the regions' hook.
@@ -34,11 +44,12 @@ pub fn build_controller(
     mission: &Mission,
     grid: &Grid,
     plan: &PlanSolution,
+    cache: Option<&Path>,
 ) -> anyhow::Result<Box<dyn Controller>> {
     if let Some(c) = base_controller(name, mission, grid, plan) {
         return Ok(c);
     }
-    match region_controller(name, mission, grid, plan)? {
+    match region_controller(name, mission, grid, plan, cache)? {
         Some(c) => Ok(c),
         None => Err(super::user_error(format!(
             "unknown controller `{name}` (known: {}, all)",
@@ -54,8 +65,9 @@ fn region_controller(
     mission: &Mission,
     grid: &Grid,
     plan: &PlanSolution,
+    cache: Option<&Path>,
 ) -> anyhow::Result<Option<Box<dyn Controller>>> {
-    rover_compiler::region::controller_by_name(name, mission, grid, plan)
+    rover_compiler::region::controller_by_name_cached(name, mission, grid, plan, cache)
         .map_err(|e| super::user_error(format!("{e:#}")))
 }
 
@@ -90,7 +102,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     };
     let mut rows = Vec::new();
     for name in &names {
-        let c = build_controller(name, &m, &grid, &plan)
+        let cache = (!args.no_cache).then_some(args.cache.as_path());
+        let c = build_controller(name, &m, &grid, &plan, cache)
             .with_context(|| format!("controller {name}"))?;
         let value = evaluate_plan(&m, &grid, c.as_ref());
         rows.push(Row {

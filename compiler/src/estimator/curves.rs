@@ -23,6 +23,8 @@ const BUDGET_POINTS: usize = 12_000_000;
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Curve {
+    /// Which training plan it is a suffix of (for leave-one-plan-out scoring).
+    source: usize,
     len: usize,
     /// Sum of weights per activity type.
     wsum: Vec<f64>,
@@ -63,7 +65,7 @@ impl CurvesOc {
     /// From `(remaining plan, exact V* over the grid)` suffixes of solved training plans.
     pub fn build<'a>(
         model: &TypeModel,
-        suffixes: impl IntoIterator<Item = (&'a PlanSummary, &'a [f64])>,
+        suffixes: impl IntoIterator<Item = (usize, &'a PlanSummary, &'a [f64])>,
     ) -> CurvesOc {
         let grid = &model.grid;
         let mut e = CurvesOc {
@@ -81,24 +83,25 @@ impl CurvesOc {
                 .collect(),
             curves: Vec::new(),
         };
-        let all: Vec<(&PlanSummary, &[f64])> =
-            suffixes.into_iter().filter(|(s, _)| s.len > 0).collect();
-        let max_len = all.iter().map(|(s, _)| s.len).max().unwrap_or(0);
+        let all: Vec<(usize, &PlanSummary, &[f64])> =
+            suffixes.into_iter().filter(|(_, s, _)| s.len > 0).collect();
+        let max_len = all.iter().map(|(_, s, _)| s.len).max().unwrap_or(0);
         let lengths = all
             .iter()
-            .map(|(s, _)| s.len)
+            .map(|(_, s, _)| s.len)
             .collect::<std::collections::BTreeSet<_>>()
             .len()
             .max(1);
         let per_len = (BUDGET_POINTS / (grid.len().max(1) * lengths)).clamp(2, 64);
         let mut taken = vec![0usize; max_len + 1];
-        for (s, v) in all {
+        for (source, s, v) in all {
             if taken[s.len] >= per_len {
                 continue;
             }
             taken[s.len] += 1;
             let f = e.features(s);
             e.curves.push(Curve {
+                source,
                 len: f.len,
                 wsum: f.wsum,
                 demand: f.demand[..e.dims.len()].to_vec(),
@@ -136,9 +139,10 @@ impl CurvesOc {
             && self.reach.len() == types
             && self.reach.iter().all(|r| r.len() == k)
             && self.top.len() == types
-            && self.curves.iter().all(|c| {
-                c.values.len() == states && c.wsum.len() == types && c.demand.len() == k
-            });
+            && self
+                .curves
+                .iter()
+                .all(|c| c.values.len() == states && c.wsum.len() == types && c.demand.len() == k);
         if !ok {
             return Err("curves estimator does not match the mission".into());
         }
@@ -151,6 +155,12 @@ impl CurvesOc {
 
     /// The neighbour curves of a remaining plan, rescaled to it.
     pub fn query(&self, s: &PlanSummary) -> CurvesQuery<'_> {
+        self.query_excluding(s, None)
+    }
+
+    /// [`query`](Self::query) ignoring the curves of training plan `exclude`: scoring
+    /// the estimator on a training plan must not let it read that plan's own curve.
+    pub fn query_excluding(&self, s: &PlanSummary, exclude: Option<usize>) -> CurvesQuery<'_> {
         let mut q = CurvesQuery {
             est: self,
             terms: Vec::with_capacity(NEIGHBOURS),
@@ -164,6 +174,9 @@ impl CurvesOc {
         // (a plan of the same make-up but another length has another curve shape).
         let mut best: [(f64, usize); NEIGHBOURS] = [(f64::INFINITY, usize::MAX); NEIGHBOURS];
         for (i, c) in self.curves.iter().enumerate() {
+            if Some(c.source) == exclude {
+                continue;
+            }
             let mut d = 0.0;
             for ((a, b), t) in f.wsum.iter().zip(&c.wsum).zip(&self.top) {
                 d += t * (a - b).abs();
@@ -230,7 +243,11 @@ impl CurvesQuery<'_> {
                 let mut w = 1.0;
                 for d in 0..k {
                     let up = mask >> d & 1 == 1;
-                    let c = if up && e.dims[d] > 1 { lo[d] + 1 } else { lo[d] };
+                    let c = if up && e.dims[d] > 1 {
+                        lo[d] + 1
+                    } else {
+                        lo[d]
+                    };
                     idx += c * e.strides[d];
                     w *= if up { t[d] } else { 1.0 - t[d] };
                 }

@@ -149,8 +149,18 @@ impl Estimator {
 
     /// Bind to a remaining plan (see [`Prepared`]).
     pub fn prepare<'a>(&'a self, remaining: &'a PlanSummary) -> Prepared<'a> {
+        self.prepare_excluding(remaining, None)
+    }
+
+    /// [`prepare`](Self::prepare) for scoring on training plan `exclude`: estimators
+    /// that keep training data (curves) must not use that plan's own.
+    pub fn prepare_excluding<'a>(
+        &'a self,
+        remaining: &'a PlanSummary,
+        exclude: Option<usize>,
+    ) -> Prepared<'a> {
         match self {
-            Estimator::Curves(e) => Prepared::Curves(e.query(remaining)),
+            Estimator::Curves(e) => Prepared::Curves(e.query_excluding(remaining, exclude)),
             _ => Prepared::Direct(self, remaining),
         }
     }

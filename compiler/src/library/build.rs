@@ -162,9 +162,16 @@ impl Training {
                             .collect()
                     })
                     .collect();
-                let it = self.samples.iter().zip(&summaries).flat_map(|(s, sums)| {
-                    sums.iter().zip(&s.v_star).map(|(p, v)| (p, v.as_slice()))
-                });
+                let it =
+                    self.samples
+                        .iter()
+                        .zip(&summaries)
+                        .enumerate()
+                        .flat_map(|(i, (s, sums))| {
+                            sums.iter()
+                                .zip(&s.v_star)
+                                .map(move |(p, v)| (i, p, v.as_slice()))
+                        });
                 Estimator::Curves(CurvesOc::build(&self.model, it))
             }
         }
@@ -188,16 +195,14 @@ impl Training {
             .map(|(t, &off)| {
                 let s = &self.samples[t.sample];
                 let rest = PlanSummary::new(&s.plan[t.pos + 1..]);
+                let vhat = store.estimator.prepare_excluding(&rest, Some(t.sample));
                 t.customers
                     .iter()
                     .enumerate()
                     .map(|(ci, &(r, m))| {
-                        let k = store.region_for_summary(
-                            t.activity,
-                            t.weight,
-                            &rest,
-                            &grid.unflat(r),
-                        ) as usize;
+                        let k =
+                            store.region_for_prepared(t.activity, t.weight, &vhat, &grid.unflat(r))
+                                as usize;
                         m * self.matrix.value[chosen[k.min(chosen.len() - 1)]][off + ci]
                     })
                     .sum::<f64>()

@@ -9,6 +9,7 @@
 //! ([`build`]); the plan being flown is an input of [`RegionStore::region_for`] only.
 
 pub mod build;
+mod packed;
 pub mod store_file;
 
 use rover_model::library::{LibraryBuilder, LibraryError, LibraryMeta, LibraryMode, TableSpec};
@@ -22,7 +23,7 @@ pub use build::{Training, TrainingConfig};
 pub use store_file::StoreError;
 
 /// Bump on any change of [`RegionStore`]'s fields.
-pub const STORE_FORMAT_VERSION: u32 = 2;
+pub const STORE_FORMAT_VERSION: u32 = 3;
 /// Largest probe set of any type (4 fractions x (K axes + diagonal), K <= 4).
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -36,6 +37,7 @@ pub struct RegionStore {
     /// activity, over absolute flat resources.
     pub prototypes: Vec<Vec<f64>>,
     /// `tables[k][a]`: OC-policy of activity type `a` against prototype `k`.
+    #[serde(with = "packed")]
     pub tables: Vec<Vec<PolicyTable>>,
     /// `module_counts[a][l]` including skip.
     pub module_counts: Vec<Vec<usize>>,
@@ -112,6 +114,18 @@ impl RegionStore {
         rest: &PlanSummary,
         r: &[usize],
     ) -> u32 {
+        self.region_for_prepared(activity, weight, &self.estimator.prepare(rest), r)
+    }
+
+    /// [`region_for_summary`](Self::region_for_summary) with the estimator already bound
+    /// to the rest of the plan.
+    pub fn region_for_prepared(
+        &self,
+        activity: usize,
+        weight: f64,
+        vhat: &Prepared<'_>,
+        r: &[usize],
+    ) -> u32 {
         if self.prototypes.len() <= 1
             || activity >= self.module_counts.len()
             || self.prus.is_empty()
@@ -120,7 +134,6 @@ impl RegionStore {
         }
         let pru = &self.prus[activity];
         let start = self.grid.flat(r);
-        let vhat = self.estimator.prepare(rest);
         let mut cache: Vec<(usize, f64)> = Vec::with_capacity(64);
         let mut best = (f64::NEG_INFINITY, 0u32);
         for (k, tables) in self.tables.iter().enumerate() {
@@ -128,7 +141,7 @@ impl RegionStore {
                 pru,
                 &tables[activity],
                 weight,
-                &vhat,
+                vhat,
                 0,
                 0,
                 start,

@@ -186,7 +186,7 @@ pub fn report(
             let c = RegionController::new(store, mission);
             let value = evaluate_plan(mission, grid, &c);
             controllers.push(ControllerReport {
-                controller: if kind == EstimatorKind::Auto {
+                controller: if kind == crate::region::DEFAULT_ESTIMATOR {
                     format!("regions:{n}")
                 } else {
                     format!("regions:{n}:{}", kind.name())
