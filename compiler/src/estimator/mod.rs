@@ -11,7 +11,9 @@
 //! - [`learned`] (the paper's): a function approximation fitted offline to exact
 //!   value-to-go samples of random plans drawn from the mission's activity types;
 //! - [`lagrange`]: a Lagrangian split of the resources between the remaining
-//!   activities using each activity type's value-when-alone curve (shadow prices).
+//!   activities using each activity type's value-when-alone curve (shadow prices);
+//! - [`curves`] (the default of `regions:N`): the exact value curves of the training
+//!   plan suffixes nearest in composition, rescaled by value and by demand.
 
 pub mod curves;
 pub mod lagrange;
