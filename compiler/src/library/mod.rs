@@ -9,20 +9,21 @@
 //! ([`build`]); the plan being flown is an input of [`RegionStore::region_for`] only.
 
 pub mod build;
+mod packed;
 pub mod store_file;
 
 use rover_model::library::{LibraryBuilder, LibraryError, LibraryMeta, LibraryMode, TableSpec};
 use rover_model::{Grid, Mission, PlanEntry};
 use serde::{Deserialize, Serialize};
 
-use crate::estimator::{Estimator, EstimatorKind, PlanSummary};
+use crate::estimator::{Estimator, EstimatorKind, PlanSummary, Prepared};
 use crate::pru::Pru;
 use crate::solve::PolicyTable;
 pub use build::{Training, TrainingConfig};
 pub use store_file::StoreError;
 
 /// Bump on any change of [`RegionStore`]'s fields.
-pub const STORE_FORMAT_VERSION: u32 = 1;
+pub const STORE_FORMAT_VERSION: u32 = 3;
 /// Largest probe set of any type (4 fractions x (K axes + diagonal), K <= 4).
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -36,6 +37,7 @@ pub struct RegionStore {
     /// activity, over absolute flat resources.
     pub prototypes: Vec<Vec<f64>>,
     /// `tables[k][a]`: OC-policy of activity type `a` against prototype `k`.
+    #[serde(with = "packed")]
     pub tables: Vec<Vec<PolicyTable>>,
     /// `module_counts[a][l]` including skip.
     pub module_counts: Vec<Vec<usize>>,
@@ -44,6 +46,9 @@ pub struct RegionStore {
     /// choice), as a fraction of the exact value: an upper bound of what the
     /// estimator-driven choice can keep on the training plans.
     pub training_value_kept: f64,
+    /// Training value kept with the store's own region choice (its estimator), as a
+    /// fraction of the exact value: what `auto` picks the estimator by.
+    pub training_choice_kept: f64,
     pub build_seconds: f64,
     /// The activity types on the grid (rebuilt from the mission on load, not stored).
     #[serde(skip)]
@@ -109,6 +114,18 @@ impl RegionStore {
         rest: &PlanSummary,
         r: &[usize],
     ) -> u32 {
+        self.region_for_prepared(activity, weight, &self.estimator.prepare(rest), r)
+    }
+
+    /// [`region_for_summary`](Self::region_for_summary) with the estimator already bound
+    /// to the rest of the plan.
+    pub fn region_for_prepared(
+        &self,
+        activity: usize,
+        weight: f64,
+        vhat: &Prepared<'_>,
+        r: &[usize],
+    ) -> u32 {
         if self.prototypes.len() <= 1
             || activity >= self.module_counts.len()
             || self.prus.is_empty()
@@ -124,7 +141,7 @@ impl RegionStore {
                 pru,
                 &tables[activity],
                 weight,
-                rest,
+                vhat,
                 0,
                 0,
                 start,
@@ -145,20 +162,24 @@ impl RegionStore {
         pru: &Pru,
         policy: &PolicyTable,
         weight: f64,
-        rest: &PlanSummary,
+        vhat: &Prepared<'_>,
         l: usize,
         q: usize,
         r: usize,
         cache: &mut Vec<(usize, f64)>,
     ) -> f64 {
         if l == pru.level_count() {
-            let v = match cache.iter().find(|(x, _)| *x == r) {
-                Some(&(_, v)) => v,
-                None => {
-                    let v = self.estimator.value_to_go(rest, &self.grid.unflat(r));
-                    cache.push((r, v));
-                    v
+            let v = if vhat.is_slow() {
+                match cache.iter().find(|(x, _)| *x == r) {
+                    Some(&(_, v)) => v,
+                    None => {
+                        let v = vhat.value(&self.grid.unflat(r));
+                        cache.push((r, v));
+                        v
+                    }
                 }
+            } else {
+                vhat.value(&self.grid.unflat(r))
             };
             return weight * pru.reward[q] + v;
         }
@@ -172,7 +193,7 @@ impl RegionStore {
                         pru,
                         policy,
                         weight,
-                        rest,
+                        vhat,
                         l + 1,
                         o.q_out,
                         r - o.offset,
@@ -180,7 +201,7 @@ impl RegionStore {
                     )
                 })
                 .sum(),
-            _ => self.lookahead(pru, policy, weight, rest, l + 1, 0, r, cache),
+            _ => self.lookahead(pru, policy, weight, vhat, l + 1, 0, r, cache),
         }
     }
 
