@@ -1,6 +1,15 @@
 //! The library in force, held where it lies: the shared-memory sample the compiler
-//! published (or a buffer loaded from the on-disk store), validated ONCE on arrival,
-//! then read in place for every decision.
+//! published (or a buffer loaded from the on-disk store), read in place for every
+//! decision.
+//!
+//! Validation is split so a switch costs O(metadata), not O(size): on arrival the
+//! metadata (header, directory, module index lists, block checksums) is verified and
+//! every table checked against the mission; each block of table bytes (16 KiB) is
+//! verified (checksum and module indices) before the first decision read from it,
+//! and a verified bit per block remembers it. A block that fails marks the whole
+//! library corrupt: it answers no more decisions and the controller drops it.
+
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 use rover_model::library::{LibraryError, LibraryMode, LibraryView};
 use rover_model::msg::{
@@ -82,6 +91,12 @@ pub struct HeldLibrary {
     backing: Backing,
     header: LibraryHeaderMsg,
     geometry: Geometry,
+    /// First bit of each table's blocks in `verified`.
+    block_base: Vec<usize>,
+    /// One bit per table block: verified (checksum and module indices).
+    verified: Vec<AtomicU64>,
+    /// A block failed its verification: serve nothing more from this library.
+    corrupt: AtomicBool,
     /// Where it came from, for logs.
     pub source: &'static str,
 }
@@ -96,8 +111,9 @@ impl std::fmt::Debug for HeldLibrary {
 }
 
 impl HeldLibrary {
-    /// Validate a sample from the compiler: its header, the blob (magic, version,
-    /// checksum, bounds), and that every table fits `mission`.
+    /// Validate a sample from the compiler: its header, the blob's metadata (magic,
+    /// version, metadata checksum, bounds), and that every table fits `mission`.
+    /// Table blocks are verified on first use.
     pub fn from_sample(
         sample: LibrarySample,
         mission: &Mission,
@@ -113,6 +129,7 @@ impl HeldLibrary {
             hash,
             grid,
             "shared memory",
+            false,
         )
     }
 
@@ -143,6 +160,8 @@ impl HeldLibrary {
             hash,
             grid,
             "library store",
+            // parse() above verified every block already.
+            true,
         )
     }
 
@@ -153,6 +172,7 @@ impl HeldLibrary {
         hash: u64,
         grid: &Grid,
         source: &'static str,
+        all_verified: bool,
     ) -> Result<Self, HoldError> {
         let all = backing.bytes();
         let bytes = all.get(..header.blob_len as usize).ok_or_else(|| {
@@ -168,14 +188,27 @@ impl HeldLibrary {
         // sample, or a Vec's heap buffer that is never resized. Nothing writes to it.
         let bytes: &'static [u8] =
             unsafe { std::slice::from_raw_parts(bytes.as_ptr(), bytes.len()) };
-        let view = LibraryView::parse(bytes)?;
+        let view = LibraryView::parse_lazy(bytes)?;
         view.expect_mission(hash)?;
         check_fits(&view, &header, mission, grid)?;
+        let mut block_base = Vec::with_capacity(view.table_count());
+        let mut bits = 0;
+        for t in 0..view.table_count() {
+            block_base.push(bits);
+            bits += view.block_count(t);
+        }
+        let fill = if all_verified { u64::MAX } else { 0 };
+        let verified = (0..bits.div_ceil(64))
+            .map(|_| AtomicU64::new(fill))
+            .collect();
         Ok(HeldLibrary {
             view,
             backing,
             header,
             geometry: Geometry::new(grid),
+            block_base,
+            verified,
+            corrupt: AtomicBool::new(false),
             source,
         })
     }
@@ -204,6 +237,45 @@ impl HeldLibrary {
         self.len() == 0
     }
 
+    /// A table block failed verification: drop this library.
+    pub fn is_corrupt(&self) -> bool {
+        self.corrupt.load(Ordering::Relaxed)
+    }
+
+    /// Whether block `block` of table `t` may be read: verified now or before.
+    /// Single-threaded use; the atomics only make the bits shareable.
+    #[inline]
+    fn block_ok(&self, t: usize, block: usize) -> bool {
+        if self.is_corrupt() {
+            return false;
+        }
+        let Some(bit) = self.block_base.get(t).map(|b| b + block) else {
+            return false;
+        };
+        let Some(word) = self.verified.get(bit / 64) else {
+            return false;
+        };
+        let mask = 1u64 << (bit % 64);
+        if word.load(Ordering::Relaxed) & mask != 0 {
+            return true;
+        }
+        match self.view.verify_block(t, block) {
+            Ok(()) => {
+                word.fetch_or(mask, Ordering::Relaxed);
+                true
+            }
+            Err(e) => {
+                self.corrupt.store(true, Ordering::Relaxed);
+                tracing::error!(
+                    "library epoch {} from {} is corrupt, no longer served: {e}",
+                    self.header.epoch,
+                    self.source
+                );
+                false
+            }
+        }
+    }
+
     /// The module for a request already validated against the mission. Never
     /// allocates; never computes a policy.
     #[inline]
@@ -222,7 +294,13 @@ impl HeldLibrary {
             return DecisionResponse::new(req, DecisionStatus::NoTable, epoch, region, 0);
         };
         let flat = self.geometry.flat(&req.resources);
-        match table.decide(req.level as usize, req.quality as usize, flat) {
+        let Some(cell) = table.cell(req.level as usize, req.quality as usize, flat) else {
+            return DecisionResponse::new(req, DecisionStatus::NoTable, epoch, region, 0);
+        };
+        if !self.block_ok(table.index, cell / self.view.block_len()) {
+            return DecisionResponse::new(req, DecisionStatus::NoLibrary, epoch, region, 0);
+        }
+        match table.at(cell) {
             Some(m) => DecisionResponse::new(req, DecisionStatus::Ok, epoch, region, m as u32),
             None => DecisionResponse::new(req, DecisionStatus::NoTable, epoch, region, 0),
         }

@@ -85,6 +85,23 @@ impl LibraryInForce {
         }
     }
 
+    /// Drop the library in force if a table block failed its verification (see
+    /// [`HeldLibrary`]); true if it was dropped. The caller then looks for another
+    /// one (the store on disk keeps a fully verified copy of each published library).
+    pub fn drop_if_corrupt(&mut self) -> bool {
+        if !self.held.as_ref().is_some_and(|h| h.is_corrupt()) {
+            return false;
+        }
+        let epoch = self.epoch();
+        self.held = None;
+        self.refused += 1;
+        warn!(
+            "{} dropped library epoch {epoch}: a table block is corrupt",
+            self.role
+        );
+        true
+    }
+
     pub fn offer_sample(
         &mut self,
         s: LibrarySample,
@@ -174,6 +191,11 @@ pub(crate) fn serve(args: &Args, mission: &Mission, hash: u64) -> anyhow::Result
         }
         let n = server.serve(|req| answer(req, &ex, &lib, &mut rejected, &mut no_library))?;
         served += n as u64;
+        if lib.drop_if_corrupt() {
+            // At once, not after the usual retry period.
+            lib.offer_store(&args.role.run_dir, mission, hash, &grid);
+            last_store_try = Instant::now();
+        }
         heartbeat::beat();
         session.wait_until(IDLE, || {
             server.has_requests().unwrap_or(true) || libs.has_data().unwrap_or(true)

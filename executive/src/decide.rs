@@ -66,6 +66,8 @@ impl Decider {
         if let Some(s) = self.libs.latest()? {
             self.lib.offer_sample(s, mission, hash, grid);
         }
+        // A fallback copy found corrupt (a table block failed verification) is no use.
+        self.lib.drop_if_corrupt();
         Ok(())
     }
 

@@ -26,6 +26,8 @@ pub struct Options {
     pub modes: Vec<WaitMode>,
     /// Skip refresh and plan step.
     pub round_trips_only: bool,
+    /// Only the library refresh (development of the refresh path).
+    pub refresh_only: bool,
 }
 
 #[derive(Debug, Serialize)]
@@ -149,8 +151,14 @@ pub fn run(opts: &Options) -> Result<Report> {
     let ns = format!("lat{}", std::process::id());
     let mut notes = Vec::new();
     let mut seconds = BTreeMap::new();
+    let logs = opts.out.join("logs");
+    std::fs::create_dir_all(&logs).with_context(|| format!("creating {}", logs.display()))?;
     let t = Instant::now();
-    let (idle, paced) = modes(&ns, &opts.plan, opts, "", &mut notes).context("idle run")?;
+    let (idle, paced) = if opts.refresh_only {
+        (Modes::default(), Modes::default())
+    } else {
+        modes(&ns, &opts.plan, opts, "", &mut notes).context("idle run")?
+    };
     seconds.insert("round_trips", secs(t));
     let (refresh, step) = if opts.round_trips_only {
         (Vec::new(), None)
@@ -159,7 +167,11 @@ pub fn run(opts: &Options) -> Result<Report> {
         let refresh = super::refresh::run(&ns, opts, &mut notes);
         seconds.insert("refresh", secs(t));
         let t = Instant::now();
-        let step = super::step::run(&ns, opts, &mut notes);
+        let step = if opts.refresh_only {
+            None
+        } else {
+            super::step::run(&ns, opts, &mut notes)
+        };
         seconds.insert("step", secs(t));
         (refresh, step)
     };

@@ -47,6 +47,9 @@ pub struct Args {
     /// Skip the library refresh and plan step measurements.
     #[arg(long)]
     pub round_trips_only: bool,
+    /// Measure only the library refresh (and, unless --no-load, nothing loaded).
+    #[arg(long, conflicts_with = "round_trips_only")]
+    pub refresh_only: bool,
 }
 
 pub fn run(a: Args) -> Result<ExitCode> {
@@ -78,11 +81,12 @@ pub fn run(a: Args) -> Result<ExitCode> {
     };
     let opts = Options {
         plan,
-        loaded: (!a.no_load).then_some(loaded),
+        loaded: (!a.no_load && !a.refresh_only).then_some(loaded),
         quick: a.quick,
         out: out.clone(),
         modes,
         round_trips_only: a.round_trips_only,
+        refresh_only: a.refresh_only,
     };
     let report = suite::run(&opts)?;
     let json = serde_json::to_string_pretty(&report)?;

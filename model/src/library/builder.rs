@@ -2,7 +2,7 @@
 //! into a caller's buffer of exactly [`LibraryBuilder::encoded_len`] bytes, so the
 //! compiler process can build a library directly inside a loaned shared-memory sample.
 
-use super::checksum::blob_checksum;
+use super::checksum::{block_checksum, meta_checksum};
 use super::error::LibraryError;
 use super::layout::*;
 use super::view::LibraryMode;
@@ -44,6 +44,14 @@ pub struct LibraryBuilder<'a> {
 struct Placement {
     table_offset: usize,
     max_index_offset: usize,
+    sums_offset: usize,
+}
+
+/// The whole blob's layout.
+struct Layout {
+    tables: Vec<Placement>,
+    meta_len: usize,
+    total: usize,
 }
 
 impl<'a> LibraryBuilder<'a> {
@@ -124,36 +132,49 @@ impl<'a> LibraryBuilder<'a> {
         Ok(self)
     }
 
-    fn placements(&self) -> (Vec<Placement>, usize) {
+    fn placements(&self) -> Layout {
         let mut at = HEADER_LEN + self.tables.len() * DIR_ENTRY_LEN;
-        // The small per-level module index lists first, then the big tables, each
-        // starting on its own cache line.
+        // The metadata first (module index lists, then the block checksums), then
+        // the big tables, each starting on its own cache line.
         let mut mi = Vec::with_capacity(self.tables.len());
         for t in &self.tables {
             mi.push(at);
             at += t.levels;
         }
+        at = align_up(at, 8);
+        let mut sums = Vec::with_capacity(self.tables.len());
+        for t in &self.tables {
+            sums.push(at);
+            at += 8 * t.table.len().div_ceil(BLOCK_LEN);
+        }
+        let meta_len = at;
         let mut out = Vec::with_capacity(self.tables.len());
-        for (t, &max_index_offset) in self.tables.iter().zip(&mi) {
+        for ((t, &max_index_offset), &sums_offset) in self.tables.iter().zip(&mi).zip(&sums) {
             at = align_up(at, TABLE_ALIGN);
             out.push(Placement {
                 table_offset: at,
                 max_index_offset,
+                sums_offset,
             });
             at += t.table.len();
         }
-        (out, at)
+        Layout {
+            tables: out,
+            meta_len,
+            total: at,
+        }
     }
 
     /// Exact size of the blob in bytes.
     pub fn encoded_len(&self) -> usize {
-        self.placements().1
+        self.placements().total
     }
 
     /// Write the blob into `out`, which must be exactly `encoded_len()` bytes (its
     /// previous contents do not matter: every byte is written).
     pub fn write_into(&self, out: &mut [u8]) -> Result<usize, LibraryError> {
-        let (placements, total) = self.placements();
+        let layout = self.placements();
+        let (placements, total) = (&layout.tables, layout.total);
         if out.len() != total {
             return Err(LibraryError::BufferSize {
                 what: "output buffer",
@@ -179,7 +200,9 @@ impl<'a> LibraryBuilder<'a> {
         wr_u32(out, H_QUALITIES, m.qualities as u32);
         wr_u64(out, H_STATES, self.states as u64);
         wr_u64(out, H_DIR_OFFSET, HEADER_LEN as u64);
-        for (i, (t, p)) in self.tables.iter().zip(&placements).enumerate() {
+        wr_u64(out, H_META_LEN, layout.meta_len as u64);
+        wr_u32(out, H_BLOCK_LEN, BLOCK_LEN as u32);
+        for (i, (t, p)) in self.tables.iter().zip(placements).enumerate() {
             let e = HEADER_LEN + i * DIR_ENTRY_LEN;
             wr_u32(out, e + E_KEY, t.key);
             wr_u32(out, e + E_ACTIVITY, t.activity);
@@ -189,12 +212,17 @@ impl<'a> LibraryBuilder<'a> {
             wr_u64(out, e + E_TABLE_OFFSET, p.table_offset as u64);
             wr_u64(out, e + E_TABLE_LEN, t.table.len() as u64);
             wr_u64(out, e + E_MAX_INDEX_OFFSET, p.max_index_offset as u64);
+            wr_u64(out, e + E_SUMS_OFFSET, p.sums_offset as u64);
             for (l, &c) in t.module_counts.iter().enumerate() {
                 out[p.max_index_offset + l] = (c - 1) as u8;
             }
             out[p.table_offset..p.table_offset + t.table.len()].copy_from_slice(t.table);
+            for (b, block) in t.table.chunks(BLOCK_LEN).enumerate() {
+                let at = p.table_offset + b * BLOCK_LEN;
+                wr_u64(out, p.sums_offset + 8 * b, block_checksum(block, at as u64));
+            }
         }
-        let sum = blob_checksum(out);
+        let sum = meta_checksum(out, layout.meta_len);
         wr_u64(out, H_CHECKSUM, sum);
         Ok(total)
     }

@@ -15,6 +15,15 @@ pub enum LibraryError {
     UnsupportedVersion { found: u32, supported: u32 },
     #[error("library checksum mismatch: stored {stored:#018x}, computed {computed:#018x}")]
     ChecksumMismatch { stored: u64, computed: u64 },
+    #[error("library table {table}, block {block}: checksum mismatch: stored {stored:#018x}, computed {computed:#018x}")]
+    BlockChecksumMismatch {
+        table: u32,
+        block: u64,
+        stored: u64,
+        computed: u64,
+    },
+    #[error("library padding byte at {offset} is not zero")]
+    PaddingNotZero { offset: u64 },
     #[error("library built for mission {found:#018x}, expected mission {expected:#018x}")]
     MissionMismatch { expected: u64, found: u64 },
     #[error("unknown library mode {0}")]

@@ -180,26 +180,36 @@ fn truncation_and_extension_are_refused() {
 #[test]
 fn version_magic_and_mission_are_checked_with_their_own_errors() {
     let (blob, _) = sample(LibraryMode::RegionPerActivity);
-    let mut v2 = blob.clone();
-    v2[layout::H_VERSION] = 2;
-    assert!(matches!(
-        LibraryView::parse(&v2),
-        Err(LibraryError::UnsupportedVersion {
-            found: 2,
-            supported: 1
-        })
-    ));
+    // Version 1 (one whole-blob checksum, 48-byte entries) is refused by name.
+    for old in [1u8, 3] {
+        let mut v = blob.clone();
+        v[layout::H_VERSION] = old;
+        for parsed in [LibraryView::parse(&v), LibraryView::parse_lazy(&v)] {
+            assert!(matches!(
+                parsed,
+                Err(LibraryError::UnsupportedVersion { found, supported: 2 }) if found == old as u32
+            ));
+        }
+    }
     let mut m = blob.clone();
     m[0] = b'X';
     assert!(matches!(
         LibraryView::parse(&m),
         Err(LibraryError::BadMagic { .. })
     ));
+    // A flipped table byte fails its block checksum; a flipped metadata byte
+    // (here: the epoch) fails the metadata checksum, lazily too.
     let mut c = blob.clone();
     let last = c.len() - 1;
     c[last] ^= 1;
     assert!(matches!(
         LibraryView::parse(&c),
+        Err(LibraryError::BlockChecksumMismatch { table: 1, .. })
+    ));
+    let mut h = blob.clone();
+    h[layout::H_EPOCH] ^= 1;
+    assert!(matches!(
+        LibraryView::parse_lazy(&h),
         Err(LibraryError::ChecksumMismatch { .. })
     ));
     let v = LibraryView::parse(&blob).unwrap();
@@ -265,11 +275,112 @@ fn structural_errors_behind_a_valid_checksum_are_refused() {
             resealed(blob.clone(), |b| {
                 let o = rd_u64(b, e0 + E_TABLE_OFFSET) as usize;
                 b[o] = 200;
+                // Re-seal the block too: the module scan, not the checksum, must catch it.
+                let len = (rd_u64(b, e0 + E_TABLE_LEN) as usize).min(BLOCK_LEN);
+                let sum = checksum::block_checksum(&b[o..o + len], o as u64);
+                let sums = rd_u64(b, e0 + E_SUMS_OFFSET) as usize;
+                wr_u64(b, sums, sum);
+            }),
+        ),
+        (
+            "meta_len",
+            resealed(blob.clone(), |b| wr_u64(b, H_META_LEN, 64)),
+        ),
+        (
+            "block_len",
+            resealed(blob.clone(), |b| wr_u32(b, H_BLOCK_LEN, 1000)),
+        ),
+        (
+            "sums out of the metadata",
+            resealed(blob.clone(), |b| {
+                wr_u64(b, e0 + E_SUMS_OFFSET, rd_u64(b, H_META_LEN))
+            }),
+        ),
+        (
+            "padding",
+            resealed(blob.clone(), |b| {
+                let meta = rd_u64(b, H_META_LEN) as usize;
+                let t0 = rd_u64(b, e0 + E_TABLE_OFFSET) as usize;
+                assert!(t0 > meta, "the sample has padding before its first table");
+                b[t0 - 1] = 1;
             }),
         ),
     ];
     for (what, bad) in cases {
         assert!(LibraryView::parse(&bad).is_err(), "{what} accepted");
+    }
+}
+
+/// A library with one table of several blocks (the size of the refresh benchmark's,
+/// scaled down): the lazy path validates the metadata at once and each block alone.
+fn multi_block() -> Vec<u8> {
+    let states = layout::BLOCK_LEN * 3 + 100;
+    let table: Vec<u8> = (0..2 * states).map(|i| (i % 2) as u8).collect();
+    let meta = LibraryMeta {
+        mission_hash: 9,
+        region: 0,
+        epoch: 3,
+        mode: LibraryMode::RegionPerActivity,
+        qualities: 2,
+        dims: vec![states],
+    };
+    let mut b = LibraryBuilder::new(meta).unwrap();
+    b.add_table(TableSpec {
+        key: 0,
+        activity: 0,
+        levels: 1,
+        table: &table,
+        module_counts: &[2],
+    })
+    .unwrap();
+    b.finish()
+}
+
+#[test]
+fn lazy_parse_checks_metadata_now_and_each_block_before_use() {
+    let blob = multi_block();
+    let v = LibraryView::parse_lazy(&blob).unwrap();
+    let blocks = v.block_count(0);
+    assert_eq!(
+        blocks,
+        (2 * (layout::BLOCK_LEN * 3 + 100)).div_ceil(layout::BLOCK_LEN)
+    );
+    for b in 0..blocks {
+        v.verify_block(0, b).unwrap();
+    }
+    assert!(v.verify_block(0, blocks).is_err(), "block past the end");
+    assert!(v.verify_block(1, 0).is_err(), "table past the end");
+    // Flip one byte in every block in turn: the lazy parse still accepts (it does
+    // not read tables), that block's verification refuses, the others pass, and
+    // the full parse refuses.
+    let t0 = v.table_at(0).unwrap();
+    let start = t0.bytes().as_ptr() as usize - blob.as_ptr() as usize;
+    for b in 0..blocks {
+        let mut bad = blob.clone();
+        bad[start + b * layout::BLOCK_LEN + 7] ^= 0x10;
+        let lv = LibraryView::parse_lazy(&bad).unwrap();
+        for other in 0..blocks {
+            let r = lv.verify_block(0, other);
+            if other == b {
+                assert!(matches!(
+                    r,
+                    Err(LibraryError::BlockChecksumMismatch { table: 0, block, .. }) if block == b as u64
+                ));
+            } else {
+                assert!(r.is_ok(), "block {other} refused after a flip in block {b}");
+            }
+        }
+        assert!(LibraryView::parse(&bad).is_err());
+    }
+    // Every flip in the metadata region is refused by the lazy parse itself.
+    let meta = v.header().meta_len as usize;
+    for byte in 0..meta {
+        let mut bad = blob.clone();
+        bad[byte] ^= 0x04;
+        assert!(
+            LibraryView::parse_lazy(&bad).is_err(),
+            "metadata byte {byte} flip accepted lazily"
+        );
     }
 }
 

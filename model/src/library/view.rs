@@ -1,8 +1,11 @@
-//! The in-place reader: [`LibraryView::parse`] validates a blob once, completely, and
-//! then every lookup reads the caller's bytes where they lie (shared memory, a file
-//! buffer) without copying or deserialising a table.
+//! The in-place reader. [`LibraryView::parse`] validates a blob once, completely;
+//! [`LibraryView::parse_lazy`] validates only the metadata (header, directory,
+//! module index lists, block checksums: O(tables), not O(bytes)) and leaves each
+//! table block to [`LibraryView::verify_block`] before its first use, so a switch
+//! to a 10 MB library in shared memory costs microseconds. Either way every lookup
+//! reads the caller's bytes where they lie, without copying a table.
 
-use super::checksum::blob_checksum;
+use super::checksum::{block_checksum, meta_checksum};
 use super::error::LibraryError;
 use super::layout::*;
 
@@ -46,6 +49,10 @@ pub struct LibraryHeader {
     /// Flat resource states per (level, quality): the product of the dims.
     pub states: u64,
     pub dir_offset: u64,
+    /// End of the metadata region (covered by `checksum`); tables lie after it.
+    pub meta_len: u64,
+    /// Table bytes per block checksum.
+    pub block_len: u32,
 }
 
 impl LibraryHeader {
@@ -65,6 +72,8 @@ pub struct LibraryView<'a> {
 /// `table[(l * qualities + q) * states + r]` (the solver's `PolicyTable` layout).
 #[derive(Debug, Clone, Copy)]
 pub struct TableView<'a> {
+    /// Position in the directory (what [`LibraryView::verify_block`] takes).
+    pub index: usize,
     pub key: u32,
     pub activity: u32,
     pub levels: usize,
@@ -79,12 +88,23 @@ impl<'a> TableView<'a> {
     /// flat resources `r_flat`; `None` when any index is out of range.
     #[inline]
     pub fn decide(&self, level: usize, q: usize, r_flat: usize) -> Option<u8> {
+        self.cell(level, q, r_flat).and_then(|i| self.at(i))
+    }
+
+    /// Byte index of the decision at `(level, q, r_flat)` in the table; `None` when
+    /// any index is out of range. `index / block_len` is its block.
+    #[inline]
+    pub fn cell(&self, level: usize, q: usize, r_flat: usize) -> Option<usize> {
         if level >= self.levels || q >= self.qualities || r_flat >= self.states {
             return None;
         }
-        self.table
-            .get((level * self.qualities + q) * self.states + r_flat)
-            .copied()
+        Some((level * self.qualities + q) * self.states + r_flat)
+    }
+
+    /// The decision byte at index `i` (see [`TableView::cell`]).
+    #[inline]
+    pub fn at(&self, i: usize) -> Option<u8> {
+        self.table.get(i).copied()
     }
 
     /// The raw table bytes (levels * qualities * states).
@@ -103,10 +123,28 @@ fn header_field(field: &'static str, value: u64) -> LibraryError {
 }
 
 impl<'a> LibraryView<'a> {
-    /// Validate everything, then give in-place access. Checks, in order: length, magic,
-    /// version, checksum over the whole blob, every header field, the directory and
-    /// every table's bounds, alignment, dims and module indices. Never panics.
+    /// Validate everything, then give in-place access: [`LibraryView::parse_lazy`],
+    /// then every block of every table ([`LibraryView::verify_block`]) and the zero
+    /// padding between them, so every byte of the blob is checked. Never panics.
     pub fn parse(bytes: &'a [u8]) -> Result<LibraryView<'a>, LibraryError> {
+        let view = Self::parse_lazy(bytes)?;
+        for t in 0..view.table_count() {
+            for b in 0..view.block_count(t) {
+                view.verify_block(t, b)?;
+            }
+        }
+        view.check_padding()?;
+        Ok(view)
+    }
+
+    /// Validate the metadata only. Checks, in order: length, magic, version, the
+    /// metadata checksum, every header field, the directory and, for each table,
+    /// its dims, alignment and the bounds of its table, module index list and
+    /// block checksums. The table bytes themselves are not read: call
+    /// [`LibraryView::verify_block`] before the first decision from a block (a
+    /// lookup in an unverified block may name a module that does not exist, never
+    /// read out of bounds). Never panics.
+    pub fn parse_lazy(bytes: &'a [u8]) -> Result<LibraryView<'a>, LibraryError> {
         let found = bytes.len() as u64;
         if bytes.len() < HEADER_LEN {
             return Err(LibraryError::Truncated {
@@ -139,10 +177,14 @@ impl<'a> LibraryView<'a> {
                 found,
             });
         }
+        let meta_len = rd_u64(bytes, H_META_LEN);
+        if meta_len < HEADER_LEN as u64 || meta_len > total_len {
+            return Err(header_field("meta_len", meta_len));
+        }
         // The checksum comes before any other field is believed: past this point a
         // bad value means a writer bug, not corruption.
         let stored = rd_u64(bytes, H_CHECKSUM);
-        let computed = blob_checksum(bytes);
+        let computed = meta_checksum(bytes, meta_len as usize);
         if stored != computed {
             return Err(LibraryError::ChecksumMismatch { stored, computed });
         }
@@ -177,6 +219,10 @@ impl<'a> LibraryView<'a> {
         if qualities == 0 || qualities > 256 {
             return Err(header_field("qualities", qualities as u64));
         }
+        let block_len = rd_u32(bytes, H_BLOCK_LEN);
+        if !block_len.is_power_of_two() || !(MIN_BLOCK_LEN..=MAX_BLOCK_LEN).contains(&block_len) {
+            return Err(header_field("block_len", block_len as u64));
+        }
         if rd_u32(bytes, H_RESERVED0) != 0 || bytes[H_RESERVED1..HEADER_LEN].iter().any(|&b| b != 0)
         {
             return Err(header_field("reserved", 1));
@@ -187,7 +233,7 @@ impl<'a> LibraryView<'a> {
         if dir_offset < HEADER_LEN as u64
             || dir_offset
                 .checked_add(dir_len)
-                .is_none_or(|end| end > total_len)
+                .is_none_or(|end| end > meta_len)
         {
             return Err(LibraryError::DirectoryOutOfBounds {
                 offset: dir_offset,
@@ -210,6 +256,8 @@ impl<'a> LibraryView<'a> {
             qualities,
             states,
             dir_offset,
+            meta_len,
+            block_len,
         };
         let view = LibraryView { bytes, header };
         let mut previous: Option<u32> = None;
@@ -233,11 +281,14 @@ impl<'a> LibraryView<'a> {
         self.header.dir_offset as usize + t as usize * DIR_ENTRY_LEN
     }
 
-    /// Validate directory entry `t` and its table; returns its key.
+    /// Validate directory entry `t`: dims, alignment, bounds (tables after the
+    /// metadata, their module index lists and block checksums inside it); returns
+    /// its key. Reads no table byte.
     fn check_entry(&self, t: u32) -> Result<u32, LibraryError> {
         let b = self.bytes;
         let e = self.entry_at(t);
         let total = self.header.total_len;
+        let meta = self.header.meta_len;
         let dims_err = |field, found: u64, expected: u64| LibraryError::TableDims {
             table: t,
             field,
@@ -278,10 +329,10 @@ impl<'a> LibraryView<'a> {
                 align: TABLE_ALIGN as u64,
             });
         }
-        let in_bounds = |off: u64, len: u64| {
-            off >= HEADER_LEN as u64 && off.checked_add(len).is_some_and(|end| end <= total)
+        let within = |lo: u64, hi: u64, off: u64, len: u64| {
+            off >= lo && off.checked_add(len).is_some_and(|end| end <= hi)
         };
-        if !in_bounds(offset, table_len) {
+        if !within(meta, total, offset, table_len) {
             return Err(LibraryError::TableOutOfBounds {
                 table: t,
                 what: "table",
@@ -291,7 +342,7 @@ impl<'a> LibraryView<'a> {
             });
         }
         let mi_offset = rd_u64(b, e + E_MAX_INDEX_OFFSET);
-        if !in_bounds(mi_offset, levels as u64) {
+        if !within(HEADER_LEN as u64, meta, mi_offset, levels as u64) {
             return Err(LibraryError::TableOutOfBounds {
                 table: t,
                 what: "module index list",
@@ -300,22 +351,112 @@ impl<'a> LibraryView<'a> {
                 total,
             });
         }
-        // Every stored decision must name a module that exists, so the controller can
-        // use a decision without re-checking it.
-        let max_index = &b[mi_offset as usize..(mi_offset + levels as u64) as usize];
-        let table = &b[offset as usize..(offset + table_len) as usize];
-        for (level, chunk) in table.chunks_exact(per_level as usize).enumerate() {
-            let found = chunk.iter().fold(0u8, |a, &x| a.max(x));
-            if found > max_index[level] {
-                return Err(LibraryError::ModuleOutOfRange {
-                    table: t,
-                    level: level as u32,
-                    found,
-                    max: max_index[level],
-                });
-            }
+        let sums_offset = rd_u64(b, e + E_SUMS_OFFSET);
+        let sums_len = 8 * table_len.div_ceil(self.header.block_len as u64);
+        if !within(HEADER_LEN as u64, meta, sums_offset, sums_len) {
+            return Err(LibraryError::TableOutOfBounds {
+                table: t,
+                what: "block checksums",
+                offset: sums_offset,
+                len: sums_len,
+                total,
+            });
         }
         Ok(rd_u32(b, e + E_KEY))
+    }
+
+    /// Blocks of table `t` (0 when there is no such table).
+    pub fn block_count(&self, t: usize) -> usize {
+        self.table_at(t)
+            .map(|v| v.table.len().div_ceil(self.block_len()))
+            .unwrap_or(0)
+    }
+
+    /// Table bytes per block.
+    pub fn block_len(&self) -> usize {
+        self.header.block_len as usize
+    }
+
+    /// Verify block `block` of table `t`: its checksum, and that every decision in
+    /// it names a module its level has (so a decision can be used without
+    /// re-checking it). O(block_len).
+    pub fn verify_block(&self, t: usize, block: usize) -> Result<(), LibraryError> {
+        let oob = |what| LibraryError::TableOutOfBounds {
+            table: t as u32,
+            what,
+            offset: block as u64,
+            len: self.header.block_len as u64,
+            total: self.header.total_len,
+        };
+        let view = self.table_at(t).ok_or(oob("table"))?;
+        let bl = self.block_len();
+        let start = block.checked_mul(bl).filter(|&s| s < view.table.len());
+        let start = start.ok_or(oob("block"))?;
+        let end = (start + bl).min(view.table.len());
+        let e = self.entry_at(t as u32);
+        let offset = rd_u64(self.bytes, e + E_TABLE_OFFSET) + start as u64;
+        let sums = rd_u64(self.bytes, e + E_SUMS_OFFSET) as usize;
+        let stored = self
+            .bytes
+            .get(sums + 8 * block..sums + 8 * block + 8)
+            .map(|s| rd_u64(s, 0))
+            .ok_or(oob("block checksums"))?;
+        let computed = block_checksum(&view.table[start..end], offset);
+        if stored != computed {
+            return Err(LibraryError::BlockChecksumMismatch {
+                table: t as u32,
+                block: block as u64,
+                stored,
+                computed,
+            });
+        }
+        let per_level = view.qualities * view.states;
+        let mut at = start;
+        while at < end {
+            let level = at / per_level;
+            let stop = ((level + 1) * per_level).min(end);
+            let found = view.table[at..stop].iter().fold(0u8, |a, &x| a.max(x));
+            let max = view.max_index.get(level).copied().ok_or(oob("level"))?;
+            if found > max {
+                return Err(LibraryError::ModuleOutOfRange {
+                    table: t as u32,
+                    level: level as u32,
+                    found,
+                    max,
+                });
+            }
+            at = stop;
+        }
+        Ok(())
+    }
+
+    /// Every byte outside the metadata and the tables must be zero (alignment
+    /// padding), so that a full parse leaves no byte unchecked.
+    fn check_padding(&self) -> Result<(), LibraryError> {
+        let mut spans: Vec<(usize, usize)> = (0..self.table_count())
+            .filter_map(|t| self.table_at(t))
+            .map(|v| {
+                let start = v.table.as_ptr() as usize - self.bytes.as_ptr() as usize;
+                (start, start + v.table.len())
+            })
+            .collect();
+        spans.sort_unstable();
+        let mut at = self.header.meta_len as usize;
+        for (start, end) in spans
+            .into_iter()
+            .chain([(self.bytes.len(), self.bytes.len())])
+        {
+            if let Some(i) = self.bytes[at.min(start)..start]
+                .iter()
+                .position(|&b| b != 0)
+            {
+                return Err(LibraryError::PaddingNotZero {
+                    offset: (at + i) as u64,
+                });
+            }
+            at = at.max(end);
+        }
+        Ok(())
     }
 
     pub fn header(&self) -> &LibraryHeader {
@@ -352,8 +493,9 @@ impl<'a> LibraryView<'a> {
         let offset = rd_u64(b, e + E_TABLE_OFFSET) as usize;
         let len = rd_u64(b, e + E_TABLE_LEN) as usize;
         let mi = rd_u64(b, e + E_MAX_INDEX_OFFSET) as usize;
-        // parse() checked these ranges; `get` keeps this panic-free regardless.
+        // parse_lazy() checked these ranges; `get` keeps this panic-free regardless.
         Some(TableView {
+            index: t,
             key: rd_u32(b, e + E_KEY),
             activity: rd_u32(b, e + E_ACTIVITY),
             levels,
