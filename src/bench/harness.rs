@@ -70,7 +70,8 @@ pub fn raw_lane(ns: &str, mode: WaitMode, spin: Duration, logs: &Path) -> Result
         &peer_args("iceoryx2", &ns, mode, spin),
         &logs.join("peer-iceoryx2.log"),
     )?;
-    let client = RawClient::<Decision>::connect(&ns, mode, spin, CONNECT)?;
+    let client =
+        RawClient::<super::raw_ipc::IpcService, Decision>::connect(&ns, mode, spin, CONNECT)?;
     Ok(Lane::new("iceoryx2_raw", server, Box::new(client)))
 }
 
@@ -92,16 +93,18 @@ pub fn uds_lane(ns: &str, mode: WaitMode, spin: Duration, logs: &Path) -> Result
     Ok(Lane::new("unix_socket", server, Box::new(client)))
 }
 
-/// Experiment, blocking mode only: raw iceoryx2 with a semaphore event.
-pub fn futex_lane(ns: &str, mode: WaitMode, spin: Duration, logs: &Path) -> Result<Lane> {
-    let ns = format!("{ns}-futex");
+/// Blocking mode only: raw iceoryx2 with its default service type, whose event is
+/// a Unix datagram socket (what the process set used before the futex event).
+pub fn dgram_lane(ns: &str, mode: WaitMode, spin: Duration, logs: &Path) -> Result<Lane> {
+    let ns = format!("{ns}-dgram");
     let server = Proc::spawn(
-        "futex peer",
-        &peer_args("futex", &ns, mode, spin),
-        &logs.join("peer-futex.log"),
+        "iceoryx2 datagram-event peer",
+        &peer_args("iceoryx2-dgram", &ns, mode, spin),
+        &logs.join("peer-iceoryx2-dgram.log"),
     )?;
-    let client = super::raw_futex::FutexClient::<Decision>::connect(&ns, CONNECT)?;
-    Ok(Lane::new("iceoryx2_futex", server, Box::new(client)))
+    let client =
+        RawClient::<iceoryx2::prelude::ipc::Service, Decision>::connect(&ns, mode, spin, CONNECT)?;
+    Ok(Lane::new("iceoryx2_raw_dgram", server, Box::new(client)))
 }
 
 /// Measure every lane of one mode in alternation. The lanes' servers must be
@@ -148,8 +151,10 @@ pub fn run_mode(
     lanes.push(raw_lane(&ns, mode, plan.spin, logs).context("starting the raw iceoryx2 baseline")?);
     lanes.push(uds_lane(&ns, mode, plan.spin, logs).context("starting the unix socket baseline")?);
     if mode == WaitMode::Block {
-        lanes
-            .push(futex_lane(&ns, mode, plan.spin, logs).context("starting the futex experiment")?);
+        lanes.push(
+            dgram_lane(&ns, mode, plan.spin, logs)
+                .context("starting the datagram-event baseline")?,
+        );
     }
     alternate(&mut lanes, mode, plan).with_context(|| format!("waiting mode {}", mode.arg()))?;
     Ok(lanes)

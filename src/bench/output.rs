@@ -21,9 +21,10 @@ pub struct ModeReport {
     pub iceoryx2_raw: Option<Summary>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub unix_socket: Option<Summary>,
-    /// Experiment (blocking only): raw iceoryx2 with a semaphore event.
+    /// Blocking only: raw iceoryx2 with its default service type (Unix-datagram
+    /// event, what the process set used before the futex event).
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub iceoryx2_futex: Option<Summary>,
+    pub iceoryx2_raw_dgram: Option<Summary>,
 }
 
 #[derive(Debug, Clone, Serialize, Default)]
@@ -35,7 +36,7 @@ pub struct ModeCpu {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub unix_socket: Option<CpuPerOp>,
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub iceoryx2_futex: Option<CpuPerOp>,
+    pub iceoryx2_raw_dgram: Option<CpuPerOp>,
 }
 
 /// Latency and CPU of every mode of one run (idle or loaded, back to back or paced).
@@ -81,7 +82,7 @@ impl Modes {
             let (slot, cslot) = match l.path {
                 "decision" => (&mut rep.decision, &mut cpu.decision),
                 "iceoryx2_raw" => (&mut rep.iceoryx2_raw, &mut cpu.iceoryx2_raw),
-                "iceoryx2_futex" => (&mut rep.iceoryx2_futex, &mut cpu.iceoryx2_futex),
+                "iceoryx2_raw_dgram" => (&mut rep.iceoryx2_raw_dgram, &mut cpu.iceoryx2_raw_dgram),
                 _ => (&mut rep.unix_socket, &mut cpu.unix_socket),
             };
             *slot = Some(s);

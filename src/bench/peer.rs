@@ -11,12 +11,12 @@ use super::wait::WaitMode;
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum PeerKind {
-    /// Bare iceoryx2 request/response server.
+    /// Bare iceoryx2 request/response server, the process set's service type.
     Iceoryx2,
+    /// The same with iceoryx2's default service type (Unix-datagram event).
+    Iceoryx2Dgram,
     /// Unix-domain stream socket server.
     Uds,
-    /// Experiment: iceoryx2 with a semaphore (futex) event, blocking only.
-    Futex,
 }
 
 #[derive(clap::Args, Debug)]
@@ -36,21 +36,17 @@ pub struct PeerArgs {
 pub fn run<E: Exchange>(a: PeerArgs) -> anyhow::Result<ExitCode> {
     let spin = Duration::from_micros(a.spin_us);
     match a.kind {
-        PeerKind::Iceoryx2 => {
+        PeerKind::Iceoryx2 | PeerKind::Iceoryx2Dgram => {
             let stop = Arc::new(AtomicBool::new(false));
             let s = stop.clone();
             super::child::on_stdin_eof(move || s.store(true, Ordering::Relaxed));
-            super::raw_ipc::serve::<E>(&a.ns, a.wait, spin, &stop)?;
-        }
-        PeerKind::Futex => {
-            let stop = Arc::new(AtomicBool::new(false));
-            let s = stop.clone();
-            let ns = a.ns.clone();
-            super::child::on_stdin_eof(move || {
-                s.store(true, Ordering::Relaxed);
-                let _ = super::raw_futex::wake_server(&ns);
-            });
-            super::raw_futex::serve::<E>(&a.ns, &stop)?;
+            if a.kind == PeerKind::Iceoryx2 {
+                super::raw_ipc::serve::<super::raw_ipc::IpcService, E>(&a.ns, a.wait, spin, &stop)?;
+            } else {
+                super::raw_ipc::serve::<iceoryx2::prelude::ipc::Service, E>(
+                    &a.ns, a.wait, spin, &stop,
+                )?;
+            }
         }
         PeerKind::Uds => {
             // No shared memory to clean: a harness that goes away ends us at once,

@@ -2,10 +2,14 @@
 //! processes, with the decision service's payload types and the same three waiting
 //! modes, and no work on the answering side beyond echoing the sequence number.
 //!
-//! A Subscriber/Server cannot be attached to a WaitSet, so each direction has an
-//! event service beside the request/response service: the requester notifies
-//! `…/req` after sending, the server notifies `…/resp` after answering. Busy mode
-//! sends no events (nobody sleeps), as a busy-polling transport would.
+//! Each direction has an event service beside the request/response service: the
+//! requester notifies `…/req` after sending, the server notifies `…/resp` after
+//! answering, and each side waits on its one listener with a timed wait, exactly as
+//! the process set's `Waiter` does. Generic over the service type: the process
+//! set's [`IpcService`] (futex event) is the floor the decision path is held to;
+//! `ipc::Service` (iceoryx2's default Unix-datagram event) is measured beside it
+//! in the blocking mode to show what the event costs. Busy mode sends no events
+//! (nobody sleeps), as a busy-polling transport would.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -16,6 +20,8 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::server::Server;
 use iceoryx2::prelude::*;
+use iceoryx2::service::Service;
+pub use rover_model::transport::IpcService;
 
 use super::payload::Exchange;
 use super::wait::WaitMode;
@@ -28,28 +34,38 @@ fn name(ns: &str, leaf: &str) -> Result<ServiceName> {
     ServiceName::new(&s).map_err(|e| anyhow::anyhow!("service name {s}: {e:?}"))
 }
 
-fn node() -> Result<Node<ipc::Service>> {
+/// Sleep on `listener` until a wake-up or `timeout` (consumes the wake-ups).
+fn block<S: Service>(listener: &Listener<S>, timeout: Duration) -> Result<()> {
+    match listener.timed_wait(|_| {}, timeout) {
+        Ok(_) | Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => Ok(()),
+        Err(e) => Err(anyhow::anyhow!("listener wait: {e:?}")),
+    }
+}
+
+fn node<S: Service>() -> Result<Node<S>> {
     NodeBuilder::new()
         // The bench handles its own stop (stdin EOF); SIGTERM keeps its default.
         .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<ipc::Service>()
+        .create::<S>()
         .map_err(|e| anyhow::anyhow!("iceoryx2 node: {e:?}"))
 }
 
-struct Events {
-    notifier: Notifier<ipc::Service>,
-    listener: Listener<ipc::Service>,
+struct Events<S: Service> {
+    notifier: Notifier<S>,
+    listener: Listener<S>,
 }
 
-fn events(node: &Node<ipc::Service>, ns: &str, listen: &str, notify: &str) -> Result<Events> {
+fn events<S: Service>(node: &Node<S>, ns: &str, listen: &str, notify: &str) -> Result<Events<S>> {
     let l = node
         .service_builder(&name(ns, listen)?)
         .event()
+        .event_id_max_value(1)
         .open_or_create()
         .map_err(|e| anyhow::anyhow!("event service {listen}: {e:?}"))?;
     let n = node
         .service_builder(&name(ns, notify)?)
         .event()
+        .event_id_max_value(1)
         .open_or_create()
         .map_err(|e| anyhow::anyhow!("event service {notify}: {e:?}"))?;
     Ok(Events {
@@ -66,29 +82,23 @@ fn events(node: &Node<ipc::Service>, ns: &str, listen: &str, notify: &str) -> Re
 
 /// The bare answering side, run by `rover bench latency-peer --kind iceoryx2`.
 /// Returns when `stop` is set.
-pub fn serve<E: Exchange>(
+pub fn serve<S: Service, E: Exchange>(
     ns: &str,
     mode: WaitMode,
     spin: Duration,
     stop: &AtomicBool,
 ) -> Result<()> {
-    let node = node()?;
+    let node = node::<S>()?;
     let svc = node
         .service_builder(&name(ns, "rr")?)
         .request_response::<E::Req, E::Resp>()
         .open_or_create()
         .map_err(|e| anyhow::anyhow!("request/response service: {e:?}"))?;
-    let server: Server<ipc::Service, E::Req, (), E::Resp, ()> = svc
+    let server: Server<S, E::Req, (), E::Resp, ()> = svc
         .server_builder()
         .create()
         .map_err(|e| anyhow::anyhow!("server: {e:?}"))?;
     let ev = events(&node, ns, "req", "resp")?;
-    let waitset = WaitSetBuilder::new()
-        .create::<ipc::Service>()
-        .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
-    let _guard = waitset
-        .attach_notification(&ev.listener)
-        .map_err(|e| anyhow::anyhow!("waitset attach: {e:?}"))?;
 
     // Answer everything that is there; true if anything was.
     let drain = || -> Result<bool> {
@@ -130,36 +140,25 @@ pub fn serve<E: Exchange>(
             }
         }
         // Block phase: sleep until the requester's event (or the stop poll).
-        waitset
-            .wait_and_process_once_with_timeout(
-                |_| {
-                    // Consume the notifications, or the WaitSet wakes again at once.
-                    let _ = ev.listener.try_wait(|_| {});
-                    CallbackProgression::Continue
-                },
-                STOP_POLL,
-            )
-            .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
+        block(&ev.listener, STOP_POLL)?;
         drain()?;
     }
     Ok(())
 }
 
-/// The requesting side: round trips waiting as `mode` says. Its WaitSet holds the
-/// response listener for a whole batch (attached once, not once per wait).
-pub struct RawClient<E: Exchange> {
-    client: Client<ipc::Service, E::Req, (), E::Resp, ()>,
-    ev: Events,
-    waitset: WaitSet<ipc::Service>,
+/// The requesting side: round trips waiting as `mode` says.
+pub struct RawClient<S: Service, E: Exchange> {
+    client: Client<S, E::Req, (), E::Resp, ()>,
+    ev: Events<S>,
     mode: WaitMode,
     spin: Duration,
-    _node: Node<ipc::Service>,
+    _node: Node<S>,
 }
 
-impl<E: Exchange> RawClient<E> {
+impl<S: Service, E: Exchange> RawClient<S, E> {
     /// Open the services and wait (up to `timeout`) until a server answers.
     pub fn connect(ns: &str, mode: WaitMode, spin: Duration, timeout: Duration) -> Result<Self> {
-        let node = node()?;
+        let node = node::<S>()?;
         let svc = node
             .service_builder(&name(ns, "rr")?)
             .request_response::<E::Req, E::Resp>()
@@ -170,24 +169,18 @@ impl<E: Exchange> RawClient<E> {
             .create()
             .map_err(|e| anyhow::anyhow!("client: {e:?}"))?;
         let ev = events(&node, ns, "resp", "req")?;
-        let waitset = WaitSetBuilder::new()
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<ipc::Service>()
-            .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
         let me = Self {
             client,
             ev,
-            waitset,
             mode,
             spin,
             _node: node,
         };
         let t0 = Instant::now();
-        let guard = me.attach()?;
         let mut seq = u64::MAX / 2;
         loop {
             seq += 1;
-            match me.one(seq, Duration::from_millis(50), guard.as_ref()) {
+            match me.one(seq, Duration::from_millis(50)) {
                 Ok(()) => break,
                 Err(e) if t0.elapsed() > timeout => {
                     return Err(e).context("raw iceoryx2 peer never answered")
@@ -195,26 +188,10 @@ impl<E: Exchange> RawClient<E> {
                 Err(_) => {}
             }
         }
-        drop(guard);
         Ok(me)
     }
 
-    fn attach(&self) -> Result<Option<WaitSetGuard<'_, '_, ipc::Service>>> {
-        if !self.mode.needs_wakeup() {
-            return Ok(None);
-        }
-        self.waitset
-            .attach_notification(&self.ev.listener)
-            .map(Some)
-            .map_err(|e| anyhow::anyhow!("waitset attach: {e:?}"))
-    }
-
-    fn one(
-        &self,
-        seq: u64,
-        timeout: Duration,
-        guard: Option<&WaitSetGuard<'_, '_, ipc::Service>>,
-    ) -> Result<()> {
+    fn one(&self, seq: u64, timeout: Duration) -> Result<()> {
         let pending = self
             .client
             .send_copy(E::request(seq))
@@ -259,27 +236,16 @@ impl<E: Exchange> RawClient<E> {
             }
             std::hint::spin_loop();
         }
-        let Some(guard) = guard else {
-            bail!("raw iceoryx2: no waitset attachment to block on")
-        };
+        if !self.mode.needs_wakeup() {
+            bail!("raw iceoryx2: busy mode has no event to block on");
+        }
         // Block phase: the server's event, re-checking the port after each wake.
         loop {
             let left = timeout.saturating_sub(t0.elapsed());
             if left.is_zero() {
                 bail!("raw iceoryx2: no answer within {timeout:?}");
             }
-            self.waitset
-                .wait_and_process_once_with_timeout(
-                    |id| {
-                        if id.has_event_from(guard) {
-                            // Consume the notification, or the WaitSet fires again at once.
-                            let _ = self.ev.listener.try_wait(|_| {});
-                        }
-                        CallbackProgression::Continue
-                    },
-                    left,
-                )
-                .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
+            block(&self.ev.listener, left)?;
             if check()? {
                 return Ok(());
             }
@@ -287,7 +253,7 @@ impl<E: Exchange> RawClient<E> {
     }
 }
 
-impl<E: Exchange> super::lane::RoundTrip for RawClient<E> {
+impl<S: Service, E: Exchange> super::lane::RoundTrip for RawClient<S, E> {
     fn batch(
         &mut self,
         first: u64,
@@ -295,13 +261,12 @@ impl<E: Exchange> super::lane::RoundTrip for RawClient<E> {
         gap: Option<Duration>,
         sample: &mut dyn FnMut(Duration),
     ) -> Result<()> {
-        let guard = self.attach()?;
         for seq in first..first + n as u64 {
             if let Some(g) = gap {
                 std::thread::sleep(g);
             }
             let t = Instant::now();
-            self.one(seq, Duration::from_secs(5), guard.as_ref())?;
+            self.one(seq, Duration::from_secs(5))?;
             sample(t.elapsed());
         }
         Ok(())

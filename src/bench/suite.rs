@@ -260,9 +260,9 @@ pub fn table(r: &Report) -> String {
                     cpu.and_then(|c| c.unix_socket),
                 ),
                 (
-                    "iceoryx2_futex",
-                    rep.iceoryx2_futex,
-                    cpu.and_then(|c| c.iceoryx2_futex),
+                    "iceoryx2_dgram",
+                    rep.iceoryx2_raw_dgram,
+                    cpu.and_then(|c| c.iceoryx2_raw_dgram),
                 ),
             ];
             for (name, s, c) in paths {

@@ -4,7 +4,8 @@
 
 use iceoryx2::config::Config;
 use iceoryx2::node::{NodeCleanupFailure, NodeState, NodeView};
-use iceoryx2::prelude::{ipc, CallbackProgression, Node};
+use iceoryx2::prelude::{CallbackProgression, Node};
+use rover_model::transport::IpcService;
 
 /// What one cleanup pass did.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -18,7 +19,7 @@ pub struct NodeCleanup {
 /// Remove the resources of every dead node under `config`.
 pub fn cleanup_dead_nodes(config: &Config) -> NodeCleanup {
     let mut dead = Vec::new();
-    let listed = Node::<ipc::Service>::list(config, |state| {
+    let listed = Node::<IpcService>::list(config, |state| {
         if let NodeState::Dead(view) = state {
             dead.push(view);
         }

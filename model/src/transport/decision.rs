@@ -7,17 +7,16 @@ use std::time::Duration;
 use iceoryx2::pending_response::PendingResponse;
 use iceoryx2::port::client::Client;
 use iceoryx2::port::server::Server;
-use iceoryx2::prelude::*;
 
 use super::error::ipc;
-use super::{IpcNode, Namespace, Role, TransportError, WaitMode, Waiter, Waker};
+use super::{IpcNode, IpcService, Namespace, Role, TransportError, WaitMode, Waiter, Waker};
 use crate::msg::{DecisionRequest, DecisionResponse};
 
 const SERVICE: &str = "decision";
 const RESPONSE_EVENT: &str = "event/decision-response";
 
 type Factory = iceoryx2::service::port_factory::request_response::PortFactory<
-    ipc::Service,
+    IpcService,
     DecisionRequest,
     (),
     DecisionResponse,
@@ -41,14 +40,14 @@ fn open_service(node: &IpcNode, ns: &Namespace) -> Result<Factory, TransportErro
 /// The executive's (or the latency harness's) side.
 #[derive(Debug)]
 pub struct DecisionClient {
-    client: Client<ipc::Service, DecisionRequest, (), DecisionResponse, ()>,
+    client: Client<IpcService, DecisionRequest, (), DecisionResponse, ()>,
     controller: Waker,
     waiter: Waiter,
 }
 
 /// A request in flight.
 pub struct PendingDecision {
-    pending: PendingResponse<ipc::Service, DecisionRequest, (), DecisionResponse, ()>,
+    pending: PendingResponse<IpcService, DecisionRequest, (), DecisionResponse, ()>,
     seq: u64,
 }
 
@@ -121,7 +120,7 @@ impl DecisionClient {
 /// The controller's side.
 #[derive(Debug)]
 pub struct DecisionServer {
-    server: Server<ipc::Service, DecisionRequest, (), DecisionResponse, ()>,
+    server: Server<IpcService, DecisionRequest, (), DecisionResponse, ()>,
     responded: Waker,
 }
 

@@ -10,17 +10,17 @@ use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
 
 use super::error::ipc;
-use super::{IpcNode, Namespace, Role, TransportError, Waker};
+use super::{IpcNode, IpcService, Namespace, Role, TransportError, Waker};
 use crate::msg::LibraryHeaderMsg;
 
 const SERVICE: &str = "library";
 /// Blob alignment in shared memory (the library's table alignment).
 pub const LIBRARY_ALIGN: usize = 64;
 
-pub type LibrarySample = Sample<ipc::Service, [u8], LibraryHeaderMsg>;
+pub type LibrarySample = Sample<IpcService, [u8], LibraryHeaderMsg>;
 
 type Factory = iceoryx2::service::port_factory::publish_subscribe::PortFactory<
-    ipc::Service,
+    IpcService,
     [u8],
     LibraryHeaderMsg,
 >;
@@ -48,7 +48,7 @@ fn open_service(node: &IpcNode, ns: &Namespace) -> Result<Factory, TransportErro
 /// The compiler's (or the latency harness's) side.
 #[derive(Debug)]
 pub struct LibraryPublisher {
-    publisher: Publisher<ipc::Service, [u8], LibraryHeaderMsg>,
+    publisher: Publisher<IpcService, [u8], LibraryHeaderMsg>,
     wakers: Vec<Waker>,
 }
 
@@ -125,7 +125,7 @@ impl LibraryPublisher {
 /// The controller's / executive's side.
 #[derive(Debug)]
 pub struct LibrarySubscriber {
-    subscriber: Subscriber<ipc::Service, [u8], LibraryHeaderMsg>,
+    subscriber: Subscriber<IpcService, [u8], LibraryHeaderMsg>,
 }
 
 impl LibrarySubscriber {

@@ -2,18 +2,22 @@
 //! under a per-run namespace, node creation, the waiting strategies, and small typed
 //! ports for each message of [`crate::msg`].
 //!
-//! Waking: a subscriber or server cannot be attached to a WaitSet, so every receiving
+//! Waking: a subscriber or server has no event of its own, so every receiving
 //! process owns one *wake* event service (`event/<role>`); a sender notifies the
 //! receiver's wake event right after sending. The receiver polls its ports, and
-//! between polls waits according to its [`WaitMode`].
+//! between polls waits on that ONE listener according to its [`WaitMode`]. The
+//! event is a futex in shared memory ([`IpcService`], `futex.rs`), waited on with
+//! a timeout, so no WaitSet is needed and a dead peer costs a waiter its timeout.
 
 mod decision;
 mod error;
+mod futex;
 mod library;
 mod names;
 mod node;
 mod pubsub;
 mod role;
+mod service;
 pub mod store;
 mod wait;
 
@@ -24,4 +28,5 @@ pub use names::{Namespace, Role};
 pub use node::{create_node, IpcNode};
 pub use pubsub::{Receiver, Sender, Topic};
 pub use role::{RoleArgs, StopFlag};
+pub use service::IpcService;
 pub use wait::{set_process_wait_mode, WaitMode, WaitSession, Waiter, Waker, DEFAULT_SPIN};

@@ -3,9 +3,9 @@
 use iceoryx2::prelude::*;
 
 use super::error::ipc;
-use super::{Role, TransportError};
+use super::{IpcService, Role, TransportError};
 
-pub type IpcNode = Node<ipc::Service>;
+pub type IpcNode = Node<IpcService>;
 
 /// Create the process's node. iceoryx2's own signal handling is disabled: each role
 /// installs signal-hook handlers and checks its stop flag in its main loop (a signal
@@ -15,6 +15,6 @@ pub fn create_node(role: Role) -> Result<IpcNode, TransportError> {
     NodeBuilder::new()
         .name(&name)
         .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<ipc::Service>()
+        .create::<IpcService>()
         .map_err(ipc("node create"))
 }

@@ -7,7 +7,7 @@ use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 
 use super::error::ipc;
-use super::{IpcNode, Namespace, Role, TransportError, Waker};
+use super::{IpcNode, IpcService, Namespace, Role, TransportError, Waker};
 
 /// A topic: its service name, history and buffer.
 #[derive(Debug, Clone, Copy)]
@@ -51,7 +51,7 @@ impl Topic {
 }
 
 type Factory<T> =
-    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<IpcService, T, ()>;
 
 fn open_topic<T>(node: &IpcNode, ns: &Namespace, topic: Topic) -> Result<Factory<T>, TransportError>
 where
@@ -73,7 +73,7 @@ where
 /// Publishes `T` and wakes the receiving roles.
 #[derive(Debug)]
 pub struct Sender<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> {
-    publisher: Publisher<ipc::Service, T, ()>,
+    publisher: Publisher<IpcService, T, ()>,
     wakers: Vec<Waker>,
 }
 
@@ -118,7 +118,7 @@ impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Sender<T> {
 /// Receives copies of `T`.
 #[derive(Debug)]
 pub struct Receiver<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> {
-    subscriber: Subscriber<ipc::Service, T, ()>,
+    subscriber: Subscriber<IpcService, T, ()>,
 }
 
 impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Receiver<T> {

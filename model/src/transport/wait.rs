@@ -1,7 +1,8 @@
 //! Waiting strategies. A process polls its ports; between two polls it waits on its
 //! wake event according to its [`WaitMode`]:
 //!
-//! - `block` (default): a WaitSet on the wake listener; no CPU while idle.
+//! - `block` (default): a timed wait on the wake listener (a futex sleep, see
+//!   `futex.rs`); no CPU while idle.
 //! - `busy`: never sleeps; re-polls in a tight loop (lowest latency, one core).
 //! - `spin`: busy for at most `spin` (bounded), then blocks like `block`.
 //!
@@ -12,17 +13,16 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
-use iceoryx2::prelude::*;
 
 use super::error::ipc;
-use super::{IpcNode, Namespace, Role, TransportError};
+use super::{IpcNode, IpcService, Namespace, Role, TransportError};
 
 /// Spin budget of `spin` mode unless told otherwise.
 pub const DEFAULT_SPIN: Duration = Duration::from_micros(50);
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum WaitMode {
-    /// Event driven: a WaitSet on the wake listener.
+    /// Event driven: a timed wait on the wake listener.
     #[default]
     Block,
     /// Busy polling.
@@ -72,7 +72,7 @@ pub fn set_process_wait_mode(mode: WaitMode) {
 /// Sends wake-ups to one role's wake event.
 #[derive(Debug)]
 pub struct Waker {
-    notifier: Notifier<ipc::Service>,
+    notifier: Notifier<IpcService>,
     quiet: bool,
 }
 
@@ -116,9 +116,12 @@ pub(crate) fn open_event(
     node: &IpcNode,
     ns: &Namespace,
     name: &str,
-) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, TransportError> {
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<IpcService>, TransportError> {
     node.service_builder(&ns.service(name)?)
         .event()
+        // Every wake-up uses event id 0. A listener drains one counter per id on
+        // every wait (iceoryx2's default of 256 ids costs ~1 us per wake-up).
+        .event_id_max_value(EVENT_ID_MAX)
         .max_listeners(16)
         .max_notifiers(32)
         .max_nodes(32)
@@ -126,13 +129,15 @@ pub(crate) fn open_event(
         .map_err(ipc("event service open"))
 }
 
+/// Largest event id of the wake events (only 0 is used).
+const EVENT_ID_MAX: usize = 1;
+
 /// Waits on one wake event with a [`WaitMode`].
 #[derive(Debug)]
 pub struct Waiter {
     mode: WaitMode,
     spin: Duration,
-    listener: Listener<ipc::Service>,
-    waitset: WaitSet<ipc::Service>,
+    listener: Listener<IpcService>,
 }
 
 impl Waiter {
@@ -159,15 +164,10 @@ impl Waiter {
             .listener_builder()
             .create()
             .map_err(ipc("listener create"))?;
-        let waitset = WaitSetBuilder::new()
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<ipc::Service>()
-            .map_err(ipc("waitset create"))?;
         Ok(Waiter {
             mode,
             spin,
             listener,
-            waitset,
         })
     }
 
@@ -176,40 +176,9 @@ impl Waiter {
     }
 
     /// Call `poll` until it yields `Some` or `timeout` has passed, waiting between
-    /// calls according to the mode. `Ok(None)` on timeout. The wake listener is
-    /// attached to the WaitSet at most once per call (only if it has to block); a
-    /// long-lived loop should use [`Waiter::session`] to attach once for good.
+    /// calls according to the mode. `Ok(None)` on timeout.
     pub fn wait_for<T, E>(
         &self,
-        timeout: Duration,
-        poll: impl FnMut() -> Result<Option<T>, E>,
-    ) -> Result<Option<T>, E>
-    where
-        E: From<TransportError>,
-    {
-        let mut guard = None;
-        self.wait_with(&mut guard, timeout, poll)
-    }
-
-    /// Attach the wake listener to the WaitSet once, for many waits.
-    pub fn session(&self) -> Result<WaitSession<'_>, TransportError> {
-        let guard = match self.mode {
-            WaitMode::Busy => None,
-            _ => Some(
-                self.waitset
-                    .attach_notification(&self.listener)
-                    .map_err(ipc("waitset attach"))?,
-            ),
-        };
-        Ok(WaitSession {
-            waiter: self,
-            guard,
-        })
-    }
-
-    fn wait_with<'w, T, E>(
-        &'w self,
-        guard: &mut Option<WaitSetGuard<'w, 'w, ipc::Service>>,
         timeout: Duration,
         mut poll: impl FnMut() -> Result<Option<T>, E>,
     ) -> Result<Option<T>, E>
@@ -219,7 +188,7 @@ impl Waiter {
         let start = Instant::now();
         loop {
             // No drain after a hit: a wake-up left pending costs one spurious loop
-            // later, draining would cost a syscall on every message.
+            // later, draining would cost work on every message.
             if let Some(x) = poll()? {
                 return Ok(Some(x));
             }
@@ -230,40 +199,25 @@ impl Waiter {
             match self.mode {
                 WaitMode::Busy => std::hint::spin_loop(),
                 WaitMode::Spin if elapsed < self.spin => std::hint::spin_loop(),
-                _ => {
-                    if guard.is_none() {
-                        *guard = Some(
-                            self.waitset
-                                .attach_notification(&self.listener)
-                                .map_err(ipc("waitset attach"))?,
-                        );
-                    }
-                    if let Some(g) = guard.as_ref() {
-                        self.block(g, timeout - elapsed)?;
-                    }
-                }
+                _ => self.block(timeout - elapsed)?,
             }
         }
     }
 
-    /// Block on the WaitSet for at most `timeout`; consumes the wake-ups that ended it.
-    fn block(
-        &self,
-        guard: &WaitSetGuard<'_, '_, ipc::Service>,
-        timeout: Duration,
-    ) -> Result<(), TransportError> {
-        self.waitset
-            .wait_and_process_once_with_timeout(
-                |id| {
-                    if id.has_event_from(guard) {
-                        let _ = self.listener.try_wait(|_| {});
-                    }
-                    CallbackProgression::Continue
-                },
-                timeout,
-            )
-            .map(|_| ())
-            .map_err(ipc("waitset wait"))
+    /// Kept for callers that wait in a loop; there is nothing to attach any more
+    /// (one listener, no WaitSet), so a session is the waiter itself.
+    pub fn session(&self) -> Result<WaitSession<'_>, TransportError> {
+        Ok(WaitSession { waiter: self })
+    }
+
+    /// Sleep until a wake-up, a signal, or `timeout`; consumes the wake-ups.
+    fn block(&self, timeout: Duration) -> Result<(), TransportError> {
+        match self.listener.timed_wait(|_| {}, timeout) {
+            Ok(_) => Ok(()),
+            // A signal: the caller's loop re-polls and looks at its stop flag.
+            Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => Ok(()),
+            Err(e) => Err(ipc("listener wait")(e)),
+        }
     }
 
     /// Wait until `ready` is true or `timeout` passed (see [`Waiter::wait_for`]).
@@ -278,11 +232,9 @@ impl Waiter {
     }
 }
 
-/// A [`Waiter`] with its listener attached to the WaitSet for the session's life
-/// (no epoll_ctl per wait).
+/// A [`Waiter`] used for many waits (API kept from the WaitSet days).
 pub struct WaitSession<'w> {
     waiter: &'w Waiter,
-    guard: Option<WaitSetGuard<'w, 'w, ipc::Service>>,
 }
 
 impl WaitSession<'_> {
@@ -295,7 +247,7 @@ impl WaitSession<'_> {
     where
         E: From<TransportError>,
     {
-        self.waiter.wait_with(&mut self.guard, timeout, poll)
+        self.waiter.wait_for(timeout, poll)
     }
 
     /// As [`Waiter::wait_until`].

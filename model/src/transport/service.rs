@@ -1,9 +1,6 @@
-//! EXPERIMENT (latency floor of blocking waits): an iceoryx2 service type identical
-//! to `ipc::Service` except for its event, which is a POSIX semaphore in shared
-//! memory (a futex) instead of a Unix datagram socket. A semaphore has no file
-//! descriptor, so its listener cannot join a WaitSet; it is waited on directly.
-//! Measured as the `iceoryx2_futex` path of the blocking mode, to show what the
-//! decision path's blocking wait could cost with this event.
+//! The iceoryx2 service type of the process set: `ipc::Service` with one difference,
+//! its event concept ([`super::futex::FutexShmCountingBitSet`]: a futex in shared
+//! memory instead of a Unix datagram socket). See `futex.rs` for why.
 
 use core::fmt::Debug;
 
@@ -13,10 +10,11 @@ use iceoryx2_cal::shm_allocator::bump_allocator::BumpAllocator;
 use iceoryx2_cal::shm_allocator::pool_allocator::PoolAllocator;
 use iceoryx2_cal::*;
 
+/// Every port and node of the process set uses this service type.
 #[derive(Debug, Clone)]
-pub struct FutexIpc {}
+pub struct IpcService {}
 
-impl iceoryx2::service::Service for FutexIpc {
+impl iceoryx2::service::Service for IpcService {
     type StaticStorage = static_storage::recommended::Ipc;
     type ConfigSerializer = serialize::recommended::Recommended;
     type PersistentDynamicStorage<T: Debug + Send + Sync + ZeroCopySend + 'static> =
@@ -29,7 +27,7 @@ impl iceoryx2::service::Service for FutexIpc {
     type ResizableSharedMemory = resizable_shared_memory::recommended::Ipc<PoolAllocator>;
     type Connection = zero_copy_connection::recommended::Ipc;
     // The one difference from ipc::Service.
-    type Event = event::SemaphoreShmCountingBitSet;
+    type Event = super::futex::FutexShmCountingBitSet;
     type Monitoring = monitoring::recommended::Ipc;
     type Reactor = reactor::recommended::Ipc;
     type ArcThreadSafetyPolicy<T: Send + Debug + Abandonable> =
@@ -40,4 +38,4 @@ impl iceoryx2::service::Service for FutexIpc {
     type UniqueId = iceoryx2::unique_id_generator::unique_system_id::UniqueSystemId;
 }
 
-impl iceoryx2::service::internal::ServiceInternal<FutexIpc> for FutexIpc {}
+impl iceoryx2::service::internal::ServiceInternal<IpcService> for IpcService {}
