@@ -123,6 +123,12 @@ fn tiny_run_reports_every_path_with_ordered_percentiles() {
             assert!(text.contains("<svg"), "{} is not an SVG", svg.display());
         }
     }
+    for name in ["refresh", "step"] {
+        let svg = out.join(format!("{name}.svg"));
+        let text =
+            std::fs::read_to_string(&svg).unwrap_or_else(|e| panic!("{}: {e}", svg.display()));
+        assert!(text.contains("<svg"), "{} is not an SVG", svg.display());
+    }
     let _ = std::fs::remove_dir_all(&out);
 }
 

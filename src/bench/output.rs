@@ -98,9 +98,11 @@ pub struct RefreshRow {
     pub bytes: usize,
     #[serde(flatten)]
     pub latency: Summary,
-    /// LibraryView::parse of a blob of this size in this process (checksum and
-    /// bounds: the controller's validation work on arrival).
+    /// The controller's validation work on arrival, timed in this process on a blob
+    /// of this size: `LibraryView::parse_lazy` (metadata) plus the first block.
     pub validate_in_process_us: f64,
+    /// `LibraryView::parse` (every block; what a library file from disk gets).
+    pub validate_full_us: f64,
 }
 
 /// A measured ratio against its target (`ok` = within it).

@@ -80,6 +80,136 @@ pub fn histogram_svg(dir: &Path, name: &str, title: &str, rec: &Recorder) -> Res
     Ok(())
 }
 
+fn err<E: std::fmt::Display>(e: E) -> anyhow::Error {
+    anyhow::anyhow!("{e}")
+}
+
+/// Write `dir/refresh.svg`: refresh latency (p50, p99, max) against library size,
+/// both axes logarithmic, with the 1 ms target drawn.
+pub fn refresh_svg(dir: &Path, rows: &[super::output::RefreshRow]) -> Result<()> {
+    let path = dir.join("refresh.svg");
+    if rows.is_empty() {
+        return Ok(());
+    }
+    let root = SVGBackend::new(&path, (960, 480)).into_drawing_area();
+    root.fill(&WHITE).map_err(err)?;
+    let x0 = rows.iter().map(|r| r.bytes).min().unwrap_or(1).max(1) as f64 / 2.0;
+    let x1 = rows.iter().map(|r| r.bytes).max().unwrap_or(1).max(1) as f64 * 2.0;
+    let ymax = rows
+        .iter()
+        .map(|r| r.latency.max_us)
+        .fold(1000.0f64, f64::max)
+        * 2.0;
+    let ymin = rows
+        .iter()
+        .map(|r| r.latency.p50_us)
+        .fold(f64::MAX, f64::min)
+        .clamp(0.1, 1000.0)
+        / 2.0;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            "library refresh: publish -> controller's first answer from it (1 ms target dashed)",
+            ("sans-serif", 16),
+        )
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d((x0..x1).log_scale(), (ymin..ymax).log_scale())
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc("library size (bytes)")
+        .y_desc("latency (us)")
+        .draw()
+        .map_err(err)?;
+    let series: [(&str, RGBColor, fn(&super::report::Summary) -> f64); 3] = [
+        ("p50", BLUE, |s| s.p50_us),
+        ("p99", RED, |s| s.p99_us),
+        ("max", BLACK, |s| s.max_us),
+    ];
+    for (name, color, get) in series {
+        let pts: Vec<(f64, f64)> = rows
+            .iter()
+            .map(|r| (r.bytes as f64, get(&r.latency).max(ymin)))
+            .collect();
+        chart
+            .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))
+            .map_err(err)?
+            .label(name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+        chart
+            .draw_series(pts.into_iter().map(|p| Circle::new(p, 3, color.filled())))
+            .map_err(err)?;
+    }
+    chart
+        .draw_series(DashedLineSeries::new(
+            vec![(x0, 1000.0), (x1, 1000.0)],
+            6,
+            4,
+            GREEN.stroke_width(1),
+        ))
+        .map_err(err)?;
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(err)?;
+    root.present()
+        .map_err(err)
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
+/// Write `dir/step.svg`: the percentiles of one plan step end to end (the step
+/// times come from `rover up`'s journal summary, so percentiles are all there is).
+pub fn step_svg(dir: &Path, s: &super::report::Summary) -> Result<()> {
+    let path = dir.join("step.svg");
+    let bars = [
+        ("p50", s.p50_us),
+        ("p90", s.p90_us),
+        ("p99", s.p99_us),
+        ("p99.9", s.p999_us),
+        ("max", s.max_us),
+    ];
+    let root = SVGBackend::new(&path, (960, 480)).into_drawing_area();
+    root.fill(&WHITE).map_err(err)?;
+    let ymax = bars.iter().map(|b| b.1).fold(1.0f64, f64::max) * 1.1;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            format!(
+                "plan step end to end (decision, command, outcome, journal fsync), n={}",
+                s.count
+            ),
+            ("sans-serif", 16),
+        )
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0..bars.len(), 0.0..ymax)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .disable_x_mesh()
+        .x_labels(bars.len())
+        .x_label_formatter(&|i| bars.get(*i).map(|b| b.0.to_string()).unwrap_or_default())
+        .x_desc("percentile")
+        .y_desc("step time (us)")
+        .draw()
+        .map_err(err)?;
+    chart
+        .draw_series(bars.iter().enumerate().map(|(i, &(_, v))| {
+            let mut r = Rectangle::new([(i, 0.0), (i + 1, v)], BLUE.mix(0.7).filled());
+            r.set_margin(0, 0, 20, 20);
+            r
+        }))
+        .map_err(err)?;
+    root.present()
+        .map_err(err)
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

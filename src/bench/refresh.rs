@@ -1,9 +1,11 @@
 //! Library refresh: from the compiler side sending a new library (the blob already
 //! built in the loaned shared-memory sample, as the compiler process does) to the
 //! controller's first decision answered from it (the answer's epoch), per library
-//! size. The controller validates the new sample where it lies (header, checksum,
-//! bounds, fit) and switches between two decisions: nothing is copied, so the cost
-//! should not grow with the size beyond the checksum pass.
+//! size. The controller validates the new sample's metadata where it lies (header,
+//! metadata checksum, bounds, fit) and switches between two decisions; the one
+//! 16 KiB block the first decision reads is verified before it is used. Nothing is
+//! copied and no pass over the whole blob is made, so the cost barely grows with
+//! the size.
 
 use std::cell::Cell;
 use std::path::Path;
@@ -98,16 +100,23 @@ fn size(ns: &str, bytes: usize, reps: usize, spin: Duration, logs: &Path) -> Res
             rec.record(t0.elapsed());
         }
     }
-    // The controller-side validation of such a blob (checksum, bounds), timed here
-    // in-process: the part of the refresh that grows with the size.
+    // The controller-side validation of such a blob, timed here in-process: what a
+    // switch does (metadata, plus the first block used) and, for comparison, the
+    // full validation a file from disk gets (every block).
     let blob = lib.to_vec()?;
     let t = Instant::now();
+    let view = rover_model::library::LibraryView::parse_lazy(&blob).context("parsing the blob")?;
+    view.verify_block(0, 0).context("verifying block 0")?;
+    let switch_us = t.elapsed().as_secs_f64() * 1e6;
+    let t = Instant::now();
     let view = rover_model::library::LibraryView::parse(&blob).context("parsing the blob")?;
-    let parse_us = t.elapsed().as_secs_f64() * 1e6;
+    let full_us = t.elapsed().as_secs_f64() * 1e6;
     std::hint::black_box(view.table_count());
+    let r = |x: f64| (x * 100.0).round() / 100.0;
     Ok(RefreshRow {
         bytes: len,
         latency: rec.summary(),
-        validate_in_process_us: (parse_us * 100.0).round() / 100.0,
+        validate_in_process_us: r(switch_us),
+        validate_full_us: r(full_us),
     })
 }

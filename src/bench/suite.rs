@@ -190,6 +190,14 @@ pub fn run(opts: &Options) -> Result<Report> {
             })
         }
     };
+    if let Err(e) = super::plot::refresh_svg(&opts.out, &refresh) {
+        notes.push(format!("plot refresh: {e:#}"));
+    }
+    if let Some(s) = &step {
+        if let Err(e) = super::plot::step_svg(&opts.out, s) {
+            notes.push(format!("plot step: {e:#}"));
+        }
+    }
     let ratios = Ratios::from(&idle, &refresh);
     Ok(Report {
         idle,
@@ -315,21 +323,22 @@ pub fn table(r: &Report) -> String {
         );
         let _ = writeln!(
             t,
-            "{:>12} {:>9} {:>9} {:>9} {:>10} {:>6} {:>12}",
-            "bytes", "p50 us", "p90 us", "p99 us", "max us", "count", "validate us"
+            "{:>12} {:>9} {:>9} {:>9} {:>10} {:>6} {:>12} {:>12}",
+            "bytes", "p50 us", "p90 us", "p99 us", "max us", "count", "switch us", "full us"
         );
         for row in &r.refresh {
             let s = row.latency;
             let _ = writeln!(
                 t,
-                "{:>12} {:>9.2} {:>9.2} {:>9.2} {:>10.2} {:>6} {:>12.2}",
+                "{:>12} {:>9.2} {:>9.2} {:>9.2} {:>10.2} {:>6} {:>12.2} {:>12.2}",
                 row.bytes,
                 s.p50_us,
                 s.p90_us,
                 s.p99_us,
                 s.max_us,
                 s.count,
-                row.validate_in_process_us
+                row.validate_in_process_us,
+                row.validate_full_us
             );
         }
     }
@@ -379,6 +388,10 @@ pub fn table(r: &Report) -> String {
         let _ = writeln!(t, "note: {n}");
     }
     let _ = writeln!(t, "wall seconds per part: {:?}", r.seconds);
-    let _ = writeln!(t, "reports: {}/report.json and *.svg", r.out_dir);
+    let _ = writeln!(
+        t,
+        "reports: {}/report.json, <mode>-<path>.svg histograms, refresh.svg, step.svg",
+        r.out_dir
+    );
     t
 }

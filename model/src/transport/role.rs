@@ -20,7 +20,7 @@ pub struct RoleArgs {
     /// Run directory (journal, library store, logs).
     #[arg(long, default_value = ".")]
     pub run_dir: PathBuf,
-    /// Waiting strategy: block (WaitSet, default), busy, spin (then block).
+    /// Waiting strategy: block (futex timed wait, default), busy, spin (then block).
     #[arg(long, default_value = "block")]
     pub wait: WaitMode,
     /// Spin budget of `--wait spin`, microseconds.
@@ -68,7 +68,7 @@ impl RoleArgs {
 }
 
 /// A flag raised by SIGINT or SIGTERM. The signal also interrupts a blocking wait
-/// (the WaitSet returns), so the main loop sees it at once.
+/// (the futex wait returns EINTR), so the main loop sees it at once.
 #[derive(Debug, Clone)]
 pub struct StopFlag(Arc<AtomicBool>);
 
