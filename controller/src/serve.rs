@@ -182,8 +182,14 @@ pub(crate) fn serve(args: &Args, mission: &Mission, hash: u64) -> anyhow::Result
     let mut session = waiter.session()?;
     while !stop.stopped() {
         // Switch between two decisions, never during one.
+        let t = Instant::now();
         if let Some(s) = libs.latest()? {
+            let got = t.elapsed();
             lib.offer_sample(s, mission, hash, &grid);
+            debug!(
+                "library receive {got:?}, validation and switch {:?}",
+                t.elapsed() - got
+            );
         }
         if lib.held.is_none() && last_store_try.elapsed() > Duration::from_millis(500) {
             last_store_try = Instant::now();

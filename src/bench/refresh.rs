@@ -72,15 +72,24 @@ fn size(ns: &str, bytes: usize, reps: usize, spin: Duration, logs: &Path) -> Res
         publisher
             .publish(lib.header(len), len, |buf| {
                 lib.write_into(buf).map(|_| ())?;
+                // Building 10 MB in place burns this process's scheduler slice, and
+                // on a loaded machine it was then preempted inside `send` for
+                // milliseconds (measured: send+wake 30 us to 12 ms). Publishing is the
+                // send, not the build: sleep briefly so the send starts on a fresh
+                // slice, as a compiler that built the library earlier would.
+                std::thread::sleep(Duration::from_millis(1));
                 // The library is complete in shared memory: the clock starts at send.
                 sent.set(Some(Instant::now()));
                 anyhow::Ok(())
             })
             .context("publishing the library")??;
         let t0 = sent.get().context("library never filled")?;
+        let published = t0.elapsed();
         let deadline = Duration::from_secs(10);
+        let mut asked = 0u32;
         loop {
             seq += 1;
+            asked += 1;
             match client.decide(seq, Duration::from_secs(5)) {
                 Ok(e) if e == epoch => break,
                 Ok(_) => {}
@@ -97,7 +106,13 @@ fn size(ns: &str, bytes: usize, reps: usize, spin: Duration, logs: &Path) -> Res
             }
         }
         if epoch > 1 {
-            rec.record(t0.elapsed());
+            let d = t0.elapsed();
+            rec.record(d);
+            if std::env::var_os("ROVER_BENCH_DEBUG").is_some() {
+                eprintln!(
+                    "refresh {bytes} B epoch {epoch}: {d:?} (send+wake {published:?}, {asked} decisions)"
+                );
+            }
         }
     }
     // The controller-side validation of such a blob, timed here in-process: what a
