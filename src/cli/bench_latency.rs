@@ -23,7 +23,7 @@ pub struct Args {
     /// Print the report as JSON on stdout (the table goes to stderr).
     #[arg(long)]
     pub json: bool,
-    /// A short run (under a minute): fewer samples and refresh repetitions.
+    /// A short run (under a minute): 2 000 samples per path and mode, fewer refresh repetitions.
     #[arg(long)]
     pub quick: bool,
     /// Directory for report.json and the SVG histograms [default: target/bench-latency].
@@ -53,7 +53,10 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> Result<ExitCode> {
-    let samples = a.samples.unwrap_or(if a.quick { 5_000 } else { 50_000 });
+    // --quick must finish within a minute even on a loaded 2-core machine, where a
+    // busy-polling pair is preempted for milliseconds at a time (5 000 samples took
+    // 108 s there); 2 000 still put 2 samples beyond the p99.9.
+    let samples = a.samples.unwrap_or(if a.quick { 2_000 } else { 50_000 });
     if samples == 0 {
         return Err(super::user_error("--samples must be at least 1"));
     }
