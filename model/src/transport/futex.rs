@@ -268,3 +268,99 @@ pub type FutexShmCountingBitSet = EventImpl<
         >,
     >,
 >;
+
+#[cfg(test)]
+mod tests {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Arc;
+    use std::time::Duration;
+
+    use crate::transport::{create_node, Namespace, Role, WaitMode, Waiter, Waker};
+
+    fn ns(tag: &str) -> Namespace {
+        Namespace::new(&format!("futex-{tag}-{}", std::process::id())).unwrap()
+    }
+
+    #[test]
+    fn a_wake_up_before_the_wait_is_not_lost() {
+        let node = create_node(Role::Monitor).unwrap();
+        let ns = ns("early");
+        let waiter = Waiter::open(
+            &node,
+            &ns,
+            Role::Controller,
+            WaitMode::Block,
+            Duration::ZERO,
+        )
+        .unwrap();
+        let waker = Waker::open(&node, &ns, Role::Controller).unwrap();
+        waker.wake().unwrap();
+        // The first poll misses, the wait must return on the pending wake-up (not
+        // at the 30 s timeout, after which wait_for would give None).
+        let mut polls = 0;
+        let got = waiter
+            .wait_for::<(), crate::transport::TransportError>(Duration::from_secs(30), || {
+                polls += 1;
+                Ok((polls >= 2).then_some(()))
+            })
+            .unwrap();
+        assert_eq!(got, Some(()));
+    }
+
+    #[test]
+    fn a_sleeping_waiter_is_woken_from_another_thread() {
+        let ns = ns("thread");
+        let node = create_node(Role::Monitor).unwrap();
+        let waiter = Waiter::open(
+            &node,
+            &ns,
+            Role::Controller,
+            WaitMode::Block,
+            Duration::ZERO,
+        )
+        .unwrap();
+        let flag = Arc::new(AtomicBool::new(false));
+        let (f, ns2) = (flag.clone(), ns.clone());
+        let t = std::thread::spawn(move || {
+            let node = create_node(Role::Monitor).unwrap();
+            let waker = Waker::open(&node, &ns2, Role::Controller).unwrap();
+            std::thread::sleep(Duration::from_millis(20));
+            f.store(true, Ordering::SeqCst);
+            waker.wake().unwrap();
+        });
+        let got = waiter
+            .wait_for::<(), crate::transport::TransportError>(Duration::from_secs(30), || {
+                Ok(flag.load(Ordering::SeqCst).then_some(()))
+            })
+            .unwrap();
+        t.join().unwrap();
+        assert_eq!(
+            got,
+            Some(()),
+            "the wake-up was lost (the wait ran into its timeout)"
+        );
+    }
+
+    #[test]
+    fn without_a_wake_up_the_wait_ends_at_its_deadline() {
+        let node = create_node(Role::Monitor).unwrap();
+        let ns = ns("deadline");
+        let waiter = Waiter::open(
+            &node,
+            &ns,
+            Role::Controller,
+            WaitMode::Block,
+            Duration::ZERO,
+        )
+        .unwrap();
+        let start = std::time::Instant::now();
+        let got = waiter
+            .wait_for::<(), crate::transport::TransportError>(Duration::from_millis(30), || {
+                Ok(None)
+            })
+            .unwrap();
+        assert_eq!(got, None);
+        // Correctness, not speed: the wait did not give up before its deadline.
+        assert!(start.elapsed() >= Duration::from_millis(30));
+    }
+}
