@@ -21,9 +21,10 @@ pub struct ModeReport {
     pub iceoryx2_raw: Option<Summary>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub unix_socket: Option<Summary>,
-    /// Experiment (blocking only): raw iceoryx2 with a semaphore event.
+    /// Blocking only: raw iceoryx2 with its default service type (Unix-datagram
+    /// event, what the process set used before the futex event).
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub iceoryx2_futex: Option<Summary>,
+    pub iceoryx2_raw_dgram: Option<Summary>,
 }
 
 #[derive(Debug, Clone, Serialize, Default)]
@@ -35,7 +36,7 @@ pub struct ModeCpu {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub unix_socket: Option<CpuPerOp>,
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub iceoryx2_futex: Option<CpuPerOp>,
+    pub iceoryx2_raw_dgram: Option<CpuPerOp>,
 }
 
 /// Latency and CPU of every mode of one run (idle or loaded, back to back or paced).
@@ -81,7 +82,7 @@ impl Modes {
             let (slot, cslot) = match l.path {
                 "decision" => (&mut rep.decision, &mut cpu.decision),
                 "iceoryx2_raw" => (&mut rep.iceoryx2_raw, &mut cpu.iceoryx2_raw),
-                "iceoryx2_futex" => (&mut rep.iceoryx2_futex, &mut cpu.iceoryx2_futex),
+                "iceoryx2_raw_dgram" => (&mut rep.iceoryx2_raw_dgram, &mut cpu.iceoryx2_raw_dgram),
                 _ => (&mut rep.unix_socket, &mut cpu.unix_socket),
             };
             *slot = Some(s);
@@ -97,9 +98,11 @@ pub struct RefreshRow {
     pub bytes: usize,
     #[serde(flatten)]
     pub latency: Summary,
-    /// LibraryView::parse of a blob of this size in this process (checksum and
-    /// bounds: the controller's validation work on arrival).
+    /// The controller's validation work on arrival, timed in this process on a blob
+    /// of this size: `LibraryView::parse_lazy` (metadata) plus the first block.
     pub validate_in_process_us: f64,
+    /// `LibraryView::parse` (every block; what a library file from disk gets).
+    pub validate_full_us: f64,
 }
 
 /// A measured ratio against its target (`ok` = within it).

@@ -26,6 +26,8 @@ pub struct Options {
     pub modes: Vec<WaitMode>,
     /// Skip refresh and plan step.
     pub round_trips_only: bool,
+    /// Only the library refresh (development of the refresh path).
+    pub refresh_only: bool,
 }
 
 #[derive(Debug, Serialize)]
@@ -149,8 +151,14 @@ pub fn run(opts: &Options) -> Result<Report> {
     let ns = format!("lat{}", std::process::id());
     let mut notes = Vec::new();
     let mut seconds = BTreeMap::new();
+    let logs = opts.out.join("logs");
+    std::fs::create_dir_all(&logs).with_context(|| format!("creating {}", logs.display()))?;
     let t = Instant::now();
-    let (idle, paced) = modes(&ns, &opts.plan, opts, "", &mut notes).context("idle run")?;
+    let (idle, paced) = if opts.refresh_only {
+        (Modes::default(), Modes::default())
+    } else {
+        modes(&ns, &opts.plan, opts, "", &mut notes).context("idle run")?
+    };
     seconds.insert("round_trips", secs(t));
     let (refresh, step) = if opts.round_trips_only {
         (Vec::new(), None)
@@ -159,7 +167,11 @@ pub fn run(opts: &Options) -> Result<Report> {
         let refresh = super::refresh::run(&ns, opts, &mut notes);
         seconds.insert("refresh", secs(t));
         let t = Instant::now();
-        let step = super::step::run(&ns, opts, &mut notes);
+        let step = if opts.refresh_only {
+            None
+        } else {
+            super::step::run(&ns, opts, &mut notes)
+        };
         seconds.insert("step", secs(t));
         (refresh, step)
     };
@@ -178,6 +190,14 @@ pub fn run(opts: &Options) -> Result<Report> {
             })
         }
     };
+    if let Err(e) = super::plot::refresh_svg(&opts.out, &refresh) {
+        notes.push(format!("plot refresh: {e:#}"));
+    }
+    if let Some(s) = &step {
+        if let Err(e) = super::plot::step_svg(&opts.out, s) {
+            notes.push(format!("plot step: {e:#}"));
+        }
+    }
     let ratios = Ratios::from(&idle, &refresh);
     Ok(Report {
         idle,
@@ -248,9 +268,9 @@ pub fn table(r: &Report) -> String {
                     cpu.and_then(|c| c.unix_socket),
                 ),
                 (
-                    "iceoryx2_futex",
-                    rep.iceoryx2_futex,
-                    cpu.and_then(|c| c.iceoryx2_futex),
+                    "iceoryx2_dgram",
+                    rep.iceoryx2_raw_dgram,
+                    cpu.and_then(|c| c.iceoryx2_raw_dgram),
                 ),
             ];
             for (name, s, c) in paths {
@@ -303,21 +323,22 @@ pub fn table(r: &Report) -> String {
         );
         let _ = writeln!(
             t,
-            "{:>12} {:>9} {:>9} {:>9} {:>10} {:>6} {:>12}",
-            "bytes", "p50 us", "p90 us", "p99 us", "max us", "count", "validate us"
+            "{:>12} {:>9} {:>9} {:>9} {:>10} {:>6} {:>12} {:>12}",
+            "bytes", "p50 us", "p90 us", "p99 us", "max us", "count", "switch us", "full us"
         );
         for row in &r.refresh {
             let s = row.latency;
             let _ = writeln!(
                 t,
-                "{:>12} {:>9.2} {:>9.2} {:>9.2} {:>10.2} {:>6} {:>12.2}",
+                "{:>12} {:>9.2} {:>9.2} {:>9.2} {:>10.2} {:>6} {:>12.2} {:>12.2}",
                 row.bytes,
                 s.p50_us,
                 s.p90_us,
                 s.p99_us,
                 s.max_us,
                 s.count,
-                row.validate_in_process_us
+                row.validate_in_process_us,
+                row.validate_full_us
             );
         }
     }
@@ -367,6 +388,10 @@ pub fn table(r: &Report) -> String {
         let _ = writeln!(t, "note: {n}");
     }
     let _ = writeln!(t, "wall seconds per part: {:?}", r.seconds);
-    let _ = writeln!(t, "reports: {}/report.json and *.svg", r.out_dir);
+    let _ = writeln!(
+        t,
+        "reports: {}/report.json, <mode>-<path>.svg histograms, refresh.svg, step.svg",
+        r.out_dir
+    );
     t
 }
