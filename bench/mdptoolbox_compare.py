@@ -1,20 +1,37 @@
 #!/usr/bin/env python3
-"""Yardstick for `rover solve`: mdptoolbox-hiive's finite-horizon backward induction
-on the same mission flattened to an explicit MDP (issue 3).
+"""Yardstick for `rover solve` (issue 3): mdptoolbox-hiive's finite-horizon backward
+induction on the same mission flattened to an explicit MDP, side by side.
 
-    pip install mdptoolbox-hiive
+    python3 -m venv /tmp/mdptoolbox-venv && /tmp/mdptoolbox-venv/bin/pip install mdptoolbox-hiive
     cargo build --release
-    rover bench compile --out target/bench-compile      # writes figure2-unit*.toml
-    python3 bench/mdptoolbox_compare.py target/bench-compile/figure2-unit10.toml missions/picture-demo.toml
+    /tmp/mdptoolbox-venv/bin/python bench/mdptoolbox_compare.py missions/sol-default.toml missions/bench-*.toml
 
-For each mission: `rover bench compile --export-mdp FILE --mission M` writes the
-flattened MDP (format in compiler/src/bench/mdp_export.rs); this script loads it into
-scipy CSR matrices (not timed), times `FiniteHorizon(P, R, 1.0, N).run()` alone (the
-toolbox's solve step), times the whole `rover solve M --json` process (start-up, file
-parsing and solving included), checks that both values agree to 1e-6 relative, and
-prints the ratio. Each time is the median of --repeats runs.
+For each mission, in one run:
+1. `rover bench compile --export-mdp FILE --mission M` writes the flattened MDP
+   (format and flattening in compiler/src/bench/mdp_export.rs: reachable decision
+   states [i, l, q, r], completion rewards folded into the last level's actions, an end
+   and a dead state). It is loaded into one scipy CSR matrix per action (int32
+   indices: scipy's own choice for this size) and an (S, A) reward array. Not timed.
+   CSR sparse matrices are the toolbox's fast path (`P[a].dot(V)`); a dense S x S
+   matrix would not fit for any but toy instances.
+2. The toolbox: `FiniteHorizon(P, R, 1.0, N, skip_check=True)` is built (not timed:
+   its constructor only reshapes R), then `.run()` alone is timed, median of
+   --tool-repeats runs, each on a fresh object.
+3. rover: the whole `rover solve M --json` process (exec, start-up, mission parsing,
+   discretisation, solve, output) timed from spawn to exit, median of --repeats runs;
+   the child's CPU time (user + sys, both threads) is reported too.
+4. The values at the initial state must agree to 1e-6 relative.
+
+The toolbox keeps V as an S x (N+1) array and the policy as S x N int64, so its memory
+grows with states x horizon. The script estimates it first and skips (and reports) an
+instance that would not fit in --max-gb (default: 60 % of MemAvailable).
+
+All timings on a shared machine are "loaded" unless it was otherwise idle; the load
+average is printed with the results.
 """
 import argparse
+import contextlib
+import io
 import json
 import os
 import statistics
@@ -24,68 +41,170 @@ import tempfile
 import time
 
 import numpy as np
+import scipy
 import scipy.sparse as sp
-from hiive.mdptoolbox.mdp import FiniteHorizon
+
+try:
+    from hiive.mdptoolbox.mdp import FiniteHorizon
+    import hiive.mdptoolbox as _tb
+
+    TOOLBOX = getattr(_tb, "__version__", None)
+except ImportError:  # pragma: no cover - explained to the user
+    sys.exit("mdptoolbox-hiive is not installed: pip install mdptoolbox-hiive (in a venv)")
+
+
+def toolbox_version():
+    try:
+        from importlib.metadata import version
+
+        return version("mdptoolbox-hiive")
+    except Exception:
+        return TOOLBOX or "?"
+
+
+def read_header(path):
+    with open(path, "rb") as f:
+        magic = f.read(8)
+        if magic != b"RVRMDP2\0":
+            raise SystemExit(f"{path}: not an RVRMDP2 file (magic {magic!r})")
+        return [int(x) for x in np.frombuffer(f.read(32), dtype="<u8")]
 
 
 def load_mdp(path):
+    """CSR per action and an (S, A) reward array, straight from the file's arrays."""
     with open(path, "rb") as f:
-        magic = f.read(8)
-        assert magic == b"RVRMDP1\0", magic
-        states, actions, horizon, initial, nnz = np.frombuffer(f.read(40), dtype="<u8")
-        rec = np.dtype([("a", "<u4"), ("s", "<u4"), ("t", "<u4"), ("p", "<f8")])
-        tr = np.frombuffer(f.read(int(nnz) * rec.itemsize), dtype=rec)
-        rewards = np.frombuffer(f.read(int(states * actions) * 8), dtype="<f8").reshape(int(states), int(actions))
-    P = []
-    for a in range(int(actions)):
-        sel = tr[tr["a"] == a]
-        P.append(sp.csr_matrix((sel["p"], (sel["s"], sel["t"])), shape=(int(states), int(states))))
-    return P, np.array(rewards), int(horizon), int(initial), int(nnz)
+        f.read(8)
+        states, actions, horizon, initial = (int(x) for x in np.frombuffer(f.read(32), dtype="<u8"))
+        P, nnz_total = [], 0
+        for _ in range(actions):
+            nnz = int(np.frombuffer(f.read(8), dtype="<u8")[0])
+            indptr = np.fromfile(f, dtype="<i8", count=states + 1)
+            indices = np.fromfile(f, dtype="<i4", count=nnz)
+            data = np.fromfile(f, dtype="<f8", count=nnz)
+            if nnz < 2**31:
+                indptr = indptr.astype(np.int32)
+            P.append(sp.csr_matrix((data, indices, indptr), shape=(states, states), copy=False))
+            nnz_total += nnz
+        R = np.fromfile(f, dtype="<f8", count=states * actions).reshape(states, actions)
+    return P, R, horizon, initial, nnz_total
+
+
+def toolbox_bytes(states, actions, horizon, nnz):
+    """What the loaded matrices plus FiniteHorizon's own arrays need, roughly."""
+    v = states * (horizon + 1) * 8  # V
+    pol = states * horizon * 8  # policy (int64)
+    csr = nnz * 12 + actions * (states + 1) * 4
+    r = 2 * states * actions * 8  # R and the toolbox's per-action copies
+    work = (actions + 3) * states * 8  # Q, the dot products, argmax/max
+    return v + pol + csr + r + work
+
+
+def mem_available():
+    with open("/proc/meminfo") as f:
+        for line in f:
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) * 1024
+    return 0
+
+
+def time_rover(rover, mission, repeats):
+    walls, cpus, value, out = [], [], None, None
+    for _ in range(repeats):
+        t = time.perf_counter()
+        p = subprocess.Popen([rover, "solve", mission, "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        _, status, ru = os.wait4(p.pid, 0)
+        walls.append(time.perf_counter() - t)
+        stdout = p.stdout.read().decode()
+        p.stdout.close()
+        p.stderr.close()
+        p.returncode = os.waitstatus_to_exitcode(status)
+        if p.returncode != 0:
+            raise SystemExit(f"rover solve {mission} failed with status {p.returncode}")
+        cpus.append(ru.ru_utime + ru.ru_stime)
+        out = json.loads(stdout)
+        value = out["value"]
+    i = sorted(range(len(walls)), key=lambda k: walls[k])[len(walls) // 2]
+    return statistics.median(walls), cpus[i], value, out, walls
+
+
+def time_toolbox(P, R, N, s0, repeats):
+    times, value, cpu = [], None, []
+    for _ in range(repeats):
+        with contextlib.redirect_stdout(io.StringIO()):  # its gamma = 1 warning
+            fh = FiniteHorizon(P, R, 1.0, N, skip_check=True)
+        c = time.process_time()
+        t = time.perf_counter()
+        fh.run()
+        times.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
+        value = float(fh.V[s0, 0])
+        del fh
+    i = sorted(range(len(times)), key=lambda k: times[k])[len(times) // 2]
+    return statistics.median(times), cpu[i], value, times
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("missions", nargs="+")
     ap.add_argument("--rover", default=os.environ.get("ROVER", "target/release/rover"))
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--repeats", type=int, default=7, help="rover solve runs per mission (median)")
+    ap.add_argument("--tool-repeats", type=int, default=3, help="toolbox runs per mission (median)")
+    ap.add_argument("--max-gb", type=float, default=None, help="skip instances whose toolbox run needs more")
+    ap.add_argument("--target", type=float, default=30.0, help="ratio the issue asks for")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     results = []
     for mission in args.missions:
-        with tempfile.TemporaryDirectory() as d:
+        with tempfile.TemporaryDirectory(dir=os.environ.get("TMPDIR", "/tmp")) as d:
             mdp_file = os.path.join(d, "mdp.bin")
             subprocess.run([args.rover, "bench", "compile", "--export-mdp", mdp_file, "--mission", mission],
                            check=True, stderr=subprocess.DEVNULL)
+            states, actions, horizon, initial = read_header(mdp_file)
+            nnz_est = (os.path.getsize(mdp_file) - 40 - states * actions * 8 - actions * (8 + 8 * (states + 1))) // 12
+            need = toolbox_bytes(states, actions, horizon, nnz_est)
+            limit = args.max_gb * 2**30 if args.max_gb else 0.6 * mem_available()
+            row = {"mission": mission, "states": states, "actions": actions, "horizon": horizon,
+                   "transitions": int(nnz_est), "toolbox_bytes_estimate": int(need)}
+            if need > limit:
+                row["skipped"] = f"toolbox would need ~{need / 2**30:.1f} GiB, limit {limit / 2**30:.1f} GiB"
+                results.append(row)
+                print(f"# {mission}: skipped, {row['skipped']}", file=sys.stderr)
+                continue
             P, R, N, s0, nnz = load_mdp(mdp_file)
-        tool_times, tool_value = [], None
-        for _ in range(args.repeats):
-            fh = FiniteHorizon(P, R, 1.0, N, skip_check=True)
-            t = time.perf_counter()
-            fh.run()
-            tool_times.append(time.perf_counter() - t)
-            tool_value = float(fh.V[s0, 0])
-        rover_times, rover_value = [], None
-        for _ in range(args.repeats):
-            t = time.perf_counter()
-            out = subprocess.run([args.rover, "solve", mission, "--json"], check=True, capture_output=True, text=True)
-            rover_times.append(time.perf_counter() - t)
-            rover_value = json.loads(out.stdout)["value"]
-        tool_s, rover_s = statistics.median(tool_times), statistics.median(rover_times)
+        tool_s, tool_cpu, tool_value, tool_all = time_toolbox(P, R, N, s0, args.tool_repeats)
+        del P, R
+        rover_s, rover_cpu, rover_value, rover_out, rover_all = time_rover(args.rover, mission, args.repeats)
         agree = abs(tool_value - rover_value) <= 1e-6 * max(1.0, abs(rover_value))
-        results.append({
-            "mission": mission, "states": P[0].shape[0], "actions": len(P), "horizon": N, "transitions": nnz,
-            "mdptoolbox_solve_s": tool_s, "rover_process_s": rover_s, "ratio": tool_s / rover_s,
+        row.update({
+            "transitions": nnz,
+            "mdptoolbox_solve_s": tool_s, "mdptoolbox_cpu_s": tool_cpu, "mdptoolbox_runs_s": tool_all,
+            "rover_process_s": rover_s, "rover_process_cpu_s": rover_cpu, "rover_runs_s": rover_all,
+            "rover_solver_s": rover_out.get("seconds"), "decision_states": rover_out.get("states"),
+            "ratio": tool_s / rover_s, "ratio_cpu": tool_cpu / rover_cpu if rover_cpu > 0 else None,
+            "passes": tool_s / rover_s >= args.target and agree,
             "mdptoolbox_value": tool_value, "rover_value": rover_value, "values_agree": agree,
         })
+        results.append(row)
+        print(f"# {mission}: toolbox {tool_s:.4f} s, rover {rover_s:.4f} s, {tool_s / rover_s:.1f}x", file=sys.stderr)
+    env = {"mdptoolbox_hiive": toolbox_version(), "numpy": np.__version__, "scipy": scipy.__version__,
+           "python": sys.version.split()[0], "loadavg": open("/proc/loadavg").read().strip(),
+           "rover_repeats": args.repeats, "tool_repeats": args.tool_repeats, "target_ratio": args.target}
     if args.json:
-        print(json.dumps(results))
+        print(json.dumps({"results": results, "env": env}))
     else:
-        print(f"{'mission':<44} {'MDP states':>10} {'nnz':>10} {'toolbox s':>10} {'rover s':>9} {'ratio':>8}  values")
+        print(f"mdptoolbox-hiive {env['mdptoolbox_hiive']}, numpy {env['numpy']}, scipy {env['scipy']}; "
+              f"medians of {args.tool_repeats} toolbox / {args.repeats} rover runs; load average {env['loadavg']}")
+        print(f"{'mission':<36} {'MDP states':>10} {'N':>4} {'nnz':>11} {'toolbox s':>10} {'rover s':>9}"
+              f" {'rover cpu':>9} {'ratio':>8} {'cpu ratio':>9}  {'>=' + str(int(args.target)) + 'x':<5} values")
         for r in results:
-            print(f"{r['mission']:<44} {r['states']:>10} {r['transitions']:>10} {r['mdptoolbox_solve_s']:>10.4f} "
-                  f"{r['rover_process_s']:>9.4f} {r['ratio']:>7.1f}x  {r['mdptoolbox_value']:.9g} vs {r['rover_value']:.9g}"
-                  f" {'agree' if r['values_agree'] else 'DIFFER'}")
-    return 0 if all(r["values_agree"] for r in results) else 1
+            if "skipped" in r:
+                print(f"{r['mission']:<36} {r['states']:>10} {r['horizon']:>4} {r['transitions']:>11}  skipped: {r['skipped']}")
+                continue
+            print(f"{r['mission']:<36} {r['states']:>10} {r['horizon']:>4} {r['transitions']:>11} "
+                  f"{r['mdptoolbox_solve_s']:>10.4f} {r['rover_process_s']:>9.4f} {r['rover_process_cpu_s']:>9.4f} "
+                  f"{r['ratio']:>7.1f}x {r['ratio_cpu'] or 0:>8.1f}x  {'yes' if r['passes'] else 'NO':<5} "
+                  f"{r['mdptoolbox_value']:.9g} vs {r['rover_value']:.9g} {'agree' if r['values_agree'] else 'DIFFER'}")
+    return 0 if all(r.get("values_agree", True) for r in results) else 1
 
 
 if __name__ == "__main__":

@@ -39,9 +39,10 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if let (Some(file), Some(mission)) = (&args.export_mdp, &args.mission) {
         let m = super::solve::load_mission(mission)?;
-        let mdp = mdp_export::flatten(&m, &Grid::new(&m));
+        let grid = Grid::new(&m);
+        let mdp = mdp_export::flatten(&m, &grid).context("flattening the mission")?;
         let f = fs::File::create(file).with_context(|| format!("creating {}", file.display()))?;
-        mdp_export::write(&mdp, &mut BufWriter::new(f))
+        let nnz = mdp_export::write(&mdp, &mut BufWriter::new(f))
             .with_context(|| format!("writing {}", file.display()))?;
         eprintln!(
             "wrote {}: {} states, {} actions, horizon {}, {} transitions",
@@ -49,7 +50,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             mdp.states,
             mdp.actions,
             mdp.horizon,
-            mdp.transitions.len()
+            nnz
         );
         return Ok(ExitCode::SUCCESS);
     }
@@ -93,17 +94,27 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     println!("Figure 2 sweep: 1 PRU, 3 levels x (5 modules + skip), 10,000 time units, 101 qualities (median of {})", args.repeats);
     println!(
-        "{:>5} {:>11} {:>9} {:>11} {:>13} {:>11} {:>13} {:>12}",
-        "unit", "ms", "cpu ms", "states", "policy bytes", "value loss", "backups", "backups/s"
+        "{:>5} {:>11} {:>9} {:>11} {:>13} {:>11} {:>11} {:>13} {:>12}",
+        "unit",
+        "ms",
+        "cpu ms",
+        "states",
+        "policy bytes",
+        "rle bytes",
+        "value loss",
+        "backups",
+        "backups/s"
     );
     for r in &rows {
         println!(
-            "{:>5} {:>11.3} {:>9.3} {:>11} {:>13} {:>10.3}% {:>13} {:>12.3e}",
+            "{:>5} {:>11.3} {:>9.3} {:>11} {:>13} {:>11} {:>10.3}% {:>13} {:>12.3e}",
             r.unit,
             r.seconds * 1e3,
             r.cpu_seconds * 1e3,
             r.states,
             r.policy_bytes,
+            r.policy_bytes_rle
+                .map_or_else(|| "-".to_string(), |b| b.to_string()),
             r.value_loss * 100.0,
             r.backups,
             r.backups_per_s

@@ -8,7 +8,7 @@
 use std::{path::PathBuf, process::ExitCode};
 
 use anyhow::Context;
-use rover_compiler::solve::solve_plan;
+use rover_compiler::solve::{solve_plan_policy, RunPolicy};
 use rover_model::{mission, Grid, Mission};
 
 /// Compile the optimal policy of a mission (backward induction over the whole plan)
@@ -30,9 +30,11 @@ pub fn load_mission(path: &std::path::Path) -> anyhow::Result<Mission> {
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let m = load_mission(&args.mission)?;
     let grid = Grid::new(&m);
-    let sol = solve_plan(&m, &grid);
+    // Only the live value arrays: V*(0, ·) and the policies, not V*(i, ·) of every
+    // position (issue 3: memory).
+    let sol = solve_plan_policy(&m, &grid);
     let r0 = grid.flat(&grid.point(&m.initial()));
-    let value = sol.v_star[0][r0];
+    let value = sol.value0[r0];
     tracing::info!(
         states = sol.states,
         seconds = sol.seconds,
@@ -73,5 +75,17 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         sol.states
     );
     println!("time       {:.3} ms", sol.seconds * 1e3);
+    let dense: usize = sol.policies.iter().map(|p| p.bytes()).sum();
+    let runs: Option<(usize, usize)> = sol
+        .policies
+        .iter()
+        .map(|p| RunPolicy::from_table(p).map(|c| (c.bytes(), c.runs())))
+        .try_fold((0, 0), |acc, x| x.map(|(b, r)| (acc.0 + b, acc.1 + r)));
+    match runs {
+        Some((bytes, count)) => println!(
+            "policy     {dense} bytes at one byte per state; {bytes} bytes as {count} runs of equal decisions along r"
+        ),
+        None => println!("policy     {dense} bytes at one byte per state"),
+    }
     Ok(ExitCode::SUCCESS)
 }

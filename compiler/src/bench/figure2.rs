@@ -14,7 +14,7 @@ use serde::Serialize;
 use super::median_times;
 use crate::evaluate::evaluate_pru;
 use crate::pru::discretise;
-use crate::solve::{plan_backups, solve_plan, solve_plan_terminal, PolicyTable};
+use crate::solve::{plan_backups, solve_plan, solve_plan_terminal, PolicyTable, RunPolicy};
 
 pub const UNITS: [u64; 5] = [1, 10, 20, 40, 80];
 /// Extra units written as mission files for the mdptoolbox comparison.
@@ -165,7 +165,11 @@ pub struct SweepRow {
     /// CPU seconds (all threads) of the median run.
     pub cpu_seconds: f64,
     pub states: usize,
+    /// One byte per state (every `(l, q)` row, reachable or not).
     pub policy_bytes: usize,
+    /// The same tables with runs of equal decisions along `r` stored once
+    /// ([`RunPolicy`]); `None` if a table is too big for its u32 indices.
+    pub policy_bytes_rle: Option<usize>,
     /// `1 - V(coarse policy in the fine model) / V*(fine)` at the initial allocation.
     pub value_loss: f64,
     pub value: f64,
@@ -200,6 +204,11 @@ pub fn sweep(repeats: usize) -> Vec<SweepRow> {
             cpu_seconds,
             states: sol.states,
             policy_bytes: sol.policies.iter().map(|p| p.bytes()).sum(),
+            policy_bytes_rle: sol
+                .policies
+                .iter()
+                .map(|p| RunPolicy::from_table(p).map(|c| c.bytes()))
+                .sum(),
             value_loss: 1.0 - value / optimum,
             value,
             backups,

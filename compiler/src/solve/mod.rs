@@ -10,14 +10,20 @@ mod boxes;
 mod count;
 mod kernel;
 mod plan;
+mod runs;
 mod single;
 
 pub use boxes::{for_each_line, for_each_segment, Segment};
 pub use count::{plan_backups, pru_backups};
 pub use kernel::{accumulate_outcomes, best_line, isa_lanes, isa_name, LineModule, Tap};
-pub use plan::{solve_plan, solve_plan_with, terminal as solve_plan_terminal, PlanSolution};
+pub use plan::{
+    solve_plan, solve_plan_policy, solve_plan_with, terminal as solve_plan_terminal, PlanPolicy,
+    PlanSolution,
+};
+pub use runs::RunPolicy;
 pub use single::{
-    solve_pru, solve_pru_levels, solve_pru_tol, taps, tie_tolerance, PruLevels, TIE_RELATIVE,
+    solve_pru, solve_pru_in, solve_pru_levels, solve_pru_tol, taps, tie_tolerance, PruLevels,
+    Workspace, TIE_RELATIVE,
 };
 
 use serde::{Deserialize, Serialize};

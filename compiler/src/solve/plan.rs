@@ -1,11 +1,17 @@
 //! The whole plan, backward over activities (Theorem 2):
 //! `W_i(q, r) = weight_i * U_i(q) + V*(i+1, r)`, `V*(n, ·) = 0` (0-based positions).
+//!
+//! [`solve_plan`] keeps `V*(i, ·)` of every position (the OC controllers and the
+//! region compiler read them); [`solve_plan_policy`] keeps only what is live during
+//! backward induction — the two level arrays of the PRU being solved, its terminal and
+//! `V*(i+1, ·)` — and returns `V*(0, ·)` with the policies (what `rover solve` needs).
 
 use std::time::Instant;
 
 use rover_model::{Grid, Mission};
 
-use super::{solve_pru, PolicyTable};
+use super::single::{solve_pru_in, Workspace, TIE_RELATIVE};
+use super::PolicyTable;
 use crate::pru::{discretise, Pru};
 
 /// The optimal controller of a plan.
@@ -23,6 +29,19 @@ pub struct PlanSolution {
     pub seconds: f64,
 }
 
+/// The optimal policy of a plan and its value from the start, without the
+/// value-to-go of later positions (see [`solve_plan_policy`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlanPolicy {
+    /// `V*(0, r)` for every flat `r`.
+    pub value0: Vec<f64>,
+    pub policies: Vec<PolicyTable>,
+    /// As [`PlanSolution::states`].
+    pub states: usize,
+    /// Wall time of the solve (discretisation included), seconds.
+    pub seconds: f64,
+}
+
 /// Solve the mission's plan on `grid`.
 pub fn solve_plan(mission: &Mission, grid: &Grid) -> PlanSolution {
     let start = Instant::now();
@@ -30,6 +49,21 @@ pub fn solve_plan(mission: &Mission, grid: &Grid) -> PlanSolution {
     let mut sol = solve_plan_with(mission, &prus, grid);
     sol.seconds = start.elapsed().as_secs_f64();
     sol
+}
+
+/// [`solve_plan`] keeping only the live value arrays: the same policies and the same
+/// `V*(0, ·)`, bit for bit, with `n` fewer value arrays resident.
+pub fn solve_plan_policy(mission: &Mission, grid: &Grid) -> PlanPolicy {
+    let start = Instant::now();
+    let prus = discretise(mission, grid);
+    let mut value0 = vec![0.0; grid.len()];
+    let (policies, states) = backward_plan(mission, &prus, grid, &mut value0, |_, _| {});
+    PlanPolicy {
+        value0,
+        policies,
+        states,
+        seconds: start.elapsed().as_secs_f64(),
+    }
 }
 
 /// `W_i(q, r) = weight * U(q) + next[r]`, laid out `[q * states + r]`.
@@ -42,32 +76,94 @@ pub fn terminal(pru: &Pru, weight: f64, next: &[f64]) -> Vec<f64> {
     w
 }
 
+/// [`terminal`] into a reused buffer, writing only the rows the last level can reach
+/// (no solve reads the others; see `solve_pru_in`).
+fn terminal_into(pru: &Pru, weight: f64, next: &[f64], w: &mut Vec<f64>) {
+    let states = next.len();
+    w.resize(pru.qualities * states, 0.0);
+    let reach = &pru.reachable[pru.level_count()];
+    for (q, row) in w.chunks_exact_mut(states).enumerate() {
+        if reach[q] {
+            let u = weight * pru.reward[q];
+            for (o, v) in row.iter_mut().zip(next) {
+                *o = u + v;
+            }
+        }
+    }
+}
+
+/// `tie_tolerance(&terminal(pru, weight, next))` without building or scanning the
+/// terminal: rounding is monotone, so the smallest (largest) `fl(u_q + v_r)` over all
+/// pairs is `fl(min u + min v)` (`fl(max u + max v)`), bit for bit.
+fn terminal_tolerance(pru: &Pru, weight: f64, next: &[f64]) -> f64 {
+    let (vlo, vhi) = min_max(next.iter().copied());
+    let (ulo, uhi) = min_max(pru.reward.iter().map(|r| weight * r));
+    let (lo, hi) = (ulo + vlo, uhi + vhi);
+    if hi > lo {
+        TIE_RELATIVE * (hi - lo)
+    } else {
+        0.0
+    }
+}
+
+/// Min and max of finite values; plain comparisons so the loop vectorises.
+fn min_max(v: impl Iterator<Item = f64>) -> (f64, f64) {
+    v.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
+        (if x < lo { x } else { lo }, if x > hi { x } else { hi })
+    })
+}
+
 /// [`solve_plan`] on already discretised PRUs (`prus[a]` for activity type `a`).
 pub fn solve_plan_with(mission: &Mission, prus: &[Pru], grid: &Grid) -> PlanSolution {
     let start = Instant::now();
     let n = mission.plan.len();
-    let states = grid.len();
     let mut v_star = vec![Vec::new(); n + 1];
-    v_star[n] = vec![0.0; states];
-    let mut policies = vec![None; n];
+    v_star[n] = vec![0.0; grid.len()];
+    let mut value0 = vec![0.0; grid.len()];
+    let (policies, states) = backward_plan(mission, prus, grid, &mut value0, |i, v| {
+        v_star[i] = v.to_vec();
+    });
+    PlanSolution {
+        v_star,
+        policies,
+        states,
+        seconds: start.elapsed().as_secs_f64(),
+    }
+}
+
+/// Backward over the plan. `value` comes in as `V*(n, ·)` (zeros) and leaves as
+/// `V*(0, ·)`; `keep(i, V*(i, ·))` sees every position's values as they are made.
+/// Returns the policies and the number of decision states solved.
+fn backward_plan(
+    mission: &Mission,
+    prus: &[Pru],
+    grid: &Grid,
+    value: &mut Vec<f64>,
+    mut keep: impl FnMut(usize, &[f64]),
+) -> (Vec<PolicyTable>, usize) {
+    let n = mission.plan.len();
+    let states = grid.len();
+    let mut policies = Vec::with_capacity(n);
     let mut solved = 0usize;
+    let mut ws = Workspace::default();
+    let mut w = Vec::new();
     for i in (0..n).rev() {
         let entry = &mission.plan[i];
         let pru = &prus[entry.activity];
-        let w = terminal(pru, entry.weight, &v_star[i + 1]);
-        let sol = solve_pru(pru, grid, &w);
+        let tol = terminal_tolerance(pru, entry.weight, value);
+        debug_assert_eq!(
+            tol.to_bits(),
+            super::tie_tolerance(&terminal(pru, entry.weight, value)).to_bits()
+        );
+        terminal_into(pru, entry.weight, value, &mut w);
+        policies.push(solve_pru_in(pru, grid, &w, tol, &mut ws, value));
         solved += pru.reachable[..pru.level_count()]
             .iter()
             .map(|r| r.iter().filter(|&&x| x).count())
             .sum::<usize>()
             * states;
-        v_star[i] = sol.value0;
-        policies[i] = Some(sol.policy);
+        keep(i, value);
     }
-    PlanSolution {
-        v_star,
-        policies: policies.into_iter().map(|p| p.expect("solved")).collect(),
-        states: solved,
-        seconds: start.elapsed().as_secs_f64(),
-    }
+    policies.reverse();
+    (policies, solved)
 }

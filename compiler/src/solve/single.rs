@@ -53,12 +53,48 @@ pub fn solve_pru(pru: &Pru, grid: &Grid, terminal: &[f64]) -> PruSolution {
 /// [`tie_tolerance`]).
 pub fn solve_pru_tol(pru: &Pru, grid: &Grid, terminal: &[f64], tol: f64) -> PruSolution {
     let mut value0 = Vec::new();
-    let policy = backward(pru, grid, terminal, tol, |l, v| {
+    let policy = solve_pru_in(
+        pru,
+        grid,
+        terminal,
+        tol,
+        &mut Workspace::default(),
+        &mut value0,
+    );
+    PruSolution { value0, policy }
+}
+
+/// The two level value arrays of a backward pass, kept between solves so that a plan
+/// solve allocates (and page-faults) them once instead of once per activity.
+#[derive(Debug, Default)]
+pub struct Workspace {
+    bufs: [Vec<f64>; 2],
+}
+
+/// [`solve_pru_tol`] reusing `ws`; `V_0(0, ·)` is written into `value0` (resized to
+/// the grid). Unreachable rows of the level arrays are left as they are (stale values
+/// from an earlier solve): no reachable row ever reads them, because every outcome of
+/// a reachable `(l, q)` lands on a reachable `(l + 1, q')` (that is how
+/// [`crate::pru::Pru::reachable`] is built) and skip lands on `q = 0`.
+pub fn solve_pru_in(
+    pru: &Pru,
+    grid: &Grid,
+    terminal: &[f64],
+    tol: f64,
+    ws: &mut Workspace,
+    value0: &mut Vec<f64>,
+) -> PolicyTable {
+    let states = grid.len();
+    let mut got = false;
+    let policy = backward(pru, grid, terminal, tol, ws, false, |l, v| {
         if l == 0 {
-            value0 = v[..grid.len()].to_vec();
+            value0.clear();
+            value0.extend_from_slice(&v[..states]);
+            got = true;
         }
     });
-    PruSolution { value0, policy }
+    debug_assert!(got, "level 0 is always seen");
+    policy
 }
 
 /// Like [`solve_pru`] but keeps the values of every level.
@@ -66,19 +102,29 @@ pub fn solve_pru_levels(pru: &Pru, grid: &Grid, terminal: &[f64]) -> PruLevels {
     let levels = pru.level_count();
     let mut values = vec![Vec::new(); levels + 1];
     values[levels] = terminal.to_vec();
-    let policy = backward(pru, grid, terminal, tie_tolerance(terminal), |l, v| {
-        values[l] = v.to_vec()
-    });
+    let policy = backward(
+        pru,
+        grid,
+        terminal,
+        tie_tolerance(terminal),
+        &mut Workspace::default(),
+        true,
+        |l, v| values[l] = v.to_vec(),
+    );
     PruLevels { values, policy }
 }
 
 /// The backward pass; `seen(l, values_l)` is called for each level `l < L` as soon as
-/// it is computed (only two value arrays are live at any time).
+/// it is computed (only two value arrays are live at any time). With
+/// `zero_unreachable`, unreachable rows are set to 0 (callers that expose whole level
+/// arrays); otherwise they are not touched.
 fn backward(
     pru: &Pru,
     grid: &Grid,
     terminal: &[f64],
     tol: f64,
+    ws: &mut Workspace,
+    zero_unreachable: bool,
     mut seen: impl FnMut(usize, &[f64]),
 ) -> PolicyTable {
     let states = grid.len();
@@ -90,21 +136,22 @@ fn backward(
         seen(0, terminal);
         return policy;
     }
-    // Only two value arrays are live; the terminal is read in place for the last level.
-    let mut bufs: [Vec<f64>; 2] = [vec![0.0; nq * states], Vec::new()];
+    for b in &mut ws.bufs {
+        // A fresh buffer is zeroed; a reused one keeps its (never read) stale rows.
+        b.resize(nq * states, 0.0);
+    }
     for l in (0..levels).rev() {
         let level_policy = &mut policy.table[l * nq * states..(l + 1) * nq * states];
         let reach = &pru.reachable[l];
-        let (a, b) = bufs.split_at_mut(1);
+        let (a, b) = ws.bufs.split_at_mut(1);
         // cur = bufs[0], next = bufs[1] (the level just solved) or the terminal
-        if a[0].is_empty() {
-            a[0] = vec![0.0; nq * states];
-        }
-        let cur: &mut Vec<f64> = &mut a[0];
+        let cur: &mut [f64] = &mut a[0];
         let next: &[f64] = if l + 1 == levels { terminal } else { &b[0] };
         let work = |(q, (row, pol)): (usize, (&mut [f64], &mut [u8]))| {
             if !reach[q] {
-                row.fill(0.0);
+                if zero_unreachable {
+                    row.fill(0.0);
+                }
                 return;
             }
             let modules = pru.levels[l].modules.iter().map(|m| &m.branches[q]);
@@ -123,7 +170,7 @@ fn backward(
                 .for_each(work);
         }
         seen(l, cur);
-        bufs.swap(0, 1);
+        ws.bufs.swap(0, 1);
     }
     policy
 }
