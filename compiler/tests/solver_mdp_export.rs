@@ -2,12 +2,13 @@
 //! same problem: finite-horizon backward induction on the exported file (written here
 //! as plainly as the toolbox does it: `V <- max_a R[:, a] + P_a V`, `N` times) gives
 //! `V*(0, r0)`. Also: the lean plan solve (`solve_plan_policy`, only live value arrays)
-//! gives the same policies and `V*(0, ·)` bit for bit as `solve_plan`.
+//! gives the same policies and `V*(0, ·)` bit for bit as `solve_plan`, and so does the
+//! one that holds its policies as runs along r (`solve_plan_runs`).
 
 mod solver_common;
 
 use rover_compiler::bench::mdp_export;
-use rover_compiler::solve::{solve_plan, solve_plan_policy};
+use rover_compiler::solve::{solve_plan, solve_plan_policy, solve_plan_runs};
 use rover_model::Grid;
 use solver_common::{close, random_mission, random_mission_shaped};
 
@@ -154,5 +155,15 @@ fn lean_plan_solve_equals_the_full_one() {
             .zip(&full.v_star[0])
             .all(|(a, b)| a.to_bits() == b.to_bits());
         assert!(same, "seed {seed}: V*(0, ·) differs");
+        let runs = solve_plan_runs(&m, &grid).expect("small grid");
+        assert_eq!(runs.value0, lean.value0, "seed {seed}");
+        for (r, d) in runs.policies.iter().zip(&full.policies) {
+            assert_eq!(
+                &r.to_table(),
+                d,
+                "seed {seed}: runs decode to the dense table"
+            );
+            assert!(r.bytes() <= 4 * (d.levels * d.qualities + 1) + 5 * d.bytes());
+        }
     }
 }

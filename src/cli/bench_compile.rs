@@ -3,7 +3,8 @@
 //! fraction of the machine's f64 FMA peak and peak memory. Each figure is the median of
 //! `--repeats` runs. The plot (`figure2.svg`) and the generated instances as mission
 //! files (`figure2-unit<U>.toml`, fed to `rover solve` and bench/mdptoolbox_compare.py)
-//! go to `--out` (default `target/bench-compile`).
+//! go to `--out` (default `target/bench-compile`), with the scaling instances
+//! (`bench-plan-<n>.toml`, `bench-resources-<k>.toml`) for runs outside this process.
 //!
 //! `--export-mdp FILE --mission M` writes mission M flattened to an explicit MDP
 //! (format: rover_compiler::bench::mdp_export) and exits.
@@ -63,6 +64,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             toml_out::mission_toml(&figure2::coarse_mission(&fine, u)),
         )
         .with_context(|| format!("writing {}", path.display()))?;
+    }
+    for (stem, m) in scaling::instances() {
+        let path = args.out.join(format!("{stem}.toml"));
+        fs::write(&path, toml_out::mission_toml(&m))
+            .with_context(|| format!("writing {}", path.display()))?;
     }
     let peak = machine::peak();
     let rows = figure2::sweep(args.repeats);

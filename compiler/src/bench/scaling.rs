@@ -132,6 +132,27 @@ fn measure(case: &str, m: &Mission, repeats: usize) -> ScalingRow {
 /// Grid points per resource for the resource sweep (about 2k, 22k, 64k states).
 const POINTS: [u64; 3] = [2001, 150, 40];
 
+/// The scaling instances as `(file stem, mission)`, for `rover solve` and memory
+/// measurements outside this process (`bench-plan-<n>`, `bench-resources-<k>`).
+pub fn instances() -> Vec<(String, Mission)> {
+    let mut v: Vec<(String, Mission)> = [10, 100, 1000]
+        .into_iter()
+        .map(|n| {
+            (
+                format!("bench-plan-{n}"),
+                generated_mission(n, 2, POINTS[1]),
+            )
+        })
+        .collect();
+    for k in 1..=3 {
+        v.push((
+            format!("bench-resources-{k}"),
+            generated_mission(100, k, POINTS[k - 1]),
+        ));
+    }
+    v
+}
+
 pub fn scaling(repeats: usize) -> Vec<ScalingRow> {
     let mut rows = Vec::new();
     for n in [10, 100, 1000] {

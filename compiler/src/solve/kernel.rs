@@ -209,11 +209,25 @@ fn best_line_generic<const FMA: bool>(
         c += 8;
     }
     if c < len {
-        scalar(next, line_start, c, len, mods, tol, row, pol, madd::<FMA>);
+        if len >= 8 {
+            // The tail as one more block that overlaps the previous one: the states
+            // computed twice get the same values (same sums in the same order), and
+            // short lines (31 points: 3 blocks + 7) no longer run a scalar tail.
+            block::<FMA, 8>(next, line_start, len - 8, mods, tol, row, pol);
+        } else {
+            scalar(next, line_start, c, len, mods, tol, row, pol, madd::<FMA>);
+        }
     }
 }
 
 /// States `c .. c + B` of the line, in registers.
+///
+/// A module admissible only from inside the block (`c < lo < c + B`) is still summed
+/// for the whole block when every tap's source block lies inside `next` (the sums
+/// below `lo` read other states' values and are discarded: those lanes are set to
+/// `-inf` before the comparison, so they never win, exactly as if the module had been
+/// skipped there); otherwise its admissible states are summed one by one. Either way
+/// modules are compared in index order per state, so the tie rule stays exact.
 #[inline(always)]
 fn block<const FMA: bool, const B: usize>(
     next: &[f64],
@@ -227,19 +241,33 @@ fn block<const FMA: bool, const B: usize>(
     let at = line_start + c;
     let mut best: [f64; B] = next[at..at + B].try_into().expect("block");
     let mut arg = [0u8; B];
-    let mut partial = false;
     for (j, m) in mods.iter().enumerate() {
-        if m.lo > c {
-            partial |= m.lo < c + B;
+        if m.lo >= c + B {
             continue;
         }
         let mut a = [0.0f64; B];
-        for tap in m.taps {
-            let s = (tap.base + at as isize) as usize;
-            let src: &[f64; B] = next[s..s + B].try_into().expect("block");
-            for t in 0..B {
-                a[t] = madd::<FMA>(tap.p, src[t], a[t]);
+        let inside = |tap: &Tap| {
+            let s = tap.base + at as isize;
+            s >= 0 && s as usize + B <= next.len()
+        };
+        if m.lo <= c || m.taps.iter().all(inside) {
+            for tap in m.taps {
+                let s = (tap.base + at as isize) as usize;
+                let src: &[f64; B] = next[s..s + B].try_into().expect("block");
+                for t in 0..B {
+                    a[t] = madd::<FMA>(tap.p, src[t], a[t]);
+                }
             }
+        } else {
+            for (t, acc) in a.iter_mut().enumerate().skip(m.lo - c) {
+                for tap in m.taps {
+                    let s = (tap.base + (at + t) as isize) as usize;
+                    *acc = madd::<FMA>(tap.p, next[s], *acc);
+                }
+            }
+        }
+        if m.lo > c {
+            a[..m.lo - c].fill(f64::NEG_INFINITY);
         }
         let jj = (j + 1) as u8;
         for t in 0..B {
@@ -250,11 +278,6 @@ fn block<const FMA: bool, const B: usize>(
     }
     row[c..c + B].copy_from_slice(&best);
     pol[c..c + B].copy_from_slice(&arg);
-    if partial {
-        // Modules admissible from inside the block: redo the block state by state,
-        // in module order, so the tie rule stays exact.
-        scalar(next, line_start, c, c + B, mods, tol, row, pol, madd::<FMA>);
-    }
 }
 
 /// States `from .. to` of the line one at a time (block tails and partial blocks).

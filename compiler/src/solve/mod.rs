@@ -17,8 +17,8 @@ pub use boxes::{for_each_line, for_each_segment, Segment};
 pub use count::{plan_backups, pru_backups};
 pub use kernel::{accumulate_outcomes, best_line, isa_lanes, isa_name, LineModule, Tap};
 pub use plan::{
-    solve_plan, solve_plan_policy, solve_plan_with, terminal as solve_plan_terminal, PlanPolicy,
-    PlanSolution,
+    solve_plan, solve_plan_policy, solve_plan_runs, solve_plan_with,
+    terminal as solve_plan_terminal, PlanPolicy, PlanRuns, PlanSolution,
 };
 pub use runs::RunPolicy;
 pub use single::{

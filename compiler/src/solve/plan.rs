@@ -11,7 +11,7 @@ use std::time::Instant;
 use rover_model::{Grid, Mission};
 
 use super::single::{solve_pru_in, Workspace, TIE_RELATIVE};
-use super::PolicyTable;
+use super::{PolicyTable, RunPolicy};
 use crate::pru::{discretise, Pru};
 
 /// The optimal controller of a plan.
@@ -42,6 +42,16 @@ pub struct PlanPolicy {
     pub seconds: f64,
 }
 
+/// [`PlanPolicy`] with each policy table compressed to runs along `r` as soon as it
+/// is made ([`RunPolicy`]), so at most one dense table is resident.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlanRuns {
+    pub value0: Vec<f64>,
+    pub policies: Vec<RunPolicy>,
+    pub states: usize,
+    pub seconds: f64,
+}
+
 /// Solve the mission's plan on `grid`.
 pub fn solve_plan(mission: &Mission, grid: &Grid) -> PlanSolution {
     let start = Instant::now();
@@ -57,13 +67,51 @@ pub fn solve_plan_policy(mission: &Mission, grid: &Grid) -> PlanPolicy {
     let start = Instant::now();
     let prus = discretise(mission, grid);
     let mut value0 = vec![0.0; grid.len()];
-    let (policies, states) = backward_plan(mission, &prus, grid, &mut value0, |_, _| {});
+    let mut policies = Vec::with_capacity(mission.plan.len());
+    let states = backward_plan(
+        mission,
+        &prus,
+        grid,
+        &mut value0,
+        |_, _| {},
+        |p| policies.push(p),
+    );
+    policies.reverse();
     PlanPolicy {
         value0,
         policies,
         states,
         seconds: start.elapsed().as_secs_f64(),
     }
+}
+
+/// [`solve_plan_policy`] keeping the policies as runs ([`PlanRuns`]); `None` if the
+/// grid has more states than the runs' u32 indices hold.
+pub fn solve_plan_runs(mission: &Mission, grid: &Grid) -> Option<PlanRuns> {
+    u32::try_from(grid.len()).ok()?;
+    let start = Instant::now();
+    let prus = discretise(mission, grid);
+    let mut value0 = vec![0.0; grid.len()];
+    let mut policies = Vec::with_capacity(mission.plan.len());
+    let mut fits = true;
+    let states = backward_plan(
+        mission,
+        &prus,
+        grid,
+        &mut value0,
+        |_, _| {},
+        |p| match RunPolicy::from_table(&p) {
+            Some(r) => policies.push(r),
+            None => fits = false,
+        },
+    );
+    policies.reverse();
+    fits.then(|| PlanRuns {
+        value0,
+        policies,
+        states,
+        seconds: start.elapsed().as_secs_f64(),
+    })
 }
 
 /// `W_i(q, r) = weight * U(q) + next[r]`, laid out `[q * states + r]`.
@@ -120,9 +168,16 @@ pub fn solve_plan_with(mission: &Mission, prus: &[Pru], grid: &Grid) -> PlanSolu
     let mut v_star = vec![Vec::new(); n + 1];
     v_star[n] = vec![0.0; grid.len()];
     let mut value0 = vec![0.0; grid.len()];
-    let (policies, states) = backward_plan(mission, prus, grid, &mut value0, |i, v| {
-        v_star[i] = v.to_vec();
-    });
+    let mut policies = Vec::with_capacity(n);
+    let states = backward_plan(
+        mission,
+        prus,
+        grid,
+        &mut value0,
+        |i, v| v_star[i] = v.to_vec(),
+        |p| policies.push(p),
+    );
+    policies.reverse();
     PlanSolution {
         v_star,
         policies,
@@ -132,18 +187,19 @@ pub fn solve_plan_with(mission: &Mission, prus: &[Pru], grid: &Grid) -> PlanSolu
 }
 
 /// Backward over the plan. `value` comes in as `V*(n, ·)` (zeros) and leaves as
-/// `V*(0, ·)`; `keep(i, V*(i, ·))` sees every position's values as they are made.
-/// Returns the policies and the number of decision states solved.
+/// `V*(0, ·)`; `keep(i, V*(i, ·))` sees every position's values as they are made and
+/// `store` every position's policy, last position first. Returns the number of
+/// decision states solved.
 fn backward_plan(
     mission: &Mission,
     prus: &[Pru],
     grid: &Grid,
     value: &mut Vec<f64>,
     mut keep: impl FnMut(usize, &[f64]),
-) -> (Vec<PolicyTable>, usize) {
+    mut store: impl FnMut(PolicyTable),
+) -> usize {
     let n = mission.plan.len();
     let states = grid.len();
-    let mut policies = Vec::with_capacity(n);
     let mut solved = 0usize;
     let mut ws = Workspace::default();
     let mut w = Vec::new();
@@ -156,7 +212,7 @@ fn backward_plan(
             super::tie_tolerance(&terminal(pru, entry.weight, value)).to_bits()
         );
         terminal_into(pru, entry.weight, value, &mut w);
-        policies.push(solve_pru_in(pru, grid, &w, tol, &mut ws, value));
+        store(solve_pru_in(pru, grid, &w, tol, &mut ws, value));
         solved += pru.reachable[..pru.level_count()]
             .iter()
             .map(|r| r.iter().filter(|&&x| x).count())
@@ -164,6 +220,5 @@ fn backward_plan(
             * states;
         keep(i, value);
     }
-    policies.reverse();
-    (policies, solved)
+    solved
 }
