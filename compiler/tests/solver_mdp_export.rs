@@ -8,7 +8,10 @@
 mod solver_common;
 
 use rover_compiler::bench::mdp_export;
-use rover_compiler::solve::{solve_plan, solve_plan_policy, solve_plan_runs};
+use rover_compiler::pru::discretise;
+use rover_compiler::solve::{
+    solve_plan, solve_plan_policy, solve_plan_runs, solve_plan_terminal, solve_pru,
+};
 use rover_model::Grid;
 use solver_common::{close, random_mission, random_mission_shaped};
 
@@ -155,6 +158,21 @@ fn lean_plan_solve_equals_the_full_one() {
             .zip(&full.v_star[0])
             .all(|(a, b)| a.to_bits() == b.to_bits());
         assert!(same, "seed {seed}: V*(0, ·) differs");
+        // The plan solve computes the near-tie tolerance without scanning the terminal;
+        // solving each position alone from its full terminal (scanned) must agree.
+        let prus = discretise(&m, &grid);
+        for (i, e) in m.plan.iter().enumerate() {
+            let pru = &prus[e.activity];
+            let w = solve_plan_terminal(pru, e.weight, &full.v_star[i + 1]);
+            let alone = solve_pru(pru, &grid, &w);
+            assert_eq!(alone.policy, full.policies[i], "seed {seed}, position {i}");
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(
+                bits(&alone.value0),
+                bits(&full.v_star[i]),
+                "seed {seed}, position {i}"
+            );
+        }
         let runs = solve_plan_runs(&m, &grid).expect("small grid");
         assert_eq!(runs.value0, lean.value0, "seed {seed}");
         for (r, d) in runs.policies.iter().zip(&full.policies) {

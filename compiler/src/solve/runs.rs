@@ -30,6 +30,16 @@ pub struct RunPolicy {
 impl RunPolicy {
     /// Compress a table (`None` if a count does not fit the u32 indices).
     pub fn from_table(t: &PolicyTable) -> Option<RunPolicy> {
+        RunPolicy::from_table_known(t, |_| false)
+    }
+
+    /// [`RunPolicy::from_table`] where `all_skip(k)` says row `k = l * qualities + q`
+    /// is known to hold only skip (unreachable rows): it becomes one run without being
+    /// read (its pages were never touched; reading them would fault them in).
+    pub fn from_table_known(
+        t: &PolicyTable,
+        all_skip: impl Fn(usize) -> bool,
+    ) -> Option<RunPolicy> {
         let rows = t.levels * t.qualities;
         u32::try_from(t.states).ok()?;
         let mut p = RunPolicy {
@@ -41,17 +51,19 @@ impl RunPolicy {
             values: Vec::new(),
         };
         p.row_start.push(0);
-        for row in t.table.chunks_exact(t.states.max(1)).take(rows) {
-            let mut r = 0;
-            while r < row.len() {
-                let v = row[r];
-                let len = row[r..]
-                    .iter()
-                    .position(|&x| x != v)
-                    .unwrap_or(row.len() - r);
-                r += len;
-                p.ends.push(r as u32);
-                p.values.push(v);
+        for (k, row) in t.table.chunks_exact(t.states.max(1)).take(rows).enumerate() {
+            if all_skip(k) {
+                debug_assert!(row.iter().all(|&x| x == 0));
+                p.ends.push(row.len() as u32);
+                p.values.push(0);
+            } else {
+                let mut r = 0;
+                while r < row.len() {
+                    let v = row[r];
+                    r += run_length(&row[r..], v);
+                    p.ends.push(r as u32);
+                    p.values.push(v);
+                }
             }
             p.row_start.push(u32::try_from(p.ends.len()).ok()?);
         }
@@ -96,6 +108,25 @@ impl RunPolicy {
     }
 }
 
+/// Length of the run of `v` at the start of `s` (`s[0] == v`), eight bytes at a time.
+fn run_length(s: &[u8], v: u8) -> usize {
+    let pattern = u64::from_ne_bytes([v; 8]);
+    let mut n = 0;
+    let mut chunks = s.chunks_exact(8);
+    for c in &mut chunks {
+        let x = u64::from_le_bytes(c.try_into().expect("8 bytes")) ^ pattern;
+        if x != 0 {
+            return n + (x.trailing_zeros() / 8) as usize;
+        }
+        n += 8;
+    }
+    n + chunks
+        .remainder()
+        .iter()
+        .position(|&x| x != v)
+        .unwrap_or(chunks.remainder().len())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -116,6 +147,10 @@ mod tests {
                 }
             }
         }
+        let long: Vec<u8> = (0..300).map(|i| (i / 37 % 3) as u8).collect();
+        let mut t2 = PolicyTable::new(1, 1, long.len());
+        t2.table.copy_from_slice(&long);
+        assert_eq!(RunPolicy::from_table(&t2).expect("fits").to_table(), t2);
         // 5 rows of 4 runs, one row of 1 run
         assert_eq!(p.runs(), 21);
         assert_eq!(p.bytes(), 7 * 4 + 21 * 5);
