@@ -155,16 +155,26 @@ def main():
     args = ap.parse_args()
     results = []
     for mission in args.missions:
+        limit = args.max_gb * 2**30 if args.max_gb else 0.6 * mem_available()
+        shape = json.loads(subprocess.run(
+            [args.rover, "bench", "compile", "--export-mdp", "-", "--shape-only", "--mission", mission],
+            check=True, capture_output=True, text=True).stdout)
+        states, actions, horizon = shape["states"], shape["actions"], shape["horizon"]
+        # Before exporting: V and the policy alone (S x N each) decide most cases.
+        need = toolbox_bytes(states, actions, horizon, 0)
+        row = {"mission": mission, "states": states, "actions": actions, "horizon": horizon}
+        if need > limit:
+            row["skipped"] = f"toolbox would need > {need / 2**30:.1f} GiB, limit {limit / 2**30:.1f} GiB"
+            results.append(row)
+            print(f"# {mission}: skipped, {row['skipped']}", file=sys.stderr)
+            continue
         with tempfile.TemporaryDirectory(dir=os.environ.get("TMPDIR", "/tmp")) as d:
             mdp_file = os.path.join(d, "mdp.bin")
             subprocess.run([args.rover, "bench", "compile", "--export-mdp", mdp_file, "--mission", mission],
                            check=True, stderr=subprocess.DEVNULL)
-            states, actions, horizon, initial = read_header(mdp_file)
             nnz_est = (os.path.getsize(mdp_file) - 40 - states * actions * 8 - actions * (8 + 8 * (states + 1))) // 12
             need = toolbox_bytes(states, actions, horizon, nnz_est)
-            limit = args.max_gb * 2**30 if args.max_gb else 0.6 * mem_available()
-            row = {"mission": mission, "states": states, "actions": actions, "horizon": horizon,
-                   "transitions": int(nnz_est), "toolbox_bytes_estimate": int(need)}
+            row.update({"transitions": int(nnz_est), "toolbox_bytes_estimate": int(need)})
             if need > limit:
                 row["skipped"] = f"toolbox would need ~{need / 2**30:.1f} GiB, limit {limit / 2**30:.1f} GiB"
                 results.append(row)
@@ -185,7 +195,8 @@ def main():
             "mdptoolbox_value": tool_value, "rover_value": rover_value, "values_agree": agree,
         })
         results.append(row)
-        print(f"# {mission}: toolbox {tool_s:.4f} s, rover {rover_s:.4f} s, {tool_s / rover_s:.1f}x", file=sys.stderr)
+        print(f"# {mission}: toolbox {tool_s:.4f} s (cpu {tool_cpu:.4f}), rover {rover_s:.4f} s (cpu {rover_cpu:.4f}),"
+              f" {tool_s / rover_s:.1f}x wall, {row['ratio_cpu'] or 0:.1f}x cpu", file=sys.stderr)
     env = {"mdptoolbox_hiive": toolbox_version(), "numpy": np.__version__, "scipy": scipy.__version__,
            "python": sys.version.split()[0], "loadavg": open("/proc/loadavg").read().strip(),
            "rover_repeats": args.repeats, "tool_repeats": args.tool_repeats, "target_ratio": args.target}

@@ -35,6 +35,10 @@ pub struct Args {
     /// Mission file for --export-mdp.
     #[arg(long, hide = true)]
     pub mission: Option<PathBuf>,
+    /// With --export-mdp: print the flattened MDP's shape as JSON (`states`,
+    /// `actions`, `horizon`) and write nothing (lets a caller check memory first).
+    #[arg(long, hide = true)]
+    pub shape_only: bool,
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
@@ -42,6 +46,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         let m = super::solve::load_mission(mission)?;
         let grid = Grid::new(&m);
         let mdp = mdp_export::flatten(&m, &grid).context("flattening the mission")?;
+        if args.shape_only {
+            let shape = serde_json::json!({
+                "states": mdp.states, "actions": mdp.actions, "horizon": mdp.horizon,
+            });
+            println!("{shape}");
+            return Ok(ExitCode::SUCCESS);
+        }
         let f = fs::File::create(file).with_context(|| format!("creating {}", file.display()))?;
         let nnz = mdp_export::write(&mdp, &mut BufWriter::new(f))
             .with_context(|| format!("writing {}", file.display()))?;
