@@ -9,7 +9,7 @@ use serde::Serialize;
 
 use super::{machine::peak_rss_bytes, median_times};
 use crate::pru::discretise;
-use crate::solve::{plan_backups, solve_plan};
+use crate::solve::{plan_backups, solve_plan_policy, solve_plan_runs};
 
 #[derive(Debug, Clone, Serialize)]
 pub struct ScalingRow {
@@ -23,7 +23,8 @@ pub struct ScalingRow {
     pub states: usize,
     pub backups: u64,
     pub backups_per_s: f64,
-    /// Peak RSS of the whole process after this row (monotone over the run).
+    /// Peak RSS of the whole process after this row (monotone over the run; the
+    /// solves keep only live value arrays and hold policies as runs, like `rover solve`).
     pub peak_rss_bytes: u64,
 }
 
@@ -113,7 +114,12 @@ pub fn sol_of(n: usize) -> Mission {
 
 fn measure(case: &str, m: &Mission, repeats: usize) -> ScalingRow {
     let grid = Grid::new(m);
-    let (seconds, cpu_seconds, sol) = median_times(repeats, || solve_plan(m, &grid));
+    // What `rover solve` does: only the live value arrays, policies held as runs.
+    let (seconds, cpu_seconds, states) = median_times(repeats, || {
+        solve_plan_runs(m, &grid)
+            .map(|s| s.states)
+            .unwrap_or_else(|| solve_plan_policy(m, &grid).states)
+    });
     let backups = plan_backups(m, &discretise(m, &grid), &grid);
     ScalingRow {
         case: case.into(),
@@ -122,7 +128,7 @@ fn measure(case: &str, m: &Mission, repeats: usize) -> ScalingRow {
         grid_states: grid.len(),
         seconds,
         cpu_seconds,
-        states: sol.states,
+        states,
         backups,
         backups_per_s: backups as f64 / seconds,
         peak_rss_bytes: peak_rss_bytes(),
