@@ -3,7 +3,8 @@
 //! fraction of the machine's f64 FMA peak and peak memory. Each figure is the median of
 //! `--repeats` runs. The plot (`figure2.svg`) and the generated instances as mission
 //! files (`figure2-unit<U>.toml`, fed to `rover solve` and bench/mdptoolbox_compare.py)
-//! go to `--out` (default `target/bench-compile`).
+//! go to `--out` (default `target/bench-compile`), with the scaling instances
+//! (`bench-plan-<n>.toml`, `bench-resources-<k>.toml`) for runs outside this process.
 //!
 //! `--export-mdp FILE --mission M` writes mission M flattened to an explicit MDP
 //! (format: rover_compiler::bench::mdp_export) and exits.
@@ -34,14 +35,26 @@ pub struct Args {
     /// Mission file for --export-mdp.
     #[arg(long, hide = true)]
     pub mission: Option<PathBuf>,
+    /// With --export-mdp: print the flattened MDP's shape as JSON (`states`,
+    /// `actions`, `horizon`) and write nothing (lets a caller check memory first).
+    #[arg(long, hide = true)]
+    pub shape_only: bool,
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if let (Some(file), Some(mission)) = (&args.export_mdp, &args.mission) {
         let m = super::solve::load_mission(mission)?;
-        let mdp = mdp_export::flatten(&m, &Grid::new(&m));
+        let grid = Grid::new(&m);
+        let mdp = mdp_export::flatten(&m, &grid).context("flattening the mission")?;
+        if args.shape_only {
+            let shape = serde_json::json!({
+                "states": mdp.states, "actions": mdp.actions, "horizon": mdp.horizon,
+            });
+            println!("{shape}");
+            return Ok(ExitCode::SUCCESS);
+        }
         let f = fs::File::create(file).with_context(|| format!("creating {}", file.display()))?;
-        mdp_export::write(&mdp, &mut BufWriter::new(f))
+        let nnz = mdp_export::write(&mdp, &mut BufWriter::new(f))
             .with_context(|| format!("writing {}", file.display()))?;
         eprintln!(
             "wrote {}: {} states, {} actions, horizon {}, {} transitions",
@@ -49,7 +62,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             mdp.states,
             mdp.actions,
             mdp.horizon,
-            mdp.transitions.len()
+            nnz
         );
         return Ok(ExitCode::SUCCESS);
     }
@@ -62,6 +75,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             toml_out::mission_toml(&figure2::coarse_mission(&fine, u)),
         )
         .with_context(|| format!("writing {}", path.display()))?;
+    }
+    for (stem, m) in scaling::instances() {
+        let path = args.out.join(format!("{stem}.toml"));
+        fs::write(&path, toml_out::mission_toml(&m))
+            .with_context(|| format!("writing {}", path.display()))?;
     }
     let peak = machine::peak();
     let rows = figure2::sweep(args.repeats);
@@ -93,17 +111,27 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     println!("Figure 2 sweep: 1 PRU, 3 levels x (5 modules + skip), 10,000 time units, 101 qualities (median of {})", args.repeats);
     println!(
-        "{:>5} {:>11} {:>9} {:>11} {:>13} {:>11} {:>13} {:>12}",
-        "unit", "ms", "cpu ms", "states", "policy bytes", "value loss", "backups", "backups/s"
+        "{:>5} {:>11} {:>9} {:>11} {:>13} {:>11} {:>11} {:>13} {:>12}",
+        "unit",
+        "ms",
+        "cpu ms",
+        "states",
+        "policy bytes",
+        "rle bytes",
+        "value loss",
+        "backups",
+        "backups/s"
     );
     for r in &rows {
         println!(
-            "{:>5} {:>11.3} {:>9.3} {:>11} {:>13} {:>10.3}% {:>13} {:>12.3e}",
+            "{:>5} {:>11.3} {:>9.3} {:>11} {:>13} {:>11} {:>10.3}% {:>13} {:>12.3e}",
             r.unit,
             r.seconds * 1e3,
             r.cpu_seconds * 1e3,
             r.states,
             r.policy_bytes,
+            r.policy_bytes_rle
+                .map_or_else(|| "-".to_string(), |b| b.to_string()),
             r.value_loss * 100.0,
             r.backups,
             r.backups_per_s
