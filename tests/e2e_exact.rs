@@ -87,19 +87,14 @@ fn repair_order() {
     check("repair-order");
 }
 
-// Task graphs and partially ordered plans: solved offline by rover_compiler::ext
-// (`rover solve`/`evaluate`); not run by the process set (unbounded retries are
-// checked by tests/e2e_ext.rs).
+// Partially ordered plans run in one fixed order chosen at start; ext-partial is
+// checked against that order's exact value by tests/e2e_ext.rs
+// (`partial_order_runs_its_best_fixed_order`). Task graphs: solved offline by
+// rover_compiler::ext (`rover solve`/`evaluate`); not run by the process set yet.
 #[test]
 #[ignore = "extension mission: not supported by the process set yet"]
 fn ext_graph() {
     check("ext-graph");
-}
-
-#[test]
-#[ignore = "extension mission: not supported by the process set yet"]
-fn ext_partial() {
-    check("ext-partial");
 }
 
 /// Missions added to missions/ later must be listed above.

@@ -132,6 +132,92 @@ fn unbounded_retries_match_the_exact_extended_value() {
     assert!(s["extensions"]["retries"].as_u64().unwrap() > 0, "{s}");
 }
 
+/// A partially ordered plan runs in one fixed order chosen at start by `rover up`: the
+/// order reported is legal and is the best of every linear extension (each solved
+/// exactly here, independently), the journal follows it, and the Monte-Carlo mean of
+/// 400 runs lies within 4 standard errors of that order's exact value (the policy the
+/// process set actually runs), which is reported next to the dynamic optimum.
+#[test]
+fn partial_order_runs_its_best_fixed_order() {
+    use rover_compiler::ext::structured::{self, Activities, Method};
+    let dir = run_dir("ext-partial");
+    let path = root().join("missions/ext-partial.toml");
+    let s = up(
+        &[
+            path.to_str().unwrap(),
+            "--policy",
+            "exact",
+            "--runs",
+            "400",
+            "--seed",
+            "11",
+        ],
+        &dir,
+    );
+    let po = &s["partial_order"];
+    let order: Vec<usize> = po["positions"]
+        .as_array()
+        .unwrap_or_else(|| panic!("no partial_order in {s}"))
+        .iter()
+        .map(|v| v.as_u64().unwrap() as usize)
+        .collect();
+    let (m, ext) = rover_model::mission::load_extended(&path).unwrap();
+    let porder = ext.order.clone().unwrap();
+    let acts = Activities::new(&m, &ext).unwrap();
+    let n = m.plan.len();
+    let all = structured::linear_extensions(&porder, n, 5040).unwrap();
+    assert!(all.contains(&order), "{order:?} is not a legal order");
+    let value = |o: &[usize]| {
+        structured::solve_order(&m, &acts, o, Method::Exact)
+            .unwrap()
+            .value
+    };
+    let run_value = value(&order);
+    let best = all
+        .iter()
+        .map(|o| value(o))
+        .fold(f64::NEG_INFINITY, f64::max);
+    let dynamic = structured::solve_partial(&m, &acts, &porder).unwrap().value;
+    assert!(
+        (run_value - best).abs() < 1e-9,
+        "{run_value} vs best {best}"
+    );
+    assert!(run_value <= dynamic + 1e-9);
+    let (mean, se, ev) = (
+        f(&s, "mean_reward"),
+        f(&s, "stderr"),
+        f(&s, "expected_value"),
+    );
+    eprintln!(
+        "ext-partial: order {order:?}, mean {mean:.4} ± {se:.4}, exact value of the order {run_value:.4}, dynamic optimum {dynamic:.4}, file order {:.4}, z = {:.2}",
+        value(&(0..n).collect::<Vec<_>>()),
+        (mean - run_value) / se.max(1e-12)
+    );
+    assert!((ev - run_value).abs() < 1e-9, "summary {ev} vs {run_value}");
+    assert!((f(po, "order_value") - run_value).abs() < 1e-9, "{po}");
+    assert!((f(po, "dynamic_optimum") - dynamic).abs() < 1e-9, "{po}");
+    assert_eq!(s["runs"].as_u64(), Some(400));
+    assert!(
+        (mean - run_value).abs() <= 4.0 * se + 1e-9,
+        "mean {mean} vs {run_value}, stderr {se}"
+    );
+    // The journal runs the entries in that order, every position once per episode.
+    let records = journal(&dir);
+    let j = from_journal(&records);
+    assert_eq!(j.rewards.len(), 400);
+    assert_eq!(s["decisions"].as_u64(), Some(j.decisions));
+    let want: Vec<u32> = order.iter().map(|&i| m.plan[i].activity as u32).collect();
+    let mut seen = std::collections::HashMap::new();
+    for r in &records {
+        if let Record::Step(st) = r {
+            assert_eq!(st.activity, want[st.position as usize], "{st:?}");
+            *seen.entry(st.episode).or_insert(0u32) |= 1 << st.position;
+        }
+    }
+    assert_eq!(seen.len(), 400);
+    assert!(seen.values().all(|&m| m == (1 << n) - 1));
+}
+
 #[test]
 fn regions_policy_is_refused_on_an_extension_file() {
     let path = root().join("missions/ext-retry.toml");

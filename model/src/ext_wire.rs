@@ -192,6 +192,47 @@ pub fn parse(text: &str, origin: &str) -> Result<RoleMission, MissionError> {
     role_mission(m, ext, origin)
 }
 
+/// The text of a partially ordered mission with its plan fixed to `order` (file
+/// positions of the `[[plan]]` entries, a legal order): the entries in that order and
+/// without `after`, so every role reads an ordinary totally ordered plan. `rover up`
+/// uses it to run a partially ordered plan by one fixed order chosen at start (issue
+/// 8: the process set has no state for the set of done entries). Comments are lost;
+/// every other key is kept as written.
+pub fn fixed_order_text(text: &str, origin: &str, order: &[usize]) -> Result<String, MissionError> {
+    let refuse = |message: String| {
+        MissionError::Invalid(vec![Problem {
+            origin: origin.to_string(),
+            line: None,
+            entry: "plan".to_string(),
+            message,
+        }])
+    };
+    let mut doc: toml::Table = text.parse().map_err(|e| refuse(format!("not TOML: {e}")))?;
+    let Some(toml::Value::Array(plan)) = doc.remove("plan") else {
+        return Err(refuse("no [[plan]] entries".to_string()));
+    };
+    let mut sorted = order.to_vec();
+    sorted.sort_unstable();
+    if sorted != (0..plan.len()).collect::<Vec<_>>() {
+        return Err(refuse(format!(
+            "order {order:?} is not a permutation of the {} plan entries",
+            plan.len()
+        )));
+    }
+    let fixed: Vec<toml::Value> = order
+        .iter()
+        .map(|&i| {
+            let mut e = plan[i].clone();
+            if let toml::Value::Table(t) = &mut e {
+                t.remove("after");
+            }
+            e
+        })
+        .collect();
+    doc.insert("plan".to_string(), toml::Value::Array(fixed));
+    toml::to_string(&doc).map_err(|e| refuse(format!("cannot write the fixed plan: {e}")))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -221,6 +262,24 @@ mod tests {
         let rn = parse(RENEW, "renew").unwrap();
         assert_eq!(rn.wire.resources[1].initial, 40);
         assert_eq!(rn.mission.resources[1].initial, 20);
+    }
+
+    #[test]
+    fn fixed_order_text_is_a_total_order() {
+        let text = include_str!("../../missions/ext-partial.toml");
+        let fixed = fixed_order_text(text, "partial", &[3, 4, 0, 2, 1]).unwrap();
+        let (m, ext) = mission::parse_extended_str(&fixed, "fixed").unwrap();
+        assert!(ext.order.is_none());
+        let (m0, _) = mission::parse_extended_str(text, "partial").unwrap();
+        let acts: Vec<usize> = m.plan.iter().map(|e| e.activity).collect();
+        let want: Vec<usize> = [3, 4, 0, 2, 1]
+            .iter()
+            .map(|&i| m0.plan[i].activity)
+            .collect();
+        assert_eq!(acts, want);
+        assert_eq!(m.plan[1].weight, 1.5);
+        assert_eq!(m.activities, m0.activities);
+        assert!(fixed_order_text(text, "p", &[0, 1, 2]).is_err());
     }
 
     #[test]

@@ -23,6 +23,107 @@ pub fn check_policy(rm: &RoleMission, policy: Policy) -> anyhow::Result<()> {
     }
 }
 
+/// How `rover up` runs a partially ordered plan: by one fixed order chosen at start
+/// (the process set has no state for the set of done entries). This is a stated
+/// approximation of the controller's dynamic choice; both values are exact.
+#[derive(Debug, Clone, Serialize)]
+pub struct OrderFix {
+    /// How the order was chosen.
+    pub method: String,
+    /// File positions of the plan entries, in the order run.
+    pub positions: Vec<usize>,
+    /// Their `id`s (or activity names), in the order run.
+    pub order: Vec<String>,
+    /// Exact value of the optimal policy of that fixed order (what runs).
+    pub order_value: f64,
+    /// Exact optimum of the dynamic choice (`None` beyond the exact solver's limit).
+    pub dynamic_optimum: Option<f64>,
+    /// Exact value of the file order (the base model's reading).
+    pub file_order_value: f64,
+}
+
+/// Most linear extensions compared exhaustively (beyond: the approximate order).
+const MAX_ORDERS: usize = 5040;
+
+/// A partially ordered mission's text with its plan fixed to the best fixed order
+/// (exhaustively over the linear extensions up to [`MAX_ORDERS`], otherwise
+/// `structured::approximate_order`), or `None` when `text` has no partial order (or
+/// also uses task graphs, which the process set refuses later with its own words).
+pub fn fix_order(text: &str, origin: &str) -> anyhow::Result<Option<(String, OrderFix)>> {
+    use rover_compiler::ext::structured::{self, Activities, Method};
+    let Ok((m, ext)) = rover_model::mission::parse_extended_str(text, origin) else {
+        return Ok(None);
+    };
+    let Some(po) = &ext.order else {
+        return Ok(None);
+    };
+    if ext.graphs.iter().any(Option::is_some) {
+        return Ok(None);
+    }
+    let acts = Activities::new(&m, &ext).map_err(|e| user_error(format!("{e}")))?;
+    let n = m.plan.len();
+    let value = |o: &[usize]| -> anyhow::Result<f64> {
+        Ok(structured::solve_order(&m, &acts, o, Method::Exact)
+            .map_err(|e| user_error(format!("{e}")))?
+            .value)
+    };
+    let (positions, method) = match structured::linear_extensions(po, n, MAX_ORDERS) {
+        Some(all) => {
+            let mut best: Option<(Vec<usize>, f64)> = None;
+            for o in &all {
+                let v = value(o)?;
+                if best.as_ref().is_none_or(|b| v > b.1 + 1e-12) {
+                    best = Some((o.clone(), v));
+                }
+            }
+            let (o, _) = best.ok_or_else(|| user_error("the plan has no legal order"))?;
+            (
+                o,
+                format!("best fixed order of {} linear extensions", all.len()),
+            )
+        }
+        None => (
+            structured::approximate_order(&m, &acts, po).map_err(|e| user_error(format!("{e}")))?,
+            "approximate order (greedy value per resource, improved by adjacent swaps)".to_string(),
+        ),
+    };
+    let dynamic_optimum = match structured::solve_partial(&m, &acts, po) {
+        Ok(s) => Some(s.value),
+        Err(rover_compiler::ext::ExtError::TooManyStates(_)) => None,
+        Err(e) => return Err(user_error(format!("{e}"))),
+    };
+    let file: Vec<usize> = (0..n).collect();
+    let fix = OrderFix {
+        method,
+        order: positions
+            .iter()
+            .map(|&i| {
+                po.ids.get(i).cloned().flatten().unwrap_or_else(|| {
+                    m.activities
+                        .get(m.plan[i].activity)
+                        .map_or_else(|| format!("#{i}"), |a| a.name.clone())
+                })
+            })
+            .collect(),
+        order_value: value(&positions)?,
+        dynamic_optimum,
+        file_order_value: value(&file)?,
+        positions,
+    };
+    let fixed = rover_model::ext_wire::fixed_order_text(text, origin, &fix.positions)
+        .map_err(|e| user_error(format!("{e}")))?;
+    tracing::info!(
+        "partially ordered plan run in one fixed order [{}] ({}): exact value {:.4}, dynamic optimum {}, file order {:.4}",
+        fix.order.join(", "),
+        fix.method,
+        fix.order_value,
+        fix.dynamic_optimum
+            .map_or_else(|| "not solved (too large)".to_string(), |v| format!("{v:.4}")),
+        fix.file_order_value
+    );
+    Ok(Some((fixed, fix)))
+}
+
 /// `V*(r0)` of the extended model (`rover_compiler::ext::solve`).
 pub fn expected_value(rm: &RoleMission) -> Option<f64> {
     rover_compiler::ext::solve(&rm.mission, &rm.ext)
@@ -166,7 +267,18 @@ pub fn repair_line(m: &Mission, r: &Repair) -> RepairLine {
 }
 
 /// The human lines of the extra keys.
-pub fn print(ext: Option<&ExtSummary>, repairs: &[RepairLine]) {
+pub fn print(ext: Option<&ExtSummary>, repairs: &[RepairLine], order: Option<&OrderFix>) {
+    if let Some(o) = order {
+        println!(
+            "  partial order    run in one fixed order [{}] ({}): exact value {:.4}; dynamic optimum {}; file order {:.4}",
+            o.order.join(", "),
+            o.method,
+            o.order_value,
+            o.dynamic_optimum
+                .map_or_else(|| "not solved (too large)".to_string(), |v| format!("{v:.4}")),
+            o.file_order_value
+        );
+    }
     if let Some(e) = ext {
         println!(
             "  extensions       {} — {} attempts, {} retries, {} aborted, {} renewals (renewed {:?})",

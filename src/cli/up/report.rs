@@ -60,7 +60,7 @@ pub fn write_and_print(args: &Args, set: &Set, s: &Summary) -> anyhow::Result<()
         "  plan step        p50 {:.1} us, p99 {:.1} us, max {:.1} us",
         t.p50, t.p99, t.max
     );
-    super::ext::print(s.extensions.as_ref(), &s.repairs);
+    super::ext::print(s.extensions.as_ref(), &s.repairs, s.partial_order.as_ref());
     println!("  run directory    {}", s.run_dir);
     Ok(())
 }

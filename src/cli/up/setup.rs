@@ -20,6 +20,8 @@ pub struct Set {
     pub run_dir: PathBuf,
     pub ns: String,
     pub roles: Vec<RoleSpec>,
+    /// A partially ordered plan's fixed order (issue 8; the roles read it as plan).
+    pub order_fix: Option<super::ext::OrderFix>,
 }
 
 fn default_run_dir() -> PathBuf {
@@ -40,6 +42,11 @@ pub fn prepare(args: &Args) -> anyhow::Result<Set> {
             mission::DEFAULT_MISSION.to_string(),
             mission::DEFAULT_MISSION_ORIGIN.to_string(),
         ),
+    };
+    // A partially ordered plan runs in one fixed order chosen here (issue 8).
+    let (text, order_fix) = match super::ext::fix_order(&text, &origin)? {
+        Some((fixed, fix)) => (fixed, Some(fix)),
+        None => (text, None),
     };
     let rm =
         rover_model::ext_wire::parse(&text, &origin).map_err(|e| user_error(format!("{e}")))?;
@@ -149,5 +156,6 @@ pub fn prepare(args: &Args) -> anyhow::Result<Set> {
         run_dir,
         ns,
         roles,
+        order_fix,
     })
 }

@@ -65,6 +65,9 @@ pub struct Summary {
     pub extensions: Option<super::ext::ExtSummary>,
     /// Plan repairs by the executive (issue 8), with what was dropped and why.
     pub repairs: Vec<super::ext::RepairLine>,
+    /// Partially ordered plans only (issue 8): the fixed order run and its values.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub partial_order: Option<super::ext::OrderFix>,
 }
 
 fn percentiles(h: &Histogram<u64>) -> Percentiles {
@@ -235,6 +238,7 @@ pub fn build(args: &Args, set: &Set, out: &SetOutcome) -> anyhow::Result<Summary
         },
         extensions: ext,
         repairs,
+        partial_order: set.order_fix.clone(),
     })
 }
 
