@@ -317,3 +317,33 @@ pub fn print(ext: Option<&ExtSummary>, repairs: &[RepairLine], order: Option<&Or
         );
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const PARTIAL: &str = include_str!("../../../missions/ext-partial.toml");
+    const GRAPH: &str = include_str!("../../../missions/ext-graph.toml");
+
+    /// The fixed text is an ordinary mission whose plan is the chosen order, with the
+    /// value reported; files without a partial order are left alone.
+    #[test]
+    fn fix_order_fixes_only_partial_orders() {
+        let (fixed, fix) = fix_order(PARTIAL, "partial").unwrap().unwrap();
+        let rm = rover_model::ext_wire::parse(&fixed, "fixed").unwrap();
+        assert!(
+            !rm.extended(),
+            "a fixed partial-only mission is a base mission"
+        );
+        let (m0, _) = rover_model::mission::parse_extended_str(PARTIAL, "p").unwrap();
+        let want: Vec<usize> = fix.positions.iter().map(|&i| m0.plan[i].activity).collect();
+        let got: Vec<usize> = rm.mission.plan.iter().map(|e| e.activity).collect();
+        assert_eq!(got, want);
+        assert!(fix.order_value >= fix.file_order_value - 1e-12);
+        assert!(fix.order_value <= fix.dynamic_optimum.unwrap() + 1e-9);
+        assert!(fix_order(GRAPH, "graph").unwrap().is_none());
+        assert!(fix_order(rover_model::mission::DEFAULT_MISSION, "d")
+            .unwrap()
+            .is_none());
+    }
+}
