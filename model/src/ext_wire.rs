@@ -15,6 +15,10 @@
 //!   show (`abort`, `renew`, which resources are renewable), so a library or journal of
 //!   another extended model is refused.
 //!
+//! A partially ordered plan never reaches the roles: `rover up` fixes one legal order
+//! at start and writes the mission with that plan ([`fixed_order_text`]) to the run
+//! directory, which every role loads; task graphs are refused here.
+//!
 //! A base file (no extension key) gives `wire == mission` and its usual model hash,
 //! so nothing changes for base missions.
 
