@@ -22,7 +22,11 @@ fn folded_region_controller_matches_the_reference_keys_and_values() {
                 evaluate_plan(&m, &grid, &fast),
                 evaluate_plan(&m, &grid, &reference),
             );
-            assert_eq!(a.to_bits(), b.to_bits(), "seed {seed} regions:{n}: {a} vs {b}");
+            assert_eq!(
+                a.to_bits(),
+                b.to_bits(),
+                "seed {seed} regions:{n}: {a} vs {b}"
+            );
         }
     }
 }

@@ -23,6 +23,8 @@ pub struct Set {
     pub roles: Vec<RoleSpec>,
     /// Set when this is `--resume`: what the journal scan found.
     pub resume: Option<Resume>,
+    /// A partially ordered plan's fixed order (issue 8; the roles read it as plan).
+    pub order_fix: Option<super::ext::OrderFix>,
 }
 
 fn default_run_dir() -> PathBuf {
@@ -43,6 +45,11 @@ pub fn prepare(args: &Args, resume: Option<Resume>) -> anyhow::Result<Set> {
             mission::DEFAULT_MISSION.to_string(),
             mission::DEFAULT_MISSION_ORIGIN.to_string(),
         ),
+    };
+    // A partially ordered plan runs in one fixed order chosen here (issue 8).
+    let (text, order_fix) = match super::ext::fix_order(&text, &origin)? {
+        Some((fixed, fix)) => (fixed, Some(fix)),
+        None => (text, None),
     };
     let rm =
         rover_model::ext_wire::parse(&text, &origin).map_err(|e| user_error(format!("{e}")))?;
@@ -162,5 +169,6 @@ pub fn prepare(args: &Args, resume: Option<Resume>) -> anyhow::Result<Set> {
         ns,
         roles,
         resume,
+        order_fix,
     })
 }
