@@ -26,8 +26,42 @@ impl RegionController {
     /// the estimator, and the best one is taken at each start state (lowest region on
     /// ties, as in `region_for`).
     pub fn new(store: RegionStore, mission: &Mission) -> RegionController {
+        Self::build(store, mission, true)
+    }
+
+    /// [`new`](Self::new) without folding regions whose policy for the activity type is
+    /// identical: every region's policy is evaluated at every position. Kept as the
+    /// reference the fast path is tested against (`regions_fast` test).
+    #[doc(hidden)]
+    pub fn new_reference(store: RegionStore, mission: &Mission) -> RegionController {
+        Self::build(store, mission, false)
+    }
+
+    fn build(store: RegionStore, mission: &Mission, fold: bool) -> RegionController {
+        let t0 = std::time::Instant::now();
         let grid = store.grid.clone();
         let states = grid.len();
+        // Per activity type, the regions whose policies are distinct, lowest region
+        // first: two regions with the same table have the same value everywhere, so
+        // the lowest of them wins every tie exactly as in the unfolded loop, and the
+        // rest need not be evaluated (the dominant cost of building the controller).
+        let types = store.prus.len();
+        let distinct: Vec<Vec<usize>> = (0..types)
+            .map(|a| {
+                let mut keep: Vec<usize> = Vec::new();
+                for k in 0..store.tables.len() {
+                    let dup = fold
+                        && keep
+                            .iter()
+                            .any(|&j| store.tables[j][a].table == store.tables[k][a].table);
+                    if !dup {
+                        keep.push(k);
+                    }
+                }
+                keep
+            })
+            .collect();
+        let mut evaluated = 0usize;
         let mut keys = Vec::with_capacity(mission.plan.len());
         for (i, e) in mission.plan.iter().enumerate() {
             if store.region_count() <= 1 {
@@ -44,8 +78,9 @@ impl RegionController {
             let w = solve_plan_terminal(pru, e.weight, &vhat);
             let mut best = vec![f64::NEG_INFINITY; states];
             let mut key = vec![0u32; states];
-            for (k, tables) in store.tables.iter().enumerate() {
-                let v = evaluate_pru(pru, &grid, &tables[e.activity], &w);
+            for &k in &distinct[e.activity] {
+                evaluated += 1;
+                let v = evaluate_pru(pru, &grid, &store.tables[k][e.activity], &w);
                 for r in 0..states {
                     if v[r] > best[r] {
                         best[r] = v[r];
@@ -55,11 +90,23 @@ impl RegionController {
             }
             keys.push(key);
         }
+        tracing::info!(
+            "regions:{}: controller built in {:.2} s ({evaluated} policy evaluations, {} without folding)",
+            store.region_count(),
+            t0.elapsed().as_secs_f64(),
+            if store.region_count() <= 1 { 0 } else { mission.plan.len() * store.tables.len() }
+        );
         RegionController {
             store,
             types: mission.plan.iter().map(|e| e.activity).collect(),
             keys,
         }
+    }
+
+    /// `keys()[i][r_start]`: the region chosen at plan position `i` from flat start state
+    /// `r_start` (for tests and diagnostics).
+    pub fn keys(&self) -> &[Vec<u32>] {
+        &self.keys
     }
 
     pub fn store(&self) -> &RegionStore {
