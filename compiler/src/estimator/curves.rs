@@ -16,8 +16,10 @@ use serde::{Deserialize, Serialize};
 
 use super::{PlanSummary, TypeModel};
 
-/// Curves averaged per estimate.
-const NEIGHBOURS: usize = 4;
+/// Curves averaged per estimate. 8 rather than 4: regions:16 keeps 97.75 % instead of
+/// 97.43 % on tight-long and 97.92 % instead of 97.74 % on sol-100 (sol-default, risky
+/// and the held-out missions unchanged); 16 was worse (97.01 % on tight-long).
+const NEIGHBOURS: usize = 8;
 /// Most curve points kept in a store (f32), whatever the grid: 48 MB.
 const BUDGET_POINTS: usize = 12_000_000;
 
