@@ -174,6 +174,9 @@ impl CurvesOc {
         let z = f.z.max(1e-12);
         // Distance: the value-weighted difference in composition, plus a length term
         // (a plan of the same make-up but another length has another curve shape).
+        // Length weight 0.25 (was 0.5): regions:16 on sol-100 97.92 -> 99.57 %, tight-long
+        // 97.75 -> 97.96 %, sol-default and risky unchanged, held-out mean 0.9982 -> 0.9981;
+        // 1.0 lifted tight-long (98.05 %) but dropped sol-100 to 97.31 %.
         let mut best: [(f64, usize); NEIGHBOURS] = [(f64::INFINITY, usize::MAX); NEIGHBOURS];
         for (i, c) in self.curves.iter().enumerate() {
             if Some(c.source) == exclude {
@@ -183,7 +186,7 @@ impl CurvesOc {
             for ((a, b), t) in f.wsum.iter().zip(&c.wsum).zip(&self.top) {
                 d += t * (a - b).abs();
             }
-            d = d / z + 0.5 * (f.len as f64 - c.len as f64).abs() / f.len as f64;
+            d = d / z + 0.25 * (f.len as f64 - c.len as f64).abs() / f.len as f64;
             if d < best[NEIGHBOURS - 1].0 {
                 let mut j = NEIGHBOURS - 1;
                 while j > 0 && best[j - 1].0 > d {
