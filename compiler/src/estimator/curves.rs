@@ -16,8 +16,10 @@ use serde::{Deserialize, Serialize};
 
 use super::{PlanSummary, TypeModel};
 
-/// Curves averaged per estimate.
-const NEIGHBOURS: usize = 4;
+/// Curves averaged per estimate. 8 rather than 4: regions:16 keeps 97.75 % instead of
+/// 97.43 % on tight-long and 97.92 % instead of 97.74 % on sol-100 (sol-default, risky
+/// and the held-out missions unchanged); 16 was worse (97.01 % on tight-long).
+const NEIGHBOURS: usize = 8;
 /// Most curve points kept in a store (f32), whatever the grid: 48 MB.
 const BUDGET_POINTS: usize = 12_000_000;
 
@@ -172,6 +174,9 @@ impl CurvesOc {
         let z = f.z.max(1e-12);
         // Distance: the value-weighted difference in composition, plus a length term
         // (a plan of the same make-up but another length has another curve shape).
+        // Length weight 0.25 (was 0.5): regions:16 on sol-100 97.92 -> 99.57 %, tight-long
+        // 97.75 -> 97.96 %, sol-default and risky unchanged, held-out mean 0.9982 -> 0.9981;
+        // 1.0 lifted tight-long (98.05 %) but dropped sol-100 to 97.31 %.
         let mut best: [(f64, usize); NEIGHBOURS] = [(f64::INFINITY, usize::MAX); NEIGHBOURS];
         for (i, c) in self.curves.iter().enumerate() {
             if Some(c.source) == exclude {
@@ -181,7 +186,7 @@ impl CurvesOc {
             for ((a, b), t) in f.wsum.iter().zip(&c.wsum).zip(&self.top) {
                 d += t * (a - b).abs();
             }
-            d = d / z + 0.5 * (f.len as f64 - c.len as f64).abs() / f.len as f64;
+            d = d / z + 0.25 * (f.len as f64 - c.len as f64).abs() / f.len as f64;
             if d < best[NEIGHBOURS - 1].0 {
                 let mut j = NEIGHBOURS - 1;
                 while j > 0 && best[j - 1].0 > d {
