@@ -33,10 +33,18 @@ pub fn write_and_print(args: &Args, set: &Set, s: &Summary) -> anyhow::Result<()
         .expected_value
         .map(|v| format!("{v:.4}"))
         .unwrap_or_else(|| "n/a".into());
-    println!(
-        "  mean reward      {:.4} ± {:.4} (standard error)",
-        s.mean_reward, s.stderr
-    );
+    // One run has no standard error; JSON keeps 0 there (a number), the text says so.
+    if s.runs > 1 {
+        println!(
+            "  mean reward      {:.4} ± {:.4} (standard error)",
+            s.mean_reward, s.stderr
+        );
+    } else {
+        println!(
+            "  mean reward      {:.4} (one run: no standard error)",
+            s.mean_reward
+        );
+    }
     println!("  expected value   {ev} (exact evaluation of the policy)");
     println!(
         "  decisions        {} ({} by fallback, {} skipped as not fitting)",
