@@ -184,6 +184,37 @@ fn command_id_floor(
 }
 
 impl Exec<'_> {
+    /// The record of a level skipped (module 0, chosen or forced because the chosen
+    /// module does not fit): nothing is commanded, nothing used.
+    fn skip_step(
+        &self,
+        activity: usize,
+        level: usize,
+        quality: usize,
+        d: &crate::decide::Decision,
+        t0: Instant,
+    ) -> Step {
+        Step {
+            episode: self.state.episode,
+            position: self.state.position as u32,
+            activity: activity as u32,
+            level: level as u32,
+            command_id: 0,
+            module: 0,
+            proposed: d.module,
+            source: d.source,
+            epoch: d.epoch,
+            quality_in: quality as u32,
+            quality_out: 0,
+            status: OutcomeStatus::Ok as u32,
+            used: vec![0; self.mission.resources.len()],
+            resources_after: self.state.resources.clone(),
+            budget_after: self.state.budget.clone(),
+            decision_ns: d.ns,
+            step_ns: t0.elapsed().as_nanos() as u64,
+        }
+    }
+
     fn ex(&self) -> Expect<'_> {
         Expect::new(&self.rm.wire, self.hash)
     }
@@ -403,26 +434,7 @@ impl Exec<'_> {
                     0
                 };
                 if module == 0 {
-                    let n = self.mission.resources.len();
-                    let step = Step {
-                        episode: self.state.episode,
-                        position: self.state.position as u32,
-                        activity: activity as u32,
-                        level: level as u32,
-                        command_id: 0,
-                        module: 0,
-                        proposed: d.module,
-                        source: d.source,
-                        epoch: d.epoch,
-                        quality_in: quality as u32,
-                        quality_out: 0,
-                        status: OutcomeStatus::Ok as u32,
-                        used: vec![0; n],
-                        resources_after: self.state.resources.clone(),
-                        budget_after: self.state.budget.clone(),
-                        decision_ns: d.ns,
-                        step_ns: t0.elapsed().as_nanos() as u64,
-                    };
+                    let step = self.skip_step(activity, level, quality, &d, t0);
                     return self.record(Record::Step(step));
                 }
                 let id = self.state.next_command_id;

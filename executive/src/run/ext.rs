@@ -66,25 +66,7 @@ impl Exec<'_> {
                     0
                 };
                 if module == 0 {
-                    let step = Step {
-                        episode: self.state.episode,
-                        position: self.state.position as u32,
-                        activity: activity as u32,
-                        level: level as u32,
-                        command_id: 0,
-                        module: 0,
-                        proposed: d.module,
-                        source: d.source,
-                        epoch: d.epoch,
-                        quality_in: quality as u32,
-                        quality_out: 0,
-                        status: OutcomeStatus::Ok as u32,
-                        used: vec![0; n],
-                        resources_after: self.state.resources.clone(),
-                        budget_after: self.state.budget.clone(),
-                        decision_ns: d.ns,
-                        step_ns: t0.elapsed().as_nanos() as u64,
-                    };
+                    let step = self.skip_step(activity, level, quality, &d, t0);
                     return self.record(Record::Ext(ExtRecord::Step(ExtStep {
                         step,
                         attempt: attempt as u32,
