@@ -31,6 +31,35 @@ pub enum ExtRecord {
     Step(ExtStep),
     /// The executive repaired the plan (`crate::repair`); applies `plan`.
     Repair(crate::repair::Repair),
+    /// One level of a task-graph activity finished (run or skipped; see
+    /// `crate::run::graph`). Appended last so earlier journals decode unchanged.
+    Graph(GraphStep),
+}
+
+impl ExtRecord {
+    /// The level step this record journals, if it is one (an attempt of a sequence
+    /// level, or a level of a task graph).
+    pub fn step(&self) -> Option<&ExtStep> {
+        match self {
+            ExtRecord::Step(s) => Some(s),
+            ExtRecord::Graph(g) => Some(&g.ext),
+            ExtRecord::Repair(_) => None,
+        }
+    }
+}
+
+/// One level of a task-graph activity.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GraphStep {
+    /// `step.level` / `step.module` / `step.proposed` are the real level and modules
+    /// (not wire choices); `attempt` is 0 and `retry` false (no retries in a graph).
+    pub ext: ExtStep,
+    /// Frontier state (wire row) the level was chosen in, and the one it led to.
+    pub frontier: u32,
+    pub frontier_after: u32,
+    /// The wire choice commanded (`rover_model::ext::frontier::Choices`); 0 when the
+    /// level was skipped (nothing commanded).
+    pub choice: u32,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -62,6 +91,12 @@ pub fn apply(s: &mut State, rec: &ExtRecord) {
                 s.level += 1;
                 s.attempt = 0;
             }
+        }
+        ExtRecord::Graph(g) => {
+            // A graph step finishes one level; the activity's quality is the output of
+            // its last level, which is always the last to finish (the only sink).
+            apply(s, &ExtRecord::Step(g.ext.clone()));
+            s.frontier = g.frontier_after as usize;
         }
         ExtRecord::Repair(r) => {
             s.plan = r

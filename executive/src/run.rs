@@ -1,6 +1,7 @@
 //! The executive's main loop: episodes, activities, levels.
 
 mod ext;
+mod graph;
 mod repair;
 
 use std::time::{Duration, Instant};

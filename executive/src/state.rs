@@ -35,6 +35,9 @@ pub struct State {
     pub quality: usize,
     /// Attempts already made at the level under way (extension `retries`; else 0).
     pub attempt: usize,
+    /// Frontier state (wire row) of the task-graph activity under way (extension
+    /// `after` / `after_any`, see `crate::run::graph`; else 0).
+    pub frontier: usize,
     /// Resources actually left (base units); never negative.
     pub resources: Vec<u64>,
     /// Conservative grid budget (grid units): what the policies were compiled for.
@@ -59,6 +62,7 @@ impl State {
             level: 0,
             quality: 0,
             attempt: 0,
+            frontier: 0,
             resources: mission.initial(),
             budget: initial_budget(mission, grid),
             reward: 0.0,
@@ -81,6 +85,7 @@ impl State {
                 self.level = 0;
                 self.quality = 0;
                 self.attempt = 0;
+                self.frontier = 0;
                 self.resources = mission.initial();
                 self.budget = initial_budget(mission, grid);
                 self.reward = 0.0;
@@ -146,6 +151,7 @@ impl State {
                 self.level = 0;
                 self.quality = 0;
                 self.attempt = 0;
+                self.frontier = 0;
             }
             Record::EpisodeEnd { .. } => {
                 self.in_episode = false;

@@ -11,24 +11,63 @@
 //! - each level with `retries = K` becomes `K + 1` consecutive copies ("rows"), one
 //!   per attempt, so `row = row_of(activity, level) + attempt` is the table row of
 //!   `rover_compiler::ext::ExtPolicy` and the controller serves attempts as levels;
+//! - a **task-graph** activity (`after` / `after_any`) becomes one row per reachable
+//!   frontier state ([`GraphStates`], numbered breadth first from "nothing finished",
+//!   the same numbering as the solver's): the decision state is (activity, frontier
+//!   row, r), and the row's "modules" are the graph's **choices** ([`Choices`]:
+//!   module `c = 1 + offset[l] + j` is module `j` of level `l`, `j = 0` a placeholder
+//!   for skipping `l`, with one zero-cost quality-0 row), so the controller serves
+//!   `(position, frontier, q, r) -> choice` like any table lookup, and the sim draws a
+//!   commanded choice from a copy of the real module's descriptor. The quality
+//!   dimension is not needed (the frontier holds the qualities): the library repeats
+//!   the table over every `q`;
 //! - its hash mixes `wire.model_hash()` with the extension data the shape does not
-//!   show (`abort`, `renew`, which resources are renewable), so a library or journal of
-//!   another extended model is refused.
+//!   show (`abort`, `renew`, which resources are renewable, the task graphs), so a
+//!   library or journal of another extended model is refused.
 //!
 //! A partially ordered plan never reaches the roles: `rover up` fixes one legal order
 //! at start and writes the mission with that plan ([`fixed_order_text`]) to the run
-//! directory, which every role loads; task graphs are refused here.
+//! directory, which every role loads (a partially ordered plan of task-graph
+//! activities is refused).
 //!
 //! A base file (no extension key) gives `wire == mission` and its usual model hash,
 //! so nothing changes for base missions.
 
 use std::path::Path;
 
+use crate::ext::frontier::{Choices, GraphStates};
 use crate::ext::Extensions;
-use crate::mission::{self, Mission, MissionError, Problem};
+use crate::library::layout::MAX_LEVELS;
+use crate::mission::{self, Level, Mission, MissionError, Module, Outcome, Problem, QualityRange};
 
 /// The extensions the process set runs; other keys are refused with a clear error.
-pub const SUPPORTED: [&str; 4] = ["renewable", "abort", "retries", "unbounded-retries"];
+pub const SUPPORTED: [&str; 5] = [
+    "renewable",
+    "abort",
+    "retries",
+    "unbounded-retries",
+    "task-graph",
+];
+
+/// A task-graph activity as the process set runs it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WireGraph {
+    /// Its frontier states: wire row `s` is state `s`.
+    pub states: GraphStates,
+    /// How a (level, module) decision is one module byte.
+    pub choices: Choices,
+}
+
+impl WireGraph {
+    fn new(mission: &Mission, ext: &Extensions, a: usize) -> Option<WireGraph> {
+        let g = ext.graphs.get(a)?.as_ref()?;
+        let act = mission.activities.get(a)?;
+        Some(WireGraph {
+            states: GraphStates::new(g, mission.quality_levels),
+            choices: Choices::new(act.levels.iter().map(Level::module_count).collect()),
+        })
+    }
+}
 
 /// A mission as a process role loads it.
 #[derive(Debug, Clone)]
@@ -40,6 +79,8 @@ pub struct RoleMission {
     pub wire: Mission,
     /// Hash every message and library carries.
     pub hash: u64,
+    /// Per activity type, its task graph on the wire (`None`: a sequence of levels).
+    pub graphs: Vec<Option<WireGraph>>,
 }
 
 impl RoleMission {
@@ -48,7 +89,13 @@ impl RoleMission {
         !self.ext.is_none()
     }
 
-    /// Wire row of `(activity, level, attempt)` (see [`row_of`]).
+    /// The task graph of activity type `activity`, if it is one.
+    pub fn graph(&self, activity: usize) -> Option<&WireGraph> {
+        self.graphs.get(activity).and_then(Option::as_ref)
+    }
+
+    /// Wire row of `(activity, level, attempt)` (see [`row_of`]); not for a task-graph
+    /// activity, whose rows are its frontier states.
     pub fn row(&self, activity: usize, level: usize, attempt: usize) -> usize {
         // An unbounded level is stationary: one row serves every attempt.
         let rows = self
@@ -60,8 +107,12 @@ impl RoleMission {
         row_of(&self.ext, activity, level) + attempt.min(rows)
     }
 
-    /// Real `(level, attempt)` of wire row `row` of `activity` (`None` out of range).
+    /// Real `(level, attempt)` of wire row `row` of `activity` (`None` out of range,
+    /// and for a task-graph activity: see [`RoleMission::graph`]).
     pub fn level_of_row(&self, activity: usize, row: usize) -> Option<(usize, usize)> {
+        if self.graph(activity).is_some() {
+            return None;
+        }
         let levels = self.ext.activities.get(activity)?;
         let mut first = 0;
         for (l, le) in levels.iter().enumerate() {
@@ -85,11 +136,57 @@ pub fn row_of(ext: &Extensions, activity: usize, level: usize) -> usize {
 
 /// The wire mission of `(mission, ext)` (see the module doc).
 pub fn wire_mission(mission: &Mission, ext: &Extensions) -> Mission {
+    let graphs: Vec<Option<WireGraph>> = (0..mission.activities.len())
+        .map(|a| WireGraph::new(mission, ext, a))
+        .collect();
+    wire_with(mission, ext, &graphs)
+}
+
+/// The placeholder module of choice "skip level `name`": never commanded (a skip runs
+/// nothing); one zero-cost quality-0 row from every input quality, so it is a valid
+/// descriptor.
+fn skip_choice(name: &str, nres: usize, nq: usize) -> Module {
+    Module {
+        name: format!("skip {name}"),
+        outcomes: vec![Outcome {
+            from: QualityRange {
+                lo: 0,
+                hi: nq.saturating_sub(1),
+            },
+            q: 0,
+            p: 1.0,
+            use_: vec![0; nres],
+        }],
+    }
+}
+
+/// One wire row per frontier state of `g`; every row lists the same choices.
+fn graph_rows(levels: &[Level], g: &WireGraph, nres: usize, nq: usize) -> Vec<Level> {
+    let modules: Vec<Module> = levels
+        .iter()
+        .flat_map(|l| {
+            std::iter::once(skip_choice(&l.name, nres, nq)).chain(l.modules.iter().cloned())
+        })
+        .collect();
+    (0..g.states.len())
+        .map(|s| Level {
+            name: format!("frontier {s}"),
+            modules: modules.clone(),
+        })
+        .collect()
+}
+
+fn wire_with(mission: &Mission, ext: &Extensions, graphs: &[Option<WireGraph>]) -> Mission {
     let mut w = mission.clone();
     for (r, &cap) in w.resources.iter_mut().zip(&ext.capacity) {
         r.initial = cap.max(r.initial);
     }
+    let (nres, nq) = (mission.resources.len(), mission.quality_levels);
     for (a, act) in w.activities.iter_mut().enumerate() {
+        if let Some(g) = graphs.get(a).and_then(Option::as_ref) {
+            act.levels = graph_rows(&act.levels, g, nres, nq);
+            continue;
+        }
         let mut rows = Vec::new();
         for (l, level) in act.levels.iter().enumerate() {
             let k = ext.level(a, l).retries as usize;
@@ -117,6 +214,17 @@ fn ext_hash(ext: &Extensions, base: u64) -> u64 {
     for (&c, &r) in ext.capacity.iter().zip(&ext.renewable) {
         put(c);
         put(u64::from(r));
+    }
+    // Task graphs: only when there are any, so other files keep their hash.
+    for (a, g) in ext.graphs.iter().enumerate() {
+        if let Some(g) = g {
+            put(a as u64);
+            for (p, j) in g.preds.iter().zip(&g.join) {
+                put(u64::from(*j == crate::ext::Join::Any));
+                put(p.len() as u64);
+                p.iter().for_each(|&k| put(k as u64));
+            }
+        }
     }
     for levels in &ext.activities {
         put(levels.len() as u64);
@@ -146,6 +254,7 @@ pub fn role_mission(
         let hash = mission.model_hash();
         return Ok(RoleMission {
             wire: mission.clone(),
+            graphs: vec![None; mission.activities.len()],
             mission,
             ext,
             hash,
@@ -168,13 +277,40 @@ pub fn role_mission(
     if !unsupported.is_empty() {
         return Err(MissionError::Invalid(unsupported));
     }
-    let wire = wire_mission(&mission, &ext);
+    let graphs: Vec<Option<WireGraph>> = (0..mission.activities.len())
+        .map(|a| WireGraph::new(&mission, &ext, a))
+        .collect();
+    let too_large: Vec<Problem> = graphs
+        .iter()
+        .enumerate()
+        .filter_map(|(a, g)| Some((a, g.as_ref()?)))
+        .filter(|(_, g)| {
+            g.states.len() > MAX_LEVELS as usize
+                || g.choices.len() > mission::MAX_MODULES_PER_LEVEL + 1
+        })
+        .map(|(a, g)| Problem {
+            origin: origin.to_string(),
+            line: None,
+            entry: format!("activity `{}`", mission.activities[a].name),
+            message: format!(
+                "task graph too large for the process set: {} frontier states (at most {MAX_LEVELS}) and {} choices of level and module (at most {})",
+                g.states.len(),
+                g.choices.len() - 1,
+                mission::MAX_MODULES_PER_LEVEL
+            ),
+        })
+        .collect();
+    if !too_large.is_empty() {
+        return Err(MissionError::Invalid(too_large));
+    }
+    let wire = wire_with(&mission, &ext, &graphs);
     let hash = ext_hash(&ext, wire.model_hash());
     Ok(RoleMission {
         mission,
         ext,
         wire,
         hash,
+        graphs,
     })
 }
 
@@ -284,6 +420,42 @@ mod tests {
         assert_eq!(m.plan[1].weight, 1.5);
         assert_eq!(m.activities, m0.activities);
         assert!(fixed_order_text(text, "p", &[0, 1, 2]).is_err());
+    }
+
+    /// A task-graph activity has one wire row per frontier state, each listing every
+    /// (level, module) choice; a choice's descriptor is the real module's.
+    #[test]
+    fn graph_rows_are_frontier_states() {
+        let rm = parse(include_str!("../../missions/ext-graph.toml"), "graph").unwrap();
+        assert!(rm.extended());
+        let g = rm.graph(0).expect("sample is a task graph");
+        assert!(rm.graph(2).is_none(), "traverse is a sequence");
+        let act = &rm.mission.activities[0];
+        let rows = &rm.wire.activities[0].levels;
+        assert_eq!(rows.len(), g.states.len());
+        for row in rows {
+            assert_eq!(row.module_count(), g.choices.len());
+        }
+        for (l, level) in act.levels.iter().enumerate() {
+            for (jm, m) in level.modules.iter().enumerate() {
+                let c = g.choices.encode(l, jm + 1).unwrap();
+                assert_eq!(&rows[0].modules[c - 1], m);
+            }
+            let skip = &rows[0].modules[g.choices.encode(l, 0).unwrap() - 1];
+            assert!(skip
+                .outcomes
+                .iter()
+                .all(|o| o.q == 0 && o.use_.iter().all(|&u| u == 0)));
+        }
+        assert_eq!(rm.level_of_row(0, 0), None);
+        assert_eq!(rm.wire.activities[2], rm.mission.activities[2]);
+        // The graph is part of the hash: the same levels as a sequence differ.
+        let (m, mut ext) =
+            mission::parse_extended_str(include_str!("../../missions/ext-graph.toml"), "g")
+                .unwrap();
+        ext.graphs[1] = None;
+        let other = role_mission(m, ext, "g").unwrap();
+        assert_ne!(other.hash, rm.hash);
     }
 
     #[test]

@@ -6,6 +6,11 @@
 //! than it was given is cut short: quality 0, what was left used) is the extension's
 //! abort. What the sample does not say is which row was drawn, and so what it renews:
 //! [`drawn_row`] repeats the draw (the same pure function of seed and command).
+//!
+//! A task-graph activity's wire rows are its frontier states and a command's module
+//! is a wire choice (level and module, `rover_model::ext::frontier::Choices`) whose
+//! descriptor is a copy of the real module's, so the draw is unchanged too; the
+//! renewal is looked up at the real (level, module) the choice names.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -51,11 +56,17 @@ pub fn renewal(rm: &RoleMission, seed: u64, cmd: &Command, status: OutcomeStatus
         return vec![0; n];
     }
     let a = cmd.activity as usize;
-    let Some((level, _attempt)) = rm.level_of_row(a, cmd.level as usize) else {
+    let real = match rm.graph(a) {
+        Some(g) => g.choices.decode(cmd.module as usize),
+        None => rm
+            .level_of_row(a, cmd.level as usize)
+            .map(|(level, _attempt)| (level, cmd.module as usize)),
+    };
+    let Some((level, module)) = real else {
         return vec![0; n];
     };
     drawn_row(rm, seed, cmd)
-        .and_then(|k| rm.ext.renew(a, level, cmd.module as usize, k))
+        .and_then(|k| rm.ext.renew(a, level, module, k))
         .map(|v| v.to_vec())
         .unwrap_or_else(|| vec![0; n])
 }
@@ -107,6 +118,39 @@ mod tests {
             reserved: 0,
             resources_before: to_wire(&rm.mission.initial()),
         }
+    }
+
+    /// A graph choice draws from the real module's descriptor and renews what the
+    /// real row renews.
+    #[test]
+    fn graph_choice_renews_the_real_row() {
+        let text = include_str!("../../missions/ext-graph.toml")
+            .replacen("initial = 30", "initial = 30\ncapacity = 40", 1)
+            .replacen(
+                "{ q = 2, p = 0.5, use = [40, 1] },",
+                "{ q = 2, p = 0.5, use = [40, 1], renew = [0, 5] },",
+                1,
+            );
+        let rm = rover_model::ext_wire::parse(&text, "graph").unwrap();
+        let g = rm.graph(0).unwrap();
+        let scoop = g.choices.encode(0, 1).unwrap() as u32;
+        let (mut renewed, mut total) = (0, 0);
+        for id in 1..400 {
+            let c = cmd(&rm, id, 0, scoop);
+            let s = sample(&rm.wire, &Scenario::default(), 9, &c);
+            let r = renewal(&rm, 9, &c, s.status);
+            total += 1;
+            if s.quality_out == 2 {
+                assert_eq!(r, vec![0, 5]);
+                renewed += 1;
+            } else {
+                assert_eq!(r, vec![0, 0]);
+            }
+        }
+        assert!(
+            renewed > 100 && renewed < total - 100,
+            "{renewed} of {total}"
+        );
     }
 
     /// The repeated draw is the sample's draw: same quality and use, every time.

@@ -5,10 +5,17 @@
 //! (one level per row, capacities as allocations, so its grid is the extended grid),
 //! which makes `(activity, row, q, r)` an ordinary `(activity, level, q, r)` lookup:
 //! the controller serves it in place like any exact-mode library.
+//!
+//! A mission with task graphs ([`graph_library`]): the table of a graph activity has
+//! one row per frontier state (the wire rows of `rover_model::ext_wire`), holding the
+//! solver's (level, module) decision as its wire choice, the same over every input
+//! quality (the frontier state holds the qualities); a finished state holds 0.
 
+use rover_model::ext_wire::RoleMission;
 use rover_model::library::{LibraryBuilder, LibraryError, LibraryMeta, LibraryMode, TableSpec};
 use rover_model::{Mission, PlanEntry};
 
+use super::structured::{ActPolicy, PlanPolicy, StructuredSolution};
 use super::ExtSolution;
 
 /// The exact-mode library of `sol` (solved for `plan`): one table per plan position.
@@ -65,12 +72,157 @@ pub fn library(
     Ok(b.finish())
 }
 
+/// The wire table of a graph policy: `table[(s * Q + q) * states + r]` = the choice
+/// of `policy.decide(s, r)` (0 in a finished state).
+pub fn graph_table(
+    rm: &RoleMission,
+    activity: usize,
+    policy: &super::graph::GraphPolicy,
+) -> Result<Vec<u8>, LibraryError> {
+    let g = rm
+        .graph(activity)
+        .ok_or_else(|| LibraryError::Build(format!("activity {activity} is not a task graph")))?;
+    let (nq, states) = (rm.wire.quality_levels, policy.grid_len);
+    let rows = g.states.len();
+    if policy.level.len() != rows * states {
+        return Err(LibraryError::Build(format!(
+            "graph policy of activity {activity}: {} decisions for {rows} frontier states x {states} points",
+            policy.level.len()
+        )));
+    }
+    let mut table = vec![0u8; rows * nq * states];
+    for s in 0..rows {
+        if g.states.finished(s) {
+            continue;
+        }
+        let row: Vec<u8> = (0..states)
+            .map(|r| {
+                let (l, j) = policy.decide(s, r);
+                g.choices
+                    .encode(usize::from(l), usize::from(j))
+                    .and_then(|c| u8::try_from(c).ok())
+                    .ok_or_else(|| {
+                        LibraryError::Build(format!(
+                            "graph policy of activity {activity}: level {l} module {j} has no wire choice"
+                        ))
+                    })
+            })
+            .collect::<Result<_, _>>()?;
+        for q in 0..nq {
+            let at = (s * nq + q) * states;
+            table[at..at + states].copy_from_slice(&row);
+        }
+    }
+    Ok(table)
+}
+
+/// The exact-mode library of a mission with task graphs, solved for `plan` in its
+/// order (a [`PlanPolicy::Sequence`] over `0..plan.len()`).
+pub fn graph_library(
+    rm: &RoleMission,
+    epoch: u64,
+    plan: &[PlanEntry],
+    sol: &StructuredSolution,
+) -> Result<Vec<u8>, LibraryError> {
+    let PlanPolicy::Sequence { order, policies } = &sol.plan else {
+        return Err(LibraryError::Build(
+            "a partially ordered plan has no per-position library".to_string(),
+        ));
+    };
+    if order.len() != plan.len() || order.iter().enumerate().any(|(k, &i)| k != i) {
+        return Err(LibraryError::Build(format!(
+            "the solution's order {order:?} is not the plan's {} positions",
+            plan.len()
+        )));
+    }
+    let wire = &rm.wire;
+    let counts: Vec<Vec<usize>> = wire
+        .activities
+        .iter()
+        .map(|a| a.levels.iter().map(|l| l.module_count()).collect())
+        .collect();
+    let tables: Vec<Vec<u8>> = plan
+        .iter()
+        .zip(policies)
+        .map(|(e, p)| match p {
+            ActPolicy::Linear(p) => Ok(p.table.table.clone()),
+            ActPolicy::Graph(p) => graph_table(rm, e.activity, p),
+        })
+        .collect::<Result<_, _>>()?;
+    let mut b = LibraryBuilder::new(LibraryMeta {
+        mission_hash: rm.hash,
+        region: 0,
+        epoch,
+        mode: LibraryMode::ExactPerPosition,
+        qualities: wire.quality_levels,
+        dims: sol.grid.dims.clone(),
+    })?;
+    for (i, (e, t)) in plan.iter().zip(&tables).enumerate() {
+        let module_counts = counts.get(e.activity).ok_or_else(|| {
+            LibraryError::Build(format!(
+                "plan position {i}: unknown activity {}",
+                e.activity
+            ))
+        })?;
+        b.add_table(TableSpec {
+            key: i as u32,
+            activity: e.activity as u32,
+            levels: module_counts.len(),
+            table: t,
+            module_counts,
+        })?;
+    }
+    Ok(b.finish())
+}
+
 #[cfg(test)]
 mod tests {
     use rover_model::ext_wire;
     use rover_model::library::LibraryView;
 
     const RETRY: &str = include_str!("../../../missions/ext-retry.toml");
+    const GRAPH: &str = include_str!("../../../missions/ext-graph.toml");
+
+    /// Every decision of the graph library decodes to the solver's (level, module) at
+    /// every unfinished frontier state, every input quality and every grid point.
+    #[test]
+    fn graph_library_serves_the_solution() {
+        use crate::ext::structured::{ActPolicy, PlanPolicy};
+        let rm = ext_wire::parse(GRAPH, "graph").unwrap();
+        let sol = crate::ext::solve_structured(&rm.mission, &rm.ext).unwrap();
+        let blob = super::graph_library(&rm, 4, &rm.mission.plan, &sol).unwrap();
+        let view = LibraryView::parse(&blob).unwrap();
+        view.expect_mission(rm.hash).unwrap();
+        let PlanPolicy::Sequence { policies, .. } = &sol.plan else {
+            panic!("a totally ordered plan");
+        };
+        let grid = rover_model::Grid::new(&rm.wire);
+        assert_eq!(grid.dims, sol.grid.dims);
+        let mut graphs = 0;
+        for (i, e) in rm.mission.plan.iter().enumerate() {
+            let t = view.table_for_position(i).unwrap();
+            let ActPolicy::Graph(p) = &policies[i] else {
+                continue;
+            };
+            graphs += 1;
+            let g = rm.graph(e.activity).unwrap();
+            for s in 0..g.states.len() {
+                for q in 0..rm.mission.quality_levels {
+                    for r in 0..grid.len() {
+                        let c = t.decide(s, q, r).unwrap();
+                        if g.states.finished(s) {
+                            assert_eq!(c, 0);
+                            continue;
+                        }
+                        let (l, j) = p.decide(s, r);
+                        assert_eq!(g.choices.decode(usize::from(c)), Some((l.into(), j.into())));
+                        assert!(g.states.ready(s, l.into()));
+                    }
+                }
+            }
+        }
+        assert_eq!(graphs, 3, "sample, image, sample");
+    }
 
     /// Every decision of the library equals `ExtPolicy::decide` at (row_of[l] + a).
     #[test]

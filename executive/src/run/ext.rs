@@ -16,6 +16,9 @@ use crate::record::{Record, Step};
 
 impl Exec<'_> {
     pub(super) fn ext_step(&mut self, entry: &PlanEntry) -> anyhow::Result<()> {
+        if let Some(g) = self.rm.graph(entry.activity) {
+            return self.graph_step(entry, g);
+        }
         let t0 = Instant::now();
         heartbeat::beat();
         let rm = self.rm;

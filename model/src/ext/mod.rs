@@ -58,6 +58,7 @@
 //!   one legal order: the base model's reading of the same file). `id`s are unique and
 //!   non-empty; an `id` alone only labels the entry.
 
+pub mod frontier;
 pub mod parse;
 
 use crate::mission::Mission;

@@ -124,11 +124,9 @@ pub fn fix_order(text: &str, origin: &str) -> anyhow::Result<Option<(String, Ord
     Ok(Some((fixed, fix)))
 }
 
-/// `V*(r0)` of the extended model (`rover_compiler::ext::solve`).
+/// `V*(r0)` of the extended model as the process set runs it (task graphs included).
 pub fn expected_value(rm: &RoleMission) -> Option<f64> {
-    rover_compiler::ext::solve(&rm.mission, &rm.ext)
-        .ok()
-        .map(|s| s.value)
+    rover_compiler::process::ext::expected_value(rm).ok()
 }
 
 /// What the extensions did over all runs.
@@ -200,10 +198,7 @@ impl ExtSummary {
 
 /// The step of an extension record, if it is one (the summary counts it as a step).
 pub fn step_of(e: &ExtRecord) -> Option<&ExtStep> {
-    match e {
-        ExtRecord::Step(s) => Some(s),
-        ExtRecord::Repair(_) => None,
-    }
+    e.step()
 }
 
 fn entries(plan: &[(u32, f64)]) -> Vec<PlanEntry> {
