@@ -239,7 +239,10 @@ fn graph_mission_matches_the_exact_value() {
     assert_eq!(facts.steps, 400 * 10);
     // The graph's point: the drill runs when the scoop failed and is skipped when it
     // worked (the sequence reading would always drill).
-    eprintln!("{facts:?}");
+    eprintln!(
+        "sample: scoop worked, drill skipped {} / run {}; scoop failed, drill run {}",
+        facts.scoop_ok_drill_skipped, facts.scoop_ok_drill_run, facts.scoop_failed_drill_run
+    );
     assert!(facts.scoop_ok_drill_skipped > 100, "{facts:?}");
     assert!(facts.scoop_failed_drill_run > 100, "{facts:?}");
     check_sim_once(&dir, &facts);

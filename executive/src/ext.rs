@@ -54,7 +54,8 @@ pub struct GraphStep {
     /// `step.level` / `step.module` / `step.proposed` are the real level and modules
     /// (not wire choices); `attempt` is 0 and `retry` false (no retries in a graph).
     pub ext: ExtStep,
-    /// Frontier state (wire row) the level was chosen in, and the one it led to.
+    /// Frontier state (`rover_model::ext::frontier::GraphStates` index) the level was
+    /// chosen in, and the one it led to.
     pub frontier: u32,
     pub frontier_after: u32,
     /// The wire choice commanded (`rover_model::ext::frontier::Choices`); 0 when the

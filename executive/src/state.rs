@@ -35,7 +35,7 @@ pub struct State {
     pub quality: usize,
     /// Attempts already made at the level under way (extension `retries`; else 0).
     pub attempt: usize,
-    /// Frontier state (wire row) of the task-graph activity under way (extension
+    /// Frontier state (`GraphStates` index) of the task-graph activity under way (extension
     /// `after` / `after_any`, see `crate::run::graph`; else 0).
     pub frontier: usize,
     /// Resources actually left (base units); never negative.

@@ -11,16 +11,17 @@
 //! - each level with `retries = K` becomes `K + 1` consecutive copies ("rows"), one
 //!   per attempt, so `row = row_of(activity, level) + attempt` is the table row of
 //!   `rover_compiler::ext::ExtPolicy` and the controller serves attempts as levels;
-//! - a **task-graph** activity (`after` / `after_any`) becomes one row per reachable
-//!   frontier state ([`GraphStates`], numbered breadth first from "nothing finished",
-//!   the same numbering as the solver's): the decision state is (activity, frontier
-//!   row, r), and the row's "modules" are the graph's **choices** ([`Choices`]:
-//!   module `c = 1 + offset[l] + j` is module `j` of level `l`, `j = 0` a placeholder
-//!   for skipping `l`, with one zero-cost quality-0 row), so the controller serves
-//!   `(position, frontier, q, r) -> choice` like any table lookup, and the sim draws a
-//!   commanded choice from a copy of the real module's descriptor. The quality
-//!   dimension is not needed (the frontier holds the qualities): the library repeats
-//!   the table over every `q`;
+//! - a **task-graph** activity (`after` / `after_any`): its decision state is the
+//!   reachable **frontier state** `s` ([`GraphStates`], numbered breadth first from
+//!   "nothing finished", the same numbering as the solver's) and r. The frontier holds
+//!   the qualities, so `s` is spread over the two table indices a decision key has:
+//!   wire row `s / Q` and quality `s % Q` ([`WireGraph::key`]), and the activity has
+//!   `ceil(S / Q)` wire rows: the library holds one byte per (frontier, r), as the
+//!   solver's policy does. Every row's "modules" are the graph's **choices**
+//!   ([`Choices`]: module `c = 1 + offset[l] + j` is module `j` of level `l`, `j = 0` a
+//!   placeholder for skipping `l`, with one zero-cost quality-0 row), so the controller
+//!   serves `(position, row, q, r) -> choice` like any table lookup, and the sim draws
+//!   a commanded choice from a copy of the real module's descriptor;
 //! - its hash mixes `wire.model_hash()` with the extension data the shape does not
 //!   show (`abort`, `renew`, which resources are renewable, the task graphs), so a
 //!   library or journal of another extended model is refused.
@@ -59,6 +60,34 @@ pub struct WireGraph {
 }
 
 impl WireGraph {
+    /// The decision key `(wire row, quality)` of frontier state `s`.
+    pub fn key(&self, s: usize) -> (usize, usize) {
+        let nq = self.states.nq().max(1);
+        (s / nq, s % nq)
+    }
+
+    /// The frontier state of decision key `(row, q)` (may be past the last state:
+    /// padding of the last row).
+    pub fn state_of(&self, row: usize, q: usize) -> usize {
+        row * self.states.nq().max(1) + q
+    }
+
+    /// Wire rows of the activity: `ceil(S / Q)`.
+    pub fn rows(&self) -> usize {
+        self.states.len().div_ceil(self.states.nq().max(1))
+    }
+
+    /// Outcome rows the activity's wire rows hold (they all list every choice).
+    fn wire_outcomes(&self, levels: &[Level]) -> usize {
+        let per_row: usize = levels
+            .iter()
+            .flat_map(|l| &l.modules)
+            .map(|m| m.outcomes.len())
+            .sum::<usize>()
+            + levels.len();
+        per_row.saturating_mul(self.rows())
+    }
+
     fn new(mission: &Mission, ext: &Extensions, a: usize) -> Option<WireGraph> {
         let g = ext.graphs.get(a)?.as_ref()?;
         let act = mission.activities.get(a)?;
@@ -160,7 +189,12 @@ fn skip_choice(name: &str, nres: usize, nq: usize) -> Module {
     }
 }
 
-/// One wire row per frontier state of `g`; every row lists the same choices.
+/// Most outcome rows the wire rows of one task graph may hold (every row lists every
+/// choice, so a graph of many states and modules is refused rather than blow up the
+/// memory of every role).
+pub const MAX_GRAPH_WIRE_OUTCOMES: usize = 1 << 20;
+
+/// The wire rows of `g` ([`WireGraph::rows`]); every row lists the same choices.
 fn graph_rows(levels: &[Level], g: &WireGraph, nres: usize, nq: usize) -> Vec<Level> {
     let modules: Vec<Module> = levels
         .iter()
@@ -168,9 +202,9 @@ fn graph_rows(levels: &[Level], g: &WireGraph, nres: usize, nq: usize) -> Vec<Le
             std::iter::once(skip_choice(&l.name, nres, nq)).chain(l.modules.iter().cloned())
         })
         .collect();
-    (0..g.states.len())
-        .map(|s| Level {
-            name: format!("frontier {s}"),
+    (0..g.rows())
+        .map(|row| Level {
+            name: format!("frontier states {}..", g.state_of(row, 0)),
             modules: modules.clone(),
         })
         .collect()
@@ -284,19 +318,22 @@ pub fn role_mission(
         .iter()
         .enumerate()
         .filter_map(|(a, g)| Some((a, g.as_ref()?)))
-        .filter(|(_, g)| {
-            g.states.len() > MAX_LEVELS as usize
+        .filter(|(a, g)| {
+            g.rows() > MAX_LEVELS as usize
                 || g.choices.len() > mission::MAX_MODULES_PER_LEVEL + 1
+                || g.wire_outcomes(&mission.activities[*a].levels) > MAX_GRAPH_WIRE_OUTCOMES
         })
         .map(|(a, g)| Problem {
             origin: origin.to_string(),
             line: None,
             entry: format!("activity `{}`", mission.activities[a].name),
             message: format!(
-                "task graph too large for the process set: {} frontier states (at most {MAX_LEVELS}) and {} choices of level and module (at most {})",
+                "task graph too large for the process set: {} frontier states in {} wire rows (at most {MAX_LEVELS}), {} choices of level and module (at most {}), {} wire outcome rows (at most {MAX_GRAPH_WIRE_OUTCOMES})",
                 g.states.len(),
+                g.rows(),
                 g.choices.len() - 1,
-                mission::MAX_MODULES_PER_LEVEL
+                mission::MAX_MODULES_PER_LEVEL,
+                g.wire_outcomes(&mission.activities[a].levels)
             ),
         })
         .collect();
@@ -422,8 +459,9 @@ mod tests {
         assert!(fixed_order_text(text, "p", &[0, 1, 2]).is_err());
     }
 
-    /// A task-graph activity has one wire row per frontier state, each listing every
-    /// (level, module) choice; a choice's descriptor is the real module's.
+    /// A task-graph activity has ceil(S / Q) wire rows, each listing every (level,
+    /// module) choice; a choice's descriptor is the real module's; every frontier state
+    /// has its own decision key.
     #[test]
     fn graph_rows_are_frontier_states() {
         let rm = parse(include_str!("../../missions/ext-graph.toml"), "graph").unwrap();
@@ -432,7 +470,14 @@ mod tests {
         assert!(rm.graph(2).is_none(), "traverse is a sequence");
         let act = &rm.mission.activities[0];
         let rows = &rm.wire.activities[0].levels;
-        assert_eq!(rows.len(), g.states.len());
+        assert_eq!(rows.len(), g.states.len().div_ceil(3));
+        let keys: std::collections::BTreeSet<_> = (0..g.states.len()).map(|s| g.key(s)).collect();
+        assert_eq!(keys.len(), g.states.len());
+        assert!(keys.iter().all(|&(row, q)| row < rows.len() && q < 3));
+        assert!((0..g.states.len()).all(|s| {
+            let (row, q) = g.key(s);
+            g.state_of(row, q) == s
+        }));
         for row in rows {
             assert_eq!(row.module_count(), g.choices.len());
         }
@@ -456,6 +501,29 @@ mod tests {
         ext.graphs[1] = None;
         let other = role_mission(m, ext, "g").unwrap();
         assert_ne!(other.hash, rm.hash);
+    }
+
+    /// A graph whose choices do not fit the module byte is refused with one clear
+    /// problem naming the activity, not truncated.
+    #[test]
+    fn too_many_graph_choices_are_refused() {
+        let module = |k: usize| {
+            format!("[[activity.level.module]]\nname = \"m{k}\"\noutcomes = [{{ q = 1, p = 1.0, use = [1] }}]\n")
+        };
+        let mut text = String::from(
+            "name = \"wide\"\nquality_levels = 2\n[[resource]]\nname = \"time\"\nunit = \"s\"\ninitial = 10\n[[activity]]\nname = \"a\"\nreward = [0.0, 1.0]\n[[activity.level]]\nname = \"x\"\n",
+        );
+        (0..130).for_each(|k| text.push_str(&module(k)));
+        text.push_str("[[activity.level]]\nname = \"y\"\nafter = [\"x\"]\n");
+        (0..130).for_each(|k| text.push_str(&module(k)));
+        // 2 x 131 choices (skip included) do not fit one byte.
+        text.push_str("[[plan]]\nactivity = \"a\"\n");
+        let err = parse(&text, "wide").unwrap_err().to_string();
+        assert!(
+            err.contains("task graph too large for the process set"),
+            "{err}"
+        );
+        assert!(err.contains("activity `a`"), "{err}");
     }
 
     #[test]

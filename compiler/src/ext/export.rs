@@ -6,10 +6,11 @@
 //! which makes `(activity, row, q, r)` an ordinary `(activity, level, q, r)` lookup:
 //! the controller serves it in place like any exact-mode library.
 //!
-//! A mission with task graphs ([`graph_library`]): the table of a graph activity has
-//! one row per frontier state (the wire rows of `rover_model::ext_wire`), holding the
-//! solver's (level, module) decision as its wire choice, the same over every input
-//! quality (the frontier state holds the qualities); a finished state holds 0.
+//! A mission with task graphs ([`graph_library`]): the table of a graph activity holds
+//! at the decision key `(row, q)` of frontier state `s` (`WireGraph::key`: `s / Q`,
+//! `s % Q`, the wire rows of `rover_model::ext_wire`) the solver's (level, module)
+//! decision in `s` as its wire choice; a finished state (and the padding of the last
+//! row) holds 0.
 
 use rover_model::ext_wire::RoleMission;
 use rover_model::library::{LibraryBuilder, LibraryError, LibraryMeta, LibraryMode, TableSpec};
@@ -72,8 +73,9 @@ pub fn library(
     Ok(b.finish())
 }
 
-/// The wire table of a graph policy: `table[(s * Q + q) * states + r]` = the choice
-/// of `policy.decide(s, r)` (0 in a finished state).
+/// The wire table of a graph policy: at key `(row, q)` of frontier state `s`, i.e. at
+/// `table[(row * Q + q) * states + r] = table[s * states + r]`, the choice of
+/// `policy.decide(s, r)` (0 in a finished state and in the padding).
 pub fn graph_table(
     rm: &RoleMission,
     activity: usize,
@@ -83,15 +85,15 @@ pub fn graph_table(
         .graph(activity)
         .ok_or_else(|| LibraryError::Build(format!("activity {activity} is not a task graph")))?;
     let (nq, states) = (rm.wire.quality_levels, policy.grid_len);
-    let rows = g.states.len();
-    if policy.level.len() != rows * states {
+    let frontier = g.states.len();
+    if policy.level.len() != frontier * states || g.states.nq() != nq {
         return Err(LibraryError::Build(format!(
-            "graph policy of activity {activity}: {} decisions for {rows} frontier states x {states} points",
+            "graph policy of activity {activity}: {} decisions for {frontier} frontier states x {states} points",
             policy.level.len()
         )));
     }
-    let mut table = vec![0u8; rows * nq * states];
-    for s in 0..rows {
+    let mut table = vec![0u8; g.rows() * nq * states];
+    for s in 0..frontier {
         if g.states.finished(s) {
             continue;
         }
@@ -108,10 +110,9 @@ pub fn graph_table(
                     })
             })
             .collect::<Result<_, _>>()?;
-        for q in 0..nq {
-            let at = (s * nq + q) * states;
-            table[at..at + states].copy_from_slice(&row);
-        }
+        let (wr, q) = g.key(s);
+        let at = (wr * nq + q) * states;
+        table[at..at + states].copy_from_slice(&row);
     }
     Ok(table)
 }
@@ -206,11 +207,12 @@ mod tests {
             };
             graphs += 1;
             let g = rm.graph(e.activity).unwrap();
-            for s in 0..g.states.len() {
+            for row in 0..g.rows() {
                 for q in 0..rm.mission.quality_levels {
+                    let s = g.state_of(row, q);
                     for r in 0..grid.len() {
-                        let c = t.decide(s, q, r).unwrap();
-                        if g.states.finished(s) {
+                        let c = t.decide(row, q, r).unwrap();
+                        if s >= g.states.len() || g.states.finished(s) {
                             assert_eq!(c, 0);
                             continue;
                         }

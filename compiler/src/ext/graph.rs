@@ -1,14 +1,12 @@
 //! Task-graph activities (`rover_model::ext::TaskGraph`): the levels form a DAG and
 //! the controller picks, in each state, a ready level and its module.
 //!
-//! State of a graph activity: the set of finished levels (bitmask) and the output
-//! qualities still needed, i.e. of the finished levels that some unfinished level names
-//! (and of the last level, which gives the activity's quality); the qualities of the
-//! other finished levels can no longer matter, so they are set to 0, and several
-//! finished levels that feed only one unfinished level keep only their min / max
-//! (canonical form, see `GraphStates::canon`); equal states are merged. The states reachable from "nothing finished" are
-//! enumerated once per activity type ([`GraphStates`]); every transition finishes one
-//! more level, so they are solved backward by decreasing number of finished levels.
+//! State of a graph activity: the frontier state ([`GraphStates`], in
+//! `rover_model::ext::frontier` so the process set numbers the states the same way):
+//! the set of finished levels and the output qualities still needed, in canonical
+//! form. The states reachable from "nothing finished" are enumerated once per activity
+//! type; every transition finishes one more level, so they are solved backward by
+//! decreasing number of finished levels.
 
 pub use rover_model::ext::frontier::GraphStates;
 use rover_model::Grid;

@@ -1,8 +1,9 @@
 //! One level of a task-graph activity (extension `after` / `after_any`, issue 8).
 //!
-//! The decision state is the activity's **frontier state** (`State::frontier`, the
-//! wire row of `rover_model::ext_wire`: which levels are finished and the output
-//! qualities still needed) and the resources. The controller answers it with a wire
+//! The decision state is the activity's **frontier state** (`State::frontier`: which
+//! levels are finished and the output qualities still needed; its decision key is
+//! `WireGraph::key`, a wire row and a quality of `rover_model::ext_wire`) and the
+//! resources. The controller answers it with a wire
 //! **choice** (`rover_model::ext::frontier::Choices`): a ready level and its module.
 //! The executive then runs that level like any other (skip: nothing commanded; else
 //! the module is commanded from the level's input quality, the minimum (`after`) or
@@ -74,14 +75,14 @@ impl Exec<'_> {
             }
             None => {
                 let budget = self.budget_base();
+                // The frontier state's decision key: (wire row, quality).
+                let (row, key_q) = g.key(s);
                 let q = Query {
                     plan_version: self.state.plan_version,
                     position: self.state.position,
                     activity,
-                    // The frontier state is the row; the quality is in it, so the
-                    // library repeats the row over q and any q answers.
-                    level: s,
-                    quality: 0,
+                    level: row,
+                    quality: key_q,
                     resources: &budget,
                 };
                 let (mission, grid) = (self.mission, &self.grid);
@@ -148,8 +149,10 @@ impl Exec<'_> {
             episode: self.state.episode,
             plan_position: self.state.position as u32,
             activity: activity as u32,
-            // Wire row and choice: the sim draws from the real module's descriptor.
-            level: s as u32,
+            // A wire row and the choice: the sim draws from the real module's
+            // descriptor (every row of the graph lists every choice) at the real input
+            // quality.
+            level: g.key(s).0 as u32,
             module: flight.module,
             quality_in: flight.quality_in,
             reserved: 0,
