@@ -87,15 +87,9 @@ fn repair_order() {
     check("repair-order");
 }
 
-// Partially ordered plans run in one fixed order chosen at start; ext-partial is
-// checked against that order's exact value by tests/e2e_ext.rs
-// (`partial_order_runs_its_best_fixed_order`). Task graphs: solved offline by
-// rover_compiler::ext (`rover solve`/`evaluate`); not run by the process set yet.
-#[test]
-#[ignore = "extension mission: not supported by the process set yet"]
-fn ext_graph() {
-    check("ext-graph");
-}
+// Partially ordered plans and task graphs are checked against the extended solver's
+// exact value by tests/e2e_ext.rs (partial order) and tests/e2e_graph.rs (ext-graph,
+// 400 runs through the process set).
 
 /// Missions added to missions/ later must be listed above.
 #[test]
