@@ -165,3 +165,56 @@ fn cached_curves_store_is_reused_and_a_corrupted_one_is_rebuilt() {
         "the rebuilt store is cached again"
     );
 }
+
+/// A `curves` store that scores each neighbour curve separately (the robust rule): the
+/// run-time choice agrees with the evaluation controller, so exact evaluation
+/// measures what flies.
+#[test]
+fn robust_run_time_choice_matches_the_evaluation_controller() {
+    use rover_compiler::library::ChoiceRule;
+    let m = random_tight_mission(1004, 10);
+    let grid = Grid::new(&m);
+    let t = Training::build(&m, &grid, TrainingConfig::for_mission(&m), &mut |_| {});
+    let mut store = t.store(&m, 8, EstimatorKind::Curves);
+    store.choice = ChoiceRule::Robust { beta: 0.25 };
+    let c = RegionController::new(store.clone(), &m);
+    let (mut disagree, mut switched) = (0, 0);
+    for i in 0..m.plan.len() {
+        for r in 0..grid.len() {
+            let k = store.region_for(&m.plan[i..], r);
+            disagree += usize::from(k as usize != c.policy_key(i, r));
+            switched += usize::from(k != 0);
+        }
+    }
+    let total = m.plan.len() * grid.len();
+    assert!(
+        disagree * 100 <= total,
+        "{disagree} of {total} choices differ"
+    );
+    assert!(switched > 0, "the choice never leaves region 0");
+}
+
+/// With `beta = 0` the robust rule scores the weighted mean of the neighbours' values,
+/// which by linearity of the expectation is the value against the mean estimate: the
+/// per-neighbour machinery must reproduce the mean rule (up to rounding ties).
+#[test]
+fn robust_rule_without_penalty_is_the_mean_rule() {
+    use rover_compiler::library::ChoiceRule;
+    let m = random_tight_mission(1007, 12);
+    let grid = Grid::new(&m);
+    let t = Training::build(&m, &grid, TrainingConfig::for_mission(&m), &mut |_| {});
+    let mut a = t.store(&m, 8, EstimatorKind::Curves);
+    let mut b = a.clone();
+    a.choice = ChoiceRule::Mean;
+    b.choice = ChoiceRule::Robust { beta: 0.0 };
+    let (ca, cb) = (RegionController::new(a, &m), RegionController::new(b, &m));
+    let differ: usize = ca
+        .keys()
+        .iter()
+        .flatten()
+        .zip(cb.keys().iter().flatten())
+        .filter(|(x, y)| x != y)
+        .count();
+    let total = m.plan.len() * grid.len();
+    assert!(differ * 100 <= total, "{differ} of {total} choices differ");
+}

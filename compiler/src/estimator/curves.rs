@@ -16,10 +16,40 @@ use serde::{Deserialize, Serialize};
 
 use super::{PlanSummary, TypeModel};
 
-/// Curves averaged per estimate. 8 rather than 4: regions:16 keeps 97.75 % instead of
-/// 97.43 % on tight-long and 97.92 % instead of 97.74 % on sol-100 (sol-default, risky
-/// and the held-out missions unchanged); 16 was worse (97.01 % on tight-long).
+/// Curves averaged per estimate (the default of [`CurvesSettings`]). 8 rather than 4:
+/// regions:16 keeps 97.75 % instead of 97.43 % on tight-long and 97.92 % instead of
+/// 97.74 % on sol-100 (sol-default, risky and the held-out missions unchanged); 16 was
+/// worse (97.01 % on tight-long).
 const NEIGHBOURS: usize = 8;
+/// Most neighbours a query can keep (the fixed size of its search buffer).
+pub const MAX_NEIGHBOURS: usize = 16;
+
+/// The knobs of the neighbour search, kept in the store so a store answers the same way
+/// after a reload.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CurvesSettings {
+    /// Curves averaged per estimate, 1..=[`MAX_NEIGHBOURS`].
+    pub neighbours: usize,
+    /// Weight of the relative length difference in the neighbour distance.
+    pub length_weight: f64,
+    /// 0: neighbours weighted by inverse distance. Above 0: local-linear weights (the
+    /// inverse-distance weights corrected so the weighted mean of the neighbours'
+    /// compositions and lengths is the query's, removing the first-order bias of
+    /// averaging plans that all differ the same way), with this ridge on the
+    /// composition constraint.
+    #[serde(default)]
+    pub ridge: f64,
+}
+
+impl Default for CurvesSettings {
+    fn default() -> Self {
+        CurvesSettings {
+            neighbours: NEIGHBOURS,
+            length_weight: 0.25,
+            ridge: 0.0,
+        }
+    }
+}
 /// Most curve points kept in a store (f32), whatever the grid: 48 MB.
 const BUDGET_POINTS: usize = 12_000_000;
 
@@ -45,7 +75,10 @@ pub struct CurvesOc {
     reach: Vec<Vec<f64>>,
     /// Per type: best value alone (unit weight).
     top: Vec<f64>,
+    /// Sorted by length (then by build order), so the search can start at the query's
+    /// length and stop once the length term alone is past the worst kept neighbour.
     curves: Vec<Curve>,
+    settings: CurvesSettings,
 }
 
 /// Features of a remaining plan.
@@ -59,8 +92,9 @@ struct Features {
 /// A remaining plan resolved to its neighbour curves.
 pub struct CurvesQuery<'a> {
     est: &'a CurvesOc,
-    /// `(curve, value factor, resource factor per axis)`.
-    terms: Vec<(usize, f64, [f64; 4])>,
+    /// `(curve, neighbour weight, value factor, resource factor per axis)`; the
+    /// neighbour weights sum to 1.
+    terms: Vec<(usize, f64, f64, [f64; 4])>,
 }
 
 impl CurvesOc {
@@ -84,6 +118,7 @@ impl CurvesOc {
                 .map(|v| v.iter().copied().fold(0.0, f64::max))
                 .collect(),
             curves: Vec::new(),
+            settings: CurvesSettings::default(),
         };
         let all: Vec<(usize, &PlanSummary, &[f64])> =
             suffixes.into_iter().filter(|(_, s, _)| s.len > 0).collect();
@@ -111,7 +146,23 @@ impl CurvesOc {
                 values: v.iter().map(|&x| x as f32).collect(),
             });
         }
+        // Stable: equal lengths keep build order, which the tie-break below relies on.
+        e.curves.sort_by_key(|c| c.len);
         e
+    }
+
+    pub fn settings(&self) -> CurvesSettings {
+        self.settings
+    }
+
+    /// The same curves with other search settings (`neighbours` clamped to
+    /// 1..=[`MAX_NEIGHBOURS`]).
+    pub fn with_settings(mut self, settings: CurvesSettings) -> CurvesOc {
+        self.settings = CurvesSettings {
+            neighbours: settings.neighbours.clamp(1, MAX_NEIGHBOURS),
+            ..settings
+        };
+        self
     }
 
     fn features(&self, s: &PlanSummary) -> Features {
@@ -141,6 +192,12 @@ impl CurvesOc {
             && self.reach.len() == types
             && self.reach.iter().all(|r| r.len() == k)
             && self.top.len() == types
+            && (1..=MAX_NEIGHBOURS).contains(&self.settings.neighbours)
+            && self.settings.length_weight.is_finite()
+            && self.settings.length_weight >= 0.0
+            && self.settings.ridge.is_finite()
+            && self.settings.ridge >= 0.0
+            && self.curves.windows(2).all(|w| w[0].len <= w[1].len)
             && self
                 .curves
                 .iter()
@@ -165,7 +222,7 @@ impl CurvesOc {
     pub fn query_excluding(&self, s: &PlanSummary, exclude: Option<usize>) -> CurvesQuery<'_> {
         let mut q = CurvesQuery {
             est: self,
-            terms: Vec::with_capacity(NEIGHBOURS),
+            terms: Vec::with_capacity(MAX_NEIGHBOURS),
         };
         if s.len == 0 || self.curves.is_empty() {
             return q;
@@ -177,33 +234,75 @@ impl CurvesOc {
         // Length weight 0.25 (was 0.5): regions:16 on sol-100 97.92 -> 99.57 %, tight-long
         // 97.75 -> 97.96 %, sol-default and risky unchanged, held-out mean 0.9982 -> 0.9981;
         // 1.0 lifted tight-long (98.05 %) but dropped sol-100 to 97.31 %.
-        let mut best: [(f64, usize); NEIGHBOURS] = [(f64::INFINITY, usize::MAX); NEIGHBOURS];
-        for (i, c) in self.curves.iter().enumerate() {
+        let kn = self.settings.neighbours.clamp(1, MAX_NEIGHBOURS);
+        let lw = self.settings.length_weight;
+        let mut best = [(f64::INFINITY, usize::MAX); MAX_NEIGHBOURS];
+        let best = &mut best[..kn];
+        let consider = |best: &mut [(f64, usize)], i: usize, c: &Curve| {
             if Some(c.source) == exclude {
-                continue;
+                return;
             }
             let mut d = 0.0;
             for ((a, b), t) in f.wsum.iter().zip(&c.wsum).zip(&self.top) {
                 d += t * (a - b).abs();
             }
-            d = d / z + 0.25 * (f.len as f64 - c.len as f64).abs() / f.len as f64;
-            if d < best[NEIGHBOURS - 1].0 {
-                let mut j = NEIGHBOURS - 1;
-                while j > 0 && best[j - 1].0 > d {
+            d = d / z + lw * (f.len as f64 - c.len as f64).abs() / f.len as f64;
+            // Lexicographic on (distance, index): the same neighbours whatever order the
+            // curves are visited in.
+            let worse = |x: (f64, usize)| x.0 > d || (x.0 == d && x.1 > i);
+            if worse(best[kn - 1]) {
+                let mut j = kn - 1;
+                while j > 0 && worse(best[j - 1]) {
                     best[j] = best[j - 1];
                     j -= 1;
                 }
                 best[j] = (d, i);
             }
+        };
+        // Walk outward from the query's length; the composition term is >= 0, so once
+        // the length term alone exceeds the worst kept distance, nothing further can enter.
+        let mid = self.curves.partition_point(|c| c.len < f.len);
+        let len_term = |c: &Curve| lw * (f.len as f64 - c.len as f64).abs() / f.len as f64;
+        let (mut lo, mut hi) = (mid, mid);
+        loop {
+            let next_lo = lo.checked_sub(1).map(|i| (len_term(&self.curves[i]), i));
+            let next_hi = (hi < self.curves.len()).then(|| (len_term(&self.curves[hi]), hi));
+            let (t, i) = match (next_lo, next_hi) {
+                (Some(a), Some(b)) => {
+                    if a.0 <= b.0 {
+                        a
+                    } else {
+                        b
+                    }
+                }
+                (Some(a), None) => a,
+                (None, Some(b)) => b,
+                (None, None) => break,
+            };
+            if t > best[kn - 1].0 {
+                break;
+            }
+            if i < mid {
+                lo = i;
+            } else {
+                hi = i + 1;
+            }
+            consider(best, i, &self.curves[i]);
         }
         let total: f64 = best
             .iter()
             .filter(|b| b.1 != usize::MAX)
             .map(|b| 1.0 / (b.0 + 0.02))
             .sum();
-        for &(d, i) in best.iter().filter(|b| b.1 != usize::MAX) {
+        let kept: Vec<(f64, usize)> = best.iter().copied().filter(|b| b.1 != usize::MAX).collect();
+        let mut weights: Vec<f64> = kept.iter().map(|b| (1.0 / (b.0 + 0.02)) / total).collect();
+        if self.settings.ridge > 0.0 {
+            if let Some(w) = self.local_linear(&f, &kept, &weights) {
+                weights = w;
+            }
+        }
+        for (&(_, i), &w) in kept.iter().zip(&weights) {
             let c = &self.curves[i];
-            let w = (1.0 / (d + 0.02)) / total;
             let mut scale = [0.0f64; 4];
             for (k, sc) in scale.iter_mut().enumerate().take(self.dims.len()) {
                 *sc = if f.demand[k] > 0.0 {
@@ -214,7 +313,7 @@ impl CurvesOc {
                     f64::INFINITY
                 };
             }
-            q.terms.push((i, w * z / c.z.max(1e-12), scale));
+            q.terms.push((i, w, z / c.z.max(1e-12), scale));
         }
         q
     }
@@ -222,46 +321,233 @@ impl CurvesOc {
     pub fn value_to_go(&self, s: &PlanSummary, r: &[usize]) -> f64 {
         self.query(s).value(r)
     }
+
+    /// Weights `l` closest to the kernel weights `kappa` (in `sum l_j^2 / kappa_j`) with
+    /// `sum l_j = 1` and `sum l_j u_j ~ 0` (ridge `settings.ridge`), `u_j` the
+    /// neighbour's composition and length minus the query's, in the units of the
+    /// distance: `l = K B' (B K B' + R)^-1 e_1`. `None` if the system is singular.
+    fn local_linear(&self, f: &Features, kept: &[(f64, usize)], kappa: &[f64]) -> Option<Vec<f64>> {
+        let z = f.z.max(1e-12);
+        let lw = self.settings.length_weight;
+        let types = self.top.len();
+        let d = types + 2;
+        let rows: Vec<Vec<f64>> = kept
+            .iter()
+            .map(|&(_, i)| {
+                let c = &self.curves[i];
+                let mut u = Vec::with_capacity(d);
+                u.push(1.0);
+                for a in 0..types {
+                    u.push(self.top[a] * (c.wsum[a] - f.wsum[a]) / z);
+                }
+                u.push(lw * (c.len as f64 - f.len as f64) / f.len.max(1) as f64);
+                u
+            })
+            .collect();
+        // M = B K B' + R, augmented with e_1.
+        let mut m = vec![vec![0.0f64; d + 1]; d];
+        for (u, &k) in rows.iter().zip(kappa) {
+            for a in 0..d {
+                for b in 0..d {
+                    m[a][b] += k * u[a] * u[b];
+                }
+            }
+        }
+        for (a, row) in m.iter_mut().enumerate().skip(1) {
+            row[a] += self.settings.ridge;
+        }
+        m[0][d] = 1.0;
+        for col in 0..d {
+            let piv = (col..d).max_by(|&x, &y| m[x][col].abs().total_cmp(&m[y][col].abs()))?;
+            if m[piv][col].abs() < 1e-14 {
+                return None;
+            }
+            m.swap(col, piv);
+            for r in 0..d {
+                if r != col {
+                    let t = m[r][col] / m[col][col];
+                    for c in col..=d {
+                        m[r][c] -= t * m[col][c];
+                    }
+                }
+            }
+        }
+        let y: Vec<f64> = (0..d).map(|a| m[a][d] / m[a][a]).collect();
+        let l: Vec<f64> = rows
+            .iter()
+            .zip(kappa)
+            .map(|(u, &k)| k * u.iter().zip(&y).map(|(a, b)| a * b).sum::<f64>())
+            .collect();
+        let sum: f64 = l.iter().sum();
+        (sum.is_finite() && (sum - 1.0).abs() < 1e-6).then_some(l)
+    }
 }
 
 impl CurvesQuery<'_> {
-    /// Estimated `V*(remaining, r)` at grid point `r`.
+    /// Estimated `V*(remaining, r)` at grid point `r`: the weighted mean of the
+    /// neighbours' own estimates.
     pub fn value(&self, r: &[usize]) -> f64 {
-        let e = self.est;
-        let k = e.dims.len();
         let mut out = 0.0;
-        for (i, factor, scale) in &self.terms {
-            let values = &e.curves[*i].values;
-            // Multilinear read at r * scale, clamped to the grid.
-            let mut lo = [0usize; 4];
-            let mut t = [0.0f64; 4];
-            for d in 0..k {
-                let top = (e.dims[d] - 1) as f64;
-                let x = (r[d] as f64 * scale[d]).min(top);
-                let l = (x.floor() as usize).min(e.dims[d].saturating_sub(2));
-                lo[d] = l;
-                t[d] = (x - l as f64).clamp(0.0, 1.0);
-            }
-            let mut v = 0.0;
-            for mask in 0..(1usize << k) {
-                let mut idx = 0usize;
-                let mut w = 1.0;
-                for d in 0..k {
-                    let up = mask >> d & 1 == 1;
-                    let c = if up && e.dims[d] > 1 {
-                        lo[d] + 1
-                    } else {
-                        lo[d]
-                    };
-                    idx += c * e.strides[d];
-                    w *= if up { t[d] } else { 1.0 - t[d] };
-                }
-                if w != 0.0 {
-                    v += w * values[idx] as f64;
-                }
-            }
-            out += factor * v;
+        for j in 0..self.terms.len() {
+            out += self.terms[j].1 * self.term_value(j, r);
         }
         out
+    }
+
+    /// Neighbours this query averages.
+    pub fn term_count(&self) -> usize {
+        self.terms.len()
+    }
+
+    /// Weight of neighbour `j` in [`value`](Self::value) (the weights sum to 1).
+    pub fn term_weight(&self, j: usize) -> f64 {
+        self.terms[j].1
+    }
+
+    /// Neighbour `j`'s own estimate of `V*(remaining, r)`: its curve rescaled by value
+    /// and read at `r` scaled by demand (multilinear, clamped to the grid).
+    pub fn term_value(&self, j: usize, r: &[usize]) -> f64 {
+        let e = self.est;
+        let k = e.dims.len();
+        let (i, _, factor, scale) = &self.terms[j];
+        let values = &e.curves[*i].values;
+        let mut lo = [0usize; 4];
+        let mut t = [0.0f64; 4];
+        for d in 0..k {
+            let top = (e.dims[d] - 1) as f64;
+            let x = (r[d] as f64 * scale[d]).min(top);
+            let l = (x.floor() as usize).min(e.dims[d].saturating_sub(2));
+            lo[d] = l;
+            t[d] = (x - l as f64).clamp(0.0, 1.0);
+        }
+        let mut v = 0.0;
+        for mask in 0..(1usize << k) {
+            let mut idx = 0usize;
+            let mut w = 1.0;
+            for d in 0..k {
+                let up = mask >> d & 1 == 1;
+                let c = if up && e.dims[d] > 1 {
+                    lo[d] + 1
+                } else {
+                    lo[d]
+                };
+                idx += c * e.strides[d];
+                w *= if up { t[d] } else { 1.0 - t[d] };
+            }
+            if w != 0.0 {
+                v += w * values[idx] as f64;
+            }
+        }
+        factor * v
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    fn random_estimator(seed: u64, curves: usize) -> CurvesOc {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut e = CurvesOc {
+            dims: vec![5],
+            strides: vec![1],
+            reach: vec![vec![1.0], vec![2.0], vec![3.0]],
+            top: vec![1.0, 2.5, 4.0],
+            curves: (0..curves)
+                .map(|i| Curve {
+                    source: i % 7,
+                    len: rng.gen_range(1..30),
+                    wsum: (0..3).map(|_| rng.gen_range(0..10) as f64 * 0.5).collect(),
+                    demand: vec![1.0],
+                    z: 1.0,
+                    values: vec![0.0; 5],
+                })
+                .collect(),
+            settings: CurvesSettings::default(),
+        };
+        e.curves.sort_by_key(|c| c.len);
+        e
+    }
+
+    /// The length-ordered search keeps exactly the neighbours of a scan of every curve
+    /// (lowest distance, then lowest index), with and without an excluded plan.
+    #[test]
+    fn ordered_search_finds_the_brute_force_neighbours() {
+        for seed in 0..20u64 {
+            let e = random_estimator(seed, 300);
+            let mut rng = ChaCha8Rng::seed_from_u64(seed + 100);
+            for _ in 0..20 {
+                let len = rng.gen_range(1..35);
+                let groups = (0..3)
+                    .map(|a| (a, 0.5 * rng.gen_range(1..4) as f64, rng.gen_range(0..6)))
+                    .filter(|g| g.2 > 0)
+                    .collect::<Vec<_>>();
+                let s = PlanSummary { groups, len };
+                let exclude = rng.gen_bool(0.5).then(|| rng.gen_range(0..7));
+                let f = e.features(&s);
+                let z = f.z.max(1e-12);
+                let mut all: Vec<(f64, usize)> = e
+                    .curves
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, c)| Some(c.source) != exclude)
+                    .map(|(i, c)| {
+                        let mut d = 0.0;
+                        for ((a, b), t) in f.wsum.iter().zip(&c.wsum).zip(&e.top) {
+                            d += t * (a - b).abs();
+                        }
+                        (
+                            d / z + 0.25 * (f.len as f64 - c.len as f64).abs() / f.len as f64,
+                            i,
+                        )
+                    })
+                    .collect();
+                all.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                let want: Vec<usize> = all.iter().take(NEIGHBOURS).map(|x| x.1).collect();
+                let got: Vec<usize> = e
+                    .query_excluding(&s, exclude)
+                    .terms
+                    .iter()
+                    .map(|t| t.0)
+                    .collect();
+                assert_eq!(got, want, "seed {seed} len {len}");
+                let wsum: f64 = e
+                    .query_excluding(&s, exclude)
+                    .terms
+                    .iter()
+                    .map(|t| t.1)
+                    .sum();
+                assert!((wsum - 1.0).abs() < 1e-9);
+            }
+        }
+    }
+
+    /// Local-linear weights sum to 1 and reproduce the query's composition and length
+    /// (nearly, under a small ridge) when the neighbours span it.
+    #[test]
+    fn local_linear_weights_match_the_query_composition() {
+        let mut e = random_estimator(3, 400);
+        e.settings.ridge = 1e-9;
+        e.settings.neighbours = 16;
+        let s = PlanSummary {
+            groups: vec![(0, 1.0, 3), (1, 1.5, 2), (2, 0.5, 4)],
+            len: 9,
+        };
+        let q = e.query(&s);
+        let f = e.features(&s);
+        let total: f64 = q.terms.iter().map(|t| t.1).sum();
+        assert!((total - 1.0).abs() < 1e-6);
+        for a in 0..3 {
+            let mean: f64 = q.terms.iter().map(|t| t.1 * e.curves[t.0].wsum[a]).sum();
+            assert!(
+                (mean - f.wsum[a]).abs() < 1e-3,
+                "type {a}: {mean} vs {}",
+                f.wsum[a]
+            );
+        }
+        let len: f64 = q.terms.iter().map(|t| t.1 * e.curves[t.0].len as f64).sum();
+        assert!((len - 9.0).abs() < 1e-3, "length {len}");
     }
 }

@@ -23,7 +23,7 @@ pub mod types;
 use rover_model::PlanEntry;
 use serde::{Deserialize, Serialize};
 
-pub use curves::{CurvesOc, CurvesQuery};
+pub use curves::{CurvesOc, CurvesQuery, CurvesSettings, MAX_NEIGHBOURS};
 pub use lagrange::LagrangeOc;
 pub use learned::LearnedOc;
 pub use types::TypeModel;
@@ -113,6 +113,31 @@ impl Prepared<'_> {
         match self {
             Prepared::Direct(e, s) => e.value_to_go(s, r),
             Prepared::Curves(q) => q.value(r),
+        }
+    }
+
+    /// Independent estimates this one is the weighted mean of (the neighbour curves of
+    /// `curves`; 1 for the other estimators). Robust region choices score each one.
+    pub fn term_count(&self) -> usize {
+        match self {
+            Prepared::Direct(..) => 1,
+            Prepared::Curves(q) => q.term_count().max(1),
+        }
+    }
+
+    /// Weight of term `j` in [`value`](Self::value); the weights sum to 1.
+    pub fn term_weight(&self, j: usize) -> f64 {
+        match self {
+            Prepared::Curves(q) if q.term_count() > 0 => q.term_weight(j),
+            _ => 1.0,
+        }
+    }
+
+    /// Term `j`'s own estimate of the value-to-go at `r`.
+    pub fn term_value(&self, j: usize, r: &[usize]) -> f64 {
+        match self {
+            Prepared::Curves(q) if q.term_count() > 0 => q.term_value(j, r),
+            _ => self.value(r),
         }
     }
 

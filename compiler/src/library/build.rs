@@ -10,7 +10,7 @@ use rayon::prelude::*;
 
 use rover_model::{Grid, Mission, PlanEntry};
 
-use super::RegionStore;
+use super::{ChoiceRule, RegionStore};
 use crate::estimator::{
     CurvesOc, Estimator, EstimatorKind, LagrangeOc, LearnedOc, PlanSummary, TypeModel,
 };
@@ -240,7 +240,9 @@ impl Training {
             training_value_kept: kept,
             training_choice_kept: 0.0,
             build_seconds: 0.0,
+            choice: ChoiceRule::default(),
             prus: self.model.prus.clone(),
+            distinct: Default::default(),
         };
         let kinds: Vec<EstimatorKind> = if kind == EstimatorKind::Auto {
             EstimatorKind::ALL.to_vec()

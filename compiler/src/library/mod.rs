@@ -9,6 +9,7 @@
 //! ([`build`]); the plan being flown is an input of [`RegionStore::region_for`] only.
 
 pub mod build;
+pub mod choice;
 mod packed;
 pub mod store_file;
 
@@ -20,10 +21,12 @@ use crate::estimator::{Estimator, EstimatorKind, PlanSummary, Prepared};
 use crate::pru::Pru;
 use crate::solve::PolicyTable;
 pub use build::{Training, TrainingConfig};
+pub use choice::ChoiceRule;
+use choice::{Scratch, MAX_TERMS, SCRATCH};
 pub use store_file::StoreError;
 
 /// Bump on any change of [`RegionStore`]'s fields.
-pub const STORE_FORMAT_VERSION: u32 = 3;
+pub const STORE_FORMAT_VERSION: u32 = 4;
 /// Largest probe set of any type (4 fractions x (K axes + diagonal), K <= 4).
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -50,9 +53,15 @@ pub struct RegionStore {
     /// fraction of the exact value: what `auto` picks the estimator by.
     pub training_choice_kept: f64,
     pub build_seconds: f64,
+    /// How the region is picked from the candidates' values ([`choice`]).
+    pub choice: ChoiceRule,
     /// The activity types on the grid (rebuilt from the mission on load, not stored).
     #[serde(skip)]
     pub prus: Vec<Pru>,
+    /// Per activity type, the regions with distinct tables (derived from `tables` on
+    /// first use, not stored).
+    #[serde(skip)]
+    pub(crate) distinct: std::sync::OnceLock<Vec<Vec<u32>>>,
 }
 
 impl RegionStore {
@@ -128,34 +137,68 @@ impl RegionStore {
     ) -> u32 {
         if self.prototypes.len() <= 1
             || activity >= self.module_counts.len()
-            || self.prus.is_empty()
+            || activity >= self.prus.len()
         {
             return 0;
         }
         let pru = &self.prus[activity];
         let start = self.grid.flat(r);
-        let mut cache: Vec<(usize, f64)> = Vec::with_capacity(64);
-        let mut best = (f64::NEG_INFINITY, 0u32);
-        for (k, tables) in self.tables.iter().enumerate() {
-            let v = self.lookahead(
-                pru,
-                &tables[activity],
-                weight,
-                vhat,
-                0,
-                0,
-                start,
-                &mut cache,
-            );
-            if v > best.0 {
-                best = (v, k as u32);
+        let candidates = self.distinct_regions(activity);
+        let terms = self.choice.terms(vhat);
+        SCRATCH.with(|cell| {
+            let mut sc = cell.borrow_mut();
+            sc.begin(terms);
+            let mut vals = std::mem::take(&mut sc.vals);
+            vals.clear();
+            vals.resize(candidates.len() * terms, 0.0);
+            for (row, &k) in vals.chunks_exact_mut(terms).zip(candidates) {
+                let policy = &self.tables[k as usize][activity];
+                self.lookahead(pru, policy, weight, vhat, 0, 0, start, &mut sc, row);
             }
-        }
-        best.1
+            let weights: Vec<f64> = (0..terms)
+                .map(|j| self.choice.term_weight(vhat, j))
+                .collect();
+            let pick = self.choice.pick(&weights, &vals, candidates);
+            sc.vals = vals;
+            pick
+        })
     }
 
-    /// Expected `w U(q) + V_hat(r_end)` from state `[l, q, r]` under `policy` (a tree
-    /// walk: one activity's outcome tree from a single state is small).
+    /// The regions whose policy for `activity` is distinct, lowest region first: two
+    /// regions with the same table have the same value everywhere, so the lowest of
+    /// them wins every tie, and the rest need not be evaluated.
+    pub fn distinct_regions(&self, activity: usize) -> &[u32] {
+        let all = self.distinct.get_or_init(|| {
+            (0..self.module_counts.len())
+                .map(|a| {
+                    let tables: Vec<&PolicyTable> =
+                        self.tables.iter().filter_map(|t| t.get(a)).collect();
+                    let hashes: Vec<u64> = tables
+                        .iter()
+                        .map(|t| xxhash_rust::xxh3::xxh3_64(&t.table))
+                        .collect();
+                    let mut keep: Vec<u32> = Vec::new();
+                    for k in 0..tables.len() {
+                        let dup = keep.iter().any(|&j| {
+                            hashes[j as usize] == hashes[k]
+                                && tables[j as usize].table == tables[k].table
+                        });
+                        if !dup {
+                            keep.push(k as u32);
+                        }
+                    }
+                    keep
+                })
+                .collect()
+        });
+        all.get(activity).map_or(&[], |v| v.as_slice())
+    }
+
+    /// Expected terminal value from state `[l, q, r]` under `policy`, one per choice
+    /// term (`out[j] = E[w U(q) + term_j(r_end)]`). A tree walk: one activity's outcome
+    /// tree from a single state is small, and the terms at each end state are read once
+    /// per choice and shared by every region (`sc`). Summed in the order of the exact
+    /// evaluation (`evaluate_pru`), so the two agree except on exact ties.
     #[allow(clippy::too_many_arguments)]
     fn lookahead(
         &self,
@@ -166,30 +209,43 @@ impl RegionStore {
         l: usize,
         q: usize,
         r: usize,
-        cache: &mut Vec<(usize, f64)>,
-    ) -> f64 {
+        sc: &mut Scratch,
+        out: &mut [f64],
+    ) {
+        let v = self.walk(pru, policy, weight, vhat, l, q, r, sc, out.len());
+        out.copy_from_slice(&v[..out.len()]);
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn walk(
+        &self,
+        pru: &Pru,
+        policy: &PolicyTable,
+        weight: f64,
+        vhat: &Prepared<'_>,
+        l: usize,
+        q: usize,
+        r: usize,
+        sc: &mut Scratch,
+        terms: usize,
+    ) -> [f64; MAX_TERMS] {
+        let mut acc = [0.0; MAX_TERMS];
         if l == pru.level_count() {
-            let v = if vhat.is_slow() {
-                match cache.iter().find(|(x, _)| *x == r) {
-                    Some(&(_, v)) => v,
-                    None => {
-                        let v = vhat.value(&self.grid.unflat(r));
-                        cache.push((r, v));
-                        v
-                    }
-                }
-            } else {
-                vhat.value(&self.grid.unflat(r))
-            };
-            return weight * pru.reward[q] + v;
+            let u = weight * pru.reward[q];
+            let (pt, k) = unflat_small(&self.grid, r);
+            let slot = sc.slot(r, |j| self.choice.term_value(vhat, j, &pt[..k]));
+            for (a, v) in acc.iter_mut().zip(&sc.values[slot..slot + terms]) {
+                *a = u + v;
+            }
+            return acc;
         }
         let j = policy.decide(l, q, r) as usize;
         match pru.levels[l].modules.get(j).map(|m| &m.branches[q]) {
-            Some(b) if j != 0 && b.admits(&self.grid.unflat(r)) => b
-                .outcomes
-                .iter()
-                .map(|o| {
-                    o.p * self.lookahead(
+            Some(b)
+                if j != 0 && b.admits(&unflat_small(&self.grid, r).0[..self.grid.dims.len()]) =>
+            {
+                for o in &b.outcomes {
+                    let child = self.walk(
                         pru,
                         policy,
                         weight,
@@ -197,11 +253,16 @@ impl RegionStore {
                         l + 1,
                         o.q_out,
                         r - o.offset,
-                        cache,
-                    )
-                })
-                .sum(),
-            _ => self.lookahead(pru, policy, weight, vhat, l + 1, 0, r, cache),
+                        sc,
+                        terms,
+                    );
+                    for (a, c) in acc[..terms].iter_mut().zip(&child[..terms]) {
+                        *a += o.p * c;
+                    }
+                }
+                acc
+            }
+            _ => self.walk(pru, policy, weight, vhat, l + 1, 0, r, sc, terms),
         }
     }
 
@@ -256,4 +317,16 @@ impl RegionStore {
     pub fn table_bytes(&self) -> usize {
         self.tables.iter().flatten().map(|t| t.bytes()).sum()
     }
+}
+
+/// Grid coordinates of flat index `r` without allocating (grids have at most 4
+/// resources; the choice walks many states per decision).
+fn unflat_small(grid: &Grid, mut r: usize) -> ([usize; 4], usize) {
+    let mut pt = [0usize; 4];
+    let k = grid.dims.len().min(4);
+    for (p, s) in pt.iter_mut().zip(&grid.strides).take(k) {
+        *p = r / s;
+        r %= s;
+    }
+    (pt, k)
 }

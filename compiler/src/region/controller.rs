@@ -41,26 +41,7 @@ impl RegionController {
         let t0 = std::time::Instant::now();
         let grid = store.grid.clone();
         let states = grid.len();
-        // Per activity type, the regions whose policies are distinct, lowest region
-        // first: two regions with the same table have the same value everywhere, so
-        // the lowest of them wins every tie exactly as in the unfolded loop, and the
-        // rest need not be evaluated (the dominant cost of building the controller).
-        let types = store.prus.len();
-        let distinct: Vec<Vec<usize>> = (0..types)
-            .map(|a| {
-                let mut keep: Vec<usize> = Vec::new();
-                for k in 0..store.tables.len() {
-                    let dup = fold
-                        && keep
-                            .iter()
-                            .any(|&j| store.tables[j][a].table == store.tables[k][a].table);
-                    if !dup {
-                        keep.push(k);
-                    }
-                }
-                keep
-            })
-            .collect();
+        let all: Vec<u32> = (0..store.tables.len() as u32).collect();
         let mut evaluated = 0usize;
         let mut keys = Vec::with_capacity(mission.plan.len());
         for (i, e) in mission.plan.iter().enumerate() {
@@ -68,33 +49,54 @@ impl RegionController {
                 keys.push(vec![0u32; states]);
                 continue;
             }
+            // The regions whose policies are distinct ([`RegionStore::distinct_regions`]):
+            // the same candidates, in the same order, as the run-time choice.
+            let candidates: &[u32] = if fold {
+                store.distinct_regions(e.activity)
+            } else {
+                &all
+            };
             let rest = PlanSummary::new(&mission.plan[i + 1..]);
             let est = store.estimator.prepare(&rest);
-            let vhat: Vec<f64> = (0..states)
-                .into_par_iter()
-                .map(|r| est.value(&grid.unflat(r)))
-                .collect();
+            let rule = store.choice;
+            let terms = rule.terms(&est);
+            let weights: Vec<f64> = (0..terms).map(|j| rule.term_weight(&est, j)).collect();
             let pru = &store.prus[e.activity];
-            let w = solve_plan_terminal(pru, e.weight, &vhat);
-            let mut best = vec![f64::NEG_INFINITY; states];
-            let mut key = vec![0u32; states];
-            for &k in &distinct[e.activity] {
-                evaluated += 1;
-                let v = evaluate_pru(pru, &grid, &store.tables[k][e.activity], &w);
-                for r in 0..states {
-                    if v[r] > best[r] {
-                        best[r] = v[r];
-                        key[r] = k as u32;
-                    }
+            // vals[c][j][r]: candidate c's value against term j, every start state.
+            let mut vals: Vec<Vec<Vec<f64>>> = vec![Vec::with_capacity(terms); candidates.len()];
+            for j in 0..terms {
+                let vhat: Vec<f64> = (0..states)
+                    .into_par_iter()
+                    .map(|r| rule.term_value(&est, j, &grid.unflat(r)))
+                    .collect();
+                let w = solve_plan_terminal(pru, e.weight, &vhat);
+                for (c, &k) in candidates.iter().enumerate() {
+                    evaluated += 1;
+                    vals[c].push(evaluate_pru(
+                        pru,
+                        &grid,
+                        &store.tables[k as usize][e.activity],
+                        &w,
+                    ));
                 }
             }
+            let key: Vec<u32> = (0..states)
+                .into_par_iter()
+                .map_init(Vec::new, |row, r| {
+                    row.clear();
+                    for per_c in &vals {
+                        row.extend(per_c.iter().map(|v| v[r]));
+                    }
+                    rule.pick(&weights, row, candidates)
+                })
+                .collect();
             keys.push(key);
         }
         tracing::info!(
-            "regions:{}: controller built in {:.2} s ({evaluated} policy evaluations, {} without folding)",
+            "regions:{} ({}): controller built in {:.2} s ({evaluated} policy evaluations)",
             store.region_count(),
+            store.choice.name(),
             t0.elapsed().as_secs_f64(),
-            if store.region_count() <= 1 { 0 } else { mission.plan.len() * store.tables.len() }
         );
         RegionController {
             store,

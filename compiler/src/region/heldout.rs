@@ -101,13 +101,37 @@ fn heavy_use(a: &ActivityType, r: usize) -> u64 {
 
 /// A random tight mission with `n` plan entries (seeded, deterministic).
 pub fn random_tight_mission(seed: u64, n: usize) -> Mission {
+    random_tight_mission_on(seed, n, None)
+}
+
+/// [`random_tight_mission`] with two resources on a grid of about `cells` points per
+/// resource (the held-out missions use at most 36): the shape of the long benchmark
+/// mission (tight-long, 101 x 61), for validation sets that the shipped missions are
+/// not part of.
+pub fn random_fine_tight_mission(seed: u64, n: usize, cells: u64) -> Mission {
+    random_tight_mission_on(seed, n, Some(cells.max(2)))
+}
+
+fn random_tight_mission_on(seed: u64, n: usize, fine: Option<u64>) -> Mission {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let k = rng.gen_range(1..=2);
+    let k = if fine.is_some() { 2 } else { k };
     let types = rng.gen_range(2..=3);
     let activities: Vec<ActivityType> = (0..types).map(|i| activity(&mut rng, k, i)).collect();
+    // The fine (validation) missions draw a lopsided type mix: one type takes half
+    // the plan, as real plans often do; the held-out ones stay uniform.
+    let major = if fine.is_some() {
+        rng.gen_range(0..types)
+    } else {
+        0
+    };
     let plan: Vec<PlanEntry> = (0..n)
         .map(|_| PlanEntry {
-            activity: rng.gen_range(0..types),
+            activity: if fine.is_some() && rng.gen_bool(0.5) {
+                major
+            } else {
+                rng.gen_range(0..types)
+            },
             weight: [1.0, 1.0, 1.5, 2.0][rng.gen_range(0..4)],
         })
         .collect();
@@ -121,7 +145,7 @@ pub fn random_tight_mission(seed: u64, n: usize) -> Mission {
             let initial = ((demand as f64 * tight) as u64).max(4);
             // Keep the grid small enough for tests: at most ~120 points (1 resource)
             // or ~36 per resource (2 resources).
-            let cap = if k == 1 { 120 } else { 36 };
+            let cap = fine.unwrap_or(if k == 1 { 120 } else { 36 });
             let step = initial.div_ceil(cap).max(1);
             Resource {
                 name: format!("res{r}"),

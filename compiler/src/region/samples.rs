@@ -19,6 +19,10 @@ pub struct SampleConfig {
     pub min_len: usize,
     pub max_len: usize,
     pub seed: u64,
+    /// Every `mixed`-th plan draws its activity types from a random mix (type shares
+    /// from a flat Dirichlet) instead of uniformly; 0 = all uniform. See [`random_plan`].
+    #[serde(default)]
+    pub mixed: usize,
 }
 
 impl SampleConfig {
@@ -37,6 +41,7 @@ impl SampleConfig {
             min_len,
             max_len,
             seed: 0x5eed_0f_0c,
+            mixed: 2,
         }
     }
 }
@@ -64,16 +69,45 @@ fn draw_weight(rng: &mut ChaCha8Rng, base: &[f64]) -> f64 {
     b * (rng.gen_range(-0.223f64..0.223)).exp()
 }
 
+/// A random plan of `len` entries. Uniform types give compositions that concentrate
+/// around equal shares as plans grow, so a real plan with a lopsided mix (half of it one
+/// type, say) would have no training suffix near it and the `curves` estimator would
+/// average curves that all differ from it the same way. With `mixed`, the type shares
+/// are first drawn from a flat Dirichlet (normalised Exp(1) draws), so the training
+/// suffixes cover the whole simplex of mixes.
 pub fn random_plan(
     rng: &mut ChaCha8Rng,
     types: usize,
     len: usize,
     weights: &[f64],
+    mixed: bool,
 ) -> Vec<PlanEntry> {
+    let shares: Option<Vec<f64>> = (mixed && types > 1).then(|| {
+        let g: Vec<f64> = (0..types).map(|_| -(1.0 - rng.gen::<f64>()).ln()).collect();
+        let total: f64 = g.iter().sum();
+        g.iter().map(|x| x / total).collect()
+    });
     (0..len)
-        .map(|_| PlanEntry {
-            activity: rng.gen_range(0..types),
-            weight: draw_weight(rng, weights),
+        .map(|_| {
+            let activity = match &shares {
+                Some(p) => {
+                    let mut u = rng.gen::<f64>();
+                    let mut a = types - 1;
+                    for (i, &x) in p.iter().enumerate() {
+                        if u < x {
+                            a = i;
+                            break;
+                        }
+                        u -= x;
+                    }
+                    a
+                }
+                None => rng.gen_range(0..types),
+            };
+            PlanEntry {
+                activity,
+                weight: draw_weight(rng, weights),
+            }
         })
         .collect()
 }
@@ -84,9 +118,10 @@ pub fn sample_plans(mission: &Mission, model: &TypeModel, cfg: &SampleConfig) ->
     weights.dedup();
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     let plans: Vec<Vec<PlanEntry>> = (0..cfg.plans)
-        .map(|_| {
+        .map(|i| {
             let len = rng.gen_range(cfg.min_len..=cfg.max_len.max(cfg.min_len));
-            random_plan(&mut rng, model.types(), len, &weights)
+            let mixed = cfg.mixed > 0 && i % cfg.mixed == cfg.mixed - 1;
+            random_plan(&mut rng, model.types(), len, &weights, mixed)
         })
         .collect();
     plans
