@@ -100,17 +100,17 @@ fn sweep_region_choice_settings() {
         let grid = Grid::new(m);
         let plan = solve_plan(m, &grid);
         let opt = plan.v_star[0][grid.flat(&grid.point(&m.initial()))];
-        // SWEEP_MIXED overrides how many training plans draw a random type mix.
-        let training = match std::env::var("SWEEP_MIXED")
-            .ok()
-            .and_then(|s| s.parse().ok())
-        {
-            Some(mixed) => {
-                let mut cfg = TrainingConfig::for_mission(m);
-                cfg.samples.mixed = mixed;
-                std::sync::Arc::new(Training::build(m, &grid, cfg, &mut |_| {}))
-            }
-            None => training_for(m, &grid),
+        // SWEEP_MIXED overrides how many training plans draw a random type mix,
+        // SWEEP_SEED the training seed (a fragility check).
+        let env = |k: &str| std::env::var(k).ok().and_then(|s| s.parse::<u64>().ok());
+        let (mixed, seed) = (env("SWEEP_MIXED"), env("SWEEP_SEED"));
+        let training = if mixed.is_some() || seed.is_some() {
+            let mut cfg = TrainingConfig::for_mission(m);
+            cfg.samples.mixed = mixed.map_or(cfg.samples.mixed, |x| x as usize);
+            cfg.samples.seed = seed.unwrap_or(cfg.samples.seed);
+            std::sync::Arc::new(Training::build(m, &grid, cfg, &mut |_| {}))
+        } else {
+            training_for(m, &grid)
         };
         let base = training.store(m, n, EstimatorKind::Curves);
         let chosen = training.matrix.choose(n);
@@ -124,6 +124,7 @@ fn sweep_region_choice_settings() {
             store.choice = rule;
             let train = training.choice_kept(&store, &chosen);
             if std::env::var("SWEEP_TIMING").is_ok() {
+                line += &timing(m, &grid, &store);
                 let rep = estimator_report(m, &training, &store, &plan);
                 line += &format!(
                     " [{s} timing: oc {:.2} us, choice {:.2} us, oc err {:.4}]",
@@ -148,4 +149,64 @@ fn sweep_region_choice_settings() {
             train / k
         );
     }
+}
+
+/// Microseconds per call, best of 7 batches (the machine is shared: the best batch is
+/// the one least disturbed), of: the neighbour search, the OC estimate (search + every
+/// probe), the region choice with the search done, and the whole run-time choice.
+fn timing(m: &Mission, grid: &Grid, store: &rover_compiler::library::RegionStore) -> String {
+    use rover_compiler::estimator::PlanSummary;
+    use std::hint::black_box;
+    use std::time::Instant;
+    let rests: Vec<PlanSummary> = (0..m.plan.len())
+        .map(|i| PlanSummary::new(&m.plan[i + 1..]))
+        .collect();
+    let r0 = grid.point(&m.initial());
+    // Start states: from full resources down to a quarter, so the choice walks real trees.
+    let starts: Vec<Vec<usize>> = (0..m.plan.len())
+        .map(|i| {
+            let f = 1.0 - 0.75 * i as f64 / m.plan.len() as f64;
+            r0.iter().map(|&x| (x as f64 * f) as usize).collect()
+        })
+        .collect();
+    let best = |f: &mut dyn FnMut()| {
+        let mut t = f64::INFINITY;
+        for _ in 0..7 {
+            let s = Instant::now();
+            for _ in 0..20 {
+                f();
+            }
+            t = t.min(s.elapsed().as_secs_f64() / (20 * m.plan.len()) as f64);
+        }
+        t * 1e6
+    };
+    let mut out = vec![0.0; 64];
+    let search = best(&mut || {
+        for rest in &rests {
+            black_box(store.estimator.prepare(rest).term_count());
+        }
+    });
+    let oc = best(&mut || {
+        for (i, (e, rest)) in m.plan.iter().zip(&rests).enumerate() {
+            let probes = &store.probes[e.activity];
+            store
+                .estimator
+                .oc(rest, &starts[i], probes, &mut out[..probes.len()]);
+            black_box(&out);
+        }
+    });
+    let prepared: Vec<_> = rests.iter().map(|r| store.estimator.prepare(r)).collect();
+    let choice = best(&mut || {
+        for (i, (e, p)) in m.plan.iter().zip(&prepared).enumerate() {
+            black_box(store.region_for_prepared(e.activity, e.weight, p, &starts[i]));
+        }
+    });
+    let whole = best(&mut || {
+        for (i, e) in m.plan.iter().enumerate() {
+            black_box(store.region_for_summary(e.activity, e.weight, &rests[i], &starts[i]));
+        }
+    });
+    format!(
+        " [best-of-7 us: search {search:.2}, oc {oc:.2}, choice {choice:.2}, search+choice {whole:.2}]"
+    )
 }

@@ -79,6 +79,22 @@ pub struct CurvesOc {
     /// length and stop once the length term alone is past the worst kept neighbour.
     curves: Vec<Curve>,
     settings: CurvesSettings,
+    /// The search features of every curve, contiguous (derived, not stored).
+    #[serde(skip)]
+    index: std::sync::OnceLock<SearchIndex>,
+}
+
+/// What the neighbour search reads of each curve, in flat arrays: one pass over them
+/// touches a few cache lines per curve instead of chasing each curve's `wsum` vector.
+#[derive(Debug, Clone, Default)]
+struct SearchIndex {
+    lens: Vec<usize>,
+    sources: Vec<usize>,
+    /// `wsum[i * types + a]`.
+    wsum: Vec<f64>,
+    z: Vec<f64>,
+    /// `(length, first curve, end)`: the curves of one length, by increasing `z`.
+    buckets: Vec<(usize, usize, usize)>,
 }
 
 /// Features of a remaining plan.
@@ -119,6 +135,7 @@ impl CurvesOc {
                 .collect(),
             curves: Vec::new(),
             settings: CurvesSettings::default(),
+            index: Default::default(),
         };
         let all: Vec<(usize, &PlanSummary, &[f64])> =
             suffixes.into_iter().filter(|(_, s, _)| s.len > 0).collect();
@@ -146,8 +163,10 @@ impl CurvesOc {
                 values: v.iter().map(|&x| x as f32).collect(),
             });
         }
-        // Stable: equal lengths keep build order, which the tie-break below relies on.
-        e.curves.sort_by_key(|c| c.len);
+        // By length, then by value scale z (the search prunes on both); stable, so the
+        // order (which breaks distance ties) does not depend on the sort algorithm.
+        e.curves
+            .sort_by(|a, b| a.len.cmp(&b.len).then(a.z.total_cmp(&b.z)));
         e
     }
 
@@ -163,6 +182,29 @@ impl CurvesOc {
             ..settings
         };
         self
+    }
+
+    fn search_index(&self) -> &SearchIndex {
+        self.index.get_or_init(|| SearchIndex {
+            lens: self.curves.iter().map(|c| c.len).collect(),
+            sources: self.curves.iter().map(|c| c.source).collect(),
+            wsum: self
+                .curves
+                .iter()
+                .flat_map(|c| c.wsum.iter().copied())
+                .collect(),
+            z: self.curves.iter().map(|c| c.z).collect(),
+            buckets: {
+                let mut b: Vec<(usize, usize, usize)> = Vec::new();
+                for (i, c) in self.curves.iter().enumerate() {
+                    match b.last_mut() {
+                        Some(last) if last.0 == c.len => last.2 = i + 1,
+                        _ => b.push((c.len, i, i + 1)),
+                    }
+                }
+                b
+            },
+        })
     }
 
     fn features(&self, s: &PlanSummary) -> Features {
@@ -197,7 +239,10 @@ impl CurvesOc {
             && self.settings.length_weight >= 0.0
             && self.settings.ridge.is_finite()
             && self.settings.ridge >= 0.0
-            && self.curves.windows(2).all(|w| w[0].len <= w[1].len)
+            && self
+                .curves
+                .windows(2)
+                .all(|w| w[0].len < w[1].len || (w[0].len == w[1].len && w[0].z <= w[1].z))
             && self
                 .curves
                 .iter()
@@ -238,15 +283,22 @@ impl CurvesOc {
         let lw = self.settings.length_weight;
         let mut best = [(f64::INFINITY, usize::MAX); MAX_NEIGHBOURS];
         let best = &mut best[..kn];
-        let consider = |best: &mut [(f64, usize)], i: usize, c: &Curve| {
-            if Some(c.source) == exclude {
+        let ix = self.search_index();
+        let types = self.top.len();
+        let consider = |best: &mut [(f64, usize)], i: usize| {
+            if Some(ix.sources[i]) == exclude {
                 return;
             }
             let mut d = 0.0;
-            for ((a, b), t) in f.wsum.iter().zip(&c.wsum).zip(&self.top) {
+            for ((a, b), t) in f
+                .wsum
+                .iter()
+                .zip(&ix.wsum[i * types..(i + 1) * types])
+                .zip(&self.top)
+            {
                 d += t * (a - b).abs();
             }
-            d = d / z + lw * (f.len as f64 - c.len as f64).abs() / f.len as f64;
+            d = d / z + lw * (f.len as f64 - ix.lens[i] as f64).abs() / f.len as f64;
             // Lexicographic on (distance, index): the same neighbours whatever order the
             // curves are visited in.
             let worse = |x: (f64, usize)| x.0 > d || (x.0 == d && x.1 > i);
@@ -259,35 +311,55 @@ impl CurvesOc {
                 best[j] = (d, i);
             }
         };
-        // Walk outward from the query's length; the composition term is >= 0, so once
-        // the length term alone exceeds the worst kept distance, nothing further can enter.
-        let mid = self.curves.partition_point(|c| c.len < f.len);
-        let len_term = |c: &Curve| lw * (f.len as f64 - c.len as f64).abs() / f.len as f64;
+        // Visit lengths outward from the query's, and within a length only the curves
+        // whose value scale can be close enough: the composition term is at least
+        // |z - z_c| / z (triangle inequality, z = sum of top * wsum), so once the length
+        // term alone exceeds the worst kept distance nothing further can enter, and
+        // inside a length the curves outside a window of z cannot either. Exact: the
+        // neighbours of a scan of every curve (`ordered_search_finds_...` test).
+        let b = &ix.buckets;
+        let mid = b.partition_point(|x| x.0 < f.len);
+        let len_term = |len: usize| lw * (f.len as f64 - len as f64).abs() / f.len as f64;
         let (mut lo, mut hi) = (mid, mid);
         loop {
-            let next_lo = lo.checked_sub(1).map(|i| (len_term(&self.curves[i]), i));
-            let next_hi = (hi < self.curves.len()).then(|| (len_term(&self.curves[hi]), hi));
-            let (t, i) = match (next_lo, next_hi) {
-                (Some(a), Some(b)) => {
-                    if a.0 <= b.0 {
-                        a
+            let next_lo = lo.checked_sub(1).map(|i| (len_term(b[i].0), i));
+            let next_hi = (hi < b.len()).then(|| (len_term(b[hi].0), hi));
+            let (t, bi) = match (next_lo, next_hi) {
+                (Some(x), Some(y)) => {
+                    if x.0 <= y.0 {
+                        x
                     } else {
-                        b
+                        y
                     }
                 }
-                (Some(a), None) => a,
-                (None, Some(b)) => b,
+                (Some(x), None) => x,
+                (None, Some(y)) => y,
                 (None, None) => break,
             };
-            if t > best[kn - 1].0 {
+            let worst = best[kn - 1].0;
+            if t > worst {
                 break;
             }
-            if i < mid {
-                lo = i;
+            if bi < mid {
+                lo = bi;
             } else {
-                hi = i + 1;
+                hi = bi + 1;
             }
-            consider(best, i, &self.curves[i]);
+            let (_, start, end) = b[bi];
+            let zs = &ix.z[start..end];
+            let (a, e) = if worst.is_finite() {
+                // Slack for rounding in z against the per-type sum.
+                let half = (worst - t) * z * (1.0 + 1e-9) + 1e-12 * z;
+                (
+                    zs.partition_point(|&x| x < f.z - half),
+                    zs.partition_point(|&x| x <= f.z + half),
+                )
+            } else {
+                (0, zs.len())
+            };
+            for i in start + a..start + e {
+                consider(best, i);
+            }
         }
         let total: f64 = best
             .iter()
@@ -456,18 +528,26 @@ mod tests {
             reach: vec![vec![1.0], vec![2.0], vec![3.0]],
             top: vec![1.0, 2.5, 4.0],
             curves: (0..curves)
-                .map(|i| Curve {
-                    source: i % 7,
-                    len: rng.gen_range(1..30),
-                    wsum: (0..3).map(|_| rng.gen_range(0..10) as f64 * 0.5).collect(),
-                    demand: vec![1.0],
-                    z: 1.0,
-                    values: vec![0.0; 5],
+                .map(|i| {
+                    let wsum: Vec<f64> =
+                        (0..3).map(|_| rng.gen_range(0..10) as f64 * 0.5).collect();
+                    // As `features` computes it: the search prunes on it.
+                    let z = wsum.iter().zip([1.0, 2.5, 4.0]).map(|(w, t)| w * t).sum();
+                    Curve {
+                        source: i % 7,
+                        len: rng.gen_range(1..30),
+                        wsum,
+                        demand: vec![1.0],
+                        z,
+                        values: vec![0.0; 5],
+                    }
                 })
                 .collect(),
             settings: CurvesSettings::default(),
+            index: Default::default(),
         };
-        e.curves.sort_by_key(|c| c.len);
+        e.curves
+            .sort_by(|a, b| a.len.cmp(&b.len).then(a.z.total_cmp(&b.z)));
         e
     }
 
