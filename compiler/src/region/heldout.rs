@@ -105,9 +105,10 @@ pub fn random_tight_mission(seed: u64, n: usize) -> Mission {
 }
 
 /// [`random_tight_mission`] with two resources on a grid of about `cells` points per
-/// resource (the held-out missions use at most 36): the shape of the long benchmark
+/// resource (the held-out missions use at most 36) and a lopsided plan (one type drawn
+/// for about half of the entries): grids and plans of the size of the long benchmark
 /// mission (tight-long, 101 x 61), for validation sets that the shipped missions are
-/// not part of.
+/// not part of (`regions_choice_sweep`).
 pub fn random_fine_tight_mission(seed: u64, n: usize, cells: u64) -> Mission {
     random_tight_mission_on(seed, n, Some(cells.max(2)))
 }
