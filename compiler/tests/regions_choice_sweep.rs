@@ -112,7 +112,16 @@ fn sweep_region_choice_settings() {
         } else {
             training_for(m, &grid)
         };
-        let base = training.store(m, n, EstimatorKind::Curves);
+        let mut base = training.store(m, n, EstimatorKind::Curves);
+        // SWEEP_EST_SEED: the estimator from a training with another seed, the prototypes
+        // from this one (which of the two the seed spread comes from).
+        if let Some(es) = env("SWEEP_EST_SEED") {
+            let mut cfg = TrainingConfig::for_mission(m);
+            cfg.samples.mixed = mixed.map_or(cfg.samples.mixed, |x| x as usize);
+            cfg.samples.seed = es;
+            let other = Training::build(m, &grid, cfg, &mut |_| {});
+            base.estimator = other.estimator(EstimatorKind::Curves);
+        }
         let chosen = training.matrix.choose(n);
         let mut line = format!("{} len {}:", m.name, m.plan.len());
         for (si, s) in settings.iter().enumerate() {
