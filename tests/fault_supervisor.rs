@@ -134,7 +134,9 @@ fn an_endless_loop_is_detected_by_the_heartbeat_and_restarted() {
         .wait_event(LIVENESS, |e| e["event"] == "hang")
         .expect("hang not detected");
     assert_eq!(hang["pid"], first);
-    assert!(hang["silent_ms"].as_u64().unwrap() > 400);
+    // Detection needs silence strictly over the deadline; the event rounds it down to
+    // whole milliseconds, so 400.3 ms reads as 400.
+    assert!(hang["silent_ms"].as_u64().unwrap() >= 400);
     let exit = s.wait_event(LIVENESS, |e| e["event"] == "exited").unwrap();
     assert_eq!(exit["cause"], "Hung");
     let restart = s
