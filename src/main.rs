@@ -43,7 +43,7 @@ enum Command {
     Up(cli::up::Args),
     /// Send a plan update to a running process set.
     Uplink(cli::uplink::Args),
-    /// Benchmarks: `rover bench compile`, `rover bench latency`.
+    /// Benchmarks: `rover bench compile`, `rover bench latency`, `rover bench regions`.
     #[command(subcommand)]
     Bench(cli::bench::Command),
     /// Role: the plan executive (spawned by `rover up`).

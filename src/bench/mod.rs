@@ -1,5 +1,6 @@
 //! The latency harness of `rover bench latency` (issue 7): the measured paths, their
-//! baselines, the load generator, CPU accounting, percentiles, JSON and plots.
+//! baselines, the load generator, CPU accounting, percentiles, JSON and plots; and
+//! the region pieces of `rover bench regions` (issue 4, [`regions`]).
 
 pub mod child;
 pub mod cpu;
@@ -15,6 +16,7 @@ pub mod peer;
 pub mod plot;
 pub mod raw_ipc;
 pub mod refresh;
+pub mod regions;
 pub mod report;
 pub mod step;
 pub mod suite;

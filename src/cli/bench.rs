@@ -7,6 +7,9 @@ pub enum Command {
     Compile(super::bench_compile::Args),
     /// The latency measurement harness.
     Latency(super::bench_latency::Args),
+    /// On-board decision pieces of the region libraries: OC estimate, region choice,
+    /// region lookup, policy lookup.
+    Regions(super::bench_regions::Args),
     /// Bare answering process of a latency baseline (spawned by `bench latency`).
     #[command(hide = true)]
     LatencyPeer(crate::bench::peer::PeerArgs),
@@ -19,6 +22,7 @@ pub fn run(c: Command) -> anyhow::Result<ExitCode> {
     match c {
         Command::Compile(a) => super::bench_compile::run(a),
         Command::Latency(a) => super::bench_latency::run(a),
+        Command::Regions(a) => super::bench_regions::run(a),
         Command::LatencyPeer(a) => crate::bench::peer::run::<crate::bench::exchange::Decision>(a),
         Command::LoadSpin(a) => crate::bench::load::run(a),
     }

@@ -105,6 +105,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     } else {
         vec![args.controller.clone()]
     };
+    // The regions:N:E of one table share their estimator's grids of estimates (the
+    // same for every N); one controller alone has nothing to share.
+    let _sharing = (names.len() > 1).then(rover_compiler::evaluate::share_estimates);
     let mut rows = Vec::new();
     for name in &names {
         let cache = (!args.no_cache).then_some(args.cache.as_path());

@@ -5,6 +5,7 @@ use std::process::ExitCode;
 pub mod bench;
 pub mod bench_compile;
 pub mod bench_latency;
+pub mod bench_regions;
 pub mod check;
 pub mod compile;
 pub mod evaluate;

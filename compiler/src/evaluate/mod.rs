@@ -10,9 +10,11 @@
 
 mod plan;
 mod pru;
+pub mod shared;
 
 pub use plan::{evaluate_plan, evaluate_plan_values};
 pub use pru::evaluate_pru;
+pub use shared::{share_estimates, GridEstimates, SharingScope};
 
 use crate::solve::PolicyTable;
 

@@ -1,10 +1,19 @@
 //! The value of one PRU under a fixed policy table.
 
+use std::cell::Cell;
+
 use rayon::prelude::*;
 use rover_model::Grid;
 
 use crate::pru::Pru;
 use crate::solve::{accumulate_outcomes, for_each_line, taps, PolicyTable};
+
+thread_local! {
+    /// Two `Q x states` buffers kept between calls: building the comparison table
+    /// evaluates thousands of policies of the same shape, and fresh buffers of that
+    /// size cost more in page faults than the evaluation itself.
+    static SCRATCH: Cell<(Vec<f64>, Vec<f64>)> = const { Cell::new((Vec::new(), Vec::new())) };
+}
 
 /// `V_0(0, r)` for every flat `r` under `policy`, with terminal `W[q * states + r]`.
 /// Decisions that are inadmissible or out of range run skip (see the module docs).
@@ -17,11 +26,19 @@ pub fn evaluate_pru(pru: &Pru, grid: &Grid, policy: &PolicyTable, terminal: &[f6
         policy.levels >= levels && policy.qualities == nq && policy.states == states,
         "policy shape does not match the PRU"
     );
-    let mut next = terminal.to_vec();
-    let mut cur = vec![0.0; nq * states];
+    if levels == 0 {
+        return terminal[..states].to_vec();
+    }
+    // Taken out of the thread-local (not borrowed): a rayon worker waiting inside
+    // `par_chunks_mut` below may run another evaluation on this thread, which then
+    // simply finds no buffers and allocates its own.
+    let (mut cur, mut next) = SCRATCH.with(|s| s.take());
+    cur.resize(nq * states, 0.0);
+    next.resize(nq * states, 0.0);
     for l in (0..levels).rev() {
         let reach = &pru.reachable[l];
-        let next_ref = &next;
+        // The last level reads the terminal in place rather than a copy of it.
+        let next_ref: &[f64] = if l + 1 == levels { terminal } else { &next };
         cur.par_chunks_mut(states).enumerate().for_each(|(q, row)| {
             if !reach[q] {
                 row.fill(0.0);
@@ -31,8 +48,9 @@ pub fn evaluate_pru(pru: &Pru, grid: &Grid, policy: &PolicyTable, terminal: &[f6
         });
         std::mem::swap(&mut next, &mut cur);
     }
-    next.truncate(states);
-    next
+    let out = next[..states].to_vec();
+    SCRATCH.with(|s| s.set((cur, next)));
+    out
 }
 
 /// One row `(l, q)`: along each innermost line, runs of equal decisions are evaluated

@@ -3,7 +3,6 @@
 //! and `r_start`; the position runs that region's policy for its activity type. The
 //! key is the region, so exact evaluation includes the region switching.
 
-use rayon::prelude::*;
 use rover_model::Mission;
 
 use crate::estimator::PlanSummary;
@@ -61,6 +60,7 @@ impl RegionController {
                 keep
             })
             .collect();
+        let estimates = crate::evaluate::GridEstimates::new(&store.estimator, &grid);
         let mut evaluated = 0usize;
         let mut keys = Vec::with_capacity(mission.plan.len());
         for (i, e) in mission.plan.iter().enumerate() {
@@ -69,11 +69,9 @@ impl RegionController {
                 continue;
             }
             let rest = PlanSummary::new(&mission.plan[i + 1..]);
-            let est = store.estimator.prepare(&rest);
-            let vhat: Vec<f64> = (0..states)
-                .into_par_iter()
-                .map(|r| est.value(&grid.unflat(r)))
-                .collect();
+            // The same grid for every N of this estimator: shared inside a
+            // `evaluate::share_estimates` scope (`rover evaluate --controller all`).
+            let vhat = estimates.values(&rest);
             let pru = &store.prus[e.activity];
             let w = solve_plan_terminal(pru, e.weight, &vhat);
             let mut best = vec![f64::NEG_INFINITY; states];
