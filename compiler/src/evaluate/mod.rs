@@ -10,10 +10,12 @@
 
 mod plan;
 mod pru;
+pub mod reach;
 pub mod shared;
 
 pub use plan::{evaluate_plan, evaluate_plan_values};
 pub use pru::evaluate_pru;
+pub use reach::reachable_starts;
 pub use shared::{share_estimates, GridEstimates, SharingScope};
 
 use crate::solve::PolicyTable;
