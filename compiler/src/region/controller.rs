@@ -8,7 +8,7 @@ use rover_model::Mission;
 
 use crate::estimator::PlanSummary;
 use crate::evaluate::{evaluate_pru, Controller};
-use crate::library::RegionStore;
+use crate::library::{ChoiceRule, RegionStore};
 use crate::solve::{solve_plan_terminal, PolicyTable};
 
 pub struct RegionController {
@@ -42,6 +42,7 @@ impl RegionController {
         let grid = store.grid.clone();
         let states = grid.len();
         let all: Vec<u32> = (0..store.tables.len() as u32).collect();
+        let estimates = crate::evaluate::GridEstimates::new(&store.estimator, &grid);
         let mut evaluated = 0usize;
         let mut keys = Vec::with_capacity(mission.plan.len());
         for (i, e) in mission.plan.iter().enumerate() {
@@ -65,10 +66,19 @@ impl RegionController {
             // vals[c][j][r]: candidate c's value against term j, every start state.
             let mut vals: Vec<Vec<Vec<f64>>> = vec![Vec::with_capacity(terms); candidates.len()];
             for j in 0..terms {
-                let vhat: Vec<f64> = (0..states)
-                    .into_par_iter()
-                    .map(|r| rule.term_value(&est, j, &grid.unflat(r)))
-                    .collect();
+                // The mean rule's one term is the estimate itself: the same grid for
+                // every N of this estimator, shared inside an
+                // `evaluate::share_estimates` scope (`rover evaluate --controller all`).
+                let vhat: std::sync::Arc<Vec<f64>> = if rule == ChoiceRule::Mean {
+                    estimates.values(&rest)
+                } else {
+                    std::sync::Arc::new(
+                        (0..states)
+                            .into_par_iter()
+                            .map(|r| rule.term_value(&est, j, &grid.unflat(r)))
+                            .collect(),
+                    )
+                };
                 let w = solve_plan_terminal(pru, e.weight, &vhat);
                 for (c, &k) in candidates.iter().enumerate() {
                     evaluated += 1;
