@@ -18,6 +18,21 @@ pub fn load_extended(path: &Path) -> Result<(Mission, Extensions), MissionError>
 
 /// [`load_extended`] on text; `origin` names it in errors.
 pub fn parse_extended_str(text: &str, origin: &str) -> Result<(Mission, Extensions), MissionError> {
+    // The fast path accepts only base files (it gives up on any extension key), whose
+    // extensions are the neutral ones.
+    if let Some(m) = super::fast::parse(text, origin) {
+        let ext = Extensions::none(&m);
+        return Ok((m, ext));
+    }
+    parse_extended_str_full(text, origin)
+}
+
+/// [`parse_extended_str`] without the fast path (the reference it is tested against).
+#[doc(hidden)]
+pub fn parse_extended_str_full(
+    text: &str,
+    origin: &str,
+) -> Result<(Mission, Extensions), MissionError> {
     let doc = document(text, origin)?;
     let mut rd = Reader::new(origin, text);
     rd.extended = true;

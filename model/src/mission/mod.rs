@@ -134,6 +134,7 @@ impl Mission {
 
 mod error;
 mod extended;
+mod fast;
 mod hash;
 pub(crate) mod parse;
 mod plan;
@@ -141,8 +142,15 @@ pub(crate) mod reader;
 pub mod validate;
 
 pub use error::{MissionError, Problem};
-pub use extended::{load_extended, parse_extended_str};
-pub use parse::{load, parse_str};
+pub use extended::{load_extended, parse_extended_str, parse_extended_str_full};
+pub use parse::{load, parse_str, parse_str_full};
+
+/// The fast path of the loader alone: `Some` only for a plain file the full loader
+/// accepts as the same mission (for tests and benchmarks; see `fast.rs`).
+#[doc(hidden)]
+pub fn parse_str_fast(text: &str, origin: &str) -> Option<Mission> {
+    fast::parse(text, origin)
+}
 pub use plan::plan_from_str;
 
 /// The mission embedded in the binary (`missions/sol-default.toml`), run by

@@ -109,6 +109,18 @@ pub fn load(path: &Path) -> Result<Mission, MissionError> {
 /// Parse and validate mission text; `origin` names it in errors (usually the path).
 /// Extension keys are refused (see [`crate::ext`]).
 pub fn parse_str(text: &str, origin: &str) -> Result<Mission, MissionError> {
+    // Plain valid files (the big generated ones) take the fast path; anything else,
+    // and every error report, the full loader below.
+    if let Some(m) = super::fast::parse(text, origin) {
+        return Ok(m);
+    }
+    parse_str_full(text, origin)
+}
+
+/// [`parse_str`] without the fast path: `toml_edit` and the walker alone (the
+/// reference the fast path is tested against).
+#[doc(hidden)]
+pub fn parse_str_full(text: &str, origin: &str) -> Result<Mission, MissionError> {
     let doc = document(text, origin)?;
     let mut rd = Reader::new(origin, text);
     let mission = parse_doc(&doc, &mut rd, origin);

@@ -30,14 +30,19 @@ impl CoverageProblem {
 /// (`(from, p)`) sum to 1 within [`PROBABILITY_TOLERANCE`]. Consecutive input
 /// qualities with the same problem are reported once, as a range.
 pub fn coverage(rows: &[(QualityRange, f64)], quality_levels: usize) -> Vec<CoverageProblem> {
-    // (number of applicable rows, sum) per input quality.
-    let per_q: Vec<(usize, f64)> = (0..quality_levels)
-        .map(|q| {
-            rows.iter()
-                .filter(|(from, _)| from.contains(q))
-                .fold((0, 0.0), |(n, s), (_, p)| (n + 1, s + p))
-        })
-        .collect();
+    // (number of applicable rows, sum) per input quality. Each row is added to the
+    // qualities it covers, in row order, so every sum is the same sequence of f64
+    // additions as filtering the rows per quality (bit-identical), at the cost of the
+    // rows' range lengths rather than rows x quality levels (issue 3: a Figure-2 module
+    // has 3,000 single-quality rows over 101 levels).
+    let mut per_q: Vec<(usize, f64)> = vec![(0, 0.0); quality_levels];
+    for (from, p) in rows {
+        let hi = from.hi.min(quality_levels.saturating_sub(1));
+        for slot in per_q.iter_mut().take(hi + 1).skip(from.lo) {
+            slot.0 += 1;
+            slot.1 += p;
+        }
+    }
     let bad = |&(n, s): &(usize, f64)| n == 0 || (s - 1.0).abs() > PROBABILITY_TOLERANCE;
     let mut out: Vec<CoverageProblem> = Vec::new();
     let mut q = 0;
