@@ -59,7 +59,32 @@ enum Command {
     Fault(supervisor::test_roles::FaultCommand),
 }
 
+/// `rover solve ...` parsed on its own: the same `solve` arguments without building
+/// the other commands' parsers (issue 3: outside programs time the whole `rover solve`
+/// process, and building the full command tree was most of its start-up).
+#[derive(Parser)]
+#[command(name = "rover")]
+struct SolveCli {
+    #[command(subcommand)]
+    command: SolveOnly,
+}
+
+#[derive(Subcommand)]
+enum SolveOnly {
+    Solve(cli::solve::Args),
+}
+
 fn main() -> ExitCode {
+    // Only a successful parse takes this route; help, version and every argument
+    // error go through the full parser below, so their output does not change.
+    if std::env::args_os().nth(1).is_some_and(|a| a == "solve") {
+        if let Ok(SolveCli {
+            command: SolveOnly::Solve(a),
+        }) = SolveCli::try_parse()
+        {
+            return cli::exit(cli::solve::run(a));
+        }
+    }
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) => {

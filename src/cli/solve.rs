@@ -100,11 +100,22 @@ pub fn load_extended_mission(path: &std::path::Path) -> anyhow::Result<(Mission,
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let (m, extensions) = load_extended_mission(&args.mission)?;
-    if !extensions.is_none() {
-        return run_extended(&args, &m, &extensions);
-    }
-    let grid = Grid::new(&m);
-    let sol = solve(&m, &grid, &args);
+    let result = if extensions.is_none() {
+        run_base(&args, &m)
+    } else {
+        run_extended(&args, &m, &extensions)
+    };
+    // The process exits right after this command: freeing a big mission's one
+    // allocation per outcome row (twice, with the neutral extensions) is wasted work
+    // in a command that outside programs time as a whole process (issue 3).
+    std::mem::forget((m, extensions));
+    result
+}
+
+/// `rover solve` on a base file.
+fn run_base(args: &Args, m: &Mission) -> anyhow::Result<ExitCode> {
+    let grid = Grid::new(m);
+    let sol = solve(m, &grid, args);
     let r0 = grid.flat(&grid.point(&m.initial()));
     let value = sol.value0[r0];
     tracing::info!(
