@@ -99,17 +99,23 @@ pub fn load_extended_mission(path: &std::path::Path) -> anyhow::Result<(Mission,
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    // A file the base loader accepts means exactly its base model (the extended loader
+    // gives it the neutral extensions), so a base file is solved without building them:
+    // one allocation per outcome row less (issue 3: big generated files). Anything else,
+    // extension files and every error report, goes through the extended loader.
+    if let Ok(m) = mission::load(&args.mission) {
+        let result = run_base(&args, &m);
+        // The process exits right after this command: freeing a big mission's one
+        // allocation per outcome row is wasted work in a command that outside programs
+        // time as a whole process.
+        std::mem::forget(m);
+        return result;
+    }
     let (m, extensions) = load_extended_mission(&args.mission)?;
-    let result = if extensions.is_none() {
-        run_base(&args, &m)
-    } else {
-        run_extended(&args, &m, &extensions)
-    };
-    // The process exits right after this command: freeing a big mission's one
-    // allocation per outcome row (twice, with the neutral extensions) is wasted work
-    // in a command that outside programs time as a whole process (issue 3).
-    std::mem::forget((m, extensions));
-    result
+    if extensions.is_none() {
+        return run_base(&args, &m);
+    }
+    run_extended(&args, &m, &extensions)
 }
 
 /// `rover solve` on a base file.

@@ -128,7 +128,7 @@ pub fn terminal(pru: &Pru, weight: f64, next: &[f64]) -> Vec<f64> {
 /// (no solve reads the others; see `solve_pru_in`).
 fn terminal_into(pru: &Pru, weight: f64, next: &[f64], w: &mut Vec<f64>) {
     let states = next.len();
-    w.resize(pru.qualities * states, 0.0);
+    super::single::resize_zeroed(w, pru.qualities * states);
     let reach = &pru.reachable[pru.level_count()];
     for (q, row) in w.chunks_exact_mut(states).enumerate() {
         if reach[q] {

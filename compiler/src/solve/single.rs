@@ -97,6 +97,19 @@ pub fn solve_pru_in(
     policy
 }
 
+/// `v.resize(n, 0.0)`, except that a fresh (empty) vector is allocated zeroed by the
+/// allocator (`calloc`: untouched pages stay unmapped) instead of written with zeros,
+/// so the pages of rows no solve ever writes are never faulted in (issue 3: in a
+/// one-shot `rover solve` of a Figure-2 file, first-touch page faults of rows that stay
+/// unreachable were a visible part of the process).
+pub(crate) fn resize_zeroed(v: &mut Vec<f64>, n: usize) {
+    if v.is_empty() {
+        *v = vec![0.0; n];
+    } else {
+        v.resize(n, 0.0);
+    }
+}
+
 /// Like [`solve_pru`] but keeps the values of every level.
 pub fn solve_pru_levels(pru: &Pru, grid: &Grid, terminal: &[f64]) -> PruLevels {
     let levels = pru.level_count();
@@ -138,7 +151,7 @@ fn backward(
     }
     for b in &mut ws.bufs {
         // A fresh buffer is zeroed; a reused one keeps its (never read) stale rows.
-        b.resize(nq * states, 0.0);
+        resize_zeroed(b, nq * states);
     }
     for l in (0..levels).rev() {
         let level_policy = &mut policy.table[l * nq * states..(l + 1) * nq * states];
