@@ -99,12 +99,29 @@ pub fn load_extended_mission(path: &std::path::Path) -> anyhow::Result<(Mission,
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let (m, extensions) = load_extended_mission(&args.mission)?;
-    if !extensions.is_none() {
-        return run_extended(&args, &m, &extensions);
+    // A file the base loader accepts means exactly its base model (the extended loader
+    // gives it the neutral extensions), so a base file is solved without building them:
+    // one allocation per outcome row less (issue 3: big generated files). Anything else,
+    // extension files and every error report, goes through the extended loader.
+    if let Ok(m) = mission::load(&args.mission) {
+        let result = run_base(&args, &m);
+        // The process exits right after this command: freeing a big mission's one
+        // allocation per outcome row is wasted work in a command that outside programs
+        // time as a whole process.
+        std::mem::forget(m);
+        return result;
     }
-    let grid = Grid::new(&m);
-    let sol = solve(&m, &grid, &args);
+    let (m, extensions) = load_extended_mission(&args.mission)?;
+    if extensions.is_none() {
+        return run_base(&args, &m);
+    }
+    run_extended(&args, &m, &extensions)
+}
+
+/// `rover solve` on a base file.
+fn run_base(args: &Args, m: &Mission) -> anyhow::Result<ExitCode> {
+    let grid = Grid::new(m);
+    let sol = solve(m, &grid, args);
     let r0 = grid.flat(&grid.point(&m.initial()));
     let value = sol.value0[r0];
     tracing::info!(
