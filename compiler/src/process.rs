@@ -7,11 +7,13 @@
 
 mod exact;
 pub mod ext;
+mod order;
 mod policy;
 mod publish;
 mod regions;
 mod run;
 
+pub use order::REGIONS_REFUSED as ORDER_REGIONS_REFUSED;
 pub use policy::Policy;
 
 use std::path::PathBuf;
@@ -30,6 +32,11 @@ pub struct Args {
     /// run directory when absent.
     #[arg(long)]
     pub store: Option<PathBuf>,
+    /// A partially ordered plan (issue 8): the original mission file. The mission
+    /// is then its pair plan; the compiler writes the order table to the run
+    /// directory and publishes the pairs' policies (`process/order.rs`).
+    #[arg(long)]
+    pub partial_order: Option<PathBuf>,
 }
 
 /// Entry point of the role.

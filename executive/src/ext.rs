@@ -31,6 +31,9 @@ pub enum ExtRecord {
     Step(ExtStep),
     /// The executive repaired the plan (`crate::repair`); applies `plan`.
     Repair(crate::repair::Repair),
+    /// The executive chose the next entry of a partially ordered plan
+    /// (`crate::order`); moves to the chosen pair's position.
+    Order(crate::order::OrderChoice),
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -63,6 +66,7 @@ pub fn apply(s: &mut State, rec: &ExtRecord) {
                 s.attempt = 0;
             }
         }
+        ExtRecord::Order(c) => crate::order::apply(s, c),
         ExtRecord::Repair(r) => {
             s.plan = r
                 .plan

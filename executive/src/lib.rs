@@ -8,6 +8,7 @@ mod admit;
 mod decide;
 pub mod ext;
 pub mod journal;
+pub mod order;
 pub mod record;
 pub mod repair;
 mod run;
@@ -41,6 +42,10 @@ pub struct Args {
     /// compiler may first build its region store).
     #[arg(long, default_value_t = 600_000)]
     pub startup_ms: u64,
+    /// A partially ordered plan (issue 8): the order table the compiler writes; the
+    /// mission's plan is then its pair plan, and the next entry is chosen on board.
+    #[arg(long)]
+    pub order_table: Option<std::path::PathBuf>,
 }
 
 /// Journal file in the run directory.

@@ -1,6 +1,7 @@
 //! The executive's main loop: episodes, activities, levels.
 
 mod ext;
+mod order;
 mod repair;
 
 use std::time::{Duration, Instant};
@@ -47,6 +48,8 @@ struct Exec<'m> {
     waiter: Waiter,
     rejected: u64,
     resends: u64,
+    /// A partially ordered plan's order table (`run/order.rs`); `None` otherwise.
+    order: Option<rover_model::order_table::OrderTable>,
 }
 
 pub(crate) fn run(args: Args) -> anyhow::Result<()> {
@@ -132,6 +135,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
         state,
         rejected: 0,
         resends: 0,
+        order: None,
     };
     exec.main()
 }
@@ -275,6 +279,19 @@ impl Exec<'_> {
         }
         self.decider
             .refresh_library(&self.rm.wire, self.hash, &self.grid)?;
+        if let Some(path) = self.args.order_table.clone() {
+            let stop = self.stop.clone();
+            self.order = order::load_table(
+                &path,
+                self.hash,
+                &self.mission.plan,
+                Duration::from_millis(self.args.startup_ms),
+                &|| stop.stopped(),
+            )?;
+            if self.order.is_none() {
+                return Ok(()); // stopped while waiting
+            }
+        }
         info!(
             "executive connected on {}: {} runs, deadline {} us, wait {}",
             self.args.role.ns,
@@ -334,7 +351,14 @@ impl Exec<'_> {
             if self.stop.stopped() {
                 return Ok(());
             }
-            if self.state.level == 0 && self.state.in_flight.is_none() {
+            if self.state.level == 0 && self.state.in_flight.is_none() && self.order.is_some() {
+                // A partially ordered plan: choose the next entry on board.
+                self.choose_next()?;
+                if self.state.position >= self.state.plan.len() {
+                    break;
+                }
+                self.publish(RunState::Running)?;
+            } else if self.state.level == 0 && self.state.in_flight.is_none() {
                 self.take_plan_updates()?;
                 if self.repair_if_needed()? {
                     self.publish(RunState::Running)?;

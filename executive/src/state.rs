@@ -43,6 +43,11 @@ pub struct State {
     pub reward: f64,
     pub next_command_id: u64,
     pub in_flight: Option<InFlight>,
+    /// Partially ordered plans (`crate::order`): entries done or under way, and
+    /// whether the next entry is still to be chosen (set at every activity boundary,
+    /// cleared by the journaled choice).
+    pub order_done: u64,
+    pub choose_next: bool,
 }
 
 impl State {
@@ -64,6 +69,8 @@ impl State {
             reward: 0.0,
             next_command_id: 1,
             in_flight: None,
+            order_done: 0,
+            choose_next: true,
         }
     }
 
@@ -85,6 +92,8 @@ impl State {
                 self.budget = initial_budget(mission, grid);
                 self.reward = 0.0;
                 self.in_flight = None;
+                self.order_done = 0;
+                self.choose_next = true;
             }
             Record::PlanChange {
                 plan_version,
@@ -143,6 +152,7 @@ impl State {
             Record::ActivityDone { reward, .. } => {
                 self.reward += reward;
                 self.position += 1;
+                self.choose_next = true;
                 self.level = 0;
                 self.quality = 0;
                 self.attempt = 0;

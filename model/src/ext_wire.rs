@@ -237,6 +237,39 @@ pub fn fixed_order_text(text: &str, origin: &str, order: &[usize]) -> Result<Str
     toml::to_string(&doc).map_err(|e| refuse(format!("cannot write the fixed plan: {e}")))
 }
 
+/// The text of the *pair plan* of a partially ordered mission (issue 8,
+/// `rover_model::order_table`): `[[plan]]` entry `entries[p]` at position `p`, without
+/// `id` and `after`, so every role reads an ordinary totally ordered plan in which
+/// entries repeat (one position per (done set, entry) pair).
+pub fn pair_plan_text(text: &str, origin: &str, entries: &[usize]) -> Result<String, MissionError> {
+    let refuse = |message: String| {
+        MissionError::Invalid(vec![Problem {
+            origin: origin.to_string(),
+            line: None,
+            entry: "plan".to_string(),
+            message,
+        }])
+    };
+    let mut doc: toml::Table = text.parse().map_err(|e| refuse(format!("not TOML: {e}")))?;
+    let Some(toml::Value::Array(plan)) = doc.remove("plan") else {
+        return Err(refuse("no [[plan]] entries".to_string()));
+    };
+    let mut out = Vec::with_capacity(entries.len());
+    for &i in entries {
+        let mut e = plan
+            .get(i)
+            .cloned()
+            .ok_or_else(|| refuse(format!("no plan entry {i}")))?;
+        if let toml::Value::Table(t) = &mut e {
+            t.remove("after");
+            t.remove("id");
+        }
+        out.push(e);
+    }
+    doc.insert("plan".to_string(), toml::Value::Array(out));
+    toml::to_string(&doc).map_err(|e| refuse(format!("cannot write the pair plan: {e}")))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -12,6 +12,7 @@ pub mod heartbeat;
 pub mod library;
 pub mod mission;
 pub mod msg;
+pub mod order_table;
 pub mod testhook;
 pub mod transport;
 

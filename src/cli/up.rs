@@ -58,6 +58,11 @@ pub struct Args {
     /// Region store built by `rover compile` (regions mode).
     #[arg(long)]
     pub store: Option<PathBuf>,
+    /// A partially ordered plan (issue 8): `dynamic` chooses the next ready entry on
+    /// board after every activity from the compiler's order table; `fixed` runs the
+    /// best fixed order chosen at start.
+    #[arg(long, default_value = "dynamic", value_parser = ["dynamic", "fixed"])]
+    pub order: String,
     /// Give up (exit 2) if the runs are not complete after this many seconds.
     #[arg(long, default_value_t = 600)]
     pub timeout_s: u64,
@@ -67,7 +72,7 @@ pub struct Args {
     #[arg(
         long,
         value_name = "RUN_DIR",
-        conflicts_with_all = ["run_dir", "runs", "seed", "policy", "scenario", "speed", "wait", "spin_us", "deadline_us", "store"]
+        conflicts_with_all = ["run_dir", "runs", "seed", "policy", "scenario", "speed", "wait", "spin_us", "deadline_us", "store", "order"]
     )]
     pub resume: Option<PathBuf>,
 }
@@ -87,6 +92,7 @@ impl Args {
             spin_us: 50,
             deadline_us: 1000,
             store: None,
+            order: "dynamic".into(),
             timeout_s: 600,
             resume: None,
         }

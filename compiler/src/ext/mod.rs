@@ -20,6 +20,7 @@
 mod evaluate;
 pub mod export;
 pub mod graph;
+pub mod order;
 mod model;
 mod report;
 mod solve;

@@ -34,6 +34,8 @@ enum Mode {
     Exact(ExactCache),
     /// An extension mission (issue 8): exact only, see `super::ext`.
     Ext(Box<super::ext::ExtCache>),
+    /// A partially ordered plan run by its order table (issue 8), see `super::order`.
+    Order(Box<super::order::OrderMode>),
     Regions(Box<RegionStore>),
 }
 
@@ -51,7 +53,12 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
     rover_model::transport::set_process_wait_mode(args.role.wait);
     let run_dir = args.role.run_dir.clone();
     std::fs::create_dir_all(&run_dir).ok();
-    let mut mode = match policy {
+    let mut mode = match (&args.partial_order, policy) {
+        (Some(path), Policy::Exact) => {
+            Mode::Order(Box::new(super::order::OrderMode::new(path, &rm, &run_dir)?))
+        }
+        (Some(_), Policy::Regions { .. }) => anyhow::bail!(super::order::REGIONS_REFUSED),
+        (None, policy) => match policy {
         Policy::Exact if rm.extended() => Mode::Ext(Box::new(super::ext::ExtCache::new(rm))),
         Policy::Regions { .. } if rm.extended() => anyhow::bail!(super::ext::REGIONS_REFUSED),
         Policy::Exact => Mode::Exact(ExactCache::default()),
@@ -63,6 +70,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
             args.store.as_deref(),
             &run_dir,
         )?)),
+        },
     };
     let node = create_node(Role::Compiler).context("creating the iceoryx2 node")?;
     let progress = Receiver::<Progress>::open(&node, &ns, Topic::PROGRESS)?;
@@ -165,7 +173,7 @@ fn wanted(
         return Some("start-up".into());
     };
     match mode {
-        Mode::Exact(_) | Mode::Ext(_) => (seen.plan_version != last.plan_version).then(|| {
+        Mode::Exact(_) | Mode::Ext(_) | Mode::Order(_) => (seen.plan_version != last.plan_version).then(|| {
             format!(
                 "plan version {} -> {}",
                 last.plan_version, seen.plan_version
@@ -209,6 +217,11 @@ fn build(
         }
         Mode::Ext(cache) => Ok((
             cache.library(epoch, &seen.plan)?,
+            0,
+            LibraryMode::ExactPerPosition,
+        )),
+        Mode::Order(o) => Ok((
+            o.library(epoch, &seen.plan)?,
             0,
             LibraryMode::ExactPerPosition,
         )),

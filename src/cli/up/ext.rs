@@ -23,33 +23,73 @@ pub fn check_policy(rm: &RoleMission, policy: Policy) -> anyhow::Result<()> {
     }
 }
 
-/// How `rover up` runs a partially ordered plan: by one fixed order chosen at start
-/// (the process set has no state for the set of done entries). This is a stated
-/// approximation of the controller's dynamic choice; both values are exact.
+/// How `rover up` runs a partially ordered plan (issue 8). `--order dynamic` (the
+/// default): the executive chooses the next ready entry on board after every activity
+/// from the compiler's order table (`rover_compiler::ext::order`), over the *pair
+/// plan* the roles run (one position per (done set, entry) pair). `--order fixed`: one
+/// fixed order chosen here at start. Every value reported is exact.
 #[derive(Debug, Clone, Serialize)]
 pub struct OrderFix {
-    /// How the order was chosen.
+    /// `dynamic` or `fixed` (what runs).
+    pub run: String,
+    /// How the best fixed order was chosen.
     pub method: String,
-    /// File positions of the plan entries, in the order run.
+    /// File positions of the plan entries, in the best fixed order.
     pub positions: Vec<usize>,
-    /// Their `id`s (or activity names), in the order run.
+    /// Their `id`s (or activity names), in that order.
     pub order: Vec<String>,
-    /// Exact value of the optimal policy of that fixed order (what runs).
+    /// Exact value of the optimal policy of that fixed order.
     pub order_value: f64,
     /// Exact optimum of the dynamic choice (`None` beyond the exact solver's limit).
     pub dynamic_optimum: Option<f64>,
     /// Exact value of the file order (the base model's reading).
     pub file_order_value: f64,
+    /// The on-board order table (dynamic only): how it was compiled, the exact value
+    /// of running it (evaluated on the table itself), its size and compile time.
+    pub dynamic_method: Option<String>,
+    pub dynamic_value: Option<f64>,
+    pub sets: Option<usize>,
+    pub pairs: Option<usize>,
+    pub table_runs: Option<usize>,
+    pub compile_seconds: Option<f64>,
+    /// Episodes per order actually run (dynamic: from the journal's choices).
+    pub orders_run: Vec<OrderCount>,
 }
+
+#[derive(Debug, Clone, Serialize)]
+pub struct OrderCount {
+    pub order: Vec<String>,
+    pub episodes: u64,
+}
+
+/// A partially ordered plan prepared for the process set.
+pub struct OrderRun {
+    /// The mission text the roles load (the pair plan, or the fixed order).
+    pub text: String,
+    /// Dynamic: the original text, given to the compiler (`--partial-order`).
+    pub partial: Option<String>,
+    pub fix: OrderFix,
+}
+
+/// Run-directory file holding the original partially ordered mission (dynamic).
+pub const PARTIAL_FILE: &str = "partial-order.toml";
 
 /// Most linear extensions compared exhaustively (beyond: the approximate order).
 const MAX_ORDERS: usize = 5040;
 
-/// A partially ordered mission's text with its plan fixed to the best fixed order
-/// (exhaustively over the linear extensions up to [`MAX_ORDERS`], otherwise
-/// `structured::approximate_order`), or `None` when `text` has no partial order (or
-/// also uses task graphs, which the process set refuses later with its own words).
-pub fn fix_order(text: &str, origin: &str) -> anyhow::Result<Option<(String, OrderFix)>> {
+/// Name of plan entry `i` (its `id`, else its activity).
+fn entry_name(m: &Mission, ids: &[Option<String>], i: usize) -> String {
+    ids.get(i).cloned().flatten().unwrap_or_else(|| {
+        m.activities
+            .get(m.plan[i].activity)
+            .map_or_else(|| format!("#{i}"), |a| a.name.clone())
+    })
+}
+
+/// Prepare a partially ordered mission for the process set (see [`OrderFix`]), or
+/// `None` when `text` has no partial order (or also uses task graphs, which the
+/// process set refuses later with its own words).
+pub fn plan_order(text: &str, origin: &str, dynamic: bool) -> anyhow::Result<Option<OrderRun>> {
     use rover_compiler::ext::structured::{self, Activities, Method};
     let Ok((m, ext)) = rover_model::mission::parse_extended_str(text, origin) else {
         return Ok(None);
@@ -60,11 +100,12 @@ pub fn fix_order(text: &str, origin: &str) -> anyhow::Result<Option<(String, Ord
     if ext.graphs.iter().any(Option::is_some) {
         return Ok(None);
     }
-    let acts = Activities::new(&m, &ext).map_err(|e| user_error(format!("{e}")))?;
+    let err = |e: rover_compiler::ext::ExtError| user_error(format!("{origin}: {e}"));
+    let acts = Activities::new(&m, &ext).map_err(err)?;
     let n = m.plan.len();
     let value = |o: &[usize]| -> anyhow::Result<f64> {
         Ok(structured::solve_order(&m, &acts, o, Method::Exact)
-            .map_err(|e| user_error(format!("{e}")))?
+            .map_err(err)?
             .value)
     };
     let (positions, method) = match structured::linear_extensions(po, n, MAX_ORDERS) {
@@ -83,45 +124,110 @@ pub fn fix_order(text: &str, origin: &str) -> anyhow::Result<Option<(String, Ord
             )
         }
         None => (
-            structured::approximate_order(&m, &acts, po).map_err(|e| user_error(format!("{e}")))?,
+            structured::approximate_order(&m, &acts, po).map_err(err)?,
             "approximate order (greedy value per resource, improved by adjacent swaps)".to_string(),
         ),
     };
     let dynamic_optimum = match structured::solve_partial(&m, &acts, po) {
         Ok(s) => Some(s.value),
         Err(rover_compiler::ext::ExtError::TooManyStates(_)) => None,
-        Err(e) => return Err(user_error(format!("{e}"))),
+        Err(e) => return Err(err(e)),
     };
     let file: Vec<usize> = (0..n).collect();
-    let fix = OrderFix {
+    let mut fix = OrderFix {
+        run: if dynamic { "dynamic" } else { "fixed" }.into(),
         method,
         order: positions
             .iter()
-            .map(|&i| {
-                po.ids.get(i).cloned().flatten().unwrap_or_else(|| {
-                    m.activities
-                        .get(m.plan[i].activity)
-                        .map_or_else(|| format!("#{i}"), |a| a.name.clone())
-                })
-            })
+            .map(|&i| entry_name(&m, &po.ids, i))
             .collect(),
         order_value: value(&positions)?,
         dynamic_optimum,
         file_order_value: value(&file)?,
         positions,
+        dynamic_method: None,
+        dynamic_value: None,
+        sets: None,
+        pairs: None,
+        table_runs: None,
+        compile_seconds: None,
+        orders_run: Vec::new(),
     };
-    let fixed = rover_model::ext_wire::fixed_order_text(text, origin, &fix.positions)
-        .map_err(|e| user_error(format!("{e}")))?;
+    let (run_text, partial) = if dynamic {
+        let op = rover_compiler::ext::order::compile(&m, &ext, rover_model::msg::MAX_PLAN)
+            .map_err(err)?;
+        let entries: Vec<usize> = op.pairs.iter().map(|&(_, i)| i).collect();
+        let pairs = rover_model::ext_wire::pair_plan_text(text, origin, &entries)
+            .map_err(|e| user_error(format!("{e}")))?;
+        let prm = rover_model::ext_wire::parse(&pairs, origin)
+            .map_err(|e| user_error(format!("{e}")))?;
+        let table = op.table(&m, prm.hash);
+        let v = rover_compiler::ext::order::evaluate_table(&m, &acts, &table, &op.policies)
+            .map_err(err)?;
+        fix.dynamic_method = Some(op.method.name());
+        fix.dynamic_value = Some(v);
+        fix.sets = Some(op.sets.len());
+        fix.pairs = Some(op.pairs.len());
+        fix.table_runs = Some(table.runs());
+        fix.compile_seconds = Some(op.seconds);
+        (pairs, Some(text.to_string()))
+    } else {
+        let fixed = rover_model::ext_wire::fixed_order_text(text, origin, &fix.positions)
+            .map_err(|e| user_error(format!("{e}")))?;
+        (fixed, None)
+    };
     tracing::info!(
-        "partially ordered plan run in one fixed order [{}] ({}): exact value {:.4}, dynamic optimum {}, file order {:.4}",
+        "partially ordered plan, run {}: best fixed order [{}] ({}) exact value {:.4}; order table {}; dynamic optimum {}; file order {:.4}",
+        fix.run,
         fix.order.join(", "),
         fix.method,
         fix.order_value,
+        fix.dynamic_value
+            .map_or_else(|| "not used".to_string(), |v| format!("{v:.4}")),
         fix.dynamic_optimum
             .map_or_else(|| "not solved (too large)".to_string(), |v| format!("{v:.4}")),
         fix.file_order_value
     );
-    Ok(Some((fixed, fix)))
+    Ok(Some(OrderRun {
+        text: run_text,
+        partial,
+        fix,
+    }))
+}
+
+/// The orders the journal's choices ran, by episode (entry names), counted.
+pub fn orders_run(
+    fix: &mut OrderFix,
+    partial: &str,
+    records: &[rover_executive::record::Record],
+) {
+    use rover_executive::ext::ExtRecord;
+    use rover_executive::record::Record;
+    let Ok((m, ext)) = rover_model::mission::parse_extended_str(partial, "partial") else {
+        return;
+    };
+    let ids = ext.order.map(|o| o.ids).unwrap_or_default();
+    let mut by_episode: std::collections::BTreeMap<u64, Vec<usize>> = Default::default();
+    for r in records {
+        if let Record::Ext(ExtRecord::Order(c)) = r {
+            if let Some(e) = c.entry {
+                by_episode.entry(c.episode).or_default().push(e as usize);
+            }
+        }
+    }
+    let mut counts: std::collections::BTreeMap<Vec<usize>, u64> = Default::default();
+    for o in by_episode.into_values() {
+        *counts.entry(o).or_default() += 1;
+    }
+    let mut v: Vec<OrderCount> = counts
+        .into_iter()
+        .map(|(o, episodes)| OrderCount {
+            order: o.iter().map(|&i| entry_name(&m, &ids, i)).collect(),
+            episodes,
+        })
+        .collect();
+    v.sort_by(|a, b| b.episodes.cmp(&a.episodes));
+    fix.orders_run = v;
 }
 
 /// `V*(r0)` of the extended model (`rover_compiler::ext::solve`).
@@ -202,7 +308,7 @@ impl ExtSummary {
 pub fn step_of(e: &ExtRecord) -> Option<&ExtStep> {
     match e {
         ExtRecord::Step(s) => Some(s),
-        ExtRecord::Repair(_) => None,
+        ExtRecord::Repair(_) | ExtRecord::Order(_) => None,
     }
 }
 
@@ -269,15 +375,36 @@ pub fn repair_line(m: &Mission, r: &Repair) -> RepairLine {
 /// The human lines of the extra keys.
 pub fn print(ext: Option<&ExtSummary>, repairs: &[RepairLine], order: Option<&OrderFix>) {
     if let Some(o) = order {
-        println!(
-            "  partial order    run in one fixed order [{}] ({}): exact value {:.4}; dynamic optimum {}; file order {:.4}",
-            o.order.join(", "),
-            o.method,
-            o.order_value,
-            o.dynamic_optimum
-                .map_or_else(|| "not solved (too large)".to_string(), |v| format!("{v:.4}")),
-            o.file_order_value
-        );
+        let optimum = o
+            .dynamic_optimum
+            .map_or_else(|| "not solved (too large)".to_string(), |v| format!("{v:.4}"));
+        match (o.dynamic_value, &o.dynamic_method) {
+            (Some(v), Some(how)) => {
+                println!(
+                    "  partial order    next entry chosen on board ({how}; {} sets, {} pairs, {} runs): exact value {v:.4}; dynamic optimum {optimum}; best fixed order [{}] {:.4}; file order {:.4}",
+                    o.sets.unwrap_or(0),
+                    o.pairs.unwrap_or(0),
+                    o.table_runs.unwrap_or(0),
+                    o.order.join(", "),
+                    o.order_value,
+                    o.file_order_value
+                );
+                for c in o.orders_run.iter().take(6) {
+                    println!(
+                        "                   {:>6} episodes ran [{}]",
+                        c.episodes,
+                        c.order.join(", ")
+                    );
+                }
+            }
+            _ => println!(
+                "  partial order    run in one fixed order [{}] ({}): exact value {:.4}; dynamic optimum {optimum}; file order {:.4}",
+                o.order.join(", "),
+                o.method,
+                o.order_value,
+                o.file_order_value
+            ),
+        }
     }
     if let Some(e) = ext {
         println!(

@@ -33,6 +33,13 @@ pub struct RunOptions {
     pub wait: String,
     pub spin_us: u64,
     pub deadline_us: u64,
+    /// `--order` (absent in files written before it: the default).
+    #[serde(default = "dynamic")]
+    pub order: String,
+}
+
+fn dynamic() -> String {
+    "dynamic".into()
 }
 
 impl RunOptions {
@@ -51,6 +58,7 @@ impl RunOptions {
             wait: args.wait.to_string(),
             spin_us: args.spin_us,
             deadline_us: args.deadline_us,
+            order: args.order.clone(),
         }
     }
 
@@ -190,6 +198,7 @@ pub fn resolve(args: Args) -> anyhow::Result<(Args, Option<Resume>)> {
         spin_us: opts.spin_us,
         deadline_us: opts.deadline_us,
         store: opts.store,
+        order: opts.order,
         timeout_s: args.timeout_s,
         resume: args.resume,
     };

@@ -23,8 +23,11 @@ pub struct Set {
     pub roles: Vec<RoleSpec>,
     /// Set when this is `--resume`: what the journal scan found.
     pub resume: Option<Resume>,
-    /// A partially ordered plan's fixed order (issue 8; the roles read it as plan).
+    /// A partially ordered plan (issue 8): how it runs (the roles read the pair plan
+    /// or the fixed order as plan).
     pub order_fix: Option<super::ext::OrderFix>,
+    /// Dynamic order: the original partially ordered text (`PARTIAL_FILE`).
+    pub partial: Option<String>,
 }
 
 fn default_run_dir() -> PathBuf {
@@ -35,7 +38,7 @@ fn default_run_dir() -> PathBuf {
 }
 
 pub fn prepare(args: &Args, resume: Option<Resume>) -> anyhow::Result<Set> {
-    let (text, origin) = match &args.mission {
+    let (mut text, origin) = match &args.mission {
         Some(p) => (
             std::fs::read_to_string(p)
                 .map_err(|e| user_error(format!("cannot read mission {}: {e}", p.display())))?,
@@ -46,11 +49,28 @@ pub fn prepare(args: &Args, resume: Option<Resume>) -> anyhow::Result<Set> {
             mission::DEFAULT_MISSION_ORIGIN.to_string(),
         ),
     };
-    // A partially ordered plan runs in one fixed order chosen here (issue 8).
-    let (text, order_fix) = match super::ext::fix_order(&text, &origin)? {
-        Some((fixed, fix)) => (fixed, Some(fix)),
-        None => (text, None),
-    };
+    // A resumed dynamic-order run: its mission.toml is the pair plan; the partial
+    // order it came from is in the run directory.
+    if resume.is_some() {
+        if let Some(p) = args.run_dir.as_ref().map(|d| d.join(super::ext::PARTIAL_FILE)) {
+            if p.is_file() {
+                text = std::fs::read_to_string(&p)
+                    .with_context(|| format!("reading {}", p.display()))?;
+            }
+        }
+    }
+    // A partially ordered plan (issue 8): the pair plan with the order chosen on
+    // board (`--order dynamic`), or one fixed order chosen here.
+    let (text, order_fix, partial) =
+        match super::ext::plan_order(&text, &origin, args.order == "dynamic")? {
+            Some(run) => (run.text, Some(run.fix), run.partial),
+            None => (text, None, None),
+        };
+    if partial.is_some() && args.policy != "exact" {
+        return Err(user_error(
+            rover_compiler::process::ORDER_REGIONS_REFUSED,
+        ));
+    }
     let rm =
         rover_model::ext_wire::parse(&text, &origin).map_err(|e| user_error(format!("{e}")))?;
     let m = rm.mission.clone();
@@ -74,9 +94,14 @@ pub fn prepare(args: &Args, resume: Option<Resume>) -> anyhow::Result<Set> {
     std::fs::create_dir_all(&run_dir).with_context(|| format!("creating {}", run_dir.display()))?;
     let run_dir = run_dir.canonicalize().unwrap_or(run_dir);
     let mission_file = run_dir.join("mission.toml");
+    let partial_file = run_dir.join(super::ext::PARTIAL_FILE);
     if resume.is_none() {
         std::fs::write(&mission_file, &text)
             .with_context(|| format!("writing {}", mission_file.display()))?;
+        if let Some(p) = &partial {
+            std::fs::write(&partial_file, p)
+                .with_context(|| format!("writing {}", partial_file.display()))?;
+        }
     }
     let now = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
@@ -115,6 +140,12 @@ pub fn prepare(args: &Args, resume: Option<Resume>) -> anyhow::Result<Set> {
     if let Some(s) = &args.store {
         compiler.extend(["--store".into(), abs(s)]);
     }
+    if partial.is_some() {
+        compiler.extend([
+            "--partial-order".into(),
+            partial_file.display().to_string(),
+        ]);
+    }
     let mut sim = Vec::new();
     common(&mut sim);
     sim.extend([
@@ -134,6 +165,15 @@ pub fn prepare(args: &Args, resume: Option<Resume>) -> anyhow::Result<Set> {
         "--deadline-us".into(),
         args.deadline_us.to_string(),
     ]);
+    if partial.is_some() {
+        executive.extend([
+            "--order-table".into(),
+            run_dir
+                .join(rover_model::order_table::ORDER_TABLE)
+                .display()
+                .to_string(),
+        ]);
+    }
     let roles = vec![
         RoleSpec::new("compiler", compiler),
         RoleSpec::new("controller", controller),
@@ -170,5 +210,6 @@ pub fn prepare(args: &Args, resume: Option<Resume>) -> anyhow::Result<Set> {
         roles,
         resume,
         order_fix,
+        partial,
     })
 }

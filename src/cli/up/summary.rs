@@ -271,7 +271,12 @@ pub fn build(args: &Args, set: &Set, out: &SetOutcome) -> anyhow::Result<Summary
         },
         extensions: ext,
         repairs,
-        partial_order: set.order_fix.clone(),
+        partial_order: set.order_fix.clone().map(|mut f| {
+            if let Some(p) = &set.partial {
+                super::ext::orders_run(&mut f, p, &rec.records);
+            }
+            f
+        }),
     })
 }
 
@@ -302,6 +307,10 @@ fn refusals(set: &Set, out: &SetOutcome) -> serde_json::Value {
 /// controller in regions mode.
 fn expected_value(args: &Args, set: &Set) -> Option<f64> {
     let m = &set.mission;
+    // A pair plan runs by its order table: the exact value of the table's policy.
+    if let Some(v) = set.order_fix.as_ref().and_then(|f| f.dynamic_value) {
+        return Some(v);
+    }
     if set.rm.extended() {
         return super::ext::expected_value(&set.rm);
     }
