@@ -133,7 +133,7 @@ fn unbounded_retries_match_the_exact_extended_value() {
     assert!(s["extensions"]["retries"].as_u64().unwrap() > 0, "{s}");
 }
 
-/// A partially ordered plan runs in one fixed order chosen at start by `rover up`: the
+/// With `--order fixed`, a partially ordered plan runs in one fixed order chosen at start by `rover up`: the
 /// order reported is legal and is the best of every linear extension (each solved
 /// exactly here, independently), the journal follows it, and the Monte-Carlo mean of
 /// 400 runs lies within 4 standard errors of that order's exact value (the policy the
@@ -148,6 +148,8 @@ fn partial_order_runs_its_best_fixed_order() {
             path.to_str().unwrap(),
             "--policy",
             "exact",
+            "--order",
+            "fixed",
             "--runs",
             "400",
             "--seed",

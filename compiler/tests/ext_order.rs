@@ -15,7 +15,9 @@ use ext_common::close;
 use ext_common::structured::{random_structured, BruteS};
 use rand::Rng;
 use rover_compiler::ext::order::{compile, evaluate_table, solve_banded, solve_exact, OrderMethod};
-use rover_compiler::ext::structured::{approximate_order, solve_order, solve_partial, Activities, Method};
+use rover_compiler::ext::structured::{
+    approximate_order, solve_order, solve_partial, Activities, Method,
+};
 use rover_model::ext::PlanOrder;
 use rover_model::order_table::OrderTable;
 use rover_model::PlanEntry;
@@ -38,7 +40,11 @@ fn order_table_is_worth_the_brute_force_optimum() {
             close(run, want, 1e-9),
             "seed {seed}: the table's policy is worth {run}, the brute force {want}"
         );
-        assert!(close(op.value, want, 1e-9), "seed {seed}: DP {} vs {want}", op.value);
+        assert!(
+            close(op.value, want, 1e-9),
+            "seed {seed}: DP {} vs {want}",
+            op.value
+        );
         // Every pair plan position is a ready entry of its set.
         let order = ext.order.as_ref().unwrap();
         for (p, &(s, i)) in table.pairs.iter().enumerate() {
@@ -46,16 +52,20 @@ fn order_table_is_worth_the_brute_force_optimum() {
             assert!(s & (1 << i) == 0 && s & order.pred_mask(i) == order.pred_mask(i));
             assert_eq!(op.pair_plan(&m)[p], m.plan[i]);
         }
-        let best_fixed = rover_compiler::ext::structured::linear_extensions(order, m.plan.len(), 200)
-            .unwrap()
-            .iter()
-            .map(|o| solve_order(&m, &acts, o, Method::Exact).unwrap().value)
-            .fold(f64::NEG_INFINITY, f64::max);
+        let best_fixed =
+            rover_compiler::ext::structured::linear_extensions(order, m.plan.len(), 200)
+                .unwrap()
+                .iter()
+                .map(|o| solve_order(&m, &acts, o, Method::Exact).unwrap().value)
+                .fold(f64::NEG_INFINITY, f64::max);
         beats_fixed += usize::from(run > best_fixed + 1e-9);
         checked += 1;
     }
     println!("{checked} plans: the order table beats the best fixed order on {beats_fixed}");
-    assert!(beats_fixed > 0, "no plan where the dynamic choice adds value");
+    assert!(
+        beats_fixed > 0,
+        "no plan where the dynamic choice adds value"
+    );
 }
 
 /// A random mission of the generator with a plan of `n` entries and a random order.
@@ -100,9 +110,15 @@ fn banded_choice_loss_against_the_exact_choice() {
             continue;
         };
         let dp = solve_partial(&m, &acts, &order).unwrap().value;
-        assert!(close(exact.value, dp, 1e-9), "seed {seed}: {} vs {dp}", exact.value);
+        assert!(
+            close(exact.value, dp, 1e-9),
+            "seed {seed}: {} vs {dp}",
+            exact.value
+        );
         let base = approximate_order(&m, &acts, &order).unwrap();
-        let fixed = solve_order(&m, &acts, &base, Method::GreedyOrder).unwrap().value;
+        let fixed = solve_order(&m, &acts, &base, Method::GreedyOrder)
+            .unwrap()
+            .value;
         let scale = exact.value.abs().max(1e-9);
         let mut prev = f64::NEG_INFINITY;
         for d in 0..=3 {
@@ -111,11 +127,24 @@ fn banded_choice_loss_against_the_exact_choice() {
                 .expect("no limit");
             let table = b.table(&m, 1);
             let v = evaluate_table(&m, &acts, &table, &b.policies).unwrap();
-            assert!(close(v, b.value, 1e-9), "seed {seed} band {d}: {v} vs {}", b.value);
-            assert!(v >= fixed - 1e-9 * scale, "seed {seed} band {d}: {v} < fixed {fixed}");
-            assert!(v <= exact.value + 1e-9 * scale, "seed {seed} band {d}: {v} > exact");
+            assert!(
+                close(v, b.value, 1e-9),
+                "seed {seed} band {d}: {v} vs {}",
+                b.value
+            );
+            assert!(
+                v >= fixed - 1e-9 * scale,
+                "seed {seed} band {d}: {v} < fixed {fixed}"
+            );
+            assert!(
+                v <= exact.value + 1e-9 * scale,
+                "seed {seed} band {d}: {v} > exact"
+            );
             // A wider band keeps every set of a narrower one.
-            assert!(v >= prev - 1e-9 * scale, "seed {seed} band {d}: {v} < {prev}");
+            assert!(
+                v >= prev - 1e-9 * scale,
+                "seed {seed} band {d}: {v} < {prev}"
+            );
             if d == 0 {
                 assert!(close(v, fixed, 1e-9), "band 0 is the fixed order");
             }
@@ -151,8 +180,18 @@ fn search_dynamic_gain() {
     for seed in 0..20000u64 {
         let mut g = ext_common::rng(seed);
         let res = vec![
-            Resource { name: "time".into(), unit: "s".into(), initial: 600, step: 50 },
-            Resource { name: "energy".into(), unit: "Wh".into(), initial: 100, step: 10 },
+            Resource {
+                name: "time".into(),
+                unit: "s".into(),
+                initial: 600,
+                step: 50,
+            },
+            Resource {
+                name: "energy".into(),
+                unit: "Wh".into(),
+                initial: 100,
+                step: 10,
+            },
         ];
         let mut module = |g: &mut rand_chacha::ChaCha8Rng, name: &str| {
             let k = g.gen_range(1..=2);
@@ -166,7 +205,10 @@ fn search_dynamic_gain() {
                 });
                 let _ = j;
             }
-            Module { name: name.into(), outcomes }
+            Module {
+                name: name.into(),
+                outcomes,
+            }
         };
         let mut acts = Vec::new();
         for a in 0..4 {
@@ -176,7 +218,10 @@ fn search_dynamic_gain() {
             acts.push(ActivityType {
                 name: format!("a{a}"),
                 reward: vec![0.0, (top / 2.0).round(), top],
-                levels: vec![Level { name: "l".into(), modules }],
+                levels: vec![Level {
+                    name: "l".into(),
+                    modules,
+                }],
             });
         }
         let m = Mission {
@@ -184,7 +229,12 @@ fn search_dynamic_gain() {
             quality_levels: 3,
             resources: res,
             activities: acts,
-            plan: (0..4).map(|a| PlanEntry { activity: a, weight: 1.0 }).collect(),
+            plan: (0..4)
+                .map(|a| PlanEntry {
+                    activity: a,
+                    weight: 1.0,
+                })
+                .collect(),
         };
         let mut ext = rover_model::ext::Extensions::none(&m);
         ext.order = Some(PlanOrder {
@@ -202,11 +252,18 @@ fn search_dynamic_gain() {
         let gain = (exact - fixed) / exact.max(1e-9);
         if gain > best {
             best = gain;
-            println!("seed {seed}: exact {exact:.4} fixed {fixed:.4} gain {:.2} %", 100.0 * gain);
+            println!(
+                "seed {seed}: exact {exact:.4} fixed {fixed:.4} gain {:.2} %",
+                100.0 * gain
+            );
             for a in &m.activities {
                 println!("  {} reward {:?}", a.name, a.reward);
                 for md in &a.levels[0].modules {
-                    let o: Vec<_> = md.outcomes.iter().map(|o| (o.q, o.p, o.use_.clone())).collect();
+                    let o: Vec<_> = md
+                        .outcomes
+                        .iter()
+                        .map(|o| (o.q, o.p, o.use_.clone()))
+                        .collect();
                     println!("    {}: {:?}", md.name, o);
                 }
             }

@@ -197,8 +197,8 @@ impl OrderTable {
         if xxh3_64(&bytes[16..]) != sum {
             return Err(OrderTableError::Format("checksum mismatch".into()));
         }
-        let mut t: OrderTable =
-            postcard::from_bytes(&bytes[16..]).map_err(|e| OrderTableError::Format(e.to_string()))?;
+        let mut t: OrderTable = postcard::from_bytes(&bytes[16..])
+            .map_err(|e| OrderTableError::Format(e.to_string()))?;
         if t.mission_hash != mission_hash {
             return Err(OrderTableError::Mission {
                 found: t.mission_hash,

@@ -20,8 +20,8 @@
 mod evaluate;
 pub mod export;
 pub mod graph;
-pub mod order;
 mod model;
+pub mod order;
 mod report;
 mod solve;
 pub mod structured;

@@ -39,7 +39,10 @@ pub const MAX_BAND: usize = 3;
 pub enum OrderMethod {
     Exact,
     /// Band `band` around the fixed order `base` (entry indices).
-    Banded { band: usize, base: Vec<usize> },
+    Banded {
+        band: usize,
+        base: Vec<usize>,
+    },
 }
 
 impl OrderMethod {
@@ -176,7 +179,10 @@ fn solve_kept(
         sets,
         next,
         pairs,
-        policies: policies.into_iter().map(|p| p.ok_or(ExtError::Mismatch)).collect::<Result<_, _>>()?,
+        policies: policies
+            .into_iter()
+            .map(|p| p.ok_or(ExtError::Mismatch))
+            .collect::<Result<_, _>>()?,
         states: solved,
         seconds: t0.elapsed().as_secs_f64(),
     })

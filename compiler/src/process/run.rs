@@ -59,17 +59,17 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
         }
         (Some(_), Policy::Regions { .. }) => anyhow::bail!(super::order::REGIONS_REFUSED),
         (None, policy) => match policy {
-        Policy::Exact if rm.extended() => Mode::Ext(Box::new(super::ext::ExtCache::new(rm))),
-        Policy::Regions { .. } if rm.extended() => anyhow::bail!(super::ext::REGIONS_REFUSED),
-        Policy::Exact => Mode::Exact(ExactCache::default()),
-        Policy::Regions { n, estimator } => Mode::Regions(Box::new(regions::load_or_build(
-            &mission,
-            &grid,
-            n,
-            estimator,
-            args.store.as_deref(),
-            &run_dir,
-        )?)),
+            Policy::Exact if rm.extended() => Mode::Ext(Box::new(super::ext::ExtCache::new(rm))),
+            Policy::Regions { .. } if rm.extended() => anyhow::bail!(super::ext::REGIONS_REFUSED),
+            Policy::Exact => Mode::Exact(ExactCache::default()),
+            Policy::Regions { n, estimator } => Mode::Regions(Box::new(regions::load_or_build(
+                &mission,
+                &grid,
+                n,
+                estimator,
+                args.store.as_deref(),
+                &run_dir,
+            )?)),
         },
     };
     let node = create_node(Role::Compiler).context("creating the iceoryx2 node")?;
@@ -173,12 +173,13 @@ fn wanted(
         return Some("start-up".into());
     };
     match mode {
-        Mode::Exact(_) | Mode::Ext(_) | Mode::Order(_) => (seen.plan_version != last.plan_version).then(|| {
-            format!(
-                "plan version {} -> {}",
-                last.plan_version, seen.plan_version
-            )
-        }),
+        Mode::Exact(_) | Mode::Ext(_) | Mode::Order(_) => (seen.plan_version != last.plan_version)
+            .then(|| {
+                format!(
+                    "plan version {} -> {}",
+                    last.plan_version, seen.plan_version
+                )
+            }),
         Mode::Regions(store) => {
             let region = region_now(store, mission, grid, seen)?;
             debug!(

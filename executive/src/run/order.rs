@@ -48,17 +48,14 @@ pub(super) fn load_table(
                 );
                 return Ok(Some(t));
             }
-            Err(rover_model::order_table::OrderTableError::Io(..)) if stopped() => {
-                return Ok(None)
-            }
-            Err(rover_model::order_table::OrderTableError::Io(..))
-                if start.elapsed() < limit =>
-            {
+            Err(rover_model::order_table::OrderTableError::Io(..)) if stopped() => return Ok(None),
+            Err(rover_model::order_table::OrderTableError::Io(..)) if start.elapsed() < limit => {
                 heartbeat::beat();
                 std::thread::sleep(Duration::from_millis(5));
             }
             Err(e) => {
-                return Err(e).with_context(|| format!("reading the order table {}", path.display()))
+                return Err(e)
+                    .with_context(|| format!("reading the order table {}", path.display()))
             }
         }
     }

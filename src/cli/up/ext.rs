@@ -159,8 +159,8 @@ pub fn plan_order(text: &str, origin: &str, dynamic: bool) -> anyhow::Result<Opt
         let entries: Vec<usize> = op.pairs.iter().map(|&(_, i)| i).collect();
         let pairs = rover_model::ext_wire::pair_plan_text(text, origin, &entries)
             .map_err(|e| user_error(format!("{e}")))?;
-        let prm = rover_model::ext_wire::parse(&pairs, origin)
-            .map_err(|e| user_error(format!("{e}")))?;
+        let prm =
+            rover_model::ext_wire::parse(&pairs, origin).map_err(|e| user_error(format!("{e}")))?;
         let table = op.table(&m, prm.hash);
         let v = rover_compiler::ext::order::evaluate_table(&m, &acts, &table, &op.policies)
             .map_err(err)?;
@@ -196,11 +196,7 @@ pub fn plan_order(text: &str, origin: &str, dynamic: bool) -> anyhow::Result<Opt
 }
 
 /// The orders the journal's choices ran, by episode (entry names), counted.
-pub fn orders_run(
-    fix: &mut OrderFix,
-    partial: &str,
-    records: &[rover_executive::record::Record],
-) {
+pub fn orders_run(fix: &mut OrderFix, partial: &str, records: &[rover_executive::record::Record]) {
     use rover_executive::ext::ExtRecord;
     use rover_executive::record::Record;
     let Ok((m, ext)) = rover_model::mission::parse_extended_str(partial, "partial") else {
@@ -375,9 +371,10 @@ pub fn repair_line(m: &Mission, r: &Repair) -> RepairLine {
 /// The human lines of the extra keys.
 pub fn print(ext: Option<&ExtSummary>, repairs: &[RepairLine], order: Option<&OrderFix>) {
     if let Some(o) = order {
-        let optimum = o
-            .dynamic_optimum
-            .map_or_else(|| "not solved (too large)".to_string(), |v| format!("{v:.4}"));
+        let optimum = o.dynamic_optimum.map_or_else(
+            || "not solved (too large)".to_string(),
+            |v| format!("{v:.4}"),
+        );
         match (o.dynamic_value, &o.dynamic_method) {
             (Some(v), Some(how)) => {
                 println!(
@@ -453,23 +450,33 @@ mod tests {
     const GRAPH: &str = include_str!("../../../missions/ext-graph.toml");
 
     /// The fixed text is an ordinary mission whose plan is the chosen order, with the
-    /// value reported; files without a partial order are left alone.
+    /// value reported; the dynamic text is the pair plan of the order table; files
+    /// without a partial order are left alone.
     #[test]
-    fn fix_order_fixes_only_partial_orders() {
-        let (fixed, fix) = fix_order(PARTIAL, "partial").unwrap().unwrap();
-        let rm = rover_model::ext_wire::parse(&fixed, "fixed").unwrap();
+    fn plan_order_prepares_only_partial_orders() {
+        let run = plan_order(PARTIAL, "partial", false).unwrap().unwrap();
+        let fix = &run.fix;
+        assert!(run.partial.is_none());
+        let rm = rover_model::ext_wire::parse(&run.text, "fixed").unwrap();
         assert!(
             !rm.extended(),
             "a fixed partial-only mission is a base mission"
         );
-        let (m0, _) = rover_model::mission::parse_extended_str(PARTIAL, "p").unwrap();
+        let (m0, ext0) = rover_model::mission::parse_extended_str(PARTIAL, "p").unwrap();
         let want: Vec<usize> = fix.positions.iter().map(|&i| m0.plan[i].activity).collect();
         let got: Vec<usize> = rm.mission.plan.iter().map(|e| e.activity).collect();
         assert_eq!(got, want);
         assert!(fix.order_value >= fix.file_order_value - 1e-12);
         assert!(fix.order_value <= fix.dynamic_optimum.unwrap() + 1e-9);
-        assert!(fix_order(GRAPH, "graph").unwrap().is_none());
-        assert!(fix_order(rover_model::mission::DEFAULT_MISSION, "d")
+        let dynamic = plan_order(PARTIAL, "partial", true).unwrap().unwrap();
+        assert_eq!(dynamic.partial.as_deref(), Some(PARTIAL));
+        let pairs = rover_model::ext_wire::parse(&dynamic.text, "pairs").unwrap();
+        let op = rover_compiler::ext::order::compile(&m0, &ext0, 1024).unwrap();
+        assert_eq!(pairs.mission.plan, op.pair_plan(&m0));
+        let v = dynamic.fix.dynamic_value.unwrap();
+        assert!((v - dynamic.fix.dynamic_optimum.unwrap()).abs() < 1e-9);
+        assert!(plan_order(GRAPH, "graph", true).unwrap().is_none());
+        assert!(plan_order(rover_model::mission::DEFAULT_MISSION, "d", true)
             .unwrap()
             .is_none());
     }

@@ -52,7 +52,11 @@ pub fn prepare(args: &Args, resume: Option<Resume>) -> anyhow::Result<Set> {
     // A resumed dynamic-order run: its mission.toml is the pair plan; the partial
     // order it came from is in the run directory.
     if resume.is_some() {
-        if let Some(p) = args.run_dir.as_ref().map(|d| d.join(super::ext::PARTIAL_FILE)) {
+        if let Some(p) = args
+            .run_dir
+            .as_ref()
+            .map(|d| d.join(super::ext::PARTIAL_FILE))
+        {
             if p.is_file() {
                 text = std::fs::read_to_string(&p)
                     .with_context(|| format!("reading {}", p.display()))?;
@@ -67,9 +71,7 @@ pub fn prepare(args: &Args, resume: Option<Resume>) -> anyhow::Result<Set> {
             None => (text, None, None),
         };
     if partial.is_some() && args.policy != "exact" {
-        return Err(user_error(
-            rover_compiler::process::ORDER_REGIONS_REFUSED,
-        ));
+        return Err(user_error(rover_compiler::process::ORDER_REGIONS_REFUSED));
     }
     let rm =
         rover_model::ext_wire::parse(&text, &origin).map_err(|e| user_error(format!("{e}")))?;
@@ -141,10 +143,7 @@ pub fn prepare(args: &Args, resume: Option<Resume>) -> anyhow::Result<Set> {
         compiler.extend(["--store".into(), abs(s)]);
     }
     if partial.is_some() {
-        compiler.extend([
-            "--partial-order".into(),
-            partial_file.display().to_string(),
-        ]);
+        compiler.extend(["--partial-order".into(), partial_file.display().to_string()]);
     }
     let mut sim = Vec::new();
     common(&mut sim);
