@@ -54,6 +54,7 @@ fn check_choices(records: &[Record], dir: &Path) -> usize {
                 position: p,
                 r,
                 from_table,
+                ..
             })) => {
                 assert_eq!(*d, done, "choice at another done set than the journal's");
                 assert!(

@@ -26,6 +26,8 @@ pub struct OrderChoice {
     pub r: u32,
     /// The table answered (false: the entry was the first ready one, see the log).
     pub from_table: bool,
+    /// Wall time of the lookup, nanoseconds.
+    pub ns: u64,
 }
 
 /// Replay of a choice (from `crate::ext::apply`).

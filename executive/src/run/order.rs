@@ -80,6 +80,7 @@ impl Exec<'_> {
         if !self.state.choose_next {
             return Ok(());
         }
+        let t0 = Instant::now();
         let done = self.state.order_done;
         let point: Vec<usize> = self.state.budget.iter().map(|&b| b as usize).collect();
         let r = self.grid.flat(&point);
@@ -109,6 +110,7 @@ impl Exec<'_> {
             position: position as u32,
             r: r as u32,
             from_table,
+            ns: t0.elapsed().as_nanos() as u64,
         };
         tracing::debug!("executive: order choice {c:?}");
         self.record(Record::Ext(ExtRecord::Order(c)))

@@ -54,6 +54,10 @@ pub struct OrderFix {
     pub compile_seconds: Option<f64>,
     /// Episodes per order actually run (dynamic: from the journal's choices).
     pub orders_run: Vec<OrderCount>,
+    /// On-board choices journaled, and the wall time of their table lookups (µs).
+    pub choices: u64,
+    pub choice_us_p50: Option<f64>,
+    pub choice_us_max: Option<f64>,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -152,6 +156,9 @@ pub fn plan_order(text: &str, origin: &str, dynamic: bool) -> anyhow::Result<Opt
         table_runs: None,
         compile_seconds: None,
         orders_run: Vec::new(),
+        choices: 0,
+        choice_us_p50: None,
+        choice_us_max: None,
     };
     let (run_text, partial) = if dynamic {
         let op = rover_compiler::ext::order::compile(&m, &ext, rover_model::msg::MAX_PLAN)
@@ -204,8 +211,10 @@ pub fn orders_run(fix: &mut OrderFix, partial: &str, records: &[rover_executive:
     };
     let ids = ext.order.map(|o| o.ids).unwrap_or_default();
     let mut by_episode: std::collections::BTreeMap<u64, Vec<usize>> = Default::default();
+    let mut ns = Vec::new();
     for r in records {
         if let Record::Ext(ExtRecord::Order(c)) = r {
+            ns.push(c.ns);
             if let Some(e) = c.entry {
                 by_episode.entry(c.episode).or_default().push(e as usize);
             }
@@ -224,6 +233,10 @@ pub fn orders_run(fix: &mut OrderFix, partial: &str, records: &[rover_executive:
         .collect();
     v.sort_by(|a, b| b.episodes.cmp(&a.episodes));
     fix.orders_run = v;
+    ns.sort_unstable();
+    fix.choices = ns.len() as u64;
+    fix.choice_us_p50 = ns.get(ns.len() / 2).map(|&x| x as f64 / 1e3);
+    fix.choice_us_max = ns.last().map(|&x| x as f64 / 1e3);
 }
 
 /// `V*(r0)` of the extended model (`rover_compiler::ext::solve`).
@@ -386,6 +399,12 @@ pub fn print(ext: Option<&ExtSummary>, repairs: &[RepairLine], order: Option<&Or
                     o.order_value,
                     o.file_order_value
                 );
+                if let (Some(p50), Some(max)) = (o.choice_us_p50, o.choice_us_max) {
+                    println!(
+                        "                   {} choices on board, table lookup p50 {p50:.2} us, max {max:.2} us",
+                        o.choices
+                    );
+                }
                 for c in o.orders_run.iter().take(6) {
                     println!(
                         "                   {:>6} episodes ran [{}]",
