@@ -87,9 +87,9 @@ fn repair_order() {
     check("repair-order");
 }
 
-// Partially ordered plans run in one fixed order chosen at start; ext-partial is
-// checked against that order's exact value by tests/e2e_ext.rs
-// (`partial_order_runs_its_best_fixed_order`). Task graphs: solved offline by
+// Partially ordered plans: ext-partial with `--order fixed` is checked against that
+// order's exact value by tests/e2e_ext.rs (`partial_order_runs_its_best_fixed_order`);
+// the on-board order choice (ext-order, ext-order-big) by tests/e2e_order.rs. Task graphs: solved offline by
 // rover_compiler::ext (`rover solve`/`evaluate`); not run by the process set yet.
 #[test]
 #[ignore = "extension mission: not supported by the process set yet"]
@@ -115,6 +115,8 @@ fn every_shipped_mission_has_a_test() {
         "ext-graph",
         "ext-partial",
         "ext-unbounded",
+        "ext-order",
+        "ext-order-big",
     ];
     for e in std::fs::read_dir(root().join("missions"))
         .unwrap()

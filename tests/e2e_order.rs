@@ -85,22 +85,27 @@ fn check_choices(records: &[Record], dir: &Path) -> usize {
     count
 }
 
-/// The exact values, computed here: (partial-order optimum, best fixed order).
+/// The exact values, computed here: (partial-order optimum, best fixed order; beyond
+/// 5,040 legal orders, the approximate order's value, which the band never falls
+/// below).
 fn exact_values(path: &Path) -> (f64, f64) {
     use rover_compiler::ext::structured::{self, Activities, Method};
     let (m, ext) = rover_model::mission::load_extended(path).unwrap();
     let po = ext.order.clone().unwrap();
     let acts = Activities::new(&m, &ext).unwrap();
     let optimum = structured::solve_partial(&m, &acts, &po).unwrap().value;
-    let fixed = structured::linear_extensions(&po, m.plan.len(), 5040)
-        .unwrap()
-        .iter()
-        .map(|o| {
-            structured::solve_order(&m, &acts, o, Method::Exact)
-                .unwrap()
-                .value
-        })
-        .fold(f64::NEG_INFINITY, f64::max);
+    let value = |o: &[usize]| {
+        structured::solve_order(&m, &acts, o, Method::Exact)
+            .unwrap()
+            .value
+    };
+    let fixed = match structured::linear_extensions(&po, m.plan.len(), 5040) {
+        Some(all) => all
+            .iter()
+            .map(|o| value(o))
+            .fold(f64::NEG_INFINITY, f64::max),
+        None => value(&structured::approximate_order(&m, &acts, &po).unwrap()),
+    };
     (optimum, fixed)
 }
 
@@ -166,6 +171,37 @@ fn dynamic_order_beats_the_best_fixed_order() {
             .initial(),
     );
     assert_eq!(check_choices(&records, &dir), 400 * 4);
+}
+
+/// Beyond the exact limit of the process set (2,304 pairs > 1,024 plan positions) the
+/// banded approximation runs: its exact value lies between the approximate fixed
+/// order it is built around and the exact optimum (solved here), and the mean agrees
+/// with it.
+#[test]
+fn banded_order_table_runs_big_plans() {
+    let dir = run_dir("order-big");
+    let path = root().join("missions/ext-order-big.toml");
+    let s = up(
+        &[path.to_str().unwrap(), "--runs", "200", "--seed", "3"],
+        &dir,
+    );
+    let (optimum, fixed) = exact_values(&path);
+    let po = &s["partial_order"];
+    assert!(
+        po["dynamic_method"].as_str().unwrap().starts_with("banded"),
+        "{po}"
+    );
+    let v = f(po, "dynamic_value");
+    assert!(
+        v >= fixed - 1e-9 && v <= optimum + 1e-9,
+        "{fixed} <= {v} <= {optimum}"
+    );
+    assert!(po["pairs"].as_u64().unwrap() <= rover_model::msg::MAX_PLAN as u64);
+    let (mean, se) = (f(&s, "mean_reward"), f(&s, "stderr"));
+    eprintln!("ext-order-big: mean {mean:.4} ± {se:.4}; banded {v:.4}, optimum {optimum:.4}, best fixed {fixed:.4}");
+    assert!((mean - v).abs() <= 4.0 * se, "mean {mean} vs {v} ± {se}");
+    let records = journal(&dir);
+    assert_eq!(check_choices(&records, &dir), 200 * 10);
 }
 
 #[test]

@@ -193,17 +193,16 @@ fn search_dynamic_gain() {
                 step: 10,
             },
         ];
-        let mut module = |g: &mut rand_chacha::ChaCha8Rng, name: &str| {
+        let module = |g: &mut rand_chacha::ChaCha8Rng, name: &str| {
             let k = g.gen_range(1..=2);
             let mut outcomes = Vec::new();
-            for j in 0..k {
+            for _ in 0..k {
                 outcomes.push(Outcome {
                     from: rover_model::QualityRange { lo: 0, hi: 2 },
                     q: g.gen_range(1..=2),
                     p: if k == 1 { 1.0 } else { 0.5 },
                     use_: vec![50 * g.gen_range(1..=6), 10 * g.gen_range(0..=6)],
                 });
-                let _ = j;
             }
             Module {
                 name: name.into(),
