@@ -87,9 +87,10 @@ fn repair_order() {
     check("repair-order");
 }
 
-// Partially ordered plans and task graphs are checked against the extended solver's
-// exact value by tests/e2e_ext.rs (partial order) and tests/e2e_graph.rs (ext-graph,
-// 400 runs through the process set).
+// Partially ordered plans: ext-partial with `--order fixed` is checked against that
+// order's exact value by tests/e2e_ext.rs (`partial_order_runs_its_best_fixed_order`);
+// the on-board order choice (ext-order, ext-order-big) by tests/e2e_order.rs. Task
+// graphs: ext-graph, 400 runs through the process set, by tests/e2e_graph.rs.
 
 /// Missions added to missions/ later must be listed above.
 #[test]
@@ -109,6 +110,8 @@ fn every_shipped_mission_has_a_test() {
         "ext-graph",
         "ext-partial",
         "ext-unbounded",
+        "ext-order",
+        "ext-order-big",
     ];
     for e in std::fs::read_dir(root().join("missions"))
         .unwrap()

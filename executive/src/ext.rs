@@ -32,8 +32,11 @@ pub enum ExtRecord {
     /// The executive repaired the plan (`crate::repair`); applies `plan`.
     Repair(crate::repair::Repair),
     /// One level of a task-graph activity finished (run or skipped; see
-    /// `crate::run::graph`). Appended last so earlier journals decode unchanged.
+    /// `crate::run::graph`). New variants go last so earlier journals decode unchanged.
     Graph(GraphStep),
+    /// The executive chose the next entry of a partially ordered plan
+    /// (`crate::order`); moves to the chosen pair's position.
+    Order(crate::order::OrderChoice),
 }
 
 impl ExtRecord {
@@ -43,7 +46,7 @@ impl ExtRecord {
         match self {
             ExtRecord::Step(s) => Some(s),
             ExtRecord::Graph(g) => Some(&g.ext),
-            ExtRecord::Repair(_) => None,
+            ExtRecord::Repair(_) | ExtRecord::Order(_) => None,
         }
     }
 }
@@ -99,6 +102,7 @@ pub fn apply(s: &mut State, rec: &ExtRecord) {
             apply(s, &ExtRecord::Step(g.ext.clone()));
             s.frontier = g.frontier_after as usize;
         }
+        ExtRecord::Order(c) => crate::order::apply(s, c),
         ExtRecord::Repair(r) => {
             s.plan = r
                 .plan

@@ -2,6 +2,7 @@
 
 mod ext;
 mod graph;
+mod order;
 mod repair;
 
 use std::time::{Duration, Instant};
@@ -48,6 +49,8 @@ struct Exec<'m> {
     waiter: Waiter,
     rejected: u64,
     resends: u64,
+    /// A partially ordered plan's order table (`run/order.rs`); `None` otherwise.
+    order: Option<rover_model::order_table::OrderTable>,
 }
 
 pub(crate) fn run(args: Args) -> anyhow::Result<()> {
@@ -133,6 +136,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
         state,
         rejected: 0,
         resends: 0,
+        order: None,
     };
     exec.main()
 }
@@ -276,6 +280,19 @@ impl Exec<'_> {
         }
         self.decider
             .refresh_library(&self.rm.wire, self.hash, &self.grid)?;
+        if let Some(path) = self.args.order_table.clone() {
+            let stop = self.stop.clone();
+            self.order = order::load_table(
+                &path,
+                self.hash,
+                &self.mission.plan,
+                Duration::from_millis(self.args.startup_ms),
+                &|| stop.stopped(),
+            )?;
+            if self.order.is_none() {
+                return Ok(()); // stopped while waiting
+            }
+        }
         info!(
             "executive connected on {}: {} runs, deadline {} us, wait {}",
             self.args.role.ns,
@@ -335,7 +352,14 @@ impl Exec<'_> {
             if self.stop.stopped() {
                 return Ok(());
             }
-            if self.state.level == 0 && self.state.in_flight.is_none() {
+            if self.state.level == 0 && self.state.in_flight.is_none() && self.order.is_some() {
+                // A partially ordered plan: choose the next entry on board.
+                self.choose_next()?;
+                if self.state.position >= self.state.plan.len() {
+                    break;
+                }
+                self.publish(RunState::Running)?;
+            } else if self.state.level == 0 && self.state.in_flight.is_none() {
                 self.take_plan_updates()?;
                 if self.repair_if_needed()? {
                     self.publish(RunState::Running)?;

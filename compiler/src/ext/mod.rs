@@ -21,6 +21,7 @@ mod evaluate;
 pub mod export;
 pub mod graph;
 mod model;
+pub mod order;
 mod report;
 mod solve;
 pub mod structured;
