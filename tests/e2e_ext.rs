@@ -235,37 +235,8 @@ fn regions_policy_is_refused_on_an_extension_file() {
     assert!(err.contains("--policy regions:N is not available"), "{err}");
 }
 
-/// Pids of `rover <role> ... --run-dir DIR ...` processes.
-fn role_pids(dir: &Path, role: &str) -> Vec<u32> {
-    let want = dir.display().to_string();
-    let mut out = Vec::new();
-    for e in std::fs::read_dir("/proc").unwrap().flatten() {
-        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
-            continue;
-        };
-        let Ok(cmd) = std::fs::read(format!("/proc/{pid}/cmdline")) else {
-            continue;
-        };
-        let args: Vec<String> = cmd
-            .split(|&b| b == 0)
-            .map(|a| String::from_utf8_lossy(a).into_owned())
-            .collect();
-        if args.get(1).map(String::as_str) == Some(role) && args.iter().any(|a| a == &want) {
-            out.push(pid);
-        }
-    }
-    out
-}
-
 fn ext_steps(dir: &Path) -> usize {
-    rover_executive::journal::Journal::<Record>::read(&dir.join("journal"))
-        .map(|j| {
-            j.records
-                .iter()
-                .filter(|r| matches!(r, Record::Ext(_)))
-                .count()
-        })
-        .unwrap_or(0)
+    journal_count(dir, |r| matches!(r, Record::Ext(_)))
 }
 
 /// SIGKILL the executive twice and the sim once in the middle of a retry mission:
@@ -292,22 +263,12 @@ fn killed_mid_ext_mission_resumes_exactly() {
         .stderr(std::process::Stdio::null())
         .spawn()
         .unwrap();
-    let start = Instant::now();
-    let mut kills = 0;
-    for (role, at) in [("executive", 150), ("sim", 400), ("executive", 700)] {
-        while ext_steps(&dir) < at {
-            assert!(start.elapsed() < Duration::from_secs(300), "no progress");
-            std::thread::sleep(Duration::from_millis(5));
-        }
-        for pid in role_pids(&dir, role) {
-            let ok = std::process::Command::new("kill")
-                .args(["-KILL", &pid.to_string()])
-                .status()
-                .unwrap()
-                .success();
-            kills += u32::from(ok);
-        }
-    }
+    let kills = kill_at_progress(
+        &dir,
+        &[("executive", 150), ("sim", 400), ("executive", 700)],
+        ext_steps,
+        Duration::from_secs(300),
+    );
     let out = child.wait_with_output().unwrap();
     let s = parse(&out);
     assert!(kills >= 3, "only {kills} kills landed");

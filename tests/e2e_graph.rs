@@ -249,44 +249,7 @@ fn graph_mission_matches_the_exact_value() {
 }
 
 fn graph_steps(dir: &Path) -> usize {
-    Journal::<Record>::read(&dir.join("journal"))
-        .map(|j| {
-            j.records
-                .iter()
-                .filter(|r| matches!(r, Record::Ext(ExtRecord::Graph(_))))
-                .count()
-        })
-        .unwrap_or(0)
-}
-
-/// Pids of `rover <role> ... --run-dir DIR ...` processes.
-fn role_pids(dir: &Path, role: &str) -> Vec<u32> {
-    let want = dir.display().to_string();
-    let mut out = Vec::new();
-    for e in std::fs::read_dir("/proc").unwrap().flatten() {
-        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
-            continue;
-        };
-        let Ok(cmd) = std::fs::read(format!("/proc/{pid}/cmdline")) else {
-            continue;
-        };
-        let args: Vec<String> = cmd
-            .split(|&b| b == 0)
-            .map(|a| String::from_utf8_lossy(a).into_owned())
-            .collect();
-        if args.get(1).map(String::as_str) == Some(role) && args.iter().any(|a| a == &want) {
-            out.push(pid);
-        }
-    }
-    out
-}
-
-fn kill(pid: u32) -> bool {
-    std::process::Command::new("kill")
-        .args(["-KILL", &pid.to_string()])
-        .status()
-        .unwrap()
-        .success()
+    journal_count(dir, |r| matches!(r, Record::Ext(ExtRecord::Graph(_))))
 }
 
 /// The executive is paused by the test hook right after journaling its second
@@ -357,16 +320,12 @@ fn executive_killed_mid_graph_resumes_exactly() {
         "not mid-graph: {before:?}"
     );
     assert!(kill(paused), "SIGKILL of the paused executive");
-    let mut kills = 1;
-    for (role, at) in [("sim", 300), ("executive", 550)] {
-        while graph_steps(&dir) < at {
-            assert!(start.elapsed() < Duration::from_secs(300), "no progress");
-            std::thread::sleep(Duration::from_millis(5));
-        }
-        for pid in role_pids(&dir, role) {
-            kills += u32::from(kill(pid));
-        }
-    }
+    let kills = 1 + kill_at_progress(
+        &dir,
+        &[("sim", 300), ("executive", 550)],
+        graph_steps,
+        Duration::from_secs(300),
+    );
     let s = parse(&child.wait_with_output().unwrap());
     assert!(kills >= 3, "only {kills} kills landed");
     assert_eq!(s["runs"].as_u64(), Some(80));

@@ -12,7 +12,7 @@ mod e2e_common;
 use e2e_common::*;
 
 use std::path::Path;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use rover_executive::ext::ExtRecord;
 use rover_executive::order::OrderChoice;
@@ -219,36 +219,7 @@ fn fixed_order_is_still_available() {
 }
 
 fn choices(dir: &Path) -> usize {
-    rover_executive::journal::Journal::<Record>::read(&dir.join("journal"))
-        .map(|j| {
-            j.records
-                .iter()
-                .filter(|r| matches!(r, Record::Ext(ExtRecord::Order(_))))
-                .count()
-        })
-        .unwrap_or(0)
-}
-
-/// Pids of `rover <role> ... --run-dir DIR ...` processes.
-fn role_pids(dir: &Path, role: &str) -> Vec<u32> {
-    let want = dir.display().to_string();
-    let mut out = Vec::new();
-    for e in std::fs::read_dir("/proc").unwrap().flatten() {
-        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
-            continue;
-        };
-        let Ok(cmd) = std::fs::read(format!("/proc/{pid}/cmdline")) else {
-            continue;
-        };
-        let args: Vec<String> = cmd
-            .split(|&b| b == 0)
-            .map(|a| String::from_utf8_lossy(a).into_owned())
-            .collect();
-        if args.get(1).map(String::as_str) == Some(role) && args.iter().any(|a| a == &want) {
-            out.push(pid);
-        }
-    }
-    out
+    journal_count(dir, |r| matches!(r, Record::Ext(ExtRecord::Order(_))))
 }
 
 #[test]
@@ -272,22 +243,12 @@ fn killed_executive_resumes_the_same_order() {
         .stderr(std::process::Stdio::null())
         .spawn()
         .unwrap();
-    let start = Instant::now();
-    let mut kills = 0;
-    for (role, at) in [("executive", 100), ("compiler", 250), ("executive", 401)] {
-        while choices(&dir) < at {
-            assert!(start.elapsed() < Duration::from_secs(300), "no progress");
-            std::thread::sleep(Duration::from_millis(2));
-        }
-        for pid in role_pids(&dir, role) {
-            let ok = std::process::Command::new("kill")
-                .args(["-KILL", &pid.to_string()])
-                .status()
-                .unwrap()
-                .success();
-            kills += u32::from(ok);
-        }
-    }
+    let kills = kill_at_progress(
+        &dir,
+        &[("executive", 100), ("compiler", 250), ("executive", 401)],
+        choices,
+        Duration::from_secs(300),
+    );
     let s = parse(&child.wait_with_output().unwrap());
     assert!(kills >= 3, "only {kills} kills landed");
     assert!(s["restarts"].as_u64().unwrap() >= 3, "{s}");

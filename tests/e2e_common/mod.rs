@@ -136,3 +136,65 @@ pub fn check_invariants(records: &[Record], initial: &[u64]) {
         }
     }
 }
+
+/// Journal records of a running set that match `pred`; 0 before the journal exists.
+/// Tolerates a torn tail (the executive may be writing it).
+pub fn journal_count(dir: &Path, pred: impl Fn(&Record) -> bool) -> usize {
+    Journal::<Record>::read(&dir.join("journal"))
+        .map(|j| j.records.iter().filter(|r| pred(r)).count())
+        .unwrap_or(0)
+}
+
+/// Pids of `rover <role> ... --run-dir DIR ...` processes.
+pub fn role_pids(dir: &Path, role: &str) -> Vec<u32> {
+    let want = dir.display().to_string();
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let Ok(cmd) = std::fs::read(format!("/proc/{pid}/cmdline")) else {
+            continue;
+        };
+        let args: Vec<String> = cmd
+            .split(|&b| b == 0)
+            .map(|a| String::from_utf8_lossy(a).into_owned())
+            .collect();
+        if args.get(1).map(String::as_str) == Some(role) && args.iter().any(|a| a == &want) {
+            out.push(pid);
+        }
+    }
+    out
+}
+
+/// SIGKILL one pid; false if it was already gone.
+pub fn kill(pid: u32) -> bool {
+    Command::new("kill")
+        .args(["-KILL", &pid.to_string()])
+        .status()
+        .unwrap()
+        .success()
+}
+
+/// For each `(role, at)` in turn: wait until `progress(dir)` reaches `at`, then SIGKILL
+/// every process of that role in the set. Returns the kills that landed; panics if the
+/// set makes no progress for `patience`.
+pub fn kill_at_progress(
+    dir: &Path,
+    plan: &[(&str, usize)],
+    progress: impl Fn(&Path) -> usize,
+    patience: std::time::Duration,
+) -> u32 {
+    let start = std::time::Instant::now();
+    let mut kills = 0;
+    for &(role, at) in plan {
+        while progress(dir) < at {
+            assert!(start.elapsed() < patience, "no progress");
+            std::thread::sleep(std::time::Duration::from_millis(2));
+        }
+        for pid in role_pids(dir, role) {
+            kills += u32::from(kill(pid));
+        }
+    }
+    kills
+}
