@@ -13,8 +13,44 @@ use crate::admit::{admissible, conservative};
 use crate::decide::Query;
 use crate::ext::{allotment, budget_after, left_after, ExtRecord, ExtStep};
 use crate::record::{Record, Step};
+use rover_model::msg::Outcome;
+
+/// What an outcome did to the resources of an extension mission.
+pub(super) struct Accounted {
+    pub used: Vec<u64>,
+    /// Renewals of renewable resources; none unless the module completed.
+    pub renewed: Vec<u64>,
+    /// Resources left: use first, then renewal, capped at capacity.
+    pub after: Vec<u64>,
+    /// The grid budget after, as `budget_after` tracks it.
+    pub budget: Vec<u64>,
+}
 
 impl Exec<'_> {
+    /// The resource accounting shared by sequence levels and task-graph levels.
+    pub(super) fn account(&self, out: &Outcome) -> Accounted {
+        let rm = self.rm;
+        let n = self.mission.resources.len();
+        let used = out.used[..n].to_vec();
+        let renewed: Vec<u64> = if out.status() == Some(OutcomeStatus::Ok) {
+            out.renewed[..n]
+                .iter()
+                .zip(&rm.ext.renewable)
+                .map(|(&x, &r)| if r { x } else { 0 })
+                .collect()
+        } else {
+            vec![0; n]
+        };
+        let after = left_after(&self.state.resources, &used, &renewed, &rm.ext.capacity);
+        let budget = budget_after(&self.grid, &self.state.budget, &used, &renewed, &after);
+        Accounted {
+            used,
+            renewed,
+            after,
+            budget,
+        }
+    }
+
     pub(super) fn ext_step(&mut self, entry: &PlanEntry) -> anyhow::Result<()> {
         if let Some(g) = self.rm.graph(entry.activity) {
             return self.graph_step(entry, g);
@@ -117,19 +153,12 @@ impl Exec<'_> {
         let Some(out) = self.execute(&cmd)? else {
             return Ok(()); // stopped; the command stays in flight in the journal
         };
-        let used = out.used[..n].to_vec();
-        let completed = out.status() == Some(OutcomeStatus::Ok);
-        let renewed: Vec<u64> = if completed {
-            out.renewed[..n]
-                .iter()
-                .zip(&rm.ext.renewable)
-                .map(|(&x, &r)| if r { x } else { 0 })
-                .collect()
-        } else {
-            vec![0; n]
-        };
-        let after = left_after(&self.state.resources, &used, &renewed, &rm.ext.capacity);
-        let budget = budget_after(&self.grid, &self.state.budget, &used, &renewed, &after);
+        let Accounted {
+            used,
+            renewed,
+            after,
+            budget,
+        } = self.account(&out);
         let retry = flight.module != 0 && out.quality_out == 0 && le.may_retry(attempt as u32);
         if out.status() == Some(OutcomeStatus::Aborted) {
             info!(

@@ -32,10 +32,11 @@ use rover_model::msg::{Command, Expect, OutcomeStatus, PROTOCOL_VERSION};
 use rover_model::{heartbeat, testhook, PlanEntry};
 use tracing::{info, warn};
 
+use super::ext::Accounted;
 use super::Exec;
 use crate::admit::{admissible, conservative};
 use crate::decide::Query;
-use crate::ext::{allotment, budget_after, left_after, ExtRecord, ExtStep, GraphStep};
+use crate::ext::{allotment, ExtRecord, ExtStep, GraphStep};
 use crate::record::{Record, Step};
 
 /// A decision made runnable: level `level` with module `module` (0 = skip).
@@ -162,19 +163,12 @@ impl Exec<'_> {
             return Ok(()); // stopped; the command stays in flight in the journal
         };
         testhook::point("outcome");
-        let used = out.used[..n].to_vec();
-        let completed = out.status() == Some(OutcomeStatus::Ok);
-        let renewed: Vec<u64> = if completed {
-            out.renewed[..n]
-                .iter()
-                .zip(&rm.ext.renewable)
-                .map(|(&x, &r)| if r { x } else { 0 })
-                .collect()
-        } else {
-            vec![0; n]
-        };
-        let after = left_after(&self.state.resources, &used, &renewed, &rm.ext.capacity);
-        let budget = budget_after(&self.grid, &self.state.budget, &used, &renewed, &after);
+        let Accounted {
+            used,
+            renewed,
+            after,
+            budget,
+        } = self.account(&out);
         // An aborted module outputs quality 0 whatever the outcome says.
         let quality_out = if out.status() == Some(OutcomeStatus::Aborted) {
             info!(
