@@ -46,6 +46,11 @@ pub struct Args {
     /// mission's plan is then its pair plan, and the next entry is chosen on board.
     #[arg(long)]
     pub order_table: Option<std::path::PathBuf>,
+    /// Plan repair (issue 8): rank and drop the remaining activities by their value
+    /// curves (default) or by descriptor value per resource (the first rule, kept for
+    /// comparison).
+    #[arg(long, value_enum, default_value_t = repair::RepairRule::Curves)]
+    pub repair_rule: repair::RepairRule,
 }
 
 /// Journal file in the run directory.

@@ -14,7 +14,12 @@
 //!   valuable per resource should go first. The rest is reordered (stable) by
 //!   descending value per resource.
 //!
-//! Value per resource comes from the mission descriptors: a greedy chain per activity
+//! Two rules rank and drop ([`RepairRule`]): by the activities' **value curves**
+//! (the default, [`curves`]: the value of each activity as a function of the
+//! resources given to it, from the compiler's exact per-PRU solve), or by the
+//! descriptor **density** below, kept for comparison (`--repair-rule density`).
+//!
+//! Density (value per resource from the mission descriptors): a greedy chain per activity
 //! (at each level the module with the best expected reward of its output quality),
 //! its expected weighted reward over its expected use, each resource as a fraction of
 //! its allocation. The fixed-order optimal policy cannot gain by dropping (skip is
@@ -25,6 +30,18 @@ use rover_model::{Grid, Mission, PlanEntry};
 use serde::{Deserialize, Serialize};
 
 use crate::admit::worst_case;
+
+pub mod curves;
+
+/// How a repair ranks and drops the remaining activities.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum RepairRule {
+    /// Value curves of the activities on what is left ([`curves`]).
+    #[default]
+    Curves,
+    /// Descriptor expected reward per expected relative use ([`value_per_resource`]).
+    Density,
+}
 
 /// A repair, as journaled (`crate::ext::ExtRecord::Repair`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -161,7 +178,13 @@ pub fn plan(
     first_position: usize,
     left: &[u64],
     budget: &[u64],
+    rule: RepairRule,
 ) -> Option<Repaired> {
+    // The curves are solved only when a curve rule needs them (one PRU solve per type).
+    let curves = match rule {
+        RepairRule::Curves => Some(curves::Curves::new(mission, left)),
+        RepairRule::Density => None,
+    };
     let mut keep = Vec::new();
     let mut dropped = Vec::new();
     let mut demand = vec![0u64; left.len()];
@@ -169,13 +192,31 @@ pub fn plan(
         let Some(act) = mission.activities.get(e.activity) else {
             continue;
         };
-        match cheapest_fitting(mission, grid, e.activity, left, budget) {
-            None if e.weight * act.reward.first().copied().unwrap_or(0.0) <= 0.0 => {
+        let cheapest = cheapest_fitting(mission, grid, e.activity, left, budget);
+        let nothing_at_zero = e.weight * act.reward.first().copied().unwrap_or(0.0) <= 0.0;
+        let flat = curves.as_ref().is_some_and(|c| c.flat(e));
+        match cheapest {
+            None if nothing_at_zero => {
                 dropped.push(Dropped {
                     position: (first_position + i) as u32,
                     activity: e.activity as u32,
                     why: format!(
                         "{} cannot start even its cheapest module with {:?} left (worst case): it could only end at quality 0",
+                        act.name, left
+                    ),
+                });
+            }
+            Some(w) if flat && nothing_at_zero => {
+                // Counted in the demand all the same, so both rules see the same
+                // trigger (the uplinked rest, not what is kept, is over budget).
+                for (d, w) in demand.iter_mut().zip(w) {
+                    *d = d.saturating_add(w);
+                }
+                dropped.push(Dropped {
+                    position: (first_position + i) as u32,
+                    activity: e.activity as u32,
+                    why: format!(
+                        "{}'s value curve is flat on {:?} left: no module it can start gains anything in expectation",
                         act.name, left
                     ),
                 });
@@ -201,13 +242,19 @@ pub fn plan(
         reasons.push(format!(
             "the remaining activities' cheapest modules need {demand:?} worst case, {left:?} left"
         ));
-        let mut scored: Vec<(f64, PlanEntry)> = keep
-            .iter()
-            .map(|e| (value_per_resource(mission, e), e.clone()))
-            .collect();
-        // Stable: equal densities keep their uplinked order.
-        scored.sort_by(|a, b| b.0.total_cmp(&a.0));
-        let sorted: Vec<PlanEntry> = scored.into_iter().map(|s| s.1).collect();
+        let density = || {
+            let mut scored: Vec<(f64, PlanEntry)> = keep
+                .iter()
+                .map(|e| (value_per_resource(mission, e), e.clone()))
+                .collect();
+            // Stable: equal densities keep their uplinked order.
+            scored.sort_by(|a, b| b.0.total_cmp(&a.0));
+            scored.into_iter().map(|s| s.1).collect::<Vec<_>>()
+        };
+        let sorted = match &curves {
+            Some(c) => c.best_order(mission, &keep, left, density()),
+            None => density(),
+        };
         reordered = sorted != keep;
         keep = sorted;
     }
@@ -242,12 +289,14 @@ mod tests {
             .collect();
         let left = vec![120];
         let budget: Vec<u64> = grid.point(&left).iter().map(|&p| p as u64).collect();
-        let r = plan(&m, &grid, &rest, 0, &left, &budget).unwrap();
-        assert_eq!(r.dropped.len(), 1);
-        assert_eq!(r.dropped[0].activity as usize, idx("long-traverse"));
-        assert!(r.reordered);
-        assert_eq!(r.rest[0].activity, idx("prime-target"));
-        // Already repaired: nothing more to do.
-        assert_eq!(plan(&m, &grid, &r.rest, 0, &left, &budget), None);
+        for rule in [RepairRule::Curves, RepairRule::Density] {
+            let r = plan(&m, &grid, &rest, 0, &left, &budget, rule).unwrap();
+            assert_eq!(r.dropped.len(), 1, "{rule:?}");
+            assert_eq!(r.dropped[0].activity as usize, idx("long-traverse"));
+            assert!(r.reordered);
+            assert_eq!(r.rest[0].activity, idx("prime-target"));
+            // Already repaired: nothing more to do.
+            assert_eq!(plan(&m, &grid, &r.rest, 0, &left, &budget, rule), None);
+        }
     }
 }

@@ -8,7 +8,7 @@ use tracing::{info, warn};
 use super::Exec;
 use crate::ext::ExtRecord;
 use crate::record::Record;
-use crate::repair::{plan, Repair};
+use crate::repair::{plan, Repair, RepairRule};
 
 impl Exec<'_> {
     /// Repair the rest of the plan if a check is due and it is infeasible (base
@@ -27,6 +27,7 @@ impl Exec<'_> {
             pos,
             &self.state.resources,
             &self.state.budget,
+            self.args.repair_rule,
         ) else {
             return Ok(false);
         };
@@ -45,7 +46,14 @@ impl Exec<'_> {
         info!(
             "executive plan repair at position {pos} (plan version {version}): {}{}; {} activities remain",
             r.reason,
-            if r.reordered { "; reordered by value per resource" } else { "" },
+            if r.reordered {
+                match self.args.repair_rule {
+                    RepairRule::Curves => "; reordered by marginal value per resource on the value curves",
+                    RepairRule::Density => "; reordered by descriptor value per resource",
+                }
+            } else {
+                ""
+            },
             r.rest.len()
         );
         let rec = Repair {
