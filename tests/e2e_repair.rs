@@ -1,7 +1,7 @@
 //! Plan repair on board (issue 8) through the real process set: an uplink during the
 //! first activity of `missions/repair-order.toml` makes the rest of the plan
 //! infeasible; the executive drops the activity that cannot start, reorders the rest
-//! by value per resource, journals and reports it, and completes with resources never
+//! (value-curve rule: every order valued exactly), journals and reports it, and completes with resources never
 //! negative. The repaired rest is worth more than the uplinked one, by exact
 //! evaluation of each plan's optimal policy from the resources at the repair.
 

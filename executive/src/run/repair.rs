@@ -15,7 +15,16 @@ impl Exec<'_> {
     /// missions only: with renewals the worst-case demand says nothing about what
     /// fits). True when repaired; the caller publishes and waits for the library.
     pub(super) fn repair_if_needed(&mut self) -> anyhow::Result<bool> {
-        if !std::mem::take(&mut self.repair_check) || self.rm.extended() {
+        if !std::mem::take(&mut self.repair_check) {
+            return Ok(false);
+        }
+        if self.rm.extended() {
+            // Not sound there yet: renewals make the worst-case demand say nothing
+            // about what fits, abort lets a module start without its worst case, and
+            // the value curves and exact valuation here are the base solver's.
+            warn!(
+                "executive plan repair refused: an extension mission (renewals, abort, retries or task graphs) is not repaired on board; the plan runs as uplinked"
+            );
             return Ok(false);
         }
         let pos = self.state.position;
