@@ -8,14 +8,23 @@ use tracing::{info, warn};
 use super::Exec;
 use crate::ext::ExtRecord;
 use crate::record::Record;
-use crate::repair::{plan, Repair};
+use crate::repair::{plan, Repair, RepairRule};
 
 impl Exec<'_> {
     /// Repair the rest of the plan if a check is due and it is infeasible (base
     /// missions only: with renewals the worst-case demand says nothing about what
     /// fits). True when repaired; the caller publishes and waits for the library.
     pub(super) fn repair_if_needed(&mut self) -> anyhow::Result<bool> {
-        if !std::mem::take(&mut self.repair_check) || self.rm.extended() {
+        if !std::mem::take(&mut self.repair_check) {
+            return Ok(false);
+        }
+        if self.rm.extended() {
+            // Not sound there yet: renewals make the worst-case demand say nothing
+            // about what fits, abort lets a module start without its worst case, and
+            // the value curves and exact valuation here are the base solver's.
+            warn!(
+                "executive plan repair refused: an extension mission (renewals, abort, retries or task graphs) is not repaired on board; the plan runs as uplinked"
+            );
             return Ok(false);
         }
         let pos = self.state.position;
@@ -27,6 +36,7 @@ impl Exec<'_> {
             pos,
             &self.state.resources,
             &self.state.budget,
+            self.args.repair_rule,
         ) else {
             return Ok(false);
         };
@@ -45,7 +55,14 @@ impl Exec<'_> {
         info!(
             "executive plan repair at position {pos} (plan version {version}): {}{}; {} activities remain",
             r.reason,
-            if r.reordered { "; reordered by value per resource" } else { "" },
+            if r.reordered {
+                match self.args.repair_rule {
+                    RepairRule::Curves => "; reordered by marginal value per resource on the value curves",
+                    RepairRule::Density => "; reordered by descriptor value per resource",
+                }
+            } else {
+                ""
+            },
             r.rest.len()
         );
         let rec = Repair {
