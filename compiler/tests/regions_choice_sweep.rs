@@ -12,7 +12,7 @@
 use rover_compiler::controllers::Myopic;
 use rover_compiler::estimator::{CurvesSettings, Estimator, EstimatorKind};
 use rover_compiler::evaluate::evaluate_plan;
-use rover_compiler::library::{ChoiceRule, Training, TrainingConfig};
+use rover_compiler::library::{ChoiceRule, CurveOrder, Training, TrainingConfig};
 use rover_compiler::region::heldout::{random_fine_tight_mission, random_tight_mission};
 use rover_compiler::region::report::estimator_report;
 use rover_compiler::region::{training_for, RegionController};
@@ -95,67 +95,134 @@ fn sweep_region_choice_settings() {
                 .and_then(|s| s.parse().ok()),
         ),
     };
-    let mut sums = vec![(0.0f64, 1.0f64, 0.0f64); settings.len()];
+    // SWEEP_SEEDS: training seeds (a list; "default" = the shipped one), so every
+    // setting is scored by its mean AND by its spread over training draws.
+    // SWEEP_ORDERS: which suffixes the curves estimator keeps (`first`, `spread`).
+    let env = |k: &str| std::env::var(k).ok().and_then(|s| s.parse::<u64>().ok());
+    let seeds: Vec<Option<u64>> = match std::env::var("SWEEP_SEEDS") {
+        Ok(list) => list
+            .split_whitespace()
+            .map(|x| (x != "default").then(|| x.parse().unwrap()))
+            .collect(),
+        Err(_) => vec![env("SWEEP_SEED")],
+    };
+    let orders: Vec<CurveOrder> = std::env::var("SWEEP_ORDERS")
+        .unwrap_or_else(|_| "first".into())
+        .split_whitespace()
+        .map(|o| match o {
+            "first" => CurveOrder::First,
+            "spread" => CurveOrder::Spread,
+            _ => panic!("SWEEP_ORDERS: first | spread, not {o}"),
+        })
+        .collect();
+    let labels: Vec<String> = orders
+        .iter()
+        .flat_map(|o| settings.iter().map(move |s| format!("{o:?}/{s}")))
+        .collect();
+    // Per label: every fraction, grouped by mission (for the per-mission seed spread).
+    let mut results: Vec<Vec<Vec<f64>>> = vec![Vec::new(); labels.len()];
     for m in &missions {
         let grid = Grid::new(m);
         let plan = solve_plan(m, &grid);
         let opt = plan.v_star[0][grid.flat(&grid.point(&m.initial()))];
-        // SWEEP_MIXED overrides how many training plans draw a random type mix,
-        // SWEEP_SEED the training seed (a fragility check).
-        let env = |k: &str| std::env::var(k).ok().and_then(|s| s.parse::<u64>().ok());
-        let (mixed, seed) = (env("SWEEP_MIXED"), env("SWEEP_SEED"));
-        let training = if mixed.is_some() || seed.is_some() {
-            let mut cfg = TrainingConfig::for_mission(m);
-            cfg.samples.mixed = mixed.map_or(cfg.samples.mixed, |x| x as usize);
-            cfg.samples.seed = seed.unwrap_or(cfg.samples.seed);
-            std::sync::Arc::new(Training::build(m, &grid, cfg, &mut |_| {}))
-        } else {
-            training_for(m, &grid)
-        };
-        let mut base = training.store(m, n, EstimatorKind::Curves);
-        // SWEEP_EST_SEED: the estimator from a training with another seed, the prototypes
-        // from this one (which of the two the seed spread comes from).
-        if let Some(es) = env("SWEEP_EST_SEED") {
-            let mut cfg = TrainingConfig::for_mission(m);
-            cfg.samples.mixed = mixed.map_or(cfg.samples.mixed, |x| x as usize);
-            cfg.samples.seed = es;
-            let other = Training::build(m, &grid, cfg, &mut |_| {});
-            base.estimator = other.estimator(EstimatorKind::Curves);
+        for r in results.iter_mut() {
+            r.push(Vec::new());
         }
-        let chosen = training.matrix.choose(n);
-        let mut line = format!("{} len {}:", m.name, m.plan.len());
-        for (si, s) in settings.iter().enumerate() {
-            let (cs, rule) = parse_setting(s);
-            let mut store = base.clone();
-            if let Estimator::Curves(c) = &store.estimator {
-                store.estimator = Estimator::Curves(c.clone().with_settings(cs));
+        for &seed in &seeds {
+            // SWEEP_MIXED overrides how many training plans draw a random type mix.
+            // SWEEP_ENSEMBLE: independent training draws (TrainingConfig::ensemble).
+            let mixed = env("SWEEP_MIXED");
+            let ensemble = env("SWEEP_ENSEMBLE");
+            let training = if mixed.is_some() || seed.is_some() || ensemble.is_some() {
+                let mut cfg = TrainingConfig::for_mission(m);
+                cfg.ensemble = ensemble.map_or(cfg.ensemble, |x| x as usize);
+                cfg.shared_budget = env("SWEEP_SHARED").map_or(cfg.shared_budget, |x| x > 0);
+                cfg.samples.mixed = mixed.map_or(cfg.samples.mixed, |x| x as usize);
+                cfg.samples.seed = seed.unwrap_or(cfg.samples.seed);
+                std::sync::Arc::new(Training::build(m, &grid, cfg, &mut |_| {}))
+            } else {
+                training_for(m, &grid)
+            };
+            let base = training.store(m, n, EstimatorKind::Curves);
+            let chosen = training.matrix.choose(n);
+            let file = std::env::temp_dir().join(format!("sweep-{}.store", std::process::id()));
+            base.save(&file).unwrap();
+            let bytes = std::fs::metadata(&file).unwrap().len();
+            let _ = std::fs::remove_file(&file);
+            let mut line = format!(
+                "{} len {} seed {} (training {:.1} s, store {:.1} MB):",
+                m.name,
+                m.plan.len(),
+                seed.map_or("default".into(), |s| s.to_string()),
+                training.seconds,
+                bytes as f64 / 1e6
+            );
+            let mut li = 0;
+            for &order in &orders {
+                let mut est = training.curves_with(order);
+                // SWEEP_EST_SEED: the estimator from a training with another seed, the
+                // prototypes from this one (which of the two the seed spread comes from).
+                if let Some(es) = env("SWEEP_EST_SEED") {
+                    let mut cfg = TrainingConfig::for_mission(m);
+                    cfg.samples.mixed = mixed.map_or(cfg.samples.mixed, |x| x as usize);
+                    cfg.samples.seed = es;
+                    est = Training::build(m, &grid, cfg, &mut |_| {}).curves_with(order);
+                }
+                // SWEEP_MEMBERS: keep only the first members of an ensemble estimator
+                // (1 = one draw's curves with the ensemble's prototypes).
+                if let (Some(k), Estimator::CurvesEnsemble(es)) = (env("SWEEP_MEMBERS"), &mut est) {
+                    es.truncate(k.max(1) as usize);
+                    if es.len() == 1 {
+                        est = Estimator::Curves(es[0].clone());
+                    }
+                }
+                for s in &settings {
+                    let (cs, rule) = parse_setting(s);
+                    let mut store = base.clone();
+                    store.estimator = match &est {
+                        Estimator::Curves(c) => Estimator::Curves(c.clone().with_settings(cs)),
+                        Estimator::CurvesEnsemble(es) => Estimator::CurvesEnsemble(
+                            es.iter().map(|c| c.clone().with_settings(cs)).collect(),
+                        ),
+                        other => other.clone(),
+                    };
+                    store.choice = rule;
+                    let train = training.choice_kept(&store, &chosen);
+                    if std::env::var("SWEEP_TIMING").is_ok() {
+                        line += &timing(m, &grid, &store);
+                        let rep = estimator_report(m, &training, &store, &plan);
+                        line += &format!(
+                            " [{s} timing: oc {:.2} us, choice {:.2} us, oc err {:.4}]",
+                            rep.oc_estimate_us, rep.region_choice_us, rep.oc_relative_error
+                        );
+                    }
+                    let c = RegionController::new(store, m);
+                    let f = evaluate_plan(m, &grid, &c) / opt;
+                    results[li].last_mut().unwrap().push(f);
+                    line += &format!(" [{}] {:.4} (train {:.5})", labels[li], f, train);
+                    li += 1;
+                }
             }
-            store.choice = rule;
-            let train = training.choice_kept(&store, &chosen);
-            if std::env::var("SWEEP_TIMING").is_ok() {
-                line += &timing(m, &grid, &store);
-                let rep = estimator_report(m, &training, &store, &plan);
-                line += &format!(
-                    " [{s} timing: oc {:.2} us, choice {:.2} us, oc err {:.4}]",
-                    rep.oc_estimate_us, rep.region_choice_us, rep.oc_relative_error
-                );
-            }
-            let c = RegionController::new(store, m);
-            let f = evaluate_plan(m, &grid, &c) / opt;
-            sums[si].0 += f;
-            sums[si].1 = sums[si].1.min(f);
-            sums[si].2 += train;
-            line += &format!(" [{s}] {:.4} (train {:.5})", f, train);
+            eprintln!("{line}");
         }
-        eprintln!("{line}");
     }
-    let k = missions.len().max(1) as f64;
-    for (s, (sum, worst, train)) in settings.iter().zip(&sums) {
+    for (label, per_mission) in labels.iter().zip(&results) {
+        let all: Vec<f64> = per_mission.iter().flatten().copied().collect();
+        let k = all.len().max(1) as f64;
+        let mean = all.iter().sum::<f64>() / k;
+        let worst = all.iter().copied().fold(1.0f64, f64::min);
+        // Mean over missions of the standard deviation over seeds.
+        let spread = per_mission
+            .iter()
+            .map(|v| {
+                let mu = v.iter().sum::<f64>() / v.len().max(1) as f64;
+                (v.iter().map(|x| (x - mu).powi(2)).sum::<f64>() / v.len().max(1) as f64).sqrt()
+            })
+            .sum::<f64>()
+            / per_mission.len().max(1) as f64;
         eprintln!(
-            "{s}: mean {:.5} worst {:.5} train-choice {:.5}",
-            sum / k,
-            worst,
-            train / k
+            "{label}: mean {mean:.5} worst {worst:.5} seed-sd {spread:.5} ({} runs)",
+            all.len()
         );
     }
 }

@@ -98,7 +98,17 @@ pub enum Estimator {
     Lagrange(LagrangeOc),
     Learned(LearnedOc),
     Curves(CurvesOc),
+    /// `curves` trained K times on independent training draws (K <=
+    /// [`MAX_ENSEMBLE`]); the estimate is the mean of the members' estimates. One
+    /// training draw keeps only a few curves per remaining length, so which plans were
+    /// drawn moves the estimate (and the value kept) by about a percent on a long tight
+    /// mission; the mean of K independent draws cuts that variance by about K, at K
+    /// times the curve storage.
+    CurvesEnsemble(Vec<CurvesOc>),
 }
+
+/// Most members of a [`Estimator::CurvesEnsemble`] (each is one term of a robust choice).
+pub const MAX_ENSEMBLE: usize = MAX_NEIGHBOURS;
 
 /// An estimator bound to one remaining plan: what does not depend on `r` is done once
 /// (the neighbour curves, the weight shifts), so the many values one region choice
@@ -106,6 +116,8 @@ pub enum Estimator {
 pub enum Prepared<'a> {
     Direct(&'a Estimator, &'a PlanSummary),
     Curves(CurvesQuery<'a>),
+    /// One query per ensemble member.
+    Ensemble(Vec<CurvesQuery<'a>>),
 }
 
 impl Prepared<'_> {
@@ -113,15 +125,20 @@ impl Prepared<'_> {
         match self {
             Prepared::Direct(e, s) => e.value_to_go(s, r),
             Prepared::Curves(q) => q.value(r),
+            Prepared::Ensemble(qs) => {
+                qs.iter().map(|q| q.value(r)).sum::<f64>() / qs.len().max(1) as f64
+            }
         }
     }
 
     /// Independent estimates this one is the weighted mean of (the neighbour curves of
-    /// `curves`; 1 for the other estimators). Robust region choices score each one.
+    /// `curves`, the members of an ensemble; 1 for the other estimators). Robust region
+    /// choices score each one.
     pub fn term_count(&self) -> usize {
         match self {
             Prepared::Direct(..) => 1,
             Prepared::Curves(q) => q.term_count().max(1),
+            Prepared::Ensemble(qs) => qs.len().max(1),
         }
     }
 
@@ -129,6 +146,7 @@ impl Prepared<'_> {
     pub fn term_weight(&self, j: usize) -> f64 {
         match self {
             Prepared::Curves(q) if q.term_count() > 0 => q.term_weight(j),
+            Prepared::Ensemble(qs) if !qs.is_empty() => 1.0 / qs.len() as f64,
             _ => 1.0,
         }
     }
@@ -137,6 +155,7 @@ impl Prepared<'_> {
     pub fn term_value(&self, j: usize, r: &[usize]) -> f64 {
         match self {
             Prepared::Curves(q) if q.term_count() > 0 => q.term_value(j, r),
+            Prepared::Ensemble(qs) if j < qs.len() => qs[j].value(r),
             _ => self.value(r),
         }
     }
@@ -152,7 +171,7 @@ impl Estimator {
         match self {
             Estimator::Lagrange(_) => EstimatorKind::Lagrange,
             Estimator::Learned(_) => EstimatorKind::Learned,
-            Estimator::Curves(_) => EstimatorKind::Curves,
+            Estimator::Curves(_) | Estimator::CurvesEnsemble(_) => EstimatorKind::Curves,
         }
     }
 
@@ -162,6 +181,15 @@ impl Estimator {
             Estimator::Lagrange(e) => e.check(types, k),
             Estimator::Learned(e) => e.check(types, k),
             Estimator::Curves(e) => e.check(types, k),
+            Estimator::CurvesEnsemble(es) => {
+                if es.is_empty() || es.len() > MAX_ENSEMBLE {
+                    return Err(format!(
+                        "curves ensemble has {} members (1..={MAX_ENSEMBLE})",
+                        es.len()
+                    ));
+                }
+                es.iter().try_for_each(|e| e.check(types, k))
+            }
         }
     }
 
@@ -171,6 +199,9 @@ impl Estimator {
             Estimator::Lagrange(e) => e.value_to_go(remaining, r),
             Estimator::Learned(e) => e.value_to_go(remaining, r),
             Estimator::Curves(e) => e.value_to_go(remaining, r),
+            Estimator::CurvesEnsemble(es) => {
+                es.iter().map(|e| e.value_to_go(remaining, r)).sum::<f64>() / es.len().max(1) as f64
+            }
         }
     }
 
@@ -188,6 +219,11 @@ impl Estimator {
     ) -> Prepared<'a> {
         match self {
             Estimator::Curves(e) => Prepared::Curves(e.query_excluding(remaining, exclude)),
+            Estimator::CurvesEnsemble(es) => Prepared::Ensemble(
+                es.iter()
+                    .map(|e| e.query_excluding(remaining, exclude))
+                    .collect(),
+            ),
             _ => Prepared::Direct(self, remaining),
         }
     }
@@ -203,7 +239,7 @@ impl Estimator {
     ) -> f64 {
         match self {
             Estimator::Lagrange(e) => e.probe_values(remaining, r_now, probes, out),
-            Estimator::Learned(_) | Estimator::Curves(_) => {
+            Estimator::Learned(_) | Estimator::Curves(_) | Estimator::CurvesEnsemble(_) => {
                 let q = self.prepare(remaining);
                 let mut pt = [0usize; 4];
                 let pt = &mut pt[..r_now.len()];

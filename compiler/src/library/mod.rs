@@ -20,7 +20,7 @@ use serde::{Deserialize, Serialize};
 use crate::estimator::{Estimator, EstimatorKind, PlanSummary, Prepared};
 use crate::pru::Pru;
 use crate::solve::PolicyTable;
-pub use build::{Training, TrainingConfig};
+pub use build::{CurveOrder, Training, TrainingConfig};
 pub use choice::ChoiceRule;
 use choice::{Scratch, MAX_TERMS, SCRATCH};
 pub use store_file::StoreError;
