@@ -26,7 +26,8 @@ use choice::{Scratch, MAX_TERMS, SCRATCH};
 pub use store_file::StoreError;
 
 /// Bump on any change of [`RegionStore`]'s fields.
-pub const STORE_FORMAT_VERSION: u32 = 4;
+/// 5: `Estimator::CurvesEnsemble` (the training ensemble's `curves` estimator).
+pub const STORE_FORMAT_VERSION: u32 = 5;
 /// Largest probe set of any type (4 fractions x (K axes + diagonal), K <= 4).
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
