@@ -20,13 +20,14 @@ use serde::{Deserialize, Serialize};
 use crate::estimator::{Estimator, EstimatorKind, PlanSummary, Prepared};
 use crate::pru::Pru;
 use crate::solve::PolicyTable;
-pub use build::{Training, TrainingConfig};
+pub use build::{CurveOrder, Training, TrainingConfig};
 pub use choice::ChoiceRule;
 use choice::{Scratch, MAX_TERMS, SCRATCH};
 pub use store_file::StoreError;
 
 /// Bump on any change of [`RegionStore`]'s fields.
-pub const STORE_FORMAT_VERSION: u32 = 4;
+/// 5: `Estimator::CurvesEnsemble` (the training ensemble's `curves` estimator).
+pub const STORE_FORMAT_VERSION: u32 = 5;
 /// Largest probe set of any type (4 fractions x (K axes + diagonal), K <= 4).
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
