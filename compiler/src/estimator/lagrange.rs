@@ -15,6 +15,9 @@
 //! read per (type, weight) group. The minimum over the index grid is found by
 //! coordinate-wise ternary search, then the probes start from its solution.
 
+use std::cell::RefCell;
+use std::sync::OnceLock;
+
 use serde::{Deserialize, Serialize};
 
 use super::{PlanSummary, TypeModel};
@@ -30,6 +33,10 @@ pub struct LagrangeOc {
     /// `h[a][flat mu index]`, row-major over resources.
     h: Vec<Vec<f64>>,
     strides: Vec<usize>,
+    /// `mu(j)` tabulated, built on first use from the fields above (not serialised, so
+    /// stores keep their format and fingerprint).
+    #[serde(skip)]
+    mu_table: OnceLock<MuTable>,
 }
 
 /// Range of prices covered: below `mu_max / RANGE` a resource counts as free.
@@ -83,6 +90,7 @@ impl LagrangeOc {
             ln_rho,
             h,
             strides,
+            mu_table: OnceLock::new(),
         }
     }
 
@@ -100,61 +108,275 @@ impl LagrangeOc {
         Ok(())
     }
 
-    fn shifts(&self, s: &PlanSummary) -> Vec<(usize, f64, i64)> {
-        s.groups
-            .iter()
-            .map(|&(a, w, c)| {
-                let shift = (w.max(1e-12).ln() / self.ln_rho).round() as i64;
-                (a, w * c as f64, shift)
-            })
-            .collect()
+    /// `mu(j) = mu_min rho^j`, read from the table built on first use (not stored: it
+    /// follows from `mu_min`, `ln_rho` and `m`). Outside the table (weights beyond
+    /// `rho^(+-4m)`) the same expression is computed, so the value is the same either way.
+    fn mu_table(&self) -> &MuTable {
+        self.mu_table.get_or_init(|| {
+            let span = 4 * self.m as i64;
+            let lo = -span;
+            let vals = (lo..=span + self.m as i64)
+                .map(|j| self.mu_exact(j))
+                .collect();
+            MuTable { lo, vals }
+        })
     }
 
-    fn dual(&self, groups: &[(usize, f64, i64)], j: &[i64], r: &[usize]) -> f64 {
-        let m = self.m as i64;
-        let mut d = 0.0;
-        for (jk, &rk) in j.iter().zip(r) {
-            d += self.mu_min * (self.ln_rho * *jk as f64).exp() * rk as f64;
+    fn mu_exact(&self, j: i64) -> f64 {
+        self.mu_min * (self.ln_rho * j as f64).exp()
+    }
+
+    /// The remaining plan as (type, weight x count, index shift) groups, into `out`.
+    fn shifts(&self, s: &PlanSummary, out: &mut Vec<Group>) {
+        out.clear();
+        out.extend(s.groups.iter().map(|&(a, w, c)| Group {
+            a,
+            wc: w * c as f64,
+            s: (w.max(1e-12).ln() / self.ln_rho).round() as i64,
+        }));
+    }
+
+    fn search<'a>(&'a self, groups: &'a [Group], base: &'a mut Vec<usize>) -> Search<'a> {
+        let lo0 = groups.iter().map(|g| g.s).min().unwrap_or(0);
+        let hi0 = groups.iter().map(|g| g.s).max().unwrap_or(0) + self.m as i64 - 1;
+        base.clear();
+        base.resize(groups.len(), 0);
+        Search {
+            est: self,
+            mu: self.mu_table(),
+            groups,
+            base,
+            lo0,
+            hi0,
         }
-        for &(a, wc, s) in groups {
-            let mut idx = 0usize;
-            for (jk, st) in j.iter().zip(&self.strides) {
-                idx += (jk - s).clamp(0, m - 1) as usize * st;
+    }
+
+    pub fn value_to_go(&self, s: &PlanSummary, r: &[usize]) -> f64 {
+        if s.len == 0 {
+            return 0.0;
+        }
+        SCRATCH.with(|cell| {
+            let mut sc = cell.borrow_mut();
+            let Scratch {
+                groups,
+                base,
+                seen,
+                j,
+            } = &mut *sc;
+            self.shifts(s, groups);
+            let mut q = self.search(groups, base);
+            q.start(j, self.k);
+            q.minimise(j, r, true, seen)
+        })
+    }
+
+    /// The shadow price of each resource at `r` (per grid unit).
+    pub fn shadow_prices(&self, s: &PlanSummary, r: &[usize]) -> Vec<f64> {
+        if s.len == 0 {
+            return vec![0.0; self.k];
+        }
+        SCRATCH.with(|cell| {
+            let mut sc = cell.borrow_mut();
+            let Scratch {
+                groups,
+                base,
+                seen,
+                j,
+            } = &mut *sc;
+            self.shifts(s, groups);
+            let mut q = self.search(groups, base);
+            q.start(j, self.k);
+            q.minimise(j, r, true, seen);
+            j.iter().map(|&x| q.mu(x)).collect()
+        })
+    }
+
+    pub fn probe_values(
+        &self,
+        s: &PlanSummary,
+        r_now: &[usize],
+        probes: &[Vec<usize>],
+        out: &mut [f64],
+    ) -> f64 {
+        if s.len == 0 {
+            out.fill(0.0);
+            return 0.0;
+        }
+        SCRATCH.with(|cell| {
+            let mut sc = cell.borrow_mut();
+            let Scratch {
+                groups,
+                base,
+                seen,
+                j: j0,
+            } = &mut *sc;
+            self.shifts(s, groups);
+            let mut q = self.search(groups, base);
+            q.start(j0, self.k);
+            let v0 = q.minimise(j0, r_now, true, seen);
+            let mut pt = [0usize; 4];
+            let pt = &mut pt[..r_now.len()];
+            let mut j = [0i64; 4];
+            let j = &mut j[..self.k];
+            for (o, d) in out.iter_mut().zip(probes) {
+                for ((p, &x), &y) in pt.iter_mut().zip(r_now).zip(d) {
+                    *p = x.saturating_sub(y);
+                }
+                j.copy_from_slice(j0);
+                *o = q.minimise(j, pt, false, seen);
             }
-            d += wc * self.h[a][idx];
+            v0
+        })
+    }
+}
+
+/// `mu(j)` for `j` in `lo..lo + vals.len()`.
+#[derive(Debug, Clone)]
+struct MuTable {
+    lo: i64,
+    vals: Vec<f64>,
+}
+
+/// One (type, weight) group of the remaining plan: the dual's term `wc h_a(mu / w)`,
+/// with `mu / w` read `s` grid steps lower.
+#[derive(Debug, Clone, Copy)]
+struct Group {
+    a: usize,
+    wc: f64,
+    s: i64,
+}
+
+/// Per-thread buffers, so an estimate allocates nothing once warm.
+#[derive(Default)]
+struct Scratch {
+    groups: Vec<Group>,
+    base: Vec<usize>,
+    seen: Vec<u64>,
+    j: Vec<i64>,
+}
+
+thread_local! {
+    static SCRATCH: RefCell<Scratch> = RefCell::new(Scratch::default());
+}
+
+/// The dual's minimisation for one remaining plan.
+///
+/// It evaluates the dual at exactly the points, in exactly the order, and with exactly
+/// the floating-point operations of the plain coordinate search (kept in the tests as
+/// `reference`), so its values are bit-identical; it is faster because (1) `mu(j)` is a
+/// table read, not an `exp`; (2) along coordinate `d` the other coordinates' part of
+/// every group's table index is computed once per line (`base`), not at every point;
+/// (3) a coordinate search whose inputs have not changed since it last ran is skipped,
+/// since it would repeat itself exactly (see [`Search::minimise`]); (4) the last two
+/// points of a ternary bracket are not evaluated twice.
+struct Search<'a> {
+    est: &'a LagrangeOc,
+    mu: &'a MuTable,
+    groups: &'a [Group],
+    /// `base[g]`: group `g`'s table index without coordinate `d`'s term.
+    base: &'a mut Vec<usize>,
+    lo0: i64,
+    hi0: i64,
+}
+
+impl Search<'_> {
+    fn mu(&self, j: i64) -> f64 {
+        usize::try_from(j - self.mu.lo)
+            .ok()
+            .and_then(|i| self.mu.vals.get(i))
+            .copied()
+            .unwrap_or_else(|| self.est.mu_exact(j))
+    }
+
+    fn start(&self, j: &mut Vec<i64>, k: usize) {
+        j.clear();
+        j.resize(k, (self.lo0 + self.hi0) / 2);
+    }
+
+    /// The dual at `j` (summed in the order of the reference: prices, then groups).
+    fn full(&self, j: &[i64], r: &[usize]) -> f64 {
+        let e = self.est;
+        let m = e.m as i64;
+        let mut d = 0.0;
+        for (&jk, &rk) in j.iter().zip(r) {
+            d += self.mu(jk) * rk as f64;
+        }
+        for g in self.groups {
+            let mut idx = 0usize;
+            for (jk, st) in j.iter().zip(&e.strides) {
+                idx += (jk - g.s).clamp(0, m - 1) as usize * st;
+            }
+            d += g.wc * e.h[g.a][idx];
         }
         d
     }
 
-    fn bounds(&self, groups: &[(usize, f64, i64)]) -> (i64, i64) {
-        let lo = groups.iter().map(|g| g.2).min().unwrap_or(0);
-        let hi = groups.iter().map(|g| g.2).max().unwrap_or(0) + self.m as i64 - 1;
-        (lo, hi)
+    /// Fix every coordinate but `d` (for [`line`](Self::line)).
+    fn set_line(&mut self, j: &[i64], d: usize) {
+        let e = self.est;
+        let m = e.m as i64;
+        for (b, g) in self.base.iter_mut().zip(self.groups) {
+            *b = j
+                .iter()
+                .zip(&e.strides)
+                .enumerate()
+                .filter(|&(k, _)| k != d)
+                .map(|(_, (jk, st))| (jk - g.s).clamp(0, m - 1) as usize * st)
+                .sum();
+        }
     }
 
-    /// Minimise the dual over the index grid from `j` (coordinate-wise search).
-    fn minimise(
-        &self,
-        groups: &[(usize, f64, i64)],
-        j: &mut [i64],
-        r: &[usize],
-        wide: bool,
-    ) -> f64 {
-        let (lo0, hi0) = self.bounds(groups);
-        let mut best = self.dual(groups, j, r);
-        for _sweep in 0..8 {
+    /// The dual at `j` with `j[d] = c`, after [`set_line`](Self::set_line)`(j, d)`.
+    fn line(&self, j: &[i64], d: usize, c: i64, r: &[usize]) -> f64 {
+        let e = self.est;
+        let m = e.m as i64;
+        let mut acc = 0.0;
+        for (k, (&jk, &rk)) in j.iter().zip(r).enumerate() {
+            let jk = if k == d { c } else { jk };
+            acc += self.mu(jk) * rk as f64;
+        }
+        let st = e.strides[d];
+        for (g, &b) in self.groups.iter().zip(self.base.iter()) {
+            acc += g.wc * e.h[g.a][b + (c - g.s).clamp(0, m - 1) as usize * st];
+        }
+        acc
+    }
+
+    /// Minimise the dual over the index grid from `j`: coordinate-wise ternary search
+    /// (`wide`) or local moves from a warm start.
+    ///
+    /// Skipping: `changes` counts moves of any coordinate, and `seen[d]` its value when
+    /// coordinate `d`'s search ended. If no coordinate has moved since, the search of
+    /// `d` would be repeated with the same inputs: a ternary search depends only on the
+    /// other coordinates (same argmin, same value, already folded into `best`); local
+    /// moves ended at a point no better than both neighbours along `d` and `best` has
+    /// not changed (it changes only with a move), so they would make no move. Either way
+    /// the skipped search leaves `j` and `best` as they are.
+    fn minimise(&mut self, j: &mut [i64], r: &[usize], wide: bool, seen: &mut Vec<u64>) -> f64 {
+        let (lo0, hi0) = (self.lo0, self.hi0);
+        let k = j.len();
+        seen.clear();
+        seen.resize(k, u64::MAX);
+        let mut changes = 0u64;
+        let mut best = self.full(j, r);
+        for sweep in 0..8 {
             let before = best;
-            for d in 0..self.k {
+            for d in 0..k {
+                if seen[d] == changes {
+                    continue;
+                }
+                self.set_line(j, d);
+                let was = j[d];
                 if wide {
                     // Ternary search on the (quasi-convex) restriction to coordinate d.
                     let (mut lo, mut hi) = (lo0, hi0);
+                    let mut memo = [(i64::MIN, 0.0f64); 2];
                     while hi - lo > 2 {
                         let m1 = lo + (hi - lo) / 3;
                         let m2 = hi - (hi - lo) / 3;
-                        j[d] = m1;
-                        let f1 = self.dual(groups, j, r);
-                        j[d] = m2;
-                        let f2 = self.dual(groups, j, r);
+                        let f1 = self.line(j, d, m1, r);
+                        let f2 = self.line(j, d, m2, r);
+                        memo = [(m1, f1), (m2, f2)];
                         if f1 <= f2 {
                             hi = m2;
                         } else {
@@ -164,8 +386,10 @@ impl LagrangeOc {
                     let mut arg = lo;
                     let mut val = f64::INFINITY;
                     for c in lo..=hi {
-                        j[d] = c;
-                        let f = self.dual(groups, j, r);
+                        let f = match memo.iter().find(|p| p.0 == c) {
+                            Some(p) => p.1,
+                            None => self.line(j, d, c, r),
+                        };
                         if f < val {
                             val = f;
                             arg = c;
@@ -181,78 +405,26 @@ impl LagrangeOc {
                             if c < lo0 || c > hi0 {
                                 break;
                             }
-                            j[d] = c;
-                            let f = self.dual(groups, j, r);
+                            let f = self.line(j, d, c, r);
                             if f < best {
                                 best = f;
+                                j[d] = c;
                             } else {
-                                j[d] = c - dir;
                                 break;
                             }
                         }
                     }
                 }
+                if j[d] != was {
+                    changes += 1;
+                }
+                seen[d] = changes;
             }
-            if best >= before - 1e-12 * before.abs().max(1.0) && _sweep > 0 {
+            if best >= before - 1e-12 * before.abs().max(1.0) && sweep > 0 {
                 break;
             }
         }
         best
-    }
-
-    fn start(&self, groups: &[(usize, f64, i64)]) -> Vec<i64> {
-        let (lo, hi) = self.bounds(groups);
-        vec![(lo + hi) / 2; self.k]
-    }
-
-    pub fn value_to_go(&self, s: &PlanSummary, r: &[usize]) -> f64 {
-        if s.len == 0 {
-            return 0.0;
-        }
-        let groups = self.shifts(s);
-        let mut j = self.start(&groups);
-        self.minimise(&groups, &mut j, r, true)
-    }
-
-    /// The shadow price of each resource at `r` (per grid unit).
-    pub fn shadow_prices(&self, s: &PlanSummary, r: &[usize]) -> Vec<f64> {
-        if s.len == 0 {
-            return vec![0.0; self.k];
-        }
-        let groups = self.shifts(s);
-        let mut j = self.start(&groups);
-        self.minimise(&groups, &mut j, r, true);
-        j.iter()
-            .map(|&x| self.mu_min * (self.ln_rho * x as f64).exp())
-            .collect()
-    }
-
-    pub fn probe_values(
-        &self,
-        s: &PlanSummary,
-        r_now: &[usize],
-        probes: &[Vec<usize>],
-        out: &mut [f64],
-    ) -> f64 {
-        if s.len == 0 {
-            out.fill(0.0);
-            return 0.0;
-        }
-        let groups = self.shifts(s);
-        let mut j0 = self.start(&groups);
-        let v0 = self.minimise(&groups, &mut j0, r_now, true);
-        let mut pt = [0usize; 4];
-        let pt = &mut pt[..r_now.len()];
-        let mut j = [0i64; 4];
-        let j = &mut j[..self.k];
-        for (o, d) in out.iter_mut().zip(probes) {
-            for ((p, &x), &y) in pt.iter_mut().zip(r_now).zip(d) {
-                *p = x.saturating_sub(y);
-            }
-            j.copy_from_slice(&j0);
-            *o = self.minimise(&groups, j, pt, false);
-        }
-        v0
     }
 }
 
@@ -278,4 +450,276 @@ fn corner_points(model: &TypeModel, a: usize) -> Vec<(Vec<usize>, f64)> {
         out.push((vec![0; grid.dims.len()], v[0]));
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// The plain coordinate search the fast one must reproduce bit for bit (the code
+    /// before the speed-up, with `exp` at every point and no skipping).
+    mod reference {
+        use super::super::*;
+
+        type G = (usize, f64, i64);
+
+        fn shifts(e: &LagrangeOc, s: &PlanSummary) -> Vec<G> {
+            s.groups
+                .iter()
+                .map(|&(a, w, c)| {
+                    let shift = (w.max(1e-12).ln() / e.ln_rho).round() as i64;
+                    (a, w * c as f64, shift)
+                })
+                .collect()
+        }
+
+        fn dual(e: &LagrangeOc, groups: &[G], j: &[i64], r: &[usize]) -> f64 {
+            let m = e.m as i64;
+            let mut d = 0.0;
+            for (jk, &rk) in j.iter().zip(r) {
+                d += e.mu_min * (e.ln_rho * *jk as f64).exp() * rk as f64;
+            }
+            for &(a, wc, s) in groups {
+                let mut idx = 0usize;
+                for (jk, st) in j.iter().zip(&e.strides) {
+                    idx += (jk - s).clamp(0, m - 1) as usize * st;
+                }
+                d += wc * e.h[a][idx];
+            }
+            d
+        }
+
+        fn bounds(e: &LagrangeOc, groups: &[G]) -> (i64, i64) {
+            let lo = groups.iter().map(|g| g.2).min().unwrap_or(0);
+            let hi = groups.iter().map(|g| g.2).max().unwrap_or(0) + e.m as i64 - 1;
+            (lo, hi)
+        }
+
+        fn minimise(e: &LagrangeOc, groups: &[G], j: &mut [i64], r: &[usize], wide: bool) -> f64 {
+            let (lo0, hi0) = bounds(e, groups);
+            let mut best = dual(e, groups, j, r);
+            for sweep in 0..8 {
+                let before = best;
+                for d in 0..e.k {
+                    if wide {
+                        let (mut lo, mut hi) = (lo0, hi0);
+                        while hi - lo > 2 {
+                            let m1 = lo + (hi - lo) / 3;
+                            let m2 = hi - (hi - lo) / 3;
+                            j[d] = m1;
+                            let f1 = dual(e, groups, j, r);
+                            j[d] = m2;
+                            let f2 = dual(e, groups, j, r);
+                            if f1 <= f2 {
+                                hi = m2;
+                            } else {
+                                lo = m1;
+                            }
+                        }
+                        let mut arg = lo;
+                        let mut val = f64::INFINITY;
+                        for c in lo..=hi {
+                            j[d] = c;
+                            let f = dual(e, groups, j, r);
+                            if f < val {
+                                val = f;
+                                arg = c;
+                            }
+                        }
+                        j[d] = arg;
+                        best = best.min(val);
+                    } else {
+                        for dir in [-1i64, 1] {
+                            loop {
+                                let c = j[d] + dir;
+                                if c < lo0 || c > hi0 {
+                                    break;
+                                }
+                                j[d] = c;
+                                let f = dual(e, groups, j, r);
+                                if f < best {
+                                    best = f;
+                                } else {
+                                    j[d] = c - dir;
+                                    break;
+                                }
+                            }
+                        }
+                    }
+                }
+                if best >= before - 1e-12 * before.abs().max(1.0) && sweep > 0 {
+                    break;
+                }
+            }
+            best
+        }
+
+        fn start(e: &LagrangeOc, groups: &[G]) -> Vec<i64> {
+            let (lo, hi) = bounds(e, groups);
+            vec![(lo + hi) / 2; e.k]
+        }
+
+        pub fn value_to_go(e: &LagrangeOc, s: &PlanSummary, r: &[usize]) -> f64 {
+            if s.len == 0 {
+                return 0.0;
+            }
+            let groups = shifts(e, s);
+            let mut j = start(e, &groups);
+            minimise(e, &groups, &mut j, r, true)
+        }
+
+        pub fn shadow_prices(e: &LagrangeOc, s: &PlanSummary, r: &[usize]) -> Vec<f64> {
+            let groups = shifts(e, s);
+            let mut j = start(e, &groups);
+            minimise(e, &groups, &mut j, r, true);
+            j.iter()
+                .map(|&x| e.mu_min * (e.ln_rho * x as f64).exp())
+                .collect()
+        }
+
+        pub fn probe_values(
+            e: &LagrangeOc,
+            s: &PlanSummary,
+            r_now: &[usize],
+            probes: &[Vec<usize>],
+            out: &mut [f64],
+        ) -> f64 {
+            let groups = shifts(e, s);
+            let mut j0 = start(e, &groups);
+            let v0 = minimise(e, &groups, &mut j0, r_now, true);
+            for (o, d) in out.iter_mut().zip(probes) {
+                let pt: Vec<usize> = r_now
+                    .iter()
+                    .zip(d)
+                    .map(|(&x, &y)| x.saturating_sub(y))
+                    .collect();
+                let mut j = j0.clone();
+                *o = minimise(e, &groups, &mut j, &pt, false);
+            }
+            v0
+        }
+    }
+
+    /// An estimator over `k` resources of `dims` grid points each, for `types` types
+    /// whose value curves are random but increasing, tabulated exactly as `build` does
+    /// (the conjugate over the curve's points), so the dual has its real shape.
+    fn random_estimator(rng: &mut ChaCha8Rng, k: usize, dims: usize, types: usize) -> LagrangeOc {
+        let m = [0usize, 160, 64, 36, 18][k];
+        let points: Vec<Vec<(Vec<usize>, f64)>> = (0..types)
+            .map(|_| {
+                (0..rng.gen_range(1..12))
+                    .map(|_| {
+                        let x: Vec<usize> = (0..k).map(|_| rng.gen_range(0..dims)).collect();
+                        let v = x.iter().sum::<usize>() as f64 * rng.gen_range(0.1..2.0)
+                            + rng.gen_range(0.0..1.0);
+                        (x, v)
+                    })
+                    .collect()
+            })
+            .collect();
+        let vmax = points.iter().flatten().map(|p| p.1).fold(0.0f64, f64::max);
+        let mu_min = 2.0 * vmax / RANGE;
+        let ln_rho = RANGE.ln() / (m as f64 - 1.0);
+        let mut strides = vec![1usize; k];
+        for i in (0..k - 1).rev() {
+            strides[i] = strides[i + 1] * m;
+        }
+        let h = points
+            .iter()
+            .map(|pts| {
+                (0..m.pow(k as u32))
+                    .map(|c| {
+                        pts.iter()
+                            .map(|(x, v)| {
+                                v - (0..k)
+                                    .map(|d| {
+                                        let jd = ((c / strides[d]) % m) as f64;
+                                        x[d] as f64 * mu_min * (ln_rho * jd).exp()
+                                    })
+                                    .sum::<f64>()
+                            })
+                            .fold(f64::NEG_INFINITY, f64::max)
+                    })
+                    .collect()
+            })
+            .collect();
+        LagrangeOc {
+            k,
+            m,
+            mu_min,
+            ln_rho,
+            h,
+            strides,
+            mu_table: OnceLock::new(),
+        }
+    }
+
+    fn random_plan(rng: &mut ChaCha8Rng, types: usize) -> PlanSummary {
+        let weights = [0.5, 1.0, 1.5, 2.0, 3.0, 1e-9, 1e9, 1e30];
+        let groups: Vec<(usize, f64, usize)> = (0..rng.gen_range(1..20))
+            .map(|_| {
+                // Mostly ordinary weights; now and then one far outside the `mu` table.
+                let n = if rng.gen_bool(0.1) { 8 } else { 5 };
+                let w = weights[rng.gen_range(0..n)];
+                (rng.gen_range(0..types), w, rng.gen_range(1..6))
+            })
+            .collect();
+        let len = groups.iter().map(|g| g.2).sum();
+        PlanSummary { groups, len }
+    }
+
+    /// The fast search returns exactly (bit for bit) the values, probe values and
+    /// shadow prices of the plain search, on 1 to 3 resources and weights inside and
+    /// outside the tabulated range of prices.
+    #[test]
+    fn fast_search_is_bit_identical_to_the_plain_one() {
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        for k in 1..=3 {
+            for _ in 0..4 {
+                let dims = rng.gen_range(3..30);
+                let types = rng.gen_range(1..5);
+                let e = random_estimator(&mut rng, k, dims, types);
+                let e2 = e.clone();
+                for _ in 0..40 {
+                    let s = random_plan(&mut rng, types);
+                    let r: Vec<usize> = (0..k).map(|_| rng.gen_range(0..dims)).collect();
+                    let probes: Vec<Vec<usize>> = (0..4)
+                        .map(|_| (0..k).map(|_| rng.gen_range(0..dims)).collect())
+                        .collect();
+                    let want = reference::value_to_go(&e, &s, &r);
+                    assert_eq!(e.value_to_go(&s, &r).to_bits(), want.to_bits());
+                    assert_eq!(e2.value_to_go(&s, &r).to_bits(), want.to_bits());
+                    let got_p = e.shadow_prices(&s, &r);
+                    let want_p = reference::shadow_prices(&e, &s, &r);
+                    assert_eq!(
+                        got_p.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+                        want_p.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+                    );
+                    let (mut got, mut want_o) = (vec![0.0; 4], vec![0.0; 4]);
+                    let v = e.probe_values(&s, &r, &probes, &mut got);
+                    let wv = reference::probe_values(&e, &s, &r, &probes, &mut want_o);
+                    assert_eq!(v.to_bits(), wv.to_bits());
+                    assert_eq!(
+                        got.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+                        want_o.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+                    );
+                }
+            }
+        }
+    }
+
+    /// A store round trip keeps the values (the price table is rebuilt, not stored).
+    #[test]
+    fn deserialised_estimator_gives_the_same_values() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let e = random_estimator(&mut rng, 2, 12, 3);
+        let s = random_plan(&mut rng, 3);
+        let want = e.value_to_go(&s, &[7, 3]);
+        let bytes = postcard::to_allocvec(&e).unwrap();
+        let back: LagrangeOc = postcard::from_bytes(&bytes).unwrap();
+        assert_eq!(back.value_to_go(&s, &[7, 3]).to_bits(), want.to_bits());
+        assert_eq!(postcard::to_allocvec(&back).unwrap(), bytes);
+    }
 }
