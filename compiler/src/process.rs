@@ -32,7 +32,7 @@ pub struct Args {
     /// run directory when absent.
     #[arg(long)]
     pub store: Option<PathBuf>,
-    /// A partially ordered plan (issue 8): the original mission file. The mission
+    /// A partially ordered plan: the original mission file. The mission
     /// is then its pair plan; the compiler writes the order table to the run
     /// directory and publishes the pairs' policies (`process/order.rs`).
     #[arg(long)]

@@ -42,11 +42,11 @@ pub struct Args {
     /// compiler may first build its region store).
     #[arg(long, default_value_t = 600_000)]
     pub startup_ms: u64,
-    /// A partially ordered plan (issue 8): the order table the compiler writes; the
+    /// A partially ordered plan: the order table the compiler writes; the
     /// mission's plan is then its pair plan, and the next entry is chosen on board.
     #[arg(long)]
     pub order_table: Option<std::path::PathBuf>,
-    /// Plan repair (issue 8): rank and drop the remaining activities by their value
+    /// Plan repair: rank and drop the remaining activities by their value
     /// curves (default) or by descriptor value per resource (the first rule, kept for
     /// comparison).
     #[arg(long, value_enum, default_value_t = repair::RepairRule::Curves)]

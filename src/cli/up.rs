@@ -58,7 +58,7 @@ pub struct Args {
     /// Region store built by `rover compile` (regions mode).
     #[arg(long)]
     pub store: Option<PathBuf>,
-    /// A partially ordered plan (issue 8): `dynamic` chooses the next ready entry on
+    /// A partially ordered plan: `dynamic` chooses the next ready entry on
     /// board after every activity from the compiler's order table; `fixed` runs the
     /// best fixed order chosen at start.
     #[arg(long, default_value = "dynamic", value_parser = ["dynamic", "fixed"])]

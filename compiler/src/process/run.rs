@@ -32,9 +32,9 @@ struct Seen {
 
 enum Mode {
     Exact(ExactCache),
-    /// An extension mission (issue 8): exact only, see `super::ext`.
+    /// An extension mission: exact only, see `super::ext`.
     Ext(Box<super::ext::ExtCache>),
-    /// A partially ordered plan run by its order table (issue 8), see `super::order`.
+    /// A partially ordered plan run by its order table, see `super::order`.
     Order(Box<super::order::OrderMode>),
     Regions(Box<RegionStore>),
 }
