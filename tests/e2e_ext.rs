@@ -246,23 +246,22 @@ fn ext_steps(dir: &Path) -> usize {
 fn killed_mid_ext_mission_resumes_exactly() {
     let dir = run_dir("ext-kill");
     let path = root().join("missions/ext-retry.toml");
-    let child = rover()
-        .args(["up", path.to_str().unwrap(), "--policy", "exact"])
-        .args([
+    let child = up_command(
+        &[
+            path.to_str().unwrap(),
+            "--policy",
+            "exact",
             "--runs",
             "300",
             "--seed",
             "5",
-            "--json",
             "--timeout-s",
             "400",
-        ])
-        .arg("--run-dir")
-        .arg(&dir)
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
+        ],
+        &dir,
+    )
+    .spawn()
+    .unwrap();
     let kills = kill_at_progress(
         &dir,
         &[("executive", 150), ("sim", 400), ("executive", 700)],

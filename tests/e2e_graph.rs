@@ -262,24 +262,23 @@ fn graph_steps(dir: &Path) -> usize {
 fn executive_killed_mid_graph_resumes_exactly() {
     let dir = run_dir("graph-kill");
     let path = mission_path();
-    let child = rover()
-        .args(["up", path.to_str().unwrap(), "--policy", "exact"])
-        .args([
+    let child = up_command(
+        &[
+            path.to_str().unwrap(),
+            "--policy",
+            "exact",
             "--runs",
             "80",
             "--seed",
             "5",
-            "--json",
             "--timeout-s",
             "400",
-        ])
-        .arg("--run-dir")
-        .arg(&dir)
-        .env(rover_model::testhook::ENV, "executive:commanded:2")
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
+        ],
+        &dir,
+    )
+    .env(rover_model::testhook::ENV, "executive:commanded:2")
+    .spawn()
+    .unwrap();
     let start = Instant::now();
     let marker = rover_model::testhook::marker(&dir, "executive", "commanded");
     let paused = loop {

@@ -226,23 +226,22 @@ fn choices(dir: &Path) -> usize {
 fn killed_executive_resumes_the_same_order() {
     let dir = run_dir("order-kill");
     let path = root().join("missions/ext-order.toml");
-    let child = rover()
-        .args(["up", path.to_str().unwrap(), "--policy", "exact"])
-        .args([
+    let child = up_command(
+        &[
+            path.to_str().unwrap(),
+            "--policy",
+            "exact",
             "--runs",
             "150",
             "--seed",
             "7",
-            "--json",
             "--timeout-s",
             "400",
-        ])
-        .arg("--run-dir")
-        .arg(&dir)
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
+        ],
+        &dir,
+    )
+    .spawn()
+    .unwrap();
     let kills = kill_at_progress(
         &dir,
         &[("executive", 100), ("compiler", 250), ("executive", 401)],

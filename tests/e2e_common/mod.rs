@@ -198,3 +198,17 @@ pub fn kill_at_progress(
     }
     kills
 }
+
+/// `rover up ARGS --json --run-dir DIR` with stdout piped (the summary) and stderr
+/// dropped, ready to spawn: for tests that act on the set while it runs.
+pub fn up_command(args: &[&str], dir: &Path) -> Command {
+    let mut c = rover();
+    c.arg("up")
+        .args(args)
+        .arg("--json")
+        .arg("--run-dir")
+        .arg(dir)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null());
+    c
+}
