@@ -189,6 +189,39 @@ fn command_id_floor(
 }
 
 impl Exec<'_> {
+    /// Journal the command about to be sent, before it is sent, so a kill can neither
+    /// lose it nor run it twice; it becomes the state's command in flight. `module` and
+    /// `level` are what the wire carries (a retry row or a graph choice on extension
+    /// missions), `d` the decision it came from.
+    fn journal_command(
+        &mut self,
+        level: usize,
+        module: u32,
+        quality_in: usize,
+        resources_before: Vec<u64>,
+        d: &crate::decide::Decision,
+    ) -> anyhow::Result<crate::state::InFlight> {
+        let id = self.state.next_command_id;
+        self.record(Record::Commanded {
+            episode: self.state.episode,
+            position: self.state.position as u32,
+            level: level as u32,
+            command_id: id,
+            module,
+            quality_in: quality_in as u32,
+            resources_before,
+            proposed: d.module,
+            source: d.source,
+            epoch: d.epoch,
+            decision_ns: d.ns,
+        })?;
+        testhook::point("commanded");
+        self.state
+            .in_flight
+            .clone()
+            .context("in-flight command after journaling")
+    }
+
     /// The record of a level skipped (module 0, chosen or forced because the chosen
     /// module does not fit): nothing is commanded, nothing used.
     fn skip_step(
@@ -462,25 +495,8 @@ impl Exec<'_> {
                     let step = self.skip_step(activity, level, quality, &d, t0);
                     return self.record(Record::Step(step));
                 }
-                let id = self.state.next_command_id;
-                self.record(Record::Commanded {
-                    episode: self.state.episode,
-                    position: self.state.position as u32,
-                    level: level as u32,
-                    command_id: id,
-                    module,
-                    quality_in: quality as u32,
-                    resources_before: self.state.resources.clone(),
-                    proposed: d.module,
-                    source: d.source,
-                    epoch: d.epoch,
-                    decision_ns: d.ns,
-                })?;
-                testhook::point("commanded");
-                self.state
-                    .in_flight
-                    .clone()
-                    .context("in-flight command after journaling")?
+                let before = self.state.resources.clone();
+                self.journal_command(level, module, quality, before, &d)?
             }
         };
         let cmd = Command {

@@ -113,26 +113,9 @@ impl Exec<'_> {
                         retry: false,
                     })));
                 }
-                let id = self.state.next_command_id;
                 // What the module is given: the hardware stops it there (abort).
                 let given = allotment(&self.grid, &self.state.resources, &self.state.budget);
-                self.record(Record::Commanded {
-                    episode: self.state.episode,
-                    position: self.state.position as u32,
-                    level: level as u32,
-                    command_id: id,
-                    module,
-                    quality_in: quality as u32,
-                    resources_before: given,
-                    proposed: d.module,
-                    source: d.source,
-                    epoch: d.epoch,
-                    decision_ns: d.ns,
-                })?;
-                self.state
-                    .in_flight
-                    .clone()
-                    .ok_or_else(|| anyhow::anyhow!("in-flight command after journaling"))?
+                self.journal_command(level, module, quality, given, &d)?
             }
         };
         let cmd = Command {

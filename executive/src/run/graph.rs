@@ -109,27 +109,9 @@ impl Exec<'_> {
                     g.choices
                         .encode(run.level, run.module)
                         .context("a runnable module has a wire choice")? as u32;
-                let id = self.state.next_command_id;
                 // What the module is given: the hardware stops it there (abort).
                 let given = allotment(&self.grid, &self.state.resources, &self.state.budget);
-                self.record(Record::Commanded {
-                    episode: self.state.episode,
-                    position: self.state.position as u32,
-                    level: run.level as u32,
-                    command_id: id,
-                    module: choice,
-                    quality_in: qin as u32,
-                    resources_before: given,
-                    proposed: d.module,
-                    source: d.source,
-                    epoch: d.epoch,
-                    decision_ns: d.ns,
-                })?;
-                testhook::point("commanded");
-                self.state
-                    .in_flight
-                    .clone()
-                    .context("in-flight command after journaling")?
+                self.journal_command(run.level, choice, qin, given, &d)?
             }
         };
         let (level, module) = g
