@@ -222,6 +222,31 @@ impl Exec<'_> {
             .context("in-flight command after journaling")
     }
 
+    /// The command message of the command in flight. `wire_level` is the row the sim
+    /// draws from (the level itself on base missions, a retry row or a graph frontier
+    /// row on extension missions).
+    fn command(
+        &self,
+        flight: &crate::state::InFlight,
+        activity: usize,
+        wire_level: usize,
+    ) -> Command {
+        Command {
+            version: PROTOCOL_VERSION,
+            n_resources: self.mission.resources.len() as u32,
+            mission_hash: self.hash,
+            command_id: flight.command_id,
+            episode: self.state.episode,
+            plan_position: self.state.position as u32,
+            activity: activity as u32,
+            level: wire_level as u32,
+            module: flight.module,
+            quality_in: flight.quality_in,
+            reserved: 0,
+            resources_before: rover_model::msg::to_wire(&flight.resources_before),
+        }
+    }
+
     /// The record of a level skipped (module 0, chosen or forced because the chosen
     /// module does not fit): nothing is commanded, nothing used.
     fn skip_step(
@@ -499,20 +524,7 @@ impl Exec<'_> {
                 self.journal_command(level, module, quality, before, &d)?
             }
         };
-        let cmd = Command {
-            version: PROTOCOL_VERSION,
-            n_resources: self.mission.resources.len() as u32,
-            mission_hash: self.hash,
-            command_id: flight.command_id,
-            episode: self.state.episode,
-            plan_position: self.state.position as u32,
-            activity: activity as u32,
-            level: level as u32,
-            module: flight.module,
-            quality_in: flight.quality_in,
-            reserved: 0,
-            resources_before: rover_model::msg::to_wire(&flight.resources_before),
-        };
+        let cmd = self.command(&flight, activity, level);
         let Some(out) = self.execute(&cmd)? else {
             return Ok(()); // stopped; the command stays in flight in the journal
         };

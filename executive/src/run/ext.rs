@@ -4,7 +4,7 @@
 
 use std::time::Instant;
 
-use rover_model::msg::{Command, Expect, OutcomeStatus, PROTOCOL_VERSION};
+use rover_model::msg::{Expect, OutcomeStatus};
 use rover_model::{heartbeat, PlanEntry};
 use tracing::{info, warn};
 
@@ -118,21 +118,8 @@ impl Exec<'_> {
                 self.journal_command(level, module, quality, given, &d)?
             }
         };
-        let cmd = Command {
-            version: PROTOCOL_VERSION,
-            n_resources: n as u32,
-            mission_hash: self.hash,
-            command_id: flight.command_id,
-            episode: self.state.episode,
-            plan_position: self.state.position as u32,
-            activity: activity as u32,
-            // The wire row of (level, attempt): the sim draws from the same descriptor.
-            level: row as u32,
-            module: flight.module,
-            quality_in: flight.quality_in,
-            reserved: 0,
-            resources_before: rover_model::msg::to_wire(&flight.resources_before),
-        };
+        // The wire row of (level, attempt): the sim draws from the same descriptor.
+        let cmd = self.command(&flight, activity, row);
         let Some(out) = self.execute(&cmd)? else {
             return Ok(()); // stopped; the command stays in flight in the journal
         };

@@ -28,7 +28,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use rover_model::ext_wire::WireGraph;
-use rover_model::msg::{Command, Expect, OutcomeStatus, PROTOCOL_VERSION};
+use rover_model::msg::{Expect, OutcomeStatus};
 use rover_model::{heartbeat, testhook, PlanEntry};
 use tracing::{info, warn};
 
@@ -124,23 +124,9 @@ impl Exec<'_> {
                     flight.command_id, flight.module
                 )
             })?;
-        let cmd = Command {
-            version: PROTOCOL_VERSION,
-            n_resources: n as u32,
-            mission_hash: self.hash,
-            command_id: flight.command_id,
-            episode: self.state.episode,
-            plan_position: self.state.position as u32,
-            activity: activity as u32,
-            // A wire row and the choice: the sim draws from the real module's
-            // descriptor (every row of the graph lists every choice) at the real input
-            // quality.
-            level: g.key(s).0 as u32,
-            module: flight.module,
-            quality_in: flight.quality_in,
-            reserved: 0,
-            resources_before: rover_model::msg::to_wire(&flight.resources_before),
-        };
+        // A wire row and the choice: the sim draws from the real module's descriptor
+        // (every row of the graph lists every choice) at the real input quality.
+        let cmd = self.command(&flight, activity, g.key(s).0);
         let Some(out) = self.execute(&cmd)? else {
             return Ok(()); // stopped; the command stays in flight in the journal
         };
