@@ -84,7 +84,7 @@ pub fn accumulate_outcomes(next: &[f64], taps: &[Tap], start: usize, acc: &mut [
         #[cfg(target_arch = "x86_64")]
         // SAFETY: the CPU supports avx2 and fma (checked by `isa()` at run time).
         Isa::Avx2 => unsafe { accumulate_avx2(next, taps, start, acc) },
-        _ => accumulate_generic::<false>(next, taps, start, acc),
+        _ => accumulate_generic::<false, false, 16>(next, taps, start, acc),
     }
 }
 
@@ -107,20 +107,20 @@ pub fn best_line(
         #[cfg(target_arch = "x86_64")]
         // SAFETY: the CPU supports avx2 and fma (checked by `isa()` at run time).
         Isa::Avx2 => unsafe { best_line_avx2(next, line_start, mods, tol, row, pol) },
-        _ => best_line_generic::<false>(next, line_start, mods, tol, row, pol),
+        _ => best_line_generic::<false, false, 16>(next, line_start, mods, tol, row, pol),
     }
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx2,fma")]
 unsafe fn accumulate_avx512(next: &[f64], taps: &[Tap], start: usize, acc: &mut [f64]) {
-    accumulate_generic::<true>(next, taps, start, acc)
+    accumulate_generic::<true, false, WIDE_AVX512>(next, taps, start, acc)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn accumulate_avx2(next: &[f64], taps: &[Tap], start: usize, acc: &mut [f64]) {
-    accumulate_generic::<true>(next, taps, start, acc)
+    accumulate_generic::<true, true, WIDE_AVX2>(next, taps, start, acc)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -133,7 +133,7 @@ unsafe fn best_line_avx512(
     row: &mut [f64],
     pol: &mut [u8],
 ) {
-    best_line_generic::<true>(next, line_start, mods, tol, row, pol)
+    best_line_generic::<true, false, WIDE_AVX512>(next, line_start, mods, tol, row, pol)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -146,7 +146,72 @@ unsafe fn best_line_avx2(
     row: &mut [f64],
     pol: &mut [u8],
 ) {
-    best_line_generic::<true>(next, line_start, mods, tol, row, pol)
+    best_line_generic::<true, true, WIDE_AVX2>(next, line_start, mods, tol, row, pol)
+}
+
+/// States per wide block: the accumulators of one block must stay in vector
+/// registers while every tap of a module is added into them. AVX-512 has 32 registers
+/// of 8 lanes (64 states = 8 registers); AVX2 has 16 of 4 lanes, where 64 states would
+/// take all 16 and spill on every tap, so its blocks are 32 states (8 registers).
+const WIDE_AVX512: usize = 64;
+const WIDE_AVX2: usize = 32;
+
+/// `a[t] = sum over taps of p * next[base + at + t]`, `t in 0..B`: the register block
+/// of the kernel. With `AVX2` the accumulators are explicit 4-lane registers: left to
+/// itself, LLVM compiled the `[f64; 32]` loop below for AVX2 to 2-lane (xmm) FMAs,
+/// half the machine's width (issue 3, measured on an AMD EPYC without AVX-512).
+#[inline(always)]
+fn sum_taps<const FMA: bool, const AVX2: bool, const B: usize>(
+    next: &[f64],
+    taps: &[Tap],
+    at: usize,
+    a: &mut [f64; B],
+) {
+    #[cfg(target_arch = "x86_64")]
+    if AVX2 && B % 4 == 0 && B <= 4 * AVX2_REGS {
+        // SAFETY: `AVX2` is only set on the paths `best_line`/`accumulate_outcomes`
+        // take after `isa()` found avx2 and fma on this CPU.
+        unsafe { sum_taps_avx2::<B>(next, taps, at, a) };
+        return;
+    }
+    for tap in taps {
+        let s = (tap.base + at as isize) as usize;
+        let src: &[f64; B] = next[s..s + B].try_into().expect("block");
+        for t in 0..B {
+            a[t] = madd::<FMA>(tap.p, src[t], a[t]);
+        }
+    }
+}
+
+/// Most accumulator registers an AVX2 block uses (16 ymm registers in all: the rest
+/// hold the broadcast probability and the loads).
+const AVX2_REGS: usize = 8;
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn sum_taps_avx2<const B: usize>(next: &[f64], taps: &[Tap], at: usize, a: &mut [f64; B]) {
+    use std::arch::x86_64::{
+        __m256d, _mm256_fmadd_pd, _mm256_loadu_pd, _mm256_set1_pd, _mm256_setzero_pd,
+        _mm256_storeu_pd,
+    };
+    let k = B / 4;
+    let mut acc: [__m256d; AVX2_REGS] = [_mm256_setzero_pd(); AVX2_REGS];
+    for tap in taps {
+        let s = (tap.base + at as isize) as usize;
+        // The bounds check of the scalar path, once per tap.
+        let src = &next[s..s + B];
+        let p = _mm256_set1_pd(tap.p);
+        for (r, reg) in acc.iter_mut().enumerate().take(k) {
+            // SAFETY: `src` holds B = 4k doubles, so lanes 4r..4r+4 are in bounds.
+            let v = unsafe { _mm256_loadu_pd(src.as_ptr().add(4 * r)) };
+            *reg = _mm256_fmadd_pd(p, v, *reg);
+        }
+    }
+    for (r, reg) in acc.iter().enumerate().take(k) {
+        // SAFETY: `a` holds B = 4k doubles.
+        unsafe { _mm256_storeu_pd(a.as_mut_ptr().add(4 * r), *reg) };
+    }
 }
 
 /// `p * v + a`, fused when the instruction set has FMA (without it `mul_add` would be
@@ -161,19 +226,17 @@ fn madd<const FMA: bool>(p: f64, v: f64, a: f64) -> f64 {
 }
 
 #[inline(always)]
-fn accumulate_generic<const FMA: bool>(next: &[f64], taps: &[Tap], start: usize, acc: &mut [f64]) {
-    const B: usize = 64;
+fn accumulate_generic<const FMA: bool, const AVX2: bool, const B: usize>(
+    next: &[f64],
+    taps: &[Tap],
+    start: usize,
+    acc: &mut [f64],
+) {
     let len = acc.len();
     let mut c = 0;
     while c + B <= len {
         let mut a = [0.0f64; B];
-        for tap in taps {
-            let s = (tap.base + (start + c) as isize) as usize;
-            let src: &[f64; B] = next[s..s + B].try_into().expect("block");
-            for t in 0..B {
-                a[t] = madd::<FMA>(tap.p, src[t], a[t]);
-            }
-        }
+        sum_taps::<FMA, AVX2, B>(next, taps, start + c, &mut a);
         acc[c..c + B].copy_from_slice(&a);
         c += B;
     }
@@ -188,8 +251,10 @@ fn accumulate_generic<const FMA: bool>(next: &[f64], taps: &[Tap], start: usize,
     }
 }
 
+/// Lines at least this long are swept module by module (see [`best_line_generic`]).
+const LONG_LINE: usize = 512;
 #[inline(always)]
-fn best_line_generic<const FMA: bool>(
+fn best_line_generic<const FMA: bool, const AVX2: bool, const WIDE: usize>(
     next: &[f64],
     line_start: usize,
     mods: &[LineModule<'_>],
@@ -198,24 +263,73 @@ fn best_line_generic<const FMA: bool>(
     pol: &mut [u8],
 ) {
     let len = row.len();
-    let mut c = 0;
-    // Long lines (one resource, or a long innermost resource): wide blocks.
-    while c + 64 <= len {
-        block::<FMA, 64>(next, line_start, c, mods, tol, row, pol);
-        c += 64;
+    if len < LONG_LINE {
+        // Short lines (several resources): every module of a block in registers.
+        blocks::<FMA, AVX2, WIDE, true>(next, line_start, mods, 0, tol, row, pol);
+        return;
+    }
+    // Long lines (one resource, or a long innermost resource): one module at a time
+    // over the whole line, the incumbent kept in `row`/`pol`. A block of all modules
+    // at once reads every tap's source window at once (Figure 2: 5 modules x 30 taps,
+    // about 1 MB of rows spread over the durations), which spills out of L2 on every
+    // block; one module's taps read 6 rows over its own duration spread, which stay
+    // in L2 while the sweep moves along r. Per state, modules are still compared in
+    // index order against the incumbent, so values and ties are the same.
+    row.copy_from_slice(&next[line_start..line_start + len]);
+    pol.fill(0);
+    for j in 0..mods.len() {
+        blocks::<FMA, AVX2, WIDE, false>(next, line_start, &mods[j..j + 1], j, tol, row, pol);
+    }
+}
+
+/// The blocks of a line for the modules `mods` (numbered from `j0 + 1`); `FRESH`
+/// starts from skip (`next`, decision 0), otherwise from the incumbent in `row`/`pol`.
+#[inline(always)]
+fn blocks<const FMA: bool, const AVX2: bool, const WIDE: usize, const FRESH: bool>(
+    next: &[f64],
+    line_start: usize,
+    mods: &[LineModule<'_>],
+    j0: usize,
+    tol: f64,
+    row: &mut [f64],
+    pol: &mut [u8],
+) {
+    let len = row.len();
+    // Blocks wholly below every module's admissible range change nothing.
+    let mut c = if FRESH {
+        0
+    } else {
+        let lo = mods.iter().map(|m| m.lo).min().unwrap_or(len);
+        (lo / WIDE) * WIDE
+    };
+    while c + WIDE <= len {
+        block::<FMA, AVX2, WIDE, FRESH>(next, line_start, c, mods, j0, tol, row, pol);
+        c += WIDE;
     }
     while c + 8 <= len {
-        block::<FMA, 8>(next, line_start, c, mods, tol, row, pol);
+        block::<FMA, AVX2, 8, FRESH>(next, line_start, c, mods, j0, tol, row, pol);
         c += 8;
     }
     if c < len {
         if len >= 8 {
             // The tail as one more block that overlaps the previous one: the states
-            // computed twice get the same values (same sums in the same order), and
+            // computed twice get the same values (same sums in the same order, and a
+            // module compared again with itself as incumbent does not replace it), and
             // short lines (31 points: 3 blocks + 7) no longer run a scalar tail.
-            block::<FMA, 8>(next, line_start, len - 8, mods, tol, row, pol);
+            block::<FMA, AVX2, 8, FRESH>(next, line_start, len - 8, mods, j0, tol, row, pol);
         } else {
-            scalar(next, line_start, c, len, mods, tol, row, pol, madd::<FMA>);
+            scalar::<FRESH>(
+                next,
+                line_start,
+                c,
+                len,
+                mods,
+                j0,
+                tol,
+                row,
+                pol,
+                madd::<FMA>,
+            );
         }
     }
 }
@@ -228,19 +342,27 @@ fn best_line_generic<const FMA: bool>(
 /// `-inf` before the comparison, so they never win, exactly as if the module had been
 /// skipped there); otherwise its admissible states are summed one by one. Either way
 /// modules are compared in index order per state, so the tie rule stays exact.
+#[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn block<const FMA: bool, const B: usize>(
+fn block<const FMA: bool, const AVX2: bool, const B: usize, const FRESH: bool>(
     next: &[f64],
     line_start: usize,
     c: usize,
     mods: &[LineModule<'_>],
+    j0: usize,
     tol: f64,
     row: &mut [f64],
     pol: &mut [u8],
 ) {
     let at = line_start + c;
-    let mut best: [f64; B] = next[at..at + B].try_into().expect("block");
-    let mut arg = [0u8; B];
+    let (mut best, mut arg): ([f64; B], [u8; B]) = if FRESH {
+        (next[at..at + B].try_into().expect("block"), [0u8; B])
+    } else {
+        (
+            row[c..c + B].try_into().expect("block"),
+            pol[c..c + B].try_into().expect("block"),
+        )
+    };
     for (j, m) in mods.iter().enumerate() {
         if m.lo >= c + B {
             continue;
@@ -251,13 +373,7 @@ fn block<const FMA: bool, const B: usize>(
             s >= 0 && s as usize + B <= next.len()
         };
         if m.lo <= c || m.taps.iter().all(inside) {
-            for tap in m.taps {
-                let s = (tap.base + at as isize) as usize;
-                let src: &[f64; B] = next[s..s + B].try_into().expect("block");
-                for t in 0..B {
-                    a[t] = madd::<FMA>(tap.p, src[t], a[t]);
-                }
-            }
+            sum_taps::<FMA, AVX2, B>(next, m.taps, at, &mut a);
         } else {
             for (t, acc) in a.iter_mut().enumerate().skip(m.lo - c) {
                 for tap in m.taps {
@@ -269,7 +385,7 @@ fn block<const FMA: bool, const B: usize>(
         if m.lo > c {
             a[..m.lo - c].fill(f64::NEG_INFINITY);
         }
-        let jj = (j + 1) as u8;
+        let jj = (j0 + j + 1) as u8;
         for t in 0..B {
             let better = a[t] > best[t] + tol;
             best[t] = if better { a[t] } else { best[t] };
@@ -283,12 +399,13 @@ fn block<const FMA: bool, const B: usize>(
 /// States `from .. to` of the line one at a time (block tails and partial blocks).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn scalar(
+fn scalar<const FRESH: bool>(
     next: &[f64],
     line_start: usize,
     from: usize,
     to: usize,
     mods: &[LineModule<'_>],
+    j0: usize,
     tol: f64,
     row: &mut [f64],
     pol: &mut [u8],
@@ -296,8 +413,11 @@ fn scalar(
 ) {
     for t in from..to {
         let at = line_start + t;
-        let mut best = next[at];
-        let mut arg = 0u8;
+        let (mut best, mut arg) = if FRESH {
+            (next[at], 0u8)
+        } else {
+            (row[t], pol[t])
+        };
         for (j, m) in mods.iter().enumerate() {
             if m.lo > t {
                 continue;
@@ -308,7 +428,7 @@ fn scalar(
             }
             if a > best + tol {
                 best = a;
-                arg = (j + 1) as u8;
+                arg = (j0 + j + 1) as u8;
             }
         }
         row[t] = best;

@@ -17,8 +17,9 @@ pub fn random_mission(seed: u64) -> Mission {
     random_mission_shaped(seed, false)
 }
 
-/// With `long`, the innermost resource has 100-400 grid points, so the solver's wide
-/// vector blocks (64 states) and their partial-block paths are exercised.
+/// With `long`, the innermost resource has 100-1200 grid points, so the solver's wide
+/// vector blocks (32 or 64 states), their partial-block paths and the module-by-module
+/// sweep of lines of 512 points and more are exercised.
 pub fn random_mission_shaped(seed: u64, long: bool) -> Mission {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let nres = if long {
@@ -38,7 +39,7 @@ pub fn random_mission_shaped(seed: u64, long: bool) -> Mission {
     let scale = if long {
         let last = resources.last_mut().expect("a resource");
         last.step = rng.gen_range(1..=2);
-        last.initial = last.step * rng.gen_range(100..=400);
+        last.initial = last.step * rng.gen_range(100..=1200);
         30
     } else {
         1
