@@ -10,7 +10,8 @@ mod solver_common;
 use rover_compiler::bench::mdp_export;
 use rover_compiler::pru::discretise;
 use rover_compiler::solve::{
-    solve_plan, solve_plan_policy, solve_plan_runs, solve_plan_terminal, solve_pru,
+    solve_plan, solve_plan_policy, solve_plan_runs, solve_plan_terminal, solve_position, solve_pru,
+    solve_pru_separable_in, tie_tolerance, Separable, Workspace,
 };
 use rover_model::Grid;
 use solver_common::{close, random_mission, random_mission_shaped};
@@ -158,20 +159,51 @@ fn lean_plan_solve_equals_the_full_one() {
             .zip(&full.v_star[0])
             .all(|(a, b)| a.to_bits() == b.to_bits());
         assert!(same, "seed {seed}: V*(0, ·) differs");
-        // The plan solve computes the near-tie tolerance without scanning the terminal;
-        // solving each position alone from its full terminal (scanned) must agree.
+        // The plan solve computes the near-tie tolerance without scanning the terminal
+        // and never builds the Q x states terminal: solving each position alone
+        // through the separable path with the scanned tolerance must agree bit for
+        // bit, and the explicit terminal (every outcome a tap) to rounding.
         let prus = discretise(&m, &grid);
         for (i, e) in m.plan.iter().enumerate() {
             let pru = &prus[e.activity];
             let w = solve_plan_terminal(pru, e.weight, &full.v_star[i + 1]);
-            let alone = solve_pru(pru, &grid, &w);
-            assert_eq!(alone.policy, full.policies[i], "seed {seed}, position {i}");
+            let u: Vec<f64> = pru.reward.iter().map(|r| e.weight * r).collect();
+            let sep = Separable {
+                u: &u,
+                g: &full.v_star[i + 1],
+            };
+            let mut alone_v0 = Vec::new();
+            let alone = solve_pru_separable_in(
+                pru,
+                &grid,
+                sep,
+                tie_tolerance(&w),
+                &mut Workspace::default(),
+                &mut alone_v0,
+            );
+            assert_eq!(alone, full.policies[i], "seed {seed}, position {i}");
             let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
             assert_eq!(
-                bits(&alone.value0),
+                bits(&alone_v0),
                 bits(&full.v_star[i]),
                 "seed {seed}, position {i}"
             );
+            assert_eq!(
+                solve_position(pru, &grid, e.weight, &full.v_star[i + 1]).value0,
+                alone_v0,
+                "seed {seed}, position {i}"
+            );
+            let explicit = solve_pru(pru, &grid, &w);
+            assert_eq!(
+                explicit.policy, full.policies[i],
+                "seed {seed}, position {i}"
+            );
+            for (a, b) in explicit.value0.iter().zip(&full.v_star[i]) {
+                assert!(
+                    close(*a, *b, 1e-12),
+                    "seed {seed}, position {i}: {a} vs {b}"
+                );
+            }
         }
         let runs = solve_plan_runs(&m, &grid).expect("small grid");
         assert_eq!(runs.value0, lean.value0, "seed {seed}");

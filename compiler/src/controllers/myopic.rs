@@ -6,7 +6,7 @@ use rover_model::{Grid, Mission};
 
 use super::{table_bytes, Controller};
 use crate::pru::discretise;
-use crate::solve::{solve_plan_terminal, solve_pru, PolicyTable};
+use crate::solve::{solve_position, PolicyTable};
 
 pub struct Myopic {
     /// One table per distinct (activity type, weight) of the plan.
@@ -30,8 +30,7 @@ impl Myopic {
                 Some(idx) => idx,
                 None => {
                     let pru = &prus[e.activity];
-                    let w = solve_plan_terminal(pru, e.weight, &zero);
-                    tables.push(solve_pru(pru, grid, &w).policy);
+                    tables.push(solve_position(pru, grid, e.weight, &zero).policy);
                     seen.push(key);
                     tables.len() - 1
                 }

@@ -6,7 +6,7 @@
 use rover_model::{Grid, Mission};
 
 use crate::pru::{discretise, Pru};
-use crate::solve::{solve_plan_terminal, solve_pru};
+use crate::solve::solve_position;
 
 /// Per-activity-type data shared by every estimator and by region selection.
 #[derive(Debug, Clone)]
@@ -30,7 +30,7 @@ impl TypeModel {
         let zero = vec![0.0; grid.len()];
         let alone = prus
             .iter()
-            .map(|p| solve_pru(p, grid, &solve_plan_terminal(p, 1.0, &zero)).value0)
+            .map(|p| solve_position(p, grid, 1.0, &zero).value0)
             .collect();
         let reach: Vec<Vec<usize>> = prus.iter().map(|p| type_reach(p, grid)).collect();
         let probes = reach.iter().map(|b| probe_offsets(b)).collect();

@@ -21,7 +21,7 @@ use rayon::prelude::*;
 use super::samples::SamplePlan;
 use crate::estimator::TypeModel;
 use crate::evaluate::evaluate_pru;
-use crate::solve::{solve_plan_terminal, solve_pru, PolicyTable};
+use crate::solve::{solve_plan_terminal, solve_position, PolicyTable};
 
 #[derive(Debug, Clone)]
 pub struct Situation {
@@ -90,7 +90,7 @@ pub fn prototype_policies(model: &TypeModel, curve: &[f64]) -> Vec<PolicyTable> 
     model
         .prus
         .iter()
-        .map(|p| solve_pru(p, &model.grid, &solve_plan_terminal(p, 1.0, curve)).policy)
+        .map(|p| solve_position(p, &model.grid, 1.0, curve).policy)
         .collect()
 }
 

@@ -21,12 +21,15 @@ pub struct Tap {
     pub p: f64,
 }
 
-/// A module's outcomes on one line of the grid and the first state of the line where
-/// it is admissible (`lo == len` if nowhere on this line).
+/// A module's outcomes on one line of the grid, the first state of the line where
+/// it is admissible (`lo == len` if nowhere on this line), and a constant added to
+/// its sum (`0` but for a separable terminal, where it is the expected reward term:
+/// see `solve::single`).
 #[derive(Debug, Clone, Copy)]
 pub struct LineModule<'a> {
     pub taps: &'a [Tap],
     pub lo: usize,
+    pub c: f64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -90,11 +93,13 @@ pub fn accumulate_outcomes(next: &[f64], taps: &[Tap], start: usize, acc: &mut [
 
 /// The best module at every state of one line: `row[t]`/`pol[t]` for the states
 /// `line_start + t`, `t in 0..row.len()`. Module 0 (skip) is `next[line_start + t]`
-/// and always admissible; `mods[j - 1]` is module `j`. A module replaces the incumbent
-/// only if better by more than `tol` (lowest index wins ties and near-ties).
+/// (plus `skip_c` if given) and always admissible; `mods[j - 1]` is module `j`. A
+/// module replaces the incumbent only if better by more than `tol` (lowest index wins
+/// ties and near-ties).
 pub fn best_line(
     next: &[f64],
     line_start: usize,
+    skip_c: Option<f64>,
     mods: &[LineModule<'_>],
     tol: f64,
     row: &mut [f64],
@@ -103,11 +108,11 @@ pub fn best_line(
     match isa() {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: the CPU supports avx512f and fma (checked by `isa()` at run time).
-        Isa::Avx512 => unsafe { best_line_avx512(next, line_start, mods, tol, row, pol) },
+        Isa::Avx512 => unsafe { best_line_avx512(next, line_start, skip_c, mods, tol, row, pol) },
         #[cfg(target_arch = "x86_64")]
         // SAFETY: the CPU supports avx2 and fma (checked by `isa()` at run time).
-        Isa::Avx2 => unsafe { best_line_avx2(next, line_start, mods, tol, row, pol) },
-        _ => best_line_generic::<false, false, 16>(next, line_start, mods, tol, row, pol),
+        Isa::Avx2 => unsafe { best_line_avx2(next, line_start, skip_c, mods, tol, row, pol) },
+        _ => best_line_generic::<false, false, 16>(next, line_start, skip_c, mods, tol, row, pol),
     }
 }
 
@@ -128,12 +133,13 @@ unsafe fn accumulate_avx2(next: &[f64], taps: &[Tap], start: usize, acc: &mut [f
 unsafe fn best_line_avx512(
     next: &[f64],
     line_start: usize,
+    skip_c: Option<f64>,
     mods: &[LineModule<'_>],
     tol: f64,
     row: &mut [f64],
     pol: &mut [u8],
 ) {
-    best_line_generic::<true, false, WIDE_AVX512>(next, line_start, mods, tol, row, pol)
+    best_line_generic::<true, false, WIDE_AVX512>(next, line_start, skip_c, mods, tol, row, pol)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -141,12 +147,13 @@ unsafe fn best_line_avx512(
 unsafe fn best_line_avx2(
     next: &[f64],
     line_start: usize,
+    skip_c: Option<f64>,
     mods: &[LineModule<'_>],
     tol: f64,
     row: &mut [f64],
     pol: &mut [u8],
 ) {
-    best_line_generic::<true, true, WIDE_AVX2>(next, line_start, mods, tol, row, pol)
+    best_line_generic::<true, true, WIDE_AVX2>(next, line_start, skip_c, mods, tol, row, pol)
 }
 
 /// States per wide block: the accumulators of one block must stay in vector
@@ -197,6 +204,11 @@ unsafe fn sum_taps_avx2<const B: usize>(next: &[f64], taps: &[Tap], at: usize, a
     };
     let k = B / 4;
     let mut acc: [__m256d; AVX2_REGS] = [_mm256_setzero_pd(); AVX2_REGS];
+    for (r, reg) in acc.iter_mut().enumerate().take(k) {
+        // SAFETY: `a` holds B = 4k doubles. The sums start from `a`, as in the
+        // scalar path.
+        *reg = unsafe { _mm256_loadu_pd(a.as_ptr().add(4 * r)) };
+    }
     for tap in taps {
         let s = (tap.base + at as isize) as usize;
         // The bounds check of the scalar path, once per tap.
@@ -257,6 +269,7 @@ const LONG_LINE: usize = 512;
 fn best_line_generic<const FMA: bool, const AVX2: bool, const WIDE: usize>(
     next: &[f64],
     line_start: usize,
+    skip_c: Option<f64>,
     mods: &[LineModule<'_>],
     tol: f64,
     row: &mut [f64],
@@ -265,7 +278,7 @@ fn best_line_generic<const FMA: bool, const AVX2: bool, const WIDE: usize>(
     let len = row.len();
     if len < LONG_LINE {
         // Short lines (several resources): every module of a block in registers.
-        blocks::<FMA, AVX2, WIDE, true>(next, line_start, mods, 0, tol, row, pol);
+        blocks::<FMA, AVX2, WIDE, true>(next, line_start, skip_c, mods, 0, tol, row, pol);
         return;
     }
     // Long lines (one resource, or a long innermost resource): one module at a time
@@ -276,9 +289,12 @@ fn best_line_generic<const FMA: bool, const AVX2: bool, const WIDE: usize>(
     // in L2 while the sweep moves along r. Per state, modules are still compared in
     // index order against the incumbent, so values and ties are the same.
     row.copy_from_slice(&next[line_start..line_start + len]);
+    if let Some(c) = skip_c {
+        row.iter_mut().for_each(|v| *v += c);
+    }
     pol.fill(0);
     for j in 0..mods.len() {
-        blocks::<FMA, AVX2, WIDE, false>(next, line_start, &mods[j..j + 1], j, tol, row, pol);
+        blocks::<FMA, AVX2, WIDE, false>(next, line_start, None, &mods[j..j + 1], j, tol, row, pol);
     }
 }
 
@@ -288,6 +304,7 @@ fn best_line_generic<const FMA: bool, const AVX2: bool, const WIDE: usize>(
 fn blocks<const FMA: bool, const AVX2: bool, const WIDE: usize, const FRESH: bool>(
     next: &[f64],
     line_start: usize,
+    skip_c: Option<f64>,
     mods: &[LineModule<'_>],
     j0: usize,
     tol: f64,
@@ -303,11 +320,11 @@ fn blocks<const FMA: bool, const AVX2: bool, const WIDE: usize, const FRESH: boo
         (lo / WIDE) * WIDE
     };
     while c + WIDE <= len {
-        block::<FMA, AVX2, WIDE, FRESH>(next, line_start, c, mods, j0, tol, row, pol);
+        block::<FMA, AVX2, WIDE, FRESH>(next, line_start, skip_c, c, mods, j0, tol, row, pol);
         c += WIDE;
     }
     while c + 8 <= len {
-        block::<FMA, AVX2, 8, FRESH>(next, line_start, c, mods, j0, tol, row, pol);
+        block::<FMA, AVX2, 8, FRESH>(next, line_start, skip_c, c, mods, j0, tol, row, pol);
         c += 8;
     }
     if c < len {
@@ -316,11 +333,22 @@ fn blocks<const FMA: bool, const AVX2: bool, const WIDE: usize, const FRESH: boo
             // computed twice get the same values (same sums in the same order, and a
             // module compared again with itself as incumbent does not replace it), and
             // short lines (31 points: 3 blocks + 7) no longer run a scalar tail.
-            block::<FMA, AVX2, 8, FRESH>(next, line_start, len - 8, mods, j0, tol, row, pol);
+            block::<FMA, AVX2, 8, FRESH>(
+                next,
+                line_start,
+                skip_c,
+                len - 8,
+                mods,
+                j0,
+                tol,
+                row,
+                pol,
+            );
         } else {
             scalar::<FRESH>(
                 next,
                 line_start,
+                skip_c,
                 c,
                 len,
                 mods,
@@ -347,6 +375,7 @@ fn blocks<const FMA: bool, const AVX2: bool, const WIDE: usize, const FRESH: boo
 fn block<const FMA: bool, const AVX2: bool, const B: usize, const FRESH: bool>(
     next: &[f64],
     line_start: usize,
+    skip_c: Option<f64>,
     c: usize,
     mods: &[LineModule<'_>],
     j0: usize,
@@ -356,7 +385,11 @@ fn block<const FMA: bool, const AVX2: bool, const B: usize, const FRESH: bool>(
 ) {
     let at = line_start + c;
     let (mut best, mut arg): ([f64; B], [u8; B]) = if FRESH {
-        (next[at..at + B].try_into().expect("block"), [0u8; B])
+        let mut best: [f64; B] = next[at..at + B].try_into().expect("block");
+        if let Some(k) = skip_c {
+            best.iter_mut().for_each(|v| *v += k);
+        }
+        (best, [0u8; B])
     } else {
         (
             row[c..c + B].try_into().expect("block"),
@@ -367,7 +400,7 @@ fn block<const FMA: bool, const AVX2: bool, const B: usize, const FRESH: bool>(
         if m.lo >= c + B {
             continue;
         }
-        let mut a = [0.0f64; B];
+        let mut a = [m.c; B];
         let inside = |tap: &Tap| {
             let s = tap.base + at as isize;
             s >= 0 && s as usize + B <= next.len()
@@ -402,6 +435,7 @@ fn block<const FMA: bool, const AVX2: bool, const B: usize, const FRESH: bool>(
 fn scalar<const FRESH: bool>(
     next: &[f64],
     line_start: usize,
+    skip_c: Option<f64>,
     from: usize,
     to: usize,
     mods: &[LineModule<'_>],
@@ -414,7 +448,7 @@ fn scalar<const FRESH: bool>(
     for t in from..to {
         let at = line_start + t;
         let (mut best, mut arg) = if FRESH {
-            (next[at], 0u8)
+            (skip_c.map_or(next[at], |k| next[at] + k), 0u8)
         } else {
             (row[t], pol[t])
         };
@@ -422,7 +456,7 @@ fn scalar<const FRESH: bool>(
             if m.lo > t {
                 continue;
             }
-            let mut a = 0.0;
+            let mut a = m.c;
             for tap in m.taps {
                 a = madd(tap.p, next[(tap.base + at as isize) as usize], a);
             }

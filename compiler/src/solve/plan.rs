@@ -10,8 +10,8 @@ use std::time::Instant;
 
 use rover_model::{Grid, Mission};
 
-use super::single::{solve_pru_in, Workspace, TIE_RELATIVE};
-use super::{PolicyTable, RunPolicy};
+use super::single::{solve_pru_separable_in, Separable, Workspace, TIE_RELATIVE};
+use super::{PolicyTable, PruSolution, RunPolicy};
 use crate::pru::{discretise, Pru};
 
 /// The optimal controller of a plan.
@@ -124,20 +124,23 @@ pub fn terminal(pru: &Pru, weight: f64, next: &[f64]) -> Vec<f64> {
     w
 }
 
-/// [`terminal`] into a reused buffer, writing only the rows the last level can reach
-/// (no solve reads the others; see `solve_pru_in`).
-fn terminal_into(pru: &Pru, weight: f64, next: &[f64], w: &mut Vec<f64>) {
-    let states = next.len();
-    super::single::resize_zeroed(w, pru.qualities * states);
-    let reach = &pru.reachable[pru.level_count()];
-    for (q, row) in w.chunks_exact_mut(states).enumerate() {
-        if reach[q] {
-            let u = weight * pru.reward[q];
-            for (o, v) in row.iter_mut().zip(next) {
-                *o = u + v;
-            }
-        }
-    }
+/// One plan position alone: the optimal policy of `pru` with the terminal
+/// `weight * U(q) + next[r]` ([`terminal`]), solved exactly as [`solve_plan`] solves
+/// that position (the separable terminal and the same near-tie tolerance), so its
+/// policy and `V_0` are bit-identical to the plan's when `next` is `V*(i + 1, ·)`.
+pub fn solve_position(pru: &Pru, grid: &Grid, weight: f64, next: &[f64]) -> PruSolution {
+    let u: Vec<f64> = pru.reward.iter().map(|r| weight * r).collect();
+    let tol = terminal_tolerance(pru, weight, next);
+    let mut value0 = Vec::new();
+    let policy = solve_pru_separable_in(
+        pru,
+        grid,
+        Separable { u: &u, g: next },
+        tol,
+        &mut Workspace::default(),
+        &mut value0,
+    );
+    PruSolution { value0, policy }
 }
 
 /// `tie_tolerance(&terminal(pru, weight, next))` without building or scanning the
@@ -202,17 +205,22 @@ fn backward_plan(
     let states = grid.len();
     let mut solved = 0usize;
     let mut ws = Workspace::default();
-    let mut w = Vec::new();
+    // V*(i + 1, ·), read while V*(i, ·) is written into `value`.
+    let mut g = Vec::with_capacity(states);
+    let mut u = Vec::new();
     for i in (0..n).rev() {
         let entry = &mission.plan[i];
         let pru = &prus[entry.activity];
-        let tol = terminal_tolerance(pru, entry.weight, value);
+        std::mem::swap(value, &mut g);
+        let tol = terminal_tolerance(pru, entry.weight, &g);
         debug_assert_eq!(
             tol.to_bits(),
-            super::tie_tolerance(&terminal(pru, entry.weight, value)).to_bits()
+            super::tie_tolerance(&terminal(pru, entry.weight, &g)).to_bits()
         );
-        terminal_into(pru, entry.weight, value, &mut w);
-        store(solve_pru_in(pru, grid, &w, tol, &mut ws, value));
+        u.clear();
+        u.extend(pru.reward.iter().map(|r| entry.weight * r));
+        let w = Separable { u: &u, g: &g };
+        store(solve_pru_separable_in(pru, grid, w, tol, &mut ws, value));
         solved += pru.reachable[..pru.level_count()]
             .iter()
             .map(|r| r.iter().filter(|&&x| x).count())

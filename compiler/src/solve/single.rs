@@ -84,6 +84,31 @@ pub fn solve_pru_in(
     ws: &mut Workspace,
     value0: &mut Vec<f64>,
 ) -> PolicyTable {
+    solve_in(pru, grid, Next::Rows(terminal), tol, ws, value0)
+}
+
+/// [`solve_pru_in`] with a separable terminal `W(q, r) = u[q] + g[r]` (see
+/// [`Separable`]): what a plan solve uses for every position. `value0` must not be
+/// `terminal.g` (it is written while `g` is read).
+pub fn solve_pru_separable_in(
+    pru: &Pru,
+    grid: &Grid,
+    terminal: Separable<'_>,
+    tol: f64,
+    ws: &mut Workspace,
+    value0: &mut Vec<f64>,
+) -> PolicyTable {
+    solve_in(pru, grid, Next::Separable(terminal), tol, ws, value0)
+}
+
+fn solve_in(
+    pru: &Pru,
+    grid: &Grid,
+    terminal: Next<'_>,
+    tol: f64,
+    ws: &mut Workspace,
+    value0: &mut Vec<f64>,
+) -> PolicyTable {
     let states = grid.len();
     let mut got = false;
     let policy = backward(pru, grid, terminal, tol, ws, false, |l, v| {
@@ -118,7 +143,7 @@ pub fn solve_pru_levels(pru: &Pru, grid: &Grid, terminal: &[f64]) -> PruLevels {
     let policy = backward(
         pru,
         grid,
-        terminal,
+        Next::Rows(terminal),
         tie_tolerance(terminal),
         &mut Workspace::default(),
         true,
@@ -134,7 +159,7 @@ pub fn solve_pru_levels(pru: &Pru, grid: &Grid, terminal: &[f64]) -> PruLevels {
 fn backward(
     pru: &Pru,
     grid: &Grid,
-    terminal: &[f64],
+    terminal: Next<'_>,
     tol: f64,
     ws: &mut Workspace,
     zero_unreachable: bool,
@@ -142,15 +167,29 @@ fn backward(
 ) -> PolicyTable {
     let states = grid.len();
     let nq = pru.qualities;
-    assert_eq!(terminal.len(), nq * states, "terminal must be Q x states");
+    match terminal {
+        Next::Rows(t) => assert_eq!(t.len(), nq * states, "terminal must be Q x states"),
+        Next::Separable(t) => {
+            assert_eq!(t.u.len(), nq, "terminal u must have one value per quality");
+            assert_eq!(
+                t.g.len(),
+                states,
+                "terminal g must have one value per state"
+            );
+        }
+    }
     let levels = pru.level_count();
     let mut policy = PolicyTable::new(levels, nq, states);
     if levels == 0 {
-        seen(0, terminal);
+        match terminal {
+            Next::Rows(t) => seen(0, t),
+            Next::Separable(t) => seen(0, &t.g.iter().map(|g| t.u[0] + g).collect::<Vec<_>>()),
+        }
         return policy;
     }
-    for b in &mut ws.bufs {
-        // A fresh buffer is zeroed; a reused one keeps its (never read) stale rows.
+    // One level array for a one-level PRU, else two; a fresh buffer is zeroed, a
+    // reused one keeps its (never read) stale rows.
+    for b in ws.bufs.iter_mut().take(levels.min(2)) {
         resize_zeroed(b, nq * states);
     }
     for l in (0..levels).rev() {
@@ -159,7 +198,11 @@ fn backward(
         let (a, b) = ws.bufs.split_at_mut(1);
         // cur = bufs[0], next = bufs[1] (the level just solved) or the terminal
         let cur: &mut [f64] = &mut a[0];
-        let next: &[f64] = if l + 1 == levels { terminal } else { &b[0] };
+        let next = if l + 1 == levels {
+            terminal
+        } else {
+            Next::Rows(&b[0])
+        };
         let work = |(q, (row, pol)): (usize, (&mut [f64], &mut [u8]))| {
             if !reach[q] {
                 if zero_unreachable {
@@ -201,13 +244,56 @@ pub fn taps(branch: &Branch, grid: &Grid) -> Vec<Tap> {
         .collect()
 }
 
+/// What the level below looks like to [`best_row`].
+#[derive(Debug, Clone, Copy)]
+enum Next<'a> {
+    /// A `Q x states` array: `next[q * states + r]`.
+    Rows(&'a [f64]),
+    /// A separable terminal (see [`Separable`]).
+    Separable(Separable<'a>),
+}
+
+/// A terminal of the form `W(q, r) = u[q] + g[r]`, which is what every plan position
+/// has: `u[q] = weight * U(q)` and `g = V*(i + 1, ·)` (optimal), or `g` shifted by a
+/// constant (the OC-policy, Theorem 3). The last level then needs no `Q x states`
+/// terminal array: a module's sum is
+/// `sum_o p_o W(q_o, r - d_o) = sum_o p_o u[q_o] + sum_d P_d g[r - d]`,
+/// where `P_d` adds the probabilities of the outcomes with the same cost `d`. That is
+/// one tap per distinct cost instead of one per outcome (Figure 2: 5 instead of 30)
+/// reading one row instead of six, and `Q x states` doubles never written or faulted
+/// in (issue 3). The values equal the explicit terminal's up to rounding (the sums
+/// are associated differently), which the tests bound at 1e-9 relative.
+#[derive(Debug, Clone, Copy)]
+pub struct Separable<'a> {
+    /// `u[q]` for every quality.
+    pub u: &'a [f64],
+    /// `g[r]` for every flat `r`.
+    pub g: &'a [f64],
+}
+
+/// Taps of a branch against a separable terminal: one per distinct cost, in the order
+/// of first appearance, and the constant `sum_o p_o u[q_o]`.
+fn separable_taps(branch: &Branch, grid: &Grid, u: &[f64]) -> (Vec<Tap>, f64) {
+    let mut c = 0.0;
+    let mut taps: Vec<Tap> = Vec::with_capacity(branch.outcomes.len());
+    for o in &branch.outcomes {
+        c += o.p * u[o.q_out];
+        let base = -(grid.flat(&o.cost) as isize);
+        match taps.iter_mut().find(|t| t.base == base) {
+            Some(t) => t.p += o.p,
+            None => taps.push(Tap { base, p: o.p }),
+        }
+    }
+    (taps, c)
+}
+
 /// One row `(l, q)`: the best module at every `r`, skip (module 0) first, a later
 /// module replacing the incumbent only if strictly better (lowest index wins ties).
 /// Works line by line along the innermost resource; on each line a module is
 /// admissible from `worst[inner]` on if the outer coordinates admit it.
 fn best_row<'a>(
     grid: &Grid,
-    next: &[f64],
+    next: Next<'_>,
     tol: f64,
     mut modules: impl Iterator<Item = &'a Branch>,
     row: &mut [f64],
@@ -216,13 +302,27 @@ fn best_row<'a>(
     let skip = modules.next().expect("skip is module 0");
     debug_assert!(skip.outcomes.len() == 1 && skip.outcomes[0].q_out == 0);
     let branches: Vec<&Branch> = modules.collect();
-    let all_taps: Vec<Vec<Tap>> = branches.iter().map(|b| taps(b, grid)).collect();
+    let (values, skip_c, all_taps): (&[f64], Option<f64>, Vec<(Vec<Tap>, f64)>) = match next {
+        Next::Rows(v) => (
+            v,
+            None,
+            branches.iter().map(|b| (taps(b, grid), 0.0)).collect(),
+        ),
+        Next::Separable(t) => (
+            t.g,
+            Some(t.u[0]),
+            branches
+                .iter()
+                .map(|b| separable_taps(b, grid, t.u))
+                .collect(),
+        ),
+    };
     let line = grid.dims.last().copied().unwrap_or(1);
     let inner = grid.dims.len() - 1;
     let mut mods: Vec<LineModule<'_>> = Vec::with_capacity(branches.len());
     for_each_line(grid, |point, start| {
         mods.clear();
-        for (b, t) in branches.iter().zip(&all_taps) {
+        for (b, (t, c)) in branches.iter().zip(&all_taps) {
             let w = &b.worst;
             let outer_ok = (0..inner).all(|k| w[k] <= point[k]);
             let lo = if outer_ok && !b.outcomes.is_empty() {
@@ -230,11 +330,12 @@ fn best_row<'a>(
             } else {
                 line
             };
-            mods.push(LineModule { taps: t, lo });
+            mods.push(LineModule { taps: t, lo, c: *c });
         }
         best_line(
-            next,
+            values,
             start,
+            skip_c,
             &mods,
             tol,
             &mut row[start..start + line],
