@@ -86,7 +86,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let svg = args.out.join("figure2.svg");
     plot::figure2_svg(&rows, &svg).context("drawing the Figure 2 plot")?;
     let unit1 = &rows[0];
-    let fraction = unit1.backups_per_s / peak.fma_per_s;
+    // The fraction of the FMA peak is what the kernels execute, not the model's
+    // outcome backups (the separable last level does fewer multiply-adds).
+    let fraction = unit1.fmas_per_s / peak.fma_per_s;
     let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
     let scale = if args.no_scaling {
         Vec::new()
@@ -98,7 +100,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         let out = serde_json::json!({
             "rows": rows,
             "unit1": { "seconds": unit1.seconds, "backups": unit1.backups,
-                        "backups_per_s": unit1.backups_per_s, "fraction_of_fma_peak": fraction },
+                        "backups_per_s": unit1.backups_per_s, "fmas": unit1.fmas,
+                        "fmas_per_s": unit1.fmas_per_s, "fraction_of_fma_peak": fraction },
             "machine": peak,
             "scaling": scale,
             "peak_rss_bytes": rss,
@@ -138,8 +141,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         );
     }
     println!(
-        "machine: {} cores x {} FMA units x {} f64 lanes ({}) x {:.2} GHz = {:.3e} FMA/s peak; unit 1 runs at {:.3e} backups/s = {:.1}% of it",
-        peak.cores, peak.fma_units, peak.lanes, peak.isa, peak.ghz, peak.fma_per_s, unit1.backups_per_s, fraction * 100.0
+        "machine: {} cores x {} FMA units x {} f64 lanes ({}) x {:.2} GHz = {:.3e} FMA/s peak; unit 1 runs at {:.3e} outcome backups/s, executing {:.3e} FMA/s = {:.1}% of the peak",
+        peak.cores, peak.fma_units, peak.lanes, peak.isa, peak.ghz, peak.fma_per_s, unit1.backups_per_s, unit1.fmas_per_s, fraction * 100.0
     );
     if !scale.is_empty() {
         println!("\nScaling (median of {}):", args.repeats.min(3));

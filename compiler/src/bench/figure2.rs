@@ -14,7 +14,9 @@ use serde::Serialize;
 use super::median_times;
 use crate::evaluate::evaluate_pru;
 use crate::pru::discretise;
-use crate::solve::{plan_backups, solve_plan, solve_plan_terminal, PolicyTable, RunPolicy};
+use crate::solve::{
+    plan_backups, plan_fmas, solve_plan, solve_plan_terminal, PolicyTable, RunPolicy,
+};
 
 pub const UNITS: [u64; 5] = [1, 10, 20, 40, 80];
 /// Extra units written as mission files for the mdptoolbox comparison.
@@ -173,8 +175,14 @@ pub struct SweepRow {
     /// `1 - V(coarse policy in the fine model) / V*(fine)` at the initial allocation.
     pub value_loss: f64,
     pub value: f64,
+    /// Outcome backups of the model (outcomes x admissible states: what an explicit
+    /// MDP solver does per transition).
     pub backups: u64,
     pub backups_per_s: f64,
+    /// Multiply-adds the kernels execute (fewer: the last level sums over distinct
+    /// costs, see `solve::plan_fmas`).
+    pub fmas: u64,
+    pub fmas_per_s: f64,
 }
 
 /// The sweep: each unit solved `repeats` times (median), its policy evaluated in the
@@ -192,7 +200,9 @@ pub fn sweep(repeats: usize) -> Vec<SweepRow> {
         let m = coarse_mission(&fine, u);
         let grid = Grid::new(&m);
         let (seconds, cpu_seconds, sol) = median_times(repeats, || solve_plan(&m, &grid));
-        let backups = plan_backups(&m, &discretise(&m, &grid), &grid);
+        let prus = discretise(&m, &grid);
+        let backups = plan_backups(&m, &prus, &grid);
+        let fmas = plan_fmas(&m, &prus, &grid);
         let lifted = lift_policy(&sol.policies[0], u, fine_grid.len());
         let value = evaluate_pru(&fine_prus[0], &fine_grid, &lifted, &fine_w)[r0];
         if u == 1 {
@@ -213,6 +223,8 @@ pub fn sweep(repeats: usize) -> Vec<SweepRow> {
             value,
             backups,
             backups_per_s: backups as f64 / seconds,
+            fmas,
+            fmas_per_s: fmas as f64 / seconds,
         });
     }
     rows

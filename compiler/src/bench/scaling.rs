@@ -9,7 +9,7 @@ use serde::Serialize;
 
 use super::{machine::peak_rss_bytes, median_times};
 use crate::pru::discretise;
-use crate::solve::{plan_backups, solve_plan_policy, solve_plan_runs};
+use crate::solve::{plan_backups, plan_fmas, solve_plan_policy, solve_plan_runs};
 
 #[derive(Debug, Clone, Serialize)]
 pub struct ScalingRow {
@@ -21,8 +21,12 @@ pub struct ScalingRow {
     /// CPU seconds (all threads) of the median run.
     pub cpu_seconds: f64,
     pub states: usize,
+    /// Outcome backups of the model and the kernels' multiply-adds (as
+    /// [`super::figure2::SweepRow`]).
     pub backups: u64,
     pub backups_per_s: f64,
+    pub fmas: u64,
+    pub fmas_per_s: f64,
     /// Peak RSS of the whole process after this row (monotone over the run; the
     /// solves keep only live value arrays and hold policies as runs, like `rover solve`).
     pub peak_rss_bytes: u64,
@@ -120,7 +124,9 @@ fn measure(case: &str, m: &Mission, repeats: usize) -> ScalingRow {
             .map(|s| s.states)
             .unwrap_or_else(|| solve_plan_policy(m, &grid).states)
     });
-    let backups = plan_backups(m, &discretise(m, &grid), &grid);
+    let prus = discretise(m, &grid);
+    let backups = plan_backups(m, &prus, &grid);
+    let fmas = plan_fmas(m, &prus, &grid);
     ScalingRow {
         case: case.into(),
         activities: m.plan.len(),
@@ -131,6 +137,8 @@ fn measure(case: &str, m: &Mission, repeats: usize) -> ScalingRow {
         states,
         backups,
         backups_per_s: backups as f64 / seconds,
+        fmas,
+        fmas_per_s: fmas as f64 / seconds,
         peak_rss_bytes: peak_rss_bytes(),
     }
 }

@@ -1,6 +1,7 @@
-//! How much work a solve does: outcome backups (one multiply-add of a probability and
-//! a next-level value per outcome and state), counted from the PRU and the grid
-//! exactly as the kernels visit them.
+//! How much work a solve does: outcome backups (one probability times a next-level
+//! value per outcome and state: the work of the model, what an explicit MDP solver
+//! does per transition), and the multiply-adds the kernels execute, which are fewer
+//! because the last level of a PRU sums over distinct costs (`solve::single`).
 
 use rover_model::{Grid, Mission};
 
@@ -25,6 +26,46 @@ pub fn pru_backups(pru: &Pru, grid: &Grid) -> u64 {
         }
     }
     total
+}
+
+/// Multiply-adds the kernels execute for one PRU solve of a plan position: as
+/// [`pru_backups`], except that the last level sums over the distinct costs of a
+/// branch instead of its outcomes (the separable terminal of `solve::single`).
+pub fn pru_fmas(pru: &Pru, grid: &Grid) -> u64 {
+    let last = pru.levels.len().saturating_sub(1);
+    let mut total = 0u64;
+    for (l, level) in pru.levels.iter().enumerate() {
+        for q in (0..pru.qualities).filter(|&q| pru.reachable[l][q]) {
+            for m in level.modules.iter().skip(1) {
+                let b = &m.branches[q];
+                let admissible: u64 = grid
+                    .dims
+                    .iter()
+                    .zip(&b.worst)
+                    .map(|(&d, &w)| d.saturating_sub(w) as u64)
+                    .product();
+                let taps = if l == last {
+                    let mut costs: Vec<&[usize]> = b.outcomes.iter().map(|o| &o.cost[..]).collect();
+                    costs.sort_unstable();
+                    costs.dedup();
+                    costs.len()
+                } else {
+                    b.outcomes.len()
+                };
+                total += taps as u64 * admissible;
+            }
+        }
+    }
+    total
+}
+
+/// Multiply-adds of a whole plan solve ([`pru_fmas`]).
+pub fn plan_fmas(mission: &Mission, prus: &[Pru], grid: &Grid) -> u64 {
+    mission
+        .plan
+        .iter()
+        .map(|e| pru_fmas(&prus[e.activity], grid))
+        .sum()
 }
 
 /// Backups of a whole plan solve.

@@ -14,7 +14,7 @@ mod runs;
 mod single;
 
 pub use boxes::{for_each_line, for_each_segment, Segment};
-pub use count::{plan_backups, pru_backups};
+pub use count::{plan_backups, plan_fmas, pru_backups, pru_fmas};
 pub use kernel::{accumulate_outcomes, best_line, isa_lanes, isa_name, LineModule, Tap};
 pub use plan::{
     solve_plan, solve_plan_policy, solve_plan_runs, solve_plan_with, solve_position,

@@ -74,7 +74,7 @@ pub fn solve_plan_policy(mission: &Mission, grid: &Grid) -> PlanPolicy {
         grid,
         &mut value0,
         |_, _| {},
-        |p| policies.push(p),
+        |p, _| policies.push(p),
     );
     policies.reverse();
     PlanPolicy {
@@ -100,7 +100,11 @@ pub fn solve_plan_runs(mission: &Mission, grid: &Grid) -> Option<PlanRuns> {
         grid,
         &mut value0,
         |_, _| {},
-        |p| match RunPolicy::from_table(&p) {
+        // Unreachable rows were never written (nor their pages touched): each is one
+        // skip run without reading it.
+        |p, pru| match RunPolicy::from_table_known(&p, |k| {
+            !pru.reachable[k / pru.qualities][k % pru.qualities]
+        }) {
             Some(r) => policies.push(r),
             None => fits = false,
         },
@@ -178,7 +182,7 @@ pub fn solve_plan_with(mission: &Mission, prus: &[Pru], grid: &Grid) -> PlanSolu
         grid,
         &mut value0,
         |i, v| v_star[i] = v.to_vec(),
-        |p| policies.push(p),
+        |p, _| policies.push(p),
     );
     policies.reverse();
     PlanSolution {
@@ -199,7 +203,7 @@ fn backward_plan(
     grid: &Grid,
     value: &mut Vec<f64>,
     mut keep: impl FnMut(usize, &[f64]),
-    mut store: impl FnMut(PolicyTable),
+    mut store: impl FnMut(PolicyTable, &Pru),
 ) -> usize {
     let n = mission.plan.len();
     let states = grid.len();
@@ -220,7 +224,10 @@ fn backward_plan(
         u.clear();
         u.extend(pru.reward.iter().map(|r| entry.weight * r));
         let w = Separable { u: &u, g: &g };
-        store(solve_pru_separable_in(pru, grid, w, tol, &mut ws, value));
+        store(
+            solve_pru_separable_in(pru, grid, w, tol, &mut ws, value),
+            pru,
+        );
         solved += pru.reachable[..pru.level_count()]
             .iter()
             .map(|r| r.iter().filter(|&&x| x).count())
