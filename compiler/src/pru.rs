@@ -13,7 +13,9 @@
 //! - rows with `p == 0` are dropped from the outcome list but still count for the
 //!   worst case, because admission is "every applicable row fits" (DESIGN section 2).
 
-use rover_model::{Grid, Mission};
+use rayon::prelude::*;
+use rover_model::mission::{Module, Outcome};
+use rover_model::{Grid, Mission, MAX_RESOURCES};
 
 /// One outcome of a module for one input quality, in grid units.
 #[derive(Debug, Clone, PartialEq)]
@@ -93,6 +95,10 @@ pub fn discretise(mission: &Mission, grid: &Grid) -> Vec<Pru> {
         .collect()
 }
 
+/// Below this many outcome rows in an activity type its modules are discretised on
+/// the calling thread: handing them to rayon costs more than it saves.
+const PARALLEL_ROWS: usize = 4096;
+
 fn discretise_activity(mission: &Mission, grid: &Grid, a: usize) -> Pru {
     let act = &mission.activities[a];
     let nq = mission.quality_levels;
@@ -111,49 +117,24 @@ fn discretise_activity(mission: &Mission, grid: &Grid, a: usize) -> Pru {
             })
             .collect(),
     };
+    // Modules are independent: discretise them all (over every level) in one batch,
+    // on both cores for the big generated files (issue 3), then deal them back out.
+    let all: Vec<&Module> = act.levels.iter().flat_map(|l| &l.modules).collect();
+    let rows: usize = all.iter().map(|m| m.outcomes.len()).sum();
+    let one = |m: &&Module| discretise_module(m, grid, nq);
+    let done: Vec<PruModule> = if rows >= PARALLEL_ROWS {
+        all.par_iter().map(one).collect()
+    } else {
+        all.iter().map(one).collect()
+    };
+    let mut done = done.into_iter();
     let levels: Vec<PruLevel> = act
         .levels
         .iter()
         .map(|level| {
-            let mut modules = vec![skip.clone()];
-            for m in &level.modules {
-                // Walk each row once over its input range (not every row per input).
-                let mut branches: Vec<Branch> = (0..nq)
-                    .map(|_| Branch {
-                        outcomes: Vec::new(),
-                        worst: vec![0; nres],
-                    })
-                    .collect();
-                for row in &m.outcomes {
-                    let cost = grid.cost(&row.use_);
-                    let offset = grid.flat(&cost);
-                    for b in &mut branches[row.from.lo..=row.from.hi.min(nq - 1)] {
-                        for (w, c) in b.worst.iter_mut().zip(&cost) {
-                            *w = (*w).max(*c);
-                        }
-                        if row.p <= 0.0 {
-                            continue;
-                        }
-                        match b
-                            .outcomes
-                            .iter_mut()
-                            .find(|o| o.q_out == row.q && o.offset == offset && o.cost == cost)
-                        {
-                            Some(o) => o.p += row.p,
-                            None => b.outcomes.push(PruOutcome {
-                                q_out: row.q,
-                                p: row.p,
-                                offset,
-                                cost: cost.clone(),
-                            }),
-                        }
-                    }
-                }
-                modules.push(PruModule {
-                    name: m.name.clone(),
-                    branches,
-                });
-            }
+            let mut modules = Vec::with_capacity(level.modules.len() + 1);
+            modules.push(skip.clone());
+            modules.extend(done.by_ref().take(level.modules.len()));
             PruLevel { modules }
         })
         .collect();
@@ -164,6 +145,62 @@ fn discretise_activity(mission: &Mission, grid: &Grid, a: usize) -> Pru {
         reward: act.reward.clone(),
         levels,
         reachable,
+    }
+}
+
+/// One declared module: each row is walked once over its input range (not every row
+/// per input quality), and each branch's outcome list is allocated once at its final
+/// size bound (the rows with `p > 0` that apply to it), so nothing is regrown.
+fn discretise_module(m: &Module, grid: &Grid, nq: usize) -> PruModule {
+    let nres = grid.dims.len();
+    let inputs = |row: &Outcome| row.from.lo..=row.from.hi.min(nq - 1);
+    let mut bound = vec![0usize; nq];
+    for row in m.outcomes.iter().filter(|r| r.p > 0.0) {
+        for n in &mut bound[inputs(row)] {
+            *n += 1;
+        }
+    }
+    let mut branches: Vec<Branch> = bound
+        .iter()
+        .map(|&n| Branch {
+            outcomes: Vec::with_capacity(n),
+            worst: vec![0; nres],
+        })
+        .collect();
+    let mut cost = [0usize; MAX_RESOURCES];
+    for row in &m.outcomes {
+        // `ceil(use/step)` as `Grid::cost`, without a Vec per row.
+        for ((c, &u), &s) in cost.iter_mut().zip(&row.use_).zip(&grid.steps) {
+            *c = u.div_ceil(s) as usize;
+        }
+        let cost = &cost[..nres];
+        let offset = grid.flat(cost);
+        for b in &mut branches[inputs(row)] {
+            for (w, c) in b.worst.iter_mut().zip(cost) {
+                *w = (*w).max(*c);
+            }
+            // `p == 0` rows count for the worst case only (see the module comment).
+            if row.p <= 0.0 {
+                continue;
+            }
+            match b
+                .outcomes
+                .iter_mut()
+                .find(|o| o.q_out == row.q && o.offset == offset && o.cost == cost)
+            {
+                Some(o) => o.p += row.p,
+                None => b.outcomes.push(PruOutcome {
+                    q_out: row.q,
+                    p: row.p,
+                    offset,
+                    cost: cost.to_vec(),
+                }),
+            }
+        }
+    }
+    PruModule {
+        name: m.name.clone(),
+        branches,
     }
 }
 

@@ -6,8 +6,11 @@
 
 use std::path::{Path, PathBuf};
 
+use std::fmt::Write;
+
 use rover_model::mission::{
-    parse_extended_str, parse_extended_str_full, parse_str, parse_str_fast, parse_str_full,
+    load, parse_extended_str, parse_extended_str_full, parse_str, parse_str_fast,
+    parse_str_fast_chunked, parse_str_full,
 };
 
 fn toml_files(dir: &str) -> Vec<PathBuf> {
@@ -25,6 +28,14 @@ fn toml_files(dir: &str) -> Vec<PathBuf> {
 fn agree(text: &str, origin: &str) -> bool {
     let full = parse_str_full(text, origin);
     let fast = parse_str_fast(text, origin);
+    // Cutting the text at module headers (fast/split.rs) never changes the result.
+    for chunks in [2, 3, 7, 1000] {
+        assert_eq!(
+            parse_str_fast_chunked(text, origin, chunks),
+            fast,
+            "{origin}: {chunks} chunks"
+        );
+    }
     if let Some(f) = &fast {
         let m = full.as_ref().unwrap_or_else(|e| {
             panic!("{origin}: fast path accepted what the full loader refuses: {e}")
@@ -101,6 +112,96 @@ weight = 2.0
 [[plan]]
 activity = "pic"
 "#;
+
+/// BASE with more modules, levels and activity types, and entries of every kind after
+/// the modules, so that cuts at module headers fall everywhere.
+fn many_modules() -> String {
+    let module = |name: &str| {
+        format!(
+            "\n[[activity.level.module]]\nname = \"{name}\"\noutcomes = [\n  \
+             {{ from = [0, 1], q = 1, p = 0.5, use = [20] }},\n  \
+             {{ from = [0, 1], q = 2, p = 0.5, use = [30] }},\n  \
+             {{ from = 2, q = 2, p = 1, use = [10] }},\n]\n"
+        )
+    };
+    let mut text = BASE.replacen("\n[[plan]]", &format!("{}\n[[plan]]", module("m2")), 1);
+    text.push_str(&module("m3"));
+    text.push_str("\n[[activity.level]]\nname = \"again\"\n");
+    text.push_str(&module("m1"));
+    text.push_str(&module("m2"));
+    text.push_str("\n[[resource]]\nname = \"energy\"\ninitial = 5\n");
+    text.push_str("\n[[activity]]\nname = \"other\"\nreward = [0, 1, 2]\n");
+    text.push_str("[[activity.level]]\n");
+    text.push_str(&module("a"));
+    text.push_str("\n[[plan]]\nactivity = \"other\"\n");
+    text.push_str(&module("b"));
+    text
+}
+
+#[test]
+fn cut_texts_agree() {
+    let text = many_modules();
+    // Two resources: the rows need two `use` amounts.
+    let two = text
+        .replace("use = [20]", "use = [20, 1]")
+        .replace("use = [30]", "use = [30, 0]")
+        .replace("use = [10]", "use = [10, 2]");
+    assert!(agree(&two, "many.toml"), "{two}");
+    // One resource: the fast path gives up on the rows, cut or not.
+    assert!(!agree(&text, "many.toml"));
+    for variant in [
+        two.replace(
+            "[[activity.level]]\nname = \"again\"",
+            "[[activity.level]]\nname = \"shoot\"",
+        ),
+        two.replace("name = \"m3\"", "name = \"m\""),
+        two.replace("name = \"m3\"\n", "name = \"m3\"\nname = \"x\"\n"),
+        two.replace(
+            "\n[[activity.level.module]]\nname = \"m3\"",
+            "\n  [[activity.level.module]]\nname = \"m3\"",
+        ),
+        two.replace(
+            "outcomes = [\n  {",
+            "outcomes = [\n[[activity.level.module]]\n  {",
+        ),
+    ] {
+        agree(&variant, "variant.toml");
+    }
+}
+
+/// A generated file above the size from which the loader cuts it by default, through
+/// `parse_str` and through `load` (the file is mapped, not read).
+#[test]
+fn big_generated_file_agrees() {
+    let mut text = String::from("name = \"big\"\nquality_levels = 11\n\n[[resource]]\nname = \"time\"\ninitial = 5000\nstep = 3\n\n[[activity]]\nname = \"t\"\nreward = [0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0]\n");
+    for level in 0..3 {
+        writeln!(text, "\n[[activity.level]]\nname = \"l{level}\"").unwrap();
+        for module in 0..5 {
+            writeln!(
+                text,
+                "\n[[activity.level.module]]\nname = \"m{module}\"\noutcomes = ["
+            )
+            .unwrap();
+            for q in 0..11 {
+                for k in 0..200u64 {
+                    let use_ = 7 * k + 13 * module + q;
+                    writeln!(text, "  {{ from = [{q}, {q}], q = {}, p = 0.005000000000000001, use = [{use_}] }},", (q + k) % 11).unwrap();
+                }
+            }
+            text.push_str("]\n");
+        }
+    }
+    text.push_str("\n[[plan]]\nactivity = \"t\"\n");
+    assert!(text.len() > 1 << 20, "{} bytes", text.len());
+    // Each input quality's 200 rows sum to 1 within the tolerance.
+    let took = agree(&text, "big.toml");
+    let path = std::env::temp_dir().join(format!("mission_fast_big_{}.toml", std::process::id()));
+    std::fs::write(&path, &text).unwrap();
+    let loaded = load(&path);
+    std::fs::remove_file(&path).unwrap();
+    assert_eq!(loaded.unwrap(), parse_str_full(&text, "big.toml").unwrap());
+    assert!(took, "the big file fell back to the full loader");
+}
 
 /// Variants of a small file: the plain ones must take the fast path and agree; the
 /// others must fall back to the full loader (same result either way).

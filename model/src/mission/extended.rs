@@ -3,8 +3,9 @@
 use std::path::Path;
 
 use super::error::MissionError;
-use super::parse::{document, parse_doc, read_text};
+use super::parse::{document, parse_doc};
 use super::reader::Reader;
+use super::source::Source;
 use super::Mission;
 use crate::ext::{parse::read, Extensions};
 
@@ -12,8 +13,14 @@ use crate::ext::{parse::read, Extensions};
 /// file the extensions are [`Extensions::none`] and the mission is what [`super::load`]
 /// gives.
 pub fn load_extended(path: &Path) -> Result<(Mission, Extensions), MissionError> {
-    let (text, origin) = read_text(path)?;
-    parse_extended_str(&text, &origin)
+    let origin = path.display().to_string();
+    let source = Source::open(path, &origin)?;
+    // As `parse_extended_str`, with the fast path on the file's bytes (mapped).
+    if let Some(m) = super::fast::parse_bytes(source.bytes(), &origin) {
+        let ext = Extensions::none(&m);
+        return Ok((m, ext));
+    }
+    parse_extended_str_full(&source.into_text(&origin)?, &origin)
 }
 
 /// [`load_extended`] on text; `origin` names it in errors.

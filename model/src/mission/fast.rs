@@ -29,59 +29,71 @@ use super::{
 /// Parse and validate `text` if it is plain and valid; `None` means "ask the full
 /// loader" (which then either accepts the same mission or reports the problems).
 pub(crate) fn parse(text: &str, origin: &str) -> Option<Mission> {
-    let raw = Scanner::new(text).document()?;
+    parse_bytes(text.as_bytes(), origin)
+}
+
+/// [`parse`] on the raw bytes of a file (possibly a mapping, see `source.rs`): the
+/// scanner accepts only ASCII outside strings and comments, and checks that those are
+/// UTF-8, so it accepts exactly when the full loader would get valid UTF-8 text. It
+/// never makes a `str` in place: strings and numbers are copied first.
+pub(crate) fn parse_bytes(b: &[u8], origin: &str) -> Option<Mission> {
+    let raw = split::document(b)?;
     build(raw, origin)
 }
+
+/// [`parse`] with the text cut into (at most) `chunks` chunks whatever its size (for
+/// tests: the cut must never change the result).
+pub(crate) fn parse_chunked(text: &str, origin: &str, chunks: usize) -> Option<Mission> {
+    let raw = split::document_in(text.as_bytes(), chunks)?;
+    build(raw, origin)
+}
+
+mod split;
 
 /// Give up: the full loader decides.
 type Fast<T> = Option<T>;
 
 #[derive(Default)]
-struct RawMission<'a> {
-    name: Option<&'a str>,
+struct RawMission {
+    name: Option<String>,
     quality_levels: Option<i64>,
-    resources: Vec<RawResource<'a>>,
-    activities: Vec<RawActivity<'a>>,
-    plan: Vec<RawPlan<'a>>,
+    resources: Vec<RawResource>,
+    activities: Vec<RawActivity>,
+    plan: Vec<RawPlan>,
 }
 
 #[derive(Default)]
-struct RawResource<'a> {
-    name: Option<&'a str>,
-    unit: Option<&'a str>,
+struct RawResource {
+    name: Option<String>,
+    unit: Option<String>,
     initial: Option<u64>,
     step: Option<u64>,
 }
 
 #[derive(Default)]
-struct RawActivity<'a> {
-    name: Option<&'a str>,
+struct RawActivity {
+    name: Option<String>,
     reward: Option<Vec<f64>>,
-    levels: Vec<RawLevel<'a>>,
+    levels: Vec<RawLevel>,
 }
 
 #[derive(Default)]
-struct RawLevel<'a> {
-    name: Option<&'a str>,
-    modules: Vec<RawModule<'a>>,
+struct RawLevel {
+    name: Option<String>,
+    modules: Vec<RawModule>,
 }
 
 #[derive(Default)]
-struct RawModule<'a> {
-    name: Option<&'a str>,
-    outcomes: Option<Vec<RawRow>>,
-}
-
-struct RawRow {
-    from: Option<(u64, u64)>,
-    q: u64,
-    p: f64,
-    use_: Vec<u64>,
+struct RawModule {
+    name: Option<String>,
+    /// Rows already range-checked against `quality_levels` (their `use` length is
+    /// checked in [`module`], as resources may be declared after activities).
+    outcomes: Option<Vec<Outcome>>,
 }
 
 #[derive(Default)]
-struct RawPlan<'a> {
-    activity: Option<&'a str>,
+struct RawPlan {
+    activity: Option<String>,
     weight: Option<f64>,
 }
 
@@ -104,9 +116,11 @@ enum Number {
 }
 
 struct Scanner<'a> {
-    text: &'a str,
     b: &'a [u8],
     i: usize,
+    /// Rows of the module being read, reused from module to module so that each
+    /// module's rows end up in one exactly sized allocation (no growth copies).
+    rows: Vec<Outcome>,
 }
 
 /// Set `slot` once; a key given twice is a TOML error (the full loader reports it).
@@ -134,11 +148,11 @@ fn float(n: Number) -> Fast<f64> {
 }
 
 impl<'a> Scanner<'a> {
-    fn new(text: &'a str) -> Scanner<'a> {
+    fn new(b: &'a [u8]) -> Scanner<'a> {
         Scanner {
-            text,
-            b: text.as_bytes(),
+            b,
             i: 0,
+            rows: Vec::new(),
         }
     }
 
@@ -153,18 +167,24 @@ impl<'a> Scanner<'a> {
     }
 
     /// A comment to the end of the line (not the newline); only tab and printable
-    /// characters are allowed in it.
+    /// characters are allowed in it, and it must be UTF-8.
     fn comment(&mut self) -> Fast<()> {
         debug_assert_eq!(self.peek(), Some(b'#'));
         self.i += 1;
+        let start = self.i;
+        let mut ascii = true;
         while let Some(c) = self.peek() {
             match c {
                 b'\n' | b'\r' => break,
                 b'\t' => {}
                 0..=0x1f | 0x7f => return None,
+                0x80.. => ascii = false,
                 _ => {}
             }
             self.i += 1;
+        }
+        if !ascii {
+            std::str::from_utf8(&self.b[start..self.i]).ok()?;
         }
         Some(())
     }
@@ -208,13 +228,14 @@ impl<'a> Scanner<'a> {
         }
     }
 
-    fn document(mut self) -> Fast<RawMission<'a>> {
-        let mut m = RawMission::default();
-        let mut table = Table::Root;
+    /// Statements into `m` until the end of the text or, with `root_only`, until the
+    /// first header (left unread), the current table being `table`.
+    fn statements(&mut self, m: &mut RawMission, mut table: Table, root_only: bool) -> Fast<()> {
         loop {
             self.skip_spaces();
             match self.peek() {
-                None => return Some(m),
+                None => return Some(()),
+                Some(b'[') if root_only => return Some(()),
                 Some(b'#') => {
                     self.comment()?;
                     self.newline()?;
@@ -223,11 +244,11 @@ impl<'a> Scanner<'a> {
                     self.newline()?;
                 }
                 Some(b'[') => {
-                    table = self.header(&mut m)?;
+                    table = self.header(m)?;
                     self.end_of_line()?;
                 }
                 Some(_) => {
-                    self.key_value(&mut m, table)?;
+                    self.key_value(m, table)?;
                     self.end_of_line()?;
                 }
             }
@@ -235,7 +256,7 @@ impl<'a> Scanner<'a> {
     }
 
     /// One of the five array-of-tables headers, written tightly; it opens a new entry.
-    fn header(&mut self, m: &mut RawMission<'a>) -> Fast<Table> {
+    fn header(&mut self, m: &mut RawMission) -> Fast<Table> {
         let rest = &self.b[self.i..];
         let headers: [(&[u8], Table); 5] = [
             (b"[[resource]]", Table::Resource),
@@ -264,8 +285,8 @@ impl<'a> Scanner<'a> {
         Some(table)
     }
 
-    /// A bare key followed by `=`.
-    fn key(&mut self) -> Fast<&'a str> {
+    /// A bare key followed by `=` (ASCII by construction).
+    fn key(&mut self) -> Fast<&'a [u8]> {
         let start = self.i;
         while matches!(
             self.peek(),
@@ -276,7 +297,7 @@ impl<'a> Scanner<'a> {
         if self.i == start {
             return None;
         }
-        let key = &self.text[start..self.i];
+        let key = &self.b[start..self.i];
         self.skip_spaces();
         if self.peek() != Some(b'=') {
             return None;
@@ -286,29 +307,29 @@ impl<'a> Scanner<'a> {
         Some(key)
     }
 
-    fn key_value(&mut self, m: &mut RawMission<'a>, table: Table) -> Fast<()> {
+    fn key_value(&mut self, m: &mut RawMission, table: Table) -> Fast<()> {
         let key = self.key()?;
         match (table, key) {
-            (Table::Root, "name") => set(&mut m.name, self.string()?),
-            (Table::Root, "quality_levels") => match self.number()? {
+            (Table::Root, b"name") => set(&mut m.name, self.string()?),
+            (Table::Root, b"quality_levels") => match self.number()? {
                 Number::Int(q) => set(&mut m.quality_levels, q),
                 Number::Float(_) => None,
             },
             (Table::Resource, _) => {
                 let r = m.resources.last_mut()?;
                 match key {
-                    "name" => set(&mut r.name, self.string()?),
-                    "unit" => set(&mut r.unit, self.string()?),
-                    "initial" => set(&mut r.initial, uint(self.number()?)?),
-                    "step" => set(&mut r.step, uint(self.number()?)?),
+                    b"name" => set(&mut r.name, self.string()?),
+                    b"unit" => set(&mut r.unit, self.string()?),
+                    b"initial" => set(&mut r.initial, uint(self.number()?)?),
+                    b"step" => set(&mut r.step, uint(self.number()?)?),
                     _ => None,
                 }
             }
             (Table::Activity, _) => {
                 let a = m.activities.last_mut()?;
                 match key {
-                    "name" => set(&mut a.name, self.string()?),
-                    "reward" => {
+                    b"name" => set(&mut a.name, self.string()?),
+                    b"reward" => {
                         let mut out = Vec::new();
                         self.array(true, |s| {
                             out.push(float(s.number()?)?);
@@ -319,11 +340,14 @@ impl<'a> Scanner<'a> {
                     _ => None,
                 }
             }
-            (Table::Level, "name") => {
+            (Table::Level, b"name") => {
                 let l = m.activities.last_mut()?.levels.last_mut()?;
                 set(&mut l.name, self.string()?)
             }
             (Table::Module, _) => {
+                // Root keys come before every header, so `quality_levels` is known by
+                // now if the file has it (without it the file is refused anyway).
+                let ql = usize::try_from(m.quality_levels?).ok()?;
                 let md = m
                     .activities
                     .last_mut()?
@@ -332,14 +356,17 @@ impl<'a> Scanner<'a> {
                     .modules
                     .last_mut()?;
                 match key {
-                    "name" => set(&mut md.name, self.string()?),
-                    "outcomes" => {
-                        let mut rows = Vec::new();
+                    b"name" => set(&mut md.name, self.string()?),
+                    b"outcomes" => {
+                        let mut rows = std::mem::take(&mut self.rows);
+                        rows.clear();
                         self.array(true, |s| {
-                            rows.push(s.row()?);
+                            rows.push(s.row(ql)?);
                             Some(())
                         })?;
-                        set(&mut md.outcomes, rows)
+                        let exact: Vec<Outcome> = rows.drain(..).collect();
+                        self.rows = rows;
+                        set(&mut md.outcomes, exact)
                     }
                     _ => None,
                 }
@@ -347,8 +374,8 @@ impl<'a> Scanner<'a> {
             (Table::Plan, _) => {
                 let p = m.plan.last_mut()?;
                 match key {
-                    "activity" => set(&mut p.activity, self.string()?),
-                    "weight" => set(&mut p.weight, float(self.number()?)?),
+                    b"activity" => set(&mut p.activity, self.string()?),
+                    b"weight" => set(&mut p.weight, float(self.number()?)?),
                     _ => None,
                 }
             }
@@ -356,8 +383,9 @@ impl<'a> Scanner<'a> {
         }
     }
 
-    /// A basic string without escapes (anything else: the full loader).
-    fn string(&mut self) -> Fast<&'a str> {
+    /// A basic string without escapes (anything else: the full loader), copied out
+    /// and then checked to be UTF-8.
+    fn string(&mut self) -> Fast<String> {
         if self.peek() != Some(b'"') || self.b[self.i..].starts_with(b"\"\"\"") {
             return None;
         }
@@ -370,7 +398,7 @@ impl<'a> Scanner<'a> {
                 _ => self.i += 1,
             }
         }
-        let s = &self.text[start..self.i];
+        let s = String::from_utf8(self.b[start..self.i].to_vec()).ok()?;
         self.i += 1;
         Some(s)
     }
@@ -427,7 +455,7 @@ impl<'a> Scanner<'a> {
             Some(_) => return None,
         }
         if is_float {
-            self.text[start..self.i].parse().ok().map(Number::Float)
+            float_text(&self.b[start..self.i]).map(Number::Float)
         } else {
             // Out of i64 range is a TOML error.
             let m = magnitude?;
@@ -487,8 +515,9 @@ impl<'a> Scanner<'a> {
         Some(out)
     }
 
-    /// One outcome row `{ from = .., q = .., p = .., use = [..] }` on one line.
-    fn row(&mut self) -> Fast<RawRow> {
+    /// One outcome row `{ from = .., q = .., p = .., use = [..] }` on one line, with
+    /// its qualities and probability checked (`ql` quality levels).
+    fn row(&mut self, ql: usize) -> Fast<Outcome> {
         if self.peek() != Some(b'{') {
             return None;
         }
@@ -497,7 +526,7 @@ impl<'a> Scanner<'a> {
         loop {
             self.skip_spaces();
             match self.key()? {
-                "from" => {
+                b"from" => {
                     let range = if self.peek() == Some(b'[') {
                         // Exactly two bounds, without a Vec per row.
                         let (mut bounds, mut n) = ([0u64; 2], 0);
@@ -513,9 +542,9 @@ impl<'a> Scanner<'a> {
                     };
                     set(&mut from, range)?;
                 }
-                "q" => set(&mut q, uint(self.number()?)?)?,
-                "p" => set(&mut p, float(self.number()?)?)?,
-                "use" => set(&mut use_, self.uints()?)?,
+                b"q" => set(&mut q, uint(self.number()?)?)?,
+                b"p" => set(&mut p, float(self.number()?)?)?,
+                b"use" => set(&mut use_, self.uints()?)?,
                 _ => return None,
             }
             self.skip_spaces();
@@ -528,18 +557,34 @@ impl<'a> Scanner<'a> {
                 _ => return None,
             }
         }
-        Some(RawRow {
-            from,
-            q: q?,
-            p: p?,
+        let ql64 = ql as u64;
+        let (lo, hi) = from.unwrap_or((0, ql64 - 1));
+        let (q, p) = (q?, p?);
+        let ok = lo <= hi && hi < ql64 && q < ql64 && (0.0..=1.0).contains(&p);
+        ok.then_some(Outcome {
+            from: QualityRange {
+                lo: lo as usize,
+                hi: hi as usize,
+            },
+            q: q as usize,
+            p,
             use_: use_?,
         })
     }
 }
 
+/// The float written as `text` (already scanned: sign, digits, `.`, exponent), by
+/// `str::parse` as `toml_edit` does, on a copy so that the `str` is surely valid.
+fn float_text(text: &[u8]) -> Fast<f64> {
+    let mut buf = [0u8; 64];
+    let copy = buf.get_mut(..text.len())?;
+    copy.copy_from_slice(text);
+    std::str::from_utf8(copy).ok()?.parse().ok()
+}
+
 /// A given name must not be blank.
-fn given_name(n: &str) -> Fast<String> {
-    (!n.trim().is_empty()).then(|| n.to_string())
+fn given_name(n: String) -> Fast<String> {
+    (!n.trim().is_empty()).then_some(n)
 }
 
 fn unique(names: impl Iterator<Item = impl AsRef<str>>) -> Fast<()> {
@@ -549,9 +594,9 @@ fn unique(names: impl Iterator<Item = impl AsRef<str>>) -> Fast<()> {
 }
 
 /// The rules of [`super::parse`], on the raw entries; `None` if any is broken.
-fn build(raw: RawMission<'_>, origin: &str) -> Fast<Mission> {
+fn build(raw: RawMission, origin: &str) -> Fast<Mission> {
     let name = match raw.name {
-        Some(n) => n.to_string(),
+        Some(n) => n,
         None => Path::new(origin)
             .file_stem()
             .map(|s| s.to_string_lossy().into_owned())
@@ -566,13 +611,13 @@ fn build(raw: RawMission<'_>, origin: &str) -> Fast<Mission> {
     }
     let resources = raw
         .resources
-        .iter()
+        .into_iter()
         .map(|r| {
             let step = r.step.unwrap_or(1);
             (step >= 1).then_some(())?;
             Some(Resource {
                 name: given_name(r.name?)?,
-                unit: r.unit.unwrap_or_default().to_string(),
+                unit: r.unit.unwrap_or_default(),
                 initial: r.initial?,
                 step,
             })
@@ -599,7 +644,7 @@ fn build(raw: RawMission<'_>, origin: &str) -> Fast<Mission> {
         .plan
         .iter()
         .map(|p| {
-            let want = p.activity?;
+            let want = p.activity.as_deref()?;
             let activity = activities.iter().position(|a| a.name == want)?;
             let weight = p.weight.unwrap_or(1.0);
             (weight >= 0.0).then_some(PlanEntry { activity, weight })
@@ -615,7 +660,7 @@ fn build(raw: RawMission<'_>, origin: &str) -> Fast<Mission> {
     })
 }
 
-fn activity(a: RawActivity<'_>, ql: usize, n_resources: usize) -> Fast<ActivityType> {
+fn activity(a: RawActivity, ql: usize, n_resources: usize) -> Fast<ActivityType> {
     let reward = a.reward?;
     if reward.len() != ql || a.levels.is_empty() {
         return None;
@@ -653,38 +698,17 @@ fn activity(a: RawActivity<'_>, ql: usize, n_resources: usize) -> Fast<ActivityT
     })
 }
 
-fn module(md: RawModule<'_>, j: usize, ql: usize, n_resources: usize) -> Fast<Module> {
+fn module(md: RawModule, j: usize, ql: usize, n_resources: usize) -> Fast<Module> {
     let mname = match md.name {
         Some(n) => given_name(n)?,
         None => format!("module {}", j + 1),
     };
-    let rows = md.outcomes?;
-    if rows.is_empty() {
-        return None;
-    }
-    let outcomes = rows
-        .into_iter()
-        .map(|r| {
-            let (lo, hi) = r.from.unwrap_or((0, ql as u64 - 1));
-            let ok = lo <= hi
-                && hi < ql as u64
-                && r.q < ql as u64
-                && (0.0..=1.0).contains(&r.p)
-                && r.use_.len() == n_resources;
-            ok.then_some(Outcome {
-                from: QualityRange {
-                    lo: lo as usize,
-                    hi: hi as usize,
-                },
-                q: r.q as usize,
-                p: r.p,
-                use_: r.use_,
-            })
-        })
-        .collect::<Option<Vec<_>>>()?;
-    let sums: Vec<(QualityRange, f64)> = outcomes.iter().map(|o| (o.from, o.p)).collect();
-    validate::coverage(&sums, ql).is_empty().then_some(Module {
-        name: mname,
-        outcomes,
-    })
+    let outcomes = md.outcomes?;
+    let ok = !outcomes.is_empty() && outcomes.iter().all(|o| o.use_.len() == n_resources);
+    (ok && validate::coverage(outcomes.iter().map(|o| (o.from, o.p)), ql).is_empty()).then_some(
+        Module {
+            name: mname,
+            outcomes,
+        },
+    )
 }

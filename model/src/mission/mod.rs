@@ -139,6 +139,7 @@ mod hash;
 pub(crate) mod parse;
 mod plan;
 pub(crate) mod reader;
+mod source;
 pub mod validate;
 
 pub use error::{MissionError, Problem};
@@ -150,6 +151,13 @@ pub use parse::{load, parse_str, parse_str_full};
 #[doc(hidden)]
 pub fn parse_str_fast(text: &str, origin: &str) -> Option<Mission> {
     fast::parse(text, origin)
+}
+
+/// [`parse_str_fast`] with the text cut into at most `chunks` chunks read in parallel,
+/// whatever its size (big files are cut by default; for tests).
+#[doc(hidden)]
+pub fn parse_str_fast_chunked(text: &str, origin: &str, chunks: usize) -> Option<Mission> {
+    fast::parse_chunked(text, origin, chunks)
 }
 pub use plan::plan_from_str;
 

@@ -29,6 +29,7 @@ use toml_edit::{ImDocument, TableLike, Value};
 use super::error::{MissionError, Problem};
 use super::plan::parse_plan_entries;
 use super::reader::{describe, Reader, Tab};
+use super::source::Source;
 use super::validate;
 use super::{
     ActivityType, Level, Mission, Module, Outcome, QualityRange, Resource, MAX_MODULES_PER_LEVEL,
@@ -102,8 +103,13 @@ pub(crate) fn document(text: &str, origin: &str) -> Result<ImDocument<String>, M
 
 /// Read, parse and validate a mission file (extension keys are refused).
 pub fn load(path: &Path) -> Result<Mission, MissionError> {
-    let (text, origin) = read_text(path)?;
-    parse_str(&text, &origin)
+    let origin = path.display().to_string();
+    let source = Source::open(path, &origin)?;
+    // As `parse_str`, with the fast path on the file's bytes (mapped, not copied).
+    if let Some(m) = super::fast::parse_bytes(source.bytes(), &origin) {
+        return Ok(m);
+    }
+    parse_str_full(&source.into_text(&origin)?, &origin)
 }
 
 /// Parse and validate mission text; `origin` names it in errors (usually the path).
@@ -128,28 +134,6 @@ pub fn parse_str_full(text: &str, origin: &str) -> Result<Mission, MissionError>
         Ok(mission)
     } else {
         Err(MissionError::Invalid(rd.problems))
-    }
-}
-
-/// Read a file as UTF-8 text (its problems named like the others); returns the text
-/// and the origin used in messages.
-pub(crate) fn read_text(path: &Path) -> Result<(String, String), MissionError> {
-    let origin = path.display().to_string();
-    let bytes = std::fs::read(path).map_err(|source| MissionError::Io {
-        path: origin.clone(),
-        source,
-    })?;
-    match String::from_utf8(bytes) {
-        Ok(text) => Ok((text, origin)),
-        Err(e) => Err(MissionError::Invalid(vec![Problem {
-            origin,
-            line: None,
-            entry: String::new(),
-            message: format!(
-                "not UTF-8 text (invalid byte at offset {})",
-                e.utf8_error().valid_up_to()
-            ),
-        }])),
     }
 }
 
@@ -548,7 +532,7 @@ fn parse_outcomes(
         }
     }
     if let (Some(rows), Some(ql)) = (sum_rows, quality_levels) {
-        for problem in validate::coverage(&rows, ql) {
+        for problem in validate::coverage(rows.iter().copied(), ql) {
             let entry = join(parent, &problem.entry());
             rd.report(&module.span(), &entry, problem.message);
         }

@@ -29,7 +29,10 @@ impl CoverageProblem {
 /// Check that for every input quality in `0..quality_levels` the applicable rows
 /// (`(from, p)`) sum to 1 within [`PROBABILITY_TOLERANCE`]. Consecutive input
 /// qualities with the same problem are reported once, as a range.
-pub fn coverage(rows: &[(QualityRange, f64)], quality_levels: usize) -> Vec<CoverageProblem> {
+pub fn coverage(
+    rows: impl IntoIterator<Item = (QualityRange, f64)>,
+    quality_levels: usize,
+) -> Vec<CoverageProblem> {
     // (number of applicable rows, sum) per input quality. Each row is added to the
     // qualities it covers, in row order, so every sum is the same sequence of f64
     // additions as filtering the rows per quality (bit-identical), at the cost of the
