@@ -203,6 +203,56 @@ fn big_generated_file_agrees() {
     assert!(took, "the big file fell back to the full loader");
 }
 
+/// Probabilities in the generated row spelling (read by the fast path's own decimal
+/// conversion where it can) against `str::parse` in the full loader: every input
+/// quality has a row `p = x` for a pseudo-random decimal `x` and a row `p = 1 - x`.
+#[test]
+fn generated_row_probabilities_agree() {
+    let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+    let mut next = || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        seed
+    };
+    let ql = 256;
+    let mut rows = String::new();
+    for q in 0..ql {
+        let digits = 1 + next() % 24;
+        let mut x = String::from("0.");
+        for _ in 0..digits {
+            x.push(char::from(b'0' + (next() % 10) as u8));
+        }
+        let x = match q {
+            0 => "1".to_string(),
+            1 => "0".to_string(),
+            2 => "1.0".to_string(),
+            3 => "0.0025000000000000005".to_string(),
+            4 => "0.005000000000000001".to_string(),
+            _ => x,
+        };
+        let rest = 1.0 - x.parse::<f64>().unwrap();
+        writeln!(
+            rows,
+            "  {{ from = [{q}, {q}], q = {}, p = {x}, use = [{q}, 1] }},",
+            q % 7
+        )
+        .unwrap();
+        writeln!(
+            rows,
+            "  {{ from = [{q}, {q}], q = 0, p = {rest}, use = [3, {q}] }},"
+        )
+        .unwrap();
+    }
+    let text = format!(
+        "quality_levels = {ql}\n[[resource]]\nname = \"a\"\ninitial = 10\n[[resource]]\nname = \"b\"\ninitial = 300\n\
+         [[activity]]\nname = \"t\"\nreward = [{}]\n[[activity.level]]\n[[activity.level.module]]\noutcomes = [\n{rows}]\n\
+         [[plan]]\nactivity = \"t\"\n",
+        vec!["1"; ql].join(", ")
+    );
+    assert!(agree(&text, "probabilities.toml"), "{text}");
+}
+
 /// Variants of a small file: the plain ones must take the fast path and agree; the
 /// others must fall back to the full loader (same result either way).
 #[test]
@@ -211,6 +261,12 @@ fn syntax_variants_agree() {
     let plain: Vec<String> = vec![
         BASE.replace('\n', "\r\n"),
         BASE.replace("p = 0.5,", "p = 5e-1,"),
+        BASE.replace("p = 0.5,", "p = 0.50000000000000000001,"),
+        BASE.replace("q = 1, p = 0.5", "q = 1, p = 0.2")
+            .replace("q = 2, p = 0.5", "q = 2, p = 0.8"),
+        BASE.replace("{ from = [0, 1], q = 1", "{from = [0, 1], q = 1"),
+        BASE.replace("p = 1, use", "p = 1.000, use"),
+        BASE.replace("p = 0.5, use = [30]", "p = 0.5, use = [30, ]"),
         BASE.replace("p = 0.5,", "p = +0.5,"),
         BASE.replace("weight = 2.0", "weight = 2"),
         BASE.replace("weight = 2.0", "weight = -0.0"),
@@ -248,6 +304,11 @@ fn syntax_variants_agree() {
         BASE.replace("p = 1,", "p = 1.5,"),
         BASE.replace("p = 1,", "p = nan,"),
         BASE.replace("p = 1,", "p = 1e400,"),
+        BASE.replace("from = [0, 1], q = 2", "from = [0, 01], q = 2"),
+        BASE.replace("from = [0, 1], q = 2", "from = [0, 1], q = 02"),
+        BASE.replace("p = 0.5, use = [30]", "p = 00.5, use = [30]"),
+        BASE.replace("p = 0.5, use = [30]", "p = 0.5, use = [30, 1, 2, 3, 4]"),
+        BASE.replace("p = 0.5, use = [30]", "p = 0.5, use = [99999999999999999999]"),
         BASE.replace("from = 2,", "from = [2, 1],"),
         BASE.replace("from = 2,", "from = 3,"),
         BASE.replace("from = 2,", "from = [2],"),

@@ -361,7 +361,11 @@ impl<'a> Scanner<'a> {
                         let mut rows = std::mem::take(&mut self.rows);
                         rows.clear();
                         self.array(true, |s| {
-                            rows.push(s.row(ql)?);
+                            let row = match s.generated_row(ql) {
+                                Some(row) => row,
+                                None => s.row(ql)?,
+                            };
+                            rows.push(row);
                             Some(())
                         })?;
                         let exact: Vec<Outcome> = rows.drain(..).collect();
@@ -506,13 +510,65 @@ impl<'a> Scanner<'a> {
         }
     }
 
+    /// A row's `use` amounts, in an exactly sized Vec (one small allocation per row
+    /// instead of a four-element one). More than [`MAX_RESOURCES`] amounts cannot match
+    /// any mission's resources, so the fast path gives up on them.
     fn uints(&mut self) -> Fast<Vec<u64>> {
-        let mut out = Vec::new();
+        let (mut out, mut n) = ([0u64; MAX_RESOURCES], 0);
         self.array(false, |s| {
-            out.push(uint(s.number()?)?);
+            *out.get_mut(n)? = uint(s.number()?)?;
+            n += 1;
             Some(())
         })?;
-        Some(out)
+        Some(out[..n].to_vec())
+    }
+
+    /// An outcome row spelled exactly as the generators write it,
+    /// `{ from = [a, b], q = c, p = x, use = [u, ...] }` (single spaces, decimal
+    /// numbers), read without the general key/value machinery: the big files are
+    /// almost nothing else (issue 3). `None`, with the position unchanged, for any
+    /// other spelling or an invalid row: the caller then runs [`Scanner::row`], which
+    /// decides, so this only has to give the same `Outcome` as `row` where it accepts.
+    fn generated_row(&mut self, ql: usize) -> Option<Outcome> {
+        let b = self.b;
+        let mut i = self.i;
+        let lit = |i: &mut usize, s: &[u8]| -> Option<()> {
+            b.get(*i..*i + s.len()).filter(|t| *t == s)?;
+            *i += s.len();
+            Some(())
+        };
+        lit(&mut i, b"{ from = [")?;
+        let lo = plain_uint(b, &mut i)?;
+        lit(&mut i, b", ")?;
+        let hi = plain_uint(b, &mut i)?;
+        lit(&mut i, b"], q = ")?;
+        let q = plain_uint(b, &mut i)?;
+        lit(&mut i, b", p = ")?;
+        let p = plain_probability(b, &mut i)?;
+        lit(&mut i, b", use = [")?;
+        let (mut use_, mut n) = ([0u64; MAX_RESOURCES], 0);
+        loop {
+            *use_.get_mut(n)? = plain_uint(b, &mut i)?;
+            n += 1;
+            if lit(&mut i, b", ").is_none() {
+                break;
+            }
+        }
+        lit(&mut i, b"] }")?;
+        let ql = ql as u64;
+        if !(lo <= hi && hi < ql && q < ql && (0.0..=1.0).contains(&p)) {
+            return None;
+        }
+        self.i = i;
+        Some(Outcome {
+            from: QualityRange {
+                lo: lo as usize,
+                hi: hi as usize,
+            },
+            q: q as usize,
+            p,
+            use_: use_[..n].to_vec(),
+        })
     }
 
     /// One outcome row `{ from = .., q = .., p = .., use = [..] }` on one line, with
@@ -570,6 +626,61 @@ impl<'a> Scanner<'a> {
             p,
             use_: use_?,
         })
+    }
+}
+
+/// Digits of a non-negative decimal integer in TOML's form (no leading zero) below
+/// 10^18, so surely an i64 as TOML requires; `None` for anything else (the general
+/// scanner decides).
+fn plain_uint(b: &[u8], i: &mut usize) -> Option<u64> {
+    let start = *i;
+    let mut v = 0u64;
+    while let Some(&c @ b'0'..=b'9') = b.get(*i) {
+        v = v * 10 + u64::from(c - b'0');
+        *i += 1;
+        if *i - start > 18 {
+            return None;
+        }
+    }
+    let n = *i - start;
+    (n == 1 || (n > 1 && b[start] != b'0')).then_some(v)
+}
+
+/// `10^k` for `k <= 22`: exactly representable in an f64.
+const POW10: [f64; 23] = [
+    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16,
+    1e17, 1e18, 1e19, 1e20, 1e21, 1e22,
+];
+
+/// An unsigned integer or `int.frac` decimal without exponent (how the generators
+/// write probabilities), as the general scanner converts it: an integer by `as f64`,
+/// a decimal by `str::parse`. The common case, at most 2^53 as an integer of all
+/// its digits and at most 22 fraction digits, is one exact division: both operands
+/// are exact f64s, so the quotient is the correctly rounded value of the decimal,
+/// which is what `str::parse` returns too (Clinger's fast path, also the first one
+/// `core` tries).
+fn plain_probability(b: &[u8], i: &mut usize) -> Option<f64> {
+    let start = *i;
+    let int = plain_uint(b, i)?;
+    if b.get(*i) != Some(&b'.') {
+        return Some(int as f64);
+    }
+    *i += 1;
+    let frac_start = *i;
+    let mut w = Some(int);
+    while let Some(&c @ b'0'..=b'9') = b.get(*i) {
+        w = w
+            .and_then(|w| w.checked_mul(10))
+            .and_then(|w| w.checked_add(u64::from(c - b'0')));
+        *i += 1;
+    }
+    let frac = *i - frac_start;
+    if frac == 0 || matches!(b.get(*i), Some(b'e' | b'E')) {
+        return None;
+    }
+    match w {
+        Some(w) if w <= 1 << 53 && frac < POW10.len() => Some(w as f64 / POW10[frac]),
+        _ => float_text(&b[start..*i]),
     }
 }
 
