@@ -23,12 +23,52 @@ pub struct PruOutcome {
     /// Output quality index.
     pub q_out: usize,
     pub p: f64,
-    /// Grid cost per resource (`ceil(use/step)`).
-    pub cost: Vec<usize>,
+    /// Grid cost per resource (`ceil(use/step)`); reads as a `[usize]`.
+    pub cost: Cost,
     /// The same cost as a flat offset on the grid the PRU was discretised for
     /// (`grid.flat(cost)`); valid wherever the move stays inside the grid, which
     /// admission guarantees.
     pub offset: usize,
+}
+
+/// A grid cost per resource, held inline rather than in a `Vec`: a big generated
+/// mission has tens of thousands of outcomes, and one heap allocation each was a
+/// measurable part of a fresh `rover solve` (issue 3: allocator work and fresh pages).
+/// It dereferences to the `[usize]` of its resources, so it reads like the `Vec` it
+/// replaces (`&o.cost`, `o.cost[k]`, `o.cost.iter()`).
+#[derive(Clone, Copy, PartialEq, Eq, Hash)]
+pub struct Cost {
+    /// The costs, then zeros (so the derived equality is the slices' equality).
+    all: [usize; MAX_RESOURCES],
+    len: usize,
+}
+
+impl Cost {
+    /// The cost `c`; `None` for more than [`MAX_RESOURCES`] resources (no mission has).
+    pub fn new(c: &[usize]) -> Option<Cost> {
+        let mut all = [0; MAX_RESOURCES];
+        all.get_mut(..c.len())?.copy_from_slice(c);
+        Some(Cost { all, len: c.len() })
+    }
+}
+
+impl std::ops::Deref for Cost {
+    type Target = [usize];
+    fn deref(&self) -> &[usize] {
+        &self.all[..self.len]
+    }
+}
+
+impl std::fmt::Debug for Cost {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_list().entries(self.iter()).finish()
+    }
+}
+
+impl PartialEq<[usize]> for Cost {
+    fn eq(&self, other: &[usize]) -> bool {
+        **self == *other
+    }
 }
 
 /// What module `j` does from one input quality.
@@ -95,6 +135,10 @@ pub fn discretise(mission: &Mission, grid: &Grid) -> Vec<Pru> {
         .collect()
 }
 
+/// Why a mission's grid fits a [`Cost`]: a mission has at most [`MAX_RESOURCES`]
+/// resources (DESIGN section 2) and its grid one dimension per resource.
+const MISSION_GRID: &str = "a mission grid has at most MAX_RESOURCES dimensions";
+
 /// Below this many outcome rows in an activity type its modules are discretised on
 /// the calling thread: handing them to rayon costs more than it saves.
 const PARALLEL_ROWS: usize = 4096;
@@ -103,6 +147,7 @@ fn discretise_activity(mission: &Mission, grid: &Grid, a: usize) -> Pru {
     let act = &mission.activities[a];
     let nq = mission.quality_levels;
     let nres = grid.dims.len();
+    let zero = Cost::new(&vec![0; nres]).expect(MISSION_GRID);
     let skip = PruModule {
         name: "skip".into(),
         branches: (0..nq)
@@ -110,7 +155,7 @@ fn discretise_activity(mission: &Mission, grid: &Grid, a: usize) -> Pru {
                 outcomes: vec![PruOutcome {
                     q_out: 0,
                     p: 1.0,
-                    cost: vec![0; nres],
+                    cost: zero,
                     offset: 0,
                 }],
                 worst: vec![0; nres],
@@ -167,16 +212,16 @@ fn discretise_module(m: &Module, grid: &Grid, nq: usize) -> PruModule {
             worst: vec![0; nres],
         })
         .collect();
-    let mut cost = [0usize; MAX_RESOURCES];
     for row in &m.outcomes {
         // `ceil(use/step)` as `Grid::cost`, without a Vec per row.
-        for ((c, &u), &s) in cost.iter_mut().zip(&row.use_).zip(&grid.steps) {
+        let mut all = [0usize; MAX_RESOURCES];
+        for ((c, &u), &s) in all.iter_mut().zip(&row.use_).zip(&grid.steps) {
             *c = u.div_ceil(s) as usize;
         }
-        let cost = &cost[..nres];
-        let offset = grid.flat(cost);
+        let cost = Cost::new(&all[..nres]).expect(MISSION_GRID);
+        let offset = grid.flat(&cost);
         for b in &mut branches[inputs(row)] {
-            for (w, c) in b.worst.iter_mut().zip(cost) {
+            for (w, c) in b.worst.iter_mut().zip(cost.iter()) {
                 *w = (*w).max(*c);
             }
             // `p == 0` rows count for the worst case only (see the module comment).
@@ -193,7 +238,7 @@ fn discretise_module(m: &Module, grid: &Grid, nq: usize) -> PruModule {
                     q_out: row.q,
                     p: row.p,
                     offset,
-                    cost: cost.to_vec(),
+                    cost,
                 }),
             }
         }

@@ -15,8 +15,15 @@
 //! on the mission fuzzer's inputs.
 //!
 //! Numbers are converted exactly as `toml_edit` does (`str::parse` of the decimal
-//! text, `i as f64` where an integer stands for a number), so the values, and the
-//! model hash, are bit-identical.
+//! text, `i as f64` where an integer stands for a number; outcome rows in the
+//! generators' spelling take an exact shortcut that gives the same bits, see
+//! [`plain_probability`]), so the values, and the model hash, are bit-identical.
+//!
+//! It reads bytes, not a `str`, so that `load` can hand it a mapping of the file
+//! (`source.rs`): outside strings and comments it accepts only ASCII, and it checks
+//! that strings and comments are UTF-8, so it accepts exactly the texts the full
+//! loader would get as valid UTF-8. Big texts are cut at module headers and read on
+//! every core (`fast/split.rs`).
 
 use std::path::Path;
 
