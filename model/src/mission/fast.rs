@@ -375,6 +375,9 @@ impl<'a> Scanner<'a> {
                             rows.push(row);
                             Some(())
                         })?;
+                        // A copy into an exactly sized Vec, not `mem::take`: the scratch
+                        // keeps its (already touched) pages for the next module.
+                        #[allow(clippy::drain_collect)]
                         let exact: Vec<Outcome> = rows.drain(..).collect();
                         self.rows = rows;
                         set(&mut md.outcomes, exact)
