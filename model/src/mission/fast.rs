@@ -15,8 +15,15 @@
 //! on the mission fuzzer's inputs.
 //!
 //! Numbers are converted exactly as `toml_edit` does (`str::parse` of the decimal
-//! text, `i as f64` where an integer stands for a number), so the values, and the
-//! model hash, are bit-identical.
+//! text, `i as f64` where an integer stands for a number; outcome rows in the
+//! generators' spelling take an exact shortcut that gives the same bits, see
+//! [`plain_probability`]), so the values, and the model hash, are bit-identical.
+//!
+//! It reads bytes, not a `str`, so that `load` can hand it a mapping of the file
+//! (`source.rs`): outside strings and comments it accepts only ASCII, and it checks
+//! that strings and comments are UTF-8, so it accepts exactly the texts the full
+//! loader would get as valid UTF-8. Big texts are cut at module headers and read on
+//! every core (`fast/split.rs`).
 
 use std::path::Path;
 
@@ -29,59 +36,71 @@ use super::{
 /// Parse and validate `text` if it is plain and valid; `None` means "ask the full
 /// loader" (which then either accepts the same mission or reports the problems).
 pub(crate) fn parse(text: &str, origin: &str) -> Option<Mission> {
-    let raw = Scanner::new(text).document()?;
+    parse_bytes(text.as_bytes(), origin)
+}
+
+/// [`parse`] on the raw bytes of a file (possibly a mapping, see `source.rs`): the
+/// scanner accepts only ASCII outside strings and comments, and checks that those are
+/// UTF-8, so it accepts exactly when the full loader would get valid UTF-8 text. It
+/// never makes a `str` in place: strings and numbers are copied first.
+pub(crate) fn parse_bytes(b: &[u8], origin: &str) -> Option<Mission> {
+    let raw = split::document(b)?;
     build(raw, origin)
 }
+
+/// [`parse`] with the text cut into (at most) `chunks` chunks whatever its size (for
+/// tests: the cut must never change the result).
+pub(crate) fn parse_chunked(text: &str, origin: &str, chunks: usize) -> Option<Mission> {
+    let raw = split::document_in(text.as_bytes(), chunks)?;
+    build(raw, origin)
+}
+
+mod split;
 
 /// Give up: the full loader decides.
 type Fast<T> = Option<T>;
 
 #[derive(Default)]
-struct RawMission<'a> {
-    name: Option<&'a str>,
+struct RawMission {
+    name: Option<String>,
     quality_levels: Option<i64>,
-    resources: Vec<RawResource<'a>>,
-    activities: Vec<RawActivity<'a>>,
-    plan: Vec<RawPlan<'a>>,
+    resources: Vec<RawResource>,
+    activities: Vec<RawActivity>,
+    plan: Vec<RawPlan>,
 }
 
 #[derive(Default)]
-struct RawResource<'a> {
-    name: Option<&'a str>,
-    unit: Option<&'a str>,
+struct RawResource {
+    name: Option<String>,
+    unit: Option<String>,
     initial: Option<u64>,
     step: Option<u64>,
 }
 
 #[derive(Default)]
-struct RawActivity<'a> {
-    name: Option<&'a str>,
+struct RawActivity {
+    name: Option<String>,
     reward: Option<Vec<f64>>,
-    levels: Vec<RawLevel<'a>>,
+    levels: Vec<RawLevel>,
 }
 
 #[derive(Default)]
-struct RawLevel<'a> {
-    name: Option<&'a str>,
-    modules: Vec<RawModule<'a>>,
+struct RawLevel {
+    name: Option<String>,
+    modules: Vec<RawModule>,
 }
 
 #[derive(Default)]
-struct RawModule<'a> {
-    name: Option<&'a str>,
-    outcomes: Option<Vec<RawRow>>,
-}
-
-struct RawRow {
-    from: Option<(u64, u64)>,
-    q: u64,
-    p: f64,
-    use_: Vec<u64>,
+struct RawModule {
+    name: Option<String>,
+    /// Rows already range-checked against `quality_levels` (their `use` length is
+    /// checked in [`module`], as resources may be declared after activities).
+    outcomes: Option<Vec<Outcome>>,
 }
 
 #[derive(Default)]
-struct RawPlan<'a> {
-    activity: Option<&'a str>,
+struct RawPlan {
+    activity: Option<String>,
     weight: Option<f64>,
 }
 
@@ -104,9 +123,11 @@ enum Number {
 }
 
 struct Scanner<'a> {
-    text: &'a str,
     b: &'a [u8],
     i: usize,
+    /// Rows of the module being read, reused from module to module so that each
+    /// module's rows end up in one exactly sized allocation (no growth copies).
+    rows: Vec<Outcome>,
 }
 
 /// Set `slot` once; a key given twice is a TOML error (the full loader reports it).
@@ -134,11 +155,11 @@ fn float(n: Number) -> Fast<f64> {
 }
 
 impl<'a> Scanner<'a> {
-    fn new(text: &'a str) -> Scanner<'a> {
+    fn new(b: &'a [u8]) -> Scanner<'a> {
         Scanner {
-            text,
-            b: text.as_bytes(),
+            b,
             i: 0,
+            rows: Vec::new(),
         }
     }
 
@@ -153,18 +174,24 @@ impl<'a> Scanner<'a> {
     }
 
     /// A comment to the end of the line (not the newline); only tab and printable
-    /// characters are allowed in it.
+    /// characters are allowed in it, and it must be UTF-8.
     fn comment(&mut self) -> Fast<()> {
         debug_assert_eq!(self.peek(), Some(b'#'));
         self.i += 1;
+        let start = self.i;
+        let mut ascii = true;
         while let Some(c) = self.peek() {
             match c {
                 b'\n' | b'\r' => break,
                 b'\t' => {}
                 0..=0x1f | 0x7f => return None,
+                0x80.. => ascii = false,
                 _ => {}
             }
             self.i += 1;
+        }
+        if !ascii {
+            std::str::from_utf8(&self.b[start..self.i]).ok()?;
         }
         Some(())
     }
@@ -208,13 +235,14 @@ impl<'a> Scanner<'a> {
         }
     }
 
-    fn document(mut self) -> Fast<RawMission<'a>> {
-        let mut m = RawMission::default();
-        let mut table = Table::Root;
+    /// Statements into `m` until the end of the text or, with `root_only`, until the
+    /// first header (left unread), the current table being `table`.
+    fn statements(&mut self, m: &mut RawMission, mut table: Table, root_only: bool) -> Fast<()> {
         loop {
             self.skip_spaces();
             match self.peek() {
-                None => return Some(m),
+                None => return Some(()),
+                Some(b'[') if root_only => return Some(()),
                 Some(b'#') => {
                     self.comment()?;
                     self.newline()?;
@@ -223,11 +251,11 @@ impl<'a> Scanner<'a> {
                     self.newline()?;
                 }
                 Some(b'[') => {
-                    table = self.header(&mut m)?;
+                    table = self.header(m)?;
                     self.end_of_line()?;
                 }
                 Some(_) => {
-                    self.key_value(&mut m, table)?;
+                    self.key_value(m, table)?;
                     self.end_of_line()?;
                 }
             }
@@ -235,7 +263,7 @@ impl<'a> Scanner<'a> {
     }
 
     /// One of the five array-of-tables headers, written tightly; it opens a new entry.
-    fn header(&mut self, m: &mut RawMission<'a>) -> Fast<Table> {
+    fn header(&mut self, m: &mut RawMission) -> Fast<Table> {
         let rest = &self.b[self.i..];
         let headers: [(&[u8], Table); 5] = [
             (b"[[resource]]", Table::Resource),
@@ -264,8 +292,8 @@ impl<'a> Scanner<'a> {
         Some(table)
     }
 
-    /// A bare key followed by `=`.
-    fn key(&mut self) -> Fast<&'a str> {
+    /// A bare key followed by `=` (ASCII by construction).
+    fn key(&mut self) -> Fast<&'a [u8]> {
         let start = self.i;
         while matches!(
             self.peek(),
@@ -276,7 +304,7 @@ impl<'a> Scanner<'a> {
         if self.i == start {
             return None;
         }
-        let key = &self.text[start..self.i];
+        let key = &self.b[start..self.i];
         self.skip_spaces();
         if self.peek() != Some(b'=') {
             return None;
@@ -286,29 +314,29 @@ impl<'a> Scanner<'a> {
         Some(key)
     }
 
-    fn key_value(&mut self, m: &mut RawMission<'a>, table: Table) -> Fast<()> {
+    fn key_value(&mut self, m: &mut RawMission, table: Table) -> Fast<()> {
         let key = self.key()?;
         match (table, key) {
-            (Table::Root, "name") => set(&mut m.name, self.string()?),
-            (Table::Root, "quality_levels") => match self.number()? {
+            (Table::Root, b"name") => set(&mut m.name, self.string()?),
+            (Table::Root, b"quality_levels") => match self.number()? {
                 Number::Int(q) => set(&mut m.quality_levels, q),
                 Number::Float(_) => None,
             },
             (Table::Resource, _) => {
                 let r = m.resources.last_mut()?;
                 match key {
-                    "name" => set(&mut r.name, self.string()?),
-                    "unit" => set(&mut r.unit, self.string()?),
-                    "initial" => set(&mut r.initial, uint(self.number()?)?),
-                    "step" => set(&mut r.step, uint(self.number()?)?),
+                    b"name" => set(&mut r.name, self.string()?),
+                    b"unit" => set(&mut r.unit, self.string()?),
+                    b"initial" => set(&mut r.initial, uint(self.number()?)?),
+                    b"step" => set(&mut r.step, uint(self.number()?)?),
                     _ => None,
                 }
             }
             (Table::Activity, _) => {
                 let a = m.activities.last_mut()?;
                 match key {
-                    "name" => set(&mut a.name, self.string()?),
-                    "reward" => {
+                    b"name" => set(&mut a.name, self.string()?),
+                    b"reward" => {
                         let mut out = Vec::new();
                         self.array(true, |s| {
                             out.push(float(s.number()?)?);
@@ -319,11 +347,14 @@ impl<'a> Scanner<'a> {
                     _ => None,
                 }
             }
-            (Table::Level, "name") => {
+            (Table::Level, b"name") => {
                 let l = m.activities.last_mut()?.levels.last_mut()?;
                 set(&mut l.name, self.string()?)
             }
             (Table::Module, _) => {
+                // Root keys come before every header, so `quality_levels` is known by
+                // now if the file has it (without it the file is refused anyway).
+                let ql = usize::try_from(m.quality_levels?).ok()?;
                 let md = m
                     .activities
                     .last_mut()?
@@ -332,14 +363,24 @@ impl<'a> Scanner<'a> {
                     .modules
                     .last_mut()?;
                 match key {
-                    "name" => set(&mut md.name, self.string()?),
-                    "outcomes" => {
-                        let mut rows = Vec::new();
+                    b"name" => set(&mut md.name, self.string()?),
+                    b"outcomes" => {
+                        let mut rows = std::mem::take(&mut self.rows);
+                        rows.clear();
                         self.array(true, |s| {
-                            rows.push(s.row()?);
+                            let row = match s.generated_row(ql) {
+                                Some(row) => row,
+                                None => s.row(ql)?,
+                            };
+                            rows.push(row);
                             Some(())
                         })?;
-                        set(&mut md.outcomes, rows)
+                        // A copy into an exactly sized Vec, not `mem::take`: the scratch
+                        // keeps its (already touched) pages for the next module.
+                        #[allow(clippy::drain_collect)]
+                        let exact: Vec<Outcome> = rows.drain(..).collect();
+                        self.rows = rows;
+                        set(&mut md.outcomes, exact)
                     }
                     _ => None,
                 }
@@ -347,8 +388,8 @@ impl<'a> Scanner<'a> {
             (Table::Plan, _) => {
                 let p = m.plan.last_mut()?;
                 match key {
-                    "activity" => set(&mut p.activity, self.string()?),
-                    "weight" => set(&mut p.weight, float(self.number()?)?),
+                    b"activity" => set(&mut p.activity, self.string()?),
+                    b"weight" => set(&mut p.weight, float(self.number()?)?),
                     _ => None,
                 }
             }
@@ -356,8 +397,9 @@ impl<'a> Scanner<'a> {
         }
     }
 
-    /// A basic string without escapes (anything else: the full loader).
-    fn string(&mut self) -> Fast<&'a str> {
+    /// A basic string without escapes (anything else: the full loader), copied out
+    /// and then checked to be UTF-8.
+    fn string(&mut self) -> Fast<String> {
         if self.peek() != Some(b'"') || self.b[self.i..].starts_with(b"\"\"\"") {
             return None;
         }
@@ -370,7 +412,7 @@ impl<'a> Scanner<'a> {
                 _ => self.i += 1,
             }
         }
-        let s = &self.text[start..self.i];
+        let s = String::from_utf8(self.b[start..self.i].to_vec()).ok()?;
         self.i += 1;
         Some(s)
     }
@@ -427,7 +469,7 @@ impl<'a> Scanner<'a> {
             Some(_) => return None,
         }
         if is_float {
-            self.text[start..self.i].parse().ok().map(Number::Float)
+            float_text(&self.b[start..self.i]).map(Number::Float)
         } else {
             // Out of i64 range is a TOML error.
             let m = magnitude?;
@@ -478,17 +520,70 @@ impl<'a> Scanner<'a> {
         }
     }
 
+    /// A row's `use` amounts, in an exactly sized Vec (one small allocation per row
+    /// instead of a four-element one). More than [`MAX_RESOURCES`] amounts cannot match
+    /// any mission's resources, so the fast path gives up on them.
     fn uints(&mut self) -> Fast<Vec<u64>> {
-        let mut out = Vec::new();
+        let (mut out, mut n) = ([0u64; MAX_RESOURCES], 0);
         self.array(false, |s| {
-            out.push(uint(s.number()?)?);
+            *out.get_mut(n)? = uint(s.number()?)?;
+            n += 1;
             Some(())
         })?;
-        Some(out)
+        Some(out[..n].to_vec())
     }
 
-    /// One outcome row `{ from = .., q = .., p = .., use = [..] }` on one line.
-    fn row(&mut self) -> Fast<RawRow> {
+    /// An outcome row spelled exactly as the generators write it,
+    /// `{ from = [a, b], q = c, p = x, use = [u, ...] }` (single spaces, decimal
+    /// numbers), read without the general key/value machinery: the big files are
+    /// almost nothing else (issue 3). `None`, with the position unchanged, for any
+    /// other spelling or an invalid row: the caller then runs [`Scanner::row`], which
+    /// decides, so this only has to give the same `Outcome` as `row` where it accepts.
+    fn generated_row(&mut self, ql: usize) -> Option<Outcome> {
+        let b = self.b;
+        let mut i = self.i;
+        let lit = |i: &mut usize, s: &[u8]| -> Option<()> {
+            b.get(*i..*i + s.len()).filter(|t| *t == s)?;
+            *i += s.len();
+            Some(())
+        };
+        lit(&mut i, b"{ from = [")?;
+        let lo = plain_uint(b, &mut i)?;
+        lit(&mut i, b", ")?;
+        let hi = plain_uint(b, &mut i)?;
+        lit(&mut i, b"], q = ")?;
+        let q = plain_uint(b, &mut i)?;
+        lit(&mut i, b", p = ")?;
+        let p = plain_probability(b, &mut i)?;
+        lit(&mut i, b", use = [")?;
+        let (mut use_, mut n) = ([0u64; MAX_RESOURCES], 0);
+        loop {
+            *use_.get_mut(n)? = plain_uint(b, &mut i)?;
+            n += 1;
+            if lit(&mut i, b", ").is_none() {
+                break;
+            }
+        }
+        lit(&mut i, b"] }")?;
+        let ql = ql as u64;
+        if !(lo <= hi && hi < ql && q < ql && (0.0..=1.0).contains(&p)) {
+            return None;
+        }
+        self.i = i;
+        Some(Outcome {
+            from: QualityRange {
+                lo: lo as usize,
+                hi: hi as usize,
+            },
+            q: q as usize,
+            p,
+            use_: use_[..n].to_vec(),
+        })
+    }
+
+    /// One outcome row `{ from = .., q = .., p = .., use = [..] }` on one line, with
+    /// its qualities and probability checked (`ql` quality levels).
+    fn row(&mut self, ql: usize) -> Fast<Outcome> {
         if self.peek() != Some(b'{') {
             return None;
         }
@@ -497,7 +592,7 @@ impl<'a> Scanner<'a> {
         loop {
             self.skip_spaces();
             match self.key()? {
-                "from" => {
+                b"from" => {
                     let range = if self.peek() == Some(b'[') {
                         // Exactly two bounds, without a Vec per row.
                         let (mut bounds, mut n) = ([0u64; 2], 0);
@@ -513,9 +608,9 @@ impl<'a> Scanner<'a> {
                     };
                     set(&mut from, range)?;
                 }
-                "q" => set(&mut q, uint(self.number()?)?)?,
-                "p" => set(&mut p, float(self.number()?)?)?,
-                "use" => set(&mut use_, self.uints()?)?,
+                b"q" => set(&mut q, uint(self.number()?)?)?,
+                b"p" => set(&mut p, float(self.number()?)?)?,
+                b"use" => set(&mut use_, self.uints()?)?,
                 _ => return None,
             }
             self.skip_spaces();
@@ -528,18 +623,89 @@ impl<'a> Scanner<'a> {
                 _ => return None,
             }
         }
-        Some(RawRow {
-            from,
-            q: q?,
-            p: p?,
+        let ql64 = ql as u64;
+        let (lo, hi) = from.unwrap_or((0, ql64 - 1));
+        let (q, p) = (q?, p?);
+        let ok = lo <= hi && hi < ql64 && q < ql64 && (0.0..=1.0).contains(&p);
+        ok.then_some(Outcome {
+            from: QualityRange {
+                lo: lo as usize,
+                hi: hi as usize,
+            },
+            q: q as usize,
+            p,
             use_: use_?,
         })
     }
 }
 
+/// Digits of a non-negative decimal integer in TOML's form (no leading zero) below
+/// 10^18, so surely an i64 as TOML requires; `None` for anything else (the general
+/// scanner decides).
+fn plain_uint(b: &[u8], i: &mut usize) -> Option<u64> {
+    let start = *i;
+    let mut v = 0u64;
+    while let Some(&c @ b'0'..=b'9') = b.get(*i) {
+        v = v * 10 + u64::from(c - b'0');
+        *i += 1;
+        if *i - start > 18 {
+            return None;
+        }
+    }
+    let n = *i - start;
+    (n == 1 || (n > 1 && b[start] != b'0')).then_some(v)
+}
+
+/// `10^k` for `k <= 22`: exactly representable in an f64.
+const POW10: [f64; 23] = [
+    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16,
+    1e17, 1e18, 1e19, 1e20, 1e21, 1e22,
+];
+
+/// An unsigned integer or `int.frac` decimal without exponent (how the generators
+/// write probabilities), as the general scanner converts it: an integer by `as f64`,
+/// a decimal by `str::parse`. The common case, at most 2^53 as an integer of all
+/// its digits and at most 22 fraction digits, is one exact division: both operands
+/// are exact f64s, so the quotient is the correctly rounded value of the decimal,
+/// which is what `str::parse` returns too (Clinger's fast path, also the first one
+/// `core` tries).
+fn plain_probability(b: &[u8], i: &mut usize) -> Option<f64> {
+    let start = *i;
+    let int = plain_uint(b, i)?;
+    if b.get(*i) != Some(&b'.') {
+        return Some(int as f64);
+    }
+    *i += 1;
+    let frac_start = *i;
+    let mut w = Some(int);
+    while let Some(&c @ b'0'..=b'9') = b.get(*i) {
+        w = w
+            .and_then(|w| w.checked_mul(10))
+            .and_then(|w| w.checked_add(u64::from(c - b'0')));
+        *i += 1;
+    }
+    let frac = *i - frac_start;
+    if frac == 0 || matches!(b.get(*i), Some(b'e' | b'E')) {
+        return None;
+    }
+    match w {
+        Some(w) if w <= 1 << 53 && frac < POW10.len() => Some(w as f64 / POW10[frac]),
+        _ => float_text(&b[start..*i]),
+    }
+}
+
+/// The float written as `text` (already scanned: sign, digits, `.`, exponent), by
+/// `str::parse` as `toml_edit` does, on a copy so that the `str` is surely valid.
+fn float_text(text: &[u8]) -> Fast<f64> {
+    let mut buf = [0u8; 64];
+    let copy = buf.get_mut(..text.len())?;
+    copy.copy_from_slice(text);
+    std::str::from_utf8(copy).ok()?.parse().ok()
+}
+
 /// A given name must not be blank.
-fn given_name(n: &str) -> Fast<String> {
-    (!n.trim().is_empty()).then(|| n.to_string())
+fn given_name(n: String) -> Fast<String> {
+    (!n.trim().is_empty()).then_some(n)
 }
 
 fn unique(names: impl Iterator<Item = impl AsRef<str>>) -> Fast<()> {
@@ -549,9 +715,9 @@ fn unique(names: impl Iterator<Item = impl AsRef<str>>) -> Fast<()> {
 }
 
 /// The rules of [`super::parse`], on the raw entries; `None` if any is broken.
-fn build(raw: RawMission<'_>, origin: &str) -> Fast<Mission> {
+fn build(raw: RawMission, origin: &str) -> Fast<Mission> {
     let name = match raw.name {
-        Some(n) => n.to_string(),
+        Some(n) => n,
         None => Path::new(origin)
             .file_stem()
             .map(|s| s.to_string_lossy().into_owned())
@@ -566,13 +732,13 @@ fn build(raw: RawMission<'_>, origin: &str) -> Fast<Mission> {
     }
     let resources = raw
         .resources
-        .iter()
+        .into_iter()
         .map(|r| {
             let step = r.step.unwrap_or(1);
             (step >= 1).then_some(())?;
             Some(Resource {
                 name: given_name(r.name?)?,
-                unit: r.unit.unwrap_or_default().to_string(),
+                unit: r.unit.unwrap_or_default(),
                 initial: r.initial?,
                 step,
             })
@@ -599,7 +765,7 @@ fn build(raw: RawMission<'_>, origin: &str) -> Fast<Mission> {
         .plan
         .iter()
         .map(|p| {
-            let want = p.activity?;
+            let want = p.activity.as_deref()?;
             let activity = activities.iter().position(|a| a.name == want)?;
             let weight = p.weight.unwrap_or(1.0);
             (weight >= 0.0).then_some(PlanEntry { activity, weight })
@@ -615,7 +781,7 @@ fn build(raw: RawMission<'_>, origin: &str) -> Fast<Mission> {
     })
 }
 
-fn activity(a: RawActivity<'_>, ql: usize, n_resources: usize) -> Fast<ActivityType> {
+fn activity(a: RawActivity, ql: usize, n_resources: usize) -> Fast<ActivityType> {
     let reward = a.reward?;
     if reward.len() != ql || a.levels.is_empty() {
         return None;
@@ -653,38 +819,17 @@ fn activity(a: RawActivity<'_>, ql: usize, n_resources: usize) -> Fast<ActivityT
     })
 }
 
-fn module(md: RawModule<'_>, j: usize, ql: usize, n_resources: usize) -> Fast<Module> {
+fn module(md: RawModule, j: usize, ql: usize, n_resources: usize) -> Fast<Module> {
     let mname = match md.name {
         Some(n) => given_name(n)?,
         None => format!("module {}", j + 1),
     };
-    let rows = md.outcomes?;
-    if rows.is_empty() {
-        return None;
-    }
-    let outcomes = rows
-        .into_iter()
-        .map(|r| {
-            let (lo, hi) = r.from.unwrap_or((0, ql as u64 - 1));
-            let ok = lo <= hi
-                && hi < ql as u64
-                && r.q < ql as u64
-                && (0.0..=1.0).contains(&r.p)
-                && r.use_.len() == n_resources;
-            ok.then_some(Outcome {
-                from: QualityRange {
-                    lo: lo as usize,
-                    hi: hi as usize,
-                },
-                q: r.q as usize,
-                p: r.p,
-                use_: r.use_,
-            })
-        })
-        .collect::<Option<Vec<_>>>()?;
-    let sums: Vec<(QualityRange, f64)> = outcomes.iter().map(|o| (o.from, o.p)).collect();
-    validate::coverage(&sums, ql).is_empty().then_some(Module {
-        name: mname,
-        outcomes,
-    })
+    let outcomes = md.outcomes?;
+    let ok = !outcomes.is_empty() && outcomes.iter().all(|o| o.use_.len() == n_resources);
+    (ok && validate::coverage(outcomes.iter().map(|o| (o.from, o.p)), ql).is_empty()).then_some(
+        Module {
+            name: mname,
+            outcomes,
+        },
+    )
 }
