@@ -11,6 +11,7 @@ use clap::{Parser, Subcommand};
 mod bench;
 mod cli;
 mod logging;
+mod oneshot;
 mod supervisor;
 
 /// On-board reactive resource controller for planetary rovers.

@@ -17,6 +17,8 @@ use rover_compiler::solve::{solve_plan, solve_plan_policy, solve_plan_runs, Poli
 use rover_model::ext::Extensions;
 use rover_model::{mission, Grid, Mission};
 
+use crate::oneshot;
+
 /// Compile the optimal policy of a mission (backward induction over the whole plan)
 /// and print its expected value, the number of states solved and the time taken.
 #[derive(clap::Args)]
@@ -99,6 +101,12 @@ pub fn load_extended_mission(path: &std::path::Path) -> anyhow::Result<(Mission,
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    // A one-shot process timed as a whole (issue 3): keep freed memory, and back a
+    // big file's parse and solve with huge pages (see `crate::oneshot`).
+    oneshot::keep_freed_memory();
+    if std::fs::metadata(&args.mission).is_ok_and(|f| f.len() >= oneshot::HUGE_FILE_BYTES) {
+        oneshot::huge_page_heap();
+    }
     // A file the base loader accepts means exactly its base model (the extended loader
     // gives it the neutral extensions), so a base file is solved without building them:
     // one allocation per outcome row less (issue 3: big generated files). Anything else,
@@ -121,6 +129,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
 /// `rover solve` on a base file.
 fn run_base(args: &Args, m: &Mission) -> anyhow::Result<ExitCode> {
     let grid = Grid::new(m);
+    let values = grid.len().saturating_mul(m.quality_levels);
+    if values.saturating_mul(std::mem::size_of::<f64>()) >= oneshot::HUGE_VALUE_BYTES {
+        oneshot::huge_page_heap();
+    }
+    if values >= oneshot::PARALLEL_STATES {
+        oneshot::solver_pool();
+    }
     let sol = solve(m, &grid, args);
     let r0 = grid.flat(&grid.point(&m.initial()));
     let value = sol.value0[r0];

@@ -1,0 +1,99 @@
+//! Process tuning for `rover solve`, a one-shot command that outside programs time as
+//! a whole process (issue 3).
+//!
+//! On the target VM (Firecracker) every first touch of a fresh 4 KiB anonymous page
+//! costs ~3.7 us, while a 2 MiB transparent huge page faults in for ~0.25 ms (0.5 us
+//! per 4 KiB): a big solve spends more time faulting pages in than solving, and a
+//! small one would lose to a huge page that zeroes 2 MiB to use a few KiB. Starting
+//! threads is not free either. A one-shot process exits right after printing, so
+//! memory it frees is never worth giving back to the kernel.
+
+use std::sync::Once;
+
+/// glibc's largest accepted `M_MMAP_THRESHOLD` on 64-bit (`4 * 1024 * 1024 *
+/// sizeof(long)`): blocks below it come from the heap (so from its huge-page part,
+/// see [`huge_page_heap`]) and a freed one is reused instead of unmapped.
+const MMAP_THRESHOLD: i32 = 32 << 20;
+
+/// Address space reserved past the heap top at each heap extension: the part
+/// [`huge_page_heap`] advises. Reserving touches no page; big solves stay below it.
+const TOP_PAD: i32 = 256 << 20;
+
+/// Transparent huge page size on x86-64.
+const HUGE_PAGE: usize = 2 << 20;
+
+/// Mission files at least this big use huge pages from the start: parsing them fills
+/// several MiB (figure2-unit2, 1.5 MB: 3,300 page faults with 4 KiB pages, 600 with
+/// huge pages).
+pub const HUGE_FILE_BYTES: u64 = 64 << 10;
+
+/// Solves whose value array over all qualities (`grid points x quality levels` f64s)
+/// is at least this big use huge pages for the solve: the solver's few working arrays
+/// of that size then fill most of a huge page (risky: 184 KB, 3 arrays, 135 faults).
+pub const HUGE_VALUE_BYTES: usize = 128 << 10;
+
+/// `grid points x quality levels` from which the solver may run a level on several
+/// threads (`PARALLEL_STATES` in compiler/src/solve/single.rs, a level's reachable
+/// rows x states): below it the pool would never be used, so it is not started.
+pub const PARALLEL_STATES: usize = 1 << 14;
+
+/// Make glibc malloc keep what a one-shot process frees: no `munmap` of big blocks
+/// and no heap trimming (both only make the next big block fault its pages in
+/// again), and one arena, so a worker thread does not map and fault in its own.
+pub fn keep_freed_memory() {
+    // SAFETY: `mallopt` only changes malloc's tuning parameters; it takes malloc's
+    // lock, and a value it does not accept is refused (status 0) with no effect.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, MMAP_THRESHOLD);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX);
+        libc::mallopt(libc::M_ARENA_MAX, 1);
+    }
+}
+
+/// Extend the heap by [`TOP_PAD`] now, advise the extension for transparent huge
+/// pages, and start the blocks allocated from now on at its first huge page, so a
+/// big solve faults its memory in 2 MiB at a time. Once per process; calls
+/// [`keep_freed_memory`] first (a trimmed top would give the extension back). Only
+/// worth it when the process goes on to touch megabytes.
+pub fn huge_page_heap() {
+    static DONE: Once = Once::new();
+    DONE.call_once(|| {
+        keep_freed_memory();
+        // SAFETY: `sbrk(0)` only reads the program break. The blocks are malloc's
+        // own: the probe is freed at once, the spacer is never freed (it only holds
+        // untouched address space). `madvise(MADV_HUGEPAGE)` changes how the pages of
+        // a range are backed, never their contents, and the range lies inside the
+        // heap mapping (between two program breaks); if it fails, pages stay 4 KiB.
+        unsafe {
+            libc::mallopt(libc::M_TOP_PAD, TOP_PAD);
+            let start = libc::sbrk(0) as usize;
+            // Bigger than the top chunk left after start-up (the rest of the first
+            // 128 KiB heap extension), so malloc extends the heap by it plus the pad,
+            // and, being first in an empty heap, takes the bottom of the top chunk.
+            // `black_box`: the compiler may drop an unused malloc/free pair.
+            let probe = std::hint::black_box(libc::malloc(1 << 20)) as usize;
+            let end = libc::sbrk(0) as usize;
+            let lo = start.next_multiple_of(HUGE_PAGE);
+            let hi = end & !(HUGE_PAGE - 1);
+            let advised = start != usize::MAX
+                && hi > lo
+                && libc::madvise(lo as *mut libc::c_void, hi - lo, libc::MADV_HUGEPAGE) == 0;
+            libc::free(probe as *mut libc::c_void);
+            // Fill the top chunk up to the first huge page, so the next blocks start
+            // there instead of in the 4 KiB pages below it (up to 2 MiB of them).
+            if advised && probe != 0 && probe < lo && lo - probe <= 2 * HUGE_PAGE {
+                std::hint::black_box(libc::malloc(lo - probe - 64));
+            }
+        }
+    });
+}
+
+/// Build rayon's global pool with the calling thread as worker 0 (rayon's default
+/// thread count in all): one thread fewer to start than the lazily built default
+/// pool, and the calling thread works instead of sleeping until the workers are done.
+/// A no-op if the pool exists already.
+pub fn solver_pool() {
+    let _ = rayon::ThreadPoolBuilder::new()
+        .use_current_thread()
+        .build_global();
+}
