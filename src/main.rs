@@ -75,7 +75,38 @@ enum SolveOnly {
     Solve(cli::solve::Args),
 }
 
+/// `rover solve MISSION [--json]` (in either order), the form outside programs time,
+/// read without clap: building even the solve-only parser was ~0.25 ms of a ~1.5 ms
+/// process (issue 3). `None` for anything else, which clap then parses: a value
+/// starting with `-` (a flag to clap), an empty one (refused by clap), any other flag.
+fn plain_solve_args(
+    mut args: impl Iterator<Item = std::ffi::OsString>,
+) -> Option<cli::solve::Args> {
+    if args.next()? != "solve" {
+        return None;
+    }
+    let (mut mission, mut json) = (None, false);
+    for a in args {
+        if a == "--json" && !json {
+            json = true;
+        } else if mission.is_none() && !a.is_empty() && !a.as_encoded_bytes().starts_with(b"-") {
+            mission = Some(a.into());
+        } else {
+            return None;
+        }
+    }
+    Some(cli::solve::Args {
+        mission: mission?,
+        json,
+        keep_all_values: false,
+        dense_policy: false,
+    })
+}
+
 fn main() -> ExitCode {
+    if let Some(a) = plain_solve_args(std::env::args_os().skip(1)) {
+        return cli::exit(cli::solve::run(a));
+    }
     // Only a successful parse takes this route; help, version and every argument
     // error go through the full parser below, so their output does not change.
     if std::env::args_os().nth(1).is_some_and(|a| a == "solve") {
@@ -111,4 +142,51 @@ fn main() -> ExitCode {
         Some(Command::Fault(c)) => supervisor::test_roles::run(c),
     };
     cli::exit(result)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The clap-free route accepts only what clap parses to the same arguments.
+    #[test]
+    fn plain_solve_args_match_clap() {
+        let cases: &[&[&str]] = &[
+            &["solve", "m.toml", "--json"],
+            &["solve", "--json", "m.toml"],
+            &["solve", "m.toml"],
+            &["solve", "dir/with space.toml", "--json"],
+            &["solve"],
+            &["solve", "--json"],
+            &["solve", "m.toml", "--json", "--json"],
+            &["solve", "a.toml", "b.toml"],
+            &["solve", "-"],
+            &["solve", ""],
+            &["solve", "m.toml", "--dense-policy"],
+            &["solve", "m.toml", "--json=true"],
+            &["solve", "--", "m.toml"],
+            &["check", "m.toml"],
+            &[],
+        ];
+        for case in cases {
+            let plain = plain_solve_args(case.iter().map(|a| a.into()));
+            let clap =
+                SolveCli::try_parse_from(std::iter::once("rover").chain(case.iter().copied()));
+            if let Some(p) = plain {
+                let Ok(SolveCli {
+                    command: SolveOnly::Solve(c),
+                }) = clap
+                else {
+                    panic!("{case:?}: clap refuses what the plain route accepts");
+                };
+                assert_eq!(
+                    (&p.mission, p.json, p.keep_all_values, p.dense_policy),
+                    (&c.mission, c.json, c.keep_all_values, c.dense_policy),
+                    "{case:?}"
+                );
+            }
+        }
+        // The timed form does take the plain route.
+        assert!(plain_solve_args(["solve", "m.toml", "--json"].iter().map(|a| a.into())).is_some());
+    }
 }
