@@ -19,6 +19,9 @@ const MMAP_THRESHOLD: i32 = 32 << 20;
 /// [`huge_page_heap`] advises. Reserving touches no page; big solves stay below it.
 const TOP_PAD: i32 = 256 << 20;
 
+/// glibc's default `M_TOP_PAD` (128 KiB).
+const DEFAULT_TOP_PAD: i32 = 128 << 10;
+
 /// Transparent huge page size on x86-64.
 const HUGE_PAGE: usize = 2 << 20;
 
@@ -59,31 +62,45 @@ pub fn huge_page_heap() {
     static DONE: Once = Once::new();
     DONE.call_once(|| {
         keep_freed_memory();
-        // SAFETY: `sbrk(0)` only reads the program break. The blocks are malloc's
-        // own: the probe is freed at once, the spacer is never freed (it only holds
-        // untouched address space). `madvise(MADV_HUGEPAGE)` changes how the pages of
-        // a range are backed, never their contents, and the range lies inside the
-        // heap mapping (between two program breaks); if it fails, pages stay 4 KiB.
+        // SAFETY: `sbrk(0)` only reads the program break and `mallinfo2` only reads
+        // malloc's statistics. The spacer is malloc's own block, never freed unless
+        // it is not where expected (it then is freed at once). `madvise(MADV_HUGEPAGE)`
+        // changes how the pages of a range are backed, never their contents, and the
+        // range lies inside the heap mapping (between two program breaks); if it
+        // fails, pages stay 4 KiB.
         unsafe {
             libc::mallopt(libc::M_TOP_PAD, TOP_PAD);
             let start = libc::sbrk(0) as usize;
-            // Bigger than the top chunk left after start-up (the rest of the first
-            // 128 KiB heap extension), so malloc extends the heap by it plus the pad,
-            // and, being first in an empty heap, takes the bottom of the top chunk.
-            // `black_box`: the compiler may drop an unused malloc/free pair.
-            let probe = std::hint::black_box(libc::malloc(1 << 20)) as usize;
-            let end = libc::sbrk(0) as usize;
-            let lo = start.next_multiple_of(HUGE_PAGE);
-            let hi = end & !(HUGE_PAGE - 1);
-            let advised = start != usize::MAX
-                && hi > lo
-                && libc::madvise(lo as *mut libc::c_void, hi - lo, libc::MADV_HUGEPAGE) == 0;
-            libc::free(probe as *mut libc::c_void);
-            // Fill the top chunk up to the first huge page, so the next blocks start
-            // there instead of in the 4 KiB pages below it (up to 2 MiB of them).
-            if advised && probe != 0 && probe < lo && lo - probe <= 2 * HUGE_PAGE {
-                std::hint::black_box(libc::malloc(lo - probe - 64));
+            // malloc's top chunk, the free end of the heap: [start - top, start).
+            let top = libc::mallinfo2().keepcost;
+            if start == usize::MAX || top > start {
+                return;
             }
+            let top_start = start - top;
+            // The first huge page at least one page above the heap end and 1 MiB
+            // above the top chunk. A block filling the top chunk up to it makes malloc
+            // extend the heap (by the block's excess plus the pad), and the header
+            // malloc then writes past the block, like every block allocated after it,
+            // starts just below `lo`: no 4 KiB page inside the advised range is touched
+            // before the advice. At 1 MiB the block is bigger than any free block a
+            // small parse leaves, so it does come from the top chunk.
+            let mut lo = (start + 4096).next_multiple_of(HUGE_PAGE);
+            if lo - top_start < 1 << 20 {
+                lo += HUGE_PAGE;
+            }
+            let spacer = std::hint::black_box(libc::malloc(lo - top_start - 64));
+            let end = libc::sbrk(0) as usize;
+            if end.wrapping_sub(start) < TOP_PAD as usize {
+                // No such extension (heap not growable, strict overcommit): go back to
+                // glibc's default pad rather than ask for 256 MiB at every growth.
+                libc::mallopt(libc::M_TOP_PAD, DEFAULT_TOP_PAD);
+            }
+            let hi = end & !(HUGE_PAGE - 1);
+            if spacer as usize != top_start + 16 || hi <= lo {
+                libc::free(spacer);
+                return;
+            }
+            libc::madvise(lo as *mut libc::c_void, hi - lo, libc::MADV_HUGEPAGE);
         }
     });
 }
