@@ -105,12 +105,22 @@ pub fn huge_page_heap() {
     });
 }
 
-/// Build rayon's global pool with the calling thread as worker 0 (rayon's default
-/// thread count in all): one thread fewer to start than the lazily built default
-/// pool, and the calling thread works instead of sleeping until the workers are done.
-/// A no-op if the pool exists already.
-pub fn solver_pool() {
+/// `grid points x quality levels` from which the solver's parallel levels get more
+/// than the calling thread. Below it a level is ~0.1 ms of work, and starting a worker
+/// and waking it for each level cost more than the second core gives: single-threaded
+/// whole processes were faster on the 2-core VM for risky (23,004: 3.2 vs 3.8 ms),
+/// tight-long (30,805: 8.3 vs 10.3 ms) and figure2-unit5 (42,021: 9.7 vs 10.2 ms);
+/// sol-100 (189,100) was faster with both cores.
+pub const THREADED_VALUES: usize = 1 << 17;
+
+/// Build rayon's global pool with the calling thread as worker 0 and `threads`
+/// threads in all (0: rayon's default count). Compared with the pool rayon builds
+/// lazily: one thread fewer to start, the calling thread works instead of sleeping
+/// until the workers are done, and with 1 no thread is started at all (parallel
+/// loops run inline). A no-op if the pool exists already.
+pub fn solver_pool(threads: usize) {
     let _ = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
         .use_current_thread()
         .build_global();
 }

@@ -134,7 +134,11 @@ fn run_base(args: &Args, m: &Mission) -> anyhow::Result<ExitCode> {
         oneshot::huge_page_heap();
     }
     if values >= oneshot::PARALLEL_STATES {
-        oneshot::solver_pool();
+        oneshot::solver_pool(if values >= oneshot::THREADED_VALUES {
+            0
+        } else {
+            1
+        });
     }
     let sol = solve(m, &grid, args);
     let r0 = grid.flat(&grid.point(&m.initial()));
