@@ -36,20 +36,24 @@ pub const HUGE_FILE_BYTES: u64 = 64 << 10;
 pub const HUGE_VALUE_BYTES: usize = 128 << 10;
 
 /// `grid points x quality levels` from which the solver may run a level on several
-/// threads (`PARALLEL_STATES` in compiler/src/solve/single.rs, a level's reachable
-/// rows x states): below it the pool would never be used, so it is not started.
-pub const PARALLEL_STATES: usize = 1 << 14;
+/// threads (a level's reachable rows x states): below it the pool would never be
+/// used, so it is not started.
+pub use rover_compiler::solve::PARALLEL_STATES;
 
 /// Make glibc malloc keep what a one-shot process frees: no `munmap` of big blocks
 /// and no heap trimming (both only make the next big block fault its pages in
-/// again), and one arena, so a worker thread does not map and fault in its own.
+/// again), and at most one arena per core. One arena for all threads was tried: the
+/// parse of a big file on both cores then spent most of its time on the arena's lock
+/// (figure2-unit1: load 21 ms with one arena, 6 ms with two, in fresh processes).
 pub fn keep_freed_memory() {
+    let arenas = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let arenas = i32::try_from(arenas).unwrap_or(i32::MAX);
     // SAFETY: `mallopt` only changes malloc's tuning parameters; it takes malloc's
     // lock, and a value it does not accept is refused (status 0) with no effect.
     unsafe {
         libc::mallopt(libc::M_MMAP_THRESHOLD, MMAP_THRESHOLD);
         libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX);
-        libc::mallopt(libc::M_ARENA_MAX, 1);
+        libc::mallopt(libc::M_ARENA_MAX, arenas);
     }
 }
 

@@ -104,8 +104,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     // A one-shot process timed as a whole (issue 3): keep freed memory, and back a
     // big file's parse and solve with huge pages (see `crate::oneshot`).
     oneshot::keep_freed_memory();
-    if std::fs::metadata(&args.mission).is_ok_and(|f| f.len() >= oneshot::HUGE_FILE_BYTES) {
+    let bytes = std::fs::metadata(&args.mission).map_or(0, |f| f.len());
+    if bytes >= oneshot::HUGE_FILE_BYTES {
         oneshot::huge_page_heap();
+    }
+    if bytes >= mission::PARALLEL_PARSE_BYTES as u64 {
+        // The parse runs on every core: build the pool now, with this thread as a
+        // worker, or the parse would build rayon's default one (see `run_base`).
+        oneshot::solver_pool(0);
     }
     // A file the base loader accepts means exactly its base model (the extended loader
     // gives it the neutral extensions), so a base file is solved without building them:

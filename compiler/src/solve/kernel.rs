@@ -263,8 +263,13 @@ fn accumulate_generic<const FMA: bool, const AVX2: bool, const B: usize>(
     }
 }
 
-/// Lines at least this long are swept module by module (see [`best_line_generic`]).
+/// Lines at least this long, with at least this many taps over all modules, are swept
+/// module by module (see [`best_line_generic`]). With few taps (the separable last
+/// level of a PRU: Figure 2, 5 modules x 5 costs) every module's sources fit in cache
+/// anyway, and keeping the incumbent in registers wins (unit 1, in-process: 15.6-16.6
+/// ms against 17.1-18.0 ms swept module by module).
 const LONG_LINE: usize = 512;
+const MANY_TAPS: usize = 64;
 #[inline(always)]
 fn best_line_generic<const FMA: bool, const AVX2: bool, const WIDE: usize>(
     next: &[f64],
@@ -276,7 +281,8 @@ fn best_line_generic<const FMA: bool, const AVX2: bool, const WIDE: usize>(
     pol: &mut [u8],
 ) {
     let len = row.len();
-    if len < LONG_LINE {
+    let taps: usize = mods.iter().map(|m| m.taps.len()).sum();
+    if len < LONG_LINE || taps < MANY_TAPS {
         // Short lines (several resources): every module of a block in registers.
         blocks::<FMA, AVX2, WIDE, true>(next, line_start, skip_c, mods, 0, tol, row, pol);
         return;

@@ -23,7 +23,7 @@ pub use plan::{
 pub use runs::RunPolicy;
 pub use single::{
     solve_pru, solve_pru_in, solve_pru_levels, solve_pru_separable_in, solve_pru_tol, taps,
-    tie_tolerance, PruLevels, Separable, Workspace, TIE_RELATIVE,
+    tie_tolerance, PruLevels, Separable, Workspace, PARALLEL_STATES, TIE_RELATIVE,
 };
 
 use serde::{Deserialize, Serialize};

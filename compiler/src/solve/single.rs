@@ -31,8 +31,9 @@ pub fn tie_tolerance(terminal: &[f64]) -> f64 {
     }
 }
 
-/// Rows x states of a level below which it is solved on one thread.
-const PARALLEL_STATES: usize = 1 << 14;
+/// Rows x states of a level below which it is solved on one thread (`rover solve`
+/// also reads it to decide whether to start a thread pool at all).
+pub const PARALLEL_STATES: usize = 1 << 14;
 
 /// Every level's values (for tests and for the Theorem 3 check), plus the policy.
 #[derive(Debug, Clone, PartialEq)]

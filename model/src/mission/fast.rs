@@ -56,6 +56,7 @@ pub(crate) fn parse_chunked(text: &str, origin: &str, chunks: usize) -> Option<M
 }
 
 mod split;
+pub use split::PARALLEL_BYTES;
 
 /// Give up: the full loader decides.
 type Fast<T> = Option<T>;

@@ -144,6 +144,8 @@ pub mod validate;
 
 pub use error::{MissionError, Problem};
 pub use extended::{load_extended, parse_extended_str, parse_extended_str_full};
+/// Mission texts at least this long are parsed on every core (rayon).
+pub use fast::PARALLEL_BYTES as PARALLEL_PARSE_BYTES;
 pub use parse::{load, parse_str, parse_str_full};
 
 /// The fast path of the loader alone: `Some` only for a plain file the full loader

@@ -25,7 +25,7 @@ use rayon::prelude::*;
 use super::{Fast, RawActivity, RawLevel, RawMission, Scanner, Table};
 
 /// Smaller texts are read by one scanner: the cut and the join cost more.
-const PARALLEL_BYTES: usize = 512 * 1024;
+pub const PARALLEL_BYTES: usize = 512 * 1024;
 
 /// A module header at the start of a line (the cut is after the newline).
 const MODULE_LINE: &[u8] = b"\n[[activity.level.module]]";
