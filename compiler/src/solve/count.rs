@@ -5,27 +5,12 @@
 
 use rover_model::{Grid, Mission};
 
-use crate::pru::Pru;
+use crate::pru::{Branch, Pru};
 
 /// Backups of one PRU solve: over reachable `(l, q)` and modules `j > 0`, outcomes x
 /// admissible states (the skip module is a copy, not counted).
 pub fn pru_backups(pru: &Pru, grid: &Grid) -> u64 {
-    let mut total = 0u64;
-    for (l, level) in pru.levels.iter().enumerate() {
-        for q in (0..pru.qualities).filter(|&q| pru.reachable[l][q]) {
-            for m in level.modules.iter().skip(1) {
-                let b = &m.branches[q];
-                let admissible: u64 = grid
-                    .dims
-                    .iter()
-                    .zip(&b.worst)
-                    .map(|(&d, &w)| d.saturating_sub(w) as u64)
-                    .product();
-                total += b.outcomes.len() as u64 * admissible;
-            }
-        }
-    }
-    total
+    count(pru, grid, |_, b| b.outcomes.len())
 }
 
 /// Multiply-adds the kernels execute for one PRU solve of a plan position: as
@@ -33,6 +18,20 @@ pub fn pru_backups(pru: &Pru, grid: &Grid) -> u64 {
 /// branch instead of its outcomes (the separable terminal of `solve::single`).
 pub fn pru_fmas(pru: &Pru, grid: &Grid) -> u64 {
     let last = pru.levels.len().saturating_sub(1);
+    count(pru, grid, |l, b| {
+        if l == last {
+            let mut costs: Vec<&[usize]> = b.outcomes.iter().map(|o| &o.cost[..]).collect();
+            costs.sort_unstable();
+            costs.dedup();
+            costs.len()
+        } else {
+            b.outcomes.len()
+        }
+    })
+}
+
+/// Over reachable `(l, q)` and modules `j > 0`: `taps(l, branch)` x admissible states.
+fn count(pru: &Pru, grid: &Grid, taps: impl Fn(usize, &Branch) -> usize) -> u64 {
     let mut total = 0u64;
     for (l, level) in pru.levels.iter().enumerate() {
         for q in (0..pru.qualities).filter(|&q| pru.reachable[l][q]) {
@@ -44,15 +43,7 @@ pub fn pru_fmas(pru: &Pru, grid: &Grid) -> u64 {
                     .zip(&b.worst)
                     .map(|(&d, &w)| d.saturating_sub(w) as u64)
                     .product();
-                let taps = if l == last {
-                    let mut costs: Vec<&[usize]> = b.outcomes.iter().map(|o| &o.cost[..]).collect();
-                    costs.sort_unstable();
-                    costs.dedup();
-                    costs.len()
-                } else {
-                    b.outcomes.len()
-                };
-                total += taps as u64 * admissible;
+                total += taps(l, b) as u64 * admissible;
             }
         }
     }
