@@ -213,11 +213,9 @@ fn discretise_module(m: &Module, grid: &Grid, nq: usize) -> PruModule {
         })
         .collect();
     for row in &m.outcomes {
-        // `ceil(use/step)` as `Grid::cost`, without a Vec per row.
+        // `Grid::cost` without a Vec per row.
         let mut all = [0usize; MAX_RESOURCES];
-        for ((c, &u), &s) in all.iter_mut().zip(&row.use_).zip(&grid.steps) {
-            *c = u.div_ceil(s) as usize;
-        }
+        grid.cost_into(&row.use_, &mut all[..nres]);
         let cost = Cost::new(&all[..nres]).expect(MISSION_GRID);
         let offset = grid.flat(&cost);
         for b in &mut branches[inputs(row)] {

@@ -55,10 +55,16 @@ impl Grid {
 
     /// Grid cost of a consumption in base units: `ceil(use/step)` per resource.
     pub fn cost(&self, use_: &[u64]) -> Vec<usize> {
-        use_.iter()
-            .zip(&self.steps)
-            .map(|(&u, &s)| u.div_ceil(s) as usize)
-            .collect()
+        let mut c = vec![0; use_.len().min(self.steps.len())];
+        self.cost_into(use_, &mut c);
+        c
+    }
+
+    /// [`Grid::cost`] into `out` (one entry per resource), without allocating.
+    pub fn cost_into(&self, use_: &[u64], out: &mut [usize]) {
+        for ((c, &u), &s) in out.iter_mut().zip(use_).zip(&self.steps) {
+            *c = u.div_ceil(s) as usize;
+        }
     }
 
     /// Grid point of an actual amount of resources (base units), clamped to the grid.

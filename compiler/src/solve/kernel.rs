@@ -270,6 +270,7 @@ fn accumulate_generic<const FMA: bool, const AVX2: bool, const B: usize>(
 /// ms against 17.1-18.0 ms swept module by module).
 const LONG_LINE: usize = 512;
 const MANY_TAPS: usize = 64;
+
 #[inline(always)]
 fn best_line_generic<const FMA: bool, const AVX2: bool, const WIDE: usize>(
     next: &[f64],

@@ -133,7 +133,8 @@ pub fn terminal(pru: &Pru, weight: f64, next: &[f64]) -> Vec<f64> {
 /// that position (the separable terminal and the same near-tie tolerance), so its
 /// policy and `V_0` are bit-identical to the plan's when `next` is `V*(i + 1, ·)`.
 pub fn solve_position(pru: &Pru, grid: &Grid, weight: f64, next: &[f64]) -> PruSolution {
-    let u: Vec<f64> = pru.reward.iter().map(|r| weight * r).collect();
+    let mut u = Vec::new();
+    weighted_reward(pru, weight, &mut u);
     let tol = terminal_tolerance(pru, weight, next);
     let mut value0 = Vec::new();
     let policy = solve_pru_separable_in(
@@ -145,6 +146,13 @@ pub fn solve_position(pru: &Pru, grid: &Grid, weight: f64, next: &[f64]) -> PruS
         &mut value0,
     );
     PruSolution { value0, policy }
+}
+
+/// `u[q] = weight * U(q)`, the quality part of a position's separable terminal (the
+/// same products as [`terminal`], so the two agree bit for bit).
+fn weighted_reward(pru: &Pru, weight: f64, u: &mut Vec<f64>) {
+    u.clear();
+    u.extend(pru.reward.iter().map(|r| weight * r));
 }
 
 /// `tie_tolerance(&terminal(pru, weight, next))` without building or scanning the
@@ -221,8 +229,7 @@ fn backward_plan(
             tol.to_bits(),
             super::tie_tolerance(&terminal(pru, entry.weight, &g)).to_bits()
         );
-        u.clear();
-        u.extend(pru.reward.iter().map(|r| entry.weight * r));
+        weighted_reward(pru, entry.weight, &mut u);
         let w = Separable { u: &u, g: &g };
         store(
             solve_pru_separable_in(pru, grid, w, tol, &mut ws, value),

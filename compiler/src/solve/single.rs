@@ -255,15 +255,17 @@ enum Next<'a> {
 }
 
 /// A terminal of the form `W(q, r) = u[q] + g[r]`, which is what every plan position
-/// has: `u[q] = weight * U(q)` and `g = V*(i + 1, ·)` (optimal), or `g` shifted by a
-/// constant (the OC-policy, Theorem 3). The last level then needs no `Q x states`
+/// has: `u[q] = weight * U(q)` and `g = V*(i + 1, ·)` (the OC-policy's terminal has the
+/// same form with `g` shifted by a constant, but is still solved through the explicit
+/// array by `oc::oc_policy`). The last level then needs no `Q x states`
 /// terminal array: a module's sum is
 /// `sum_o p_o W(q_o, r - d_o) = sum_o p_o u[q_o] + sum_d P_d g[r - d]`,
 /// where `P_d` adds the probabilities of the outcomes with the same cost `d`. That is
 /// one tap per distinct cost instead of one per outcome (Figure 2: 5 instead of 30)
 /// reading one row instead of six, and `Q x states` doubles never written or faulted
 /// in (issue 3). The values equal the explicit terminal's up to rounding (the sums
-/// are associated differently), which the tests bound at 1e-9 relative.
+/// are associated differently; `tests/solver_mdp_export.rs` bounds it at 1e-12
+/// relative, with the same policies).
 #[derive(Debug, Clone, Copy)]
 pub struct Separable<'a> {
     /// `u[q]` for every quality.
