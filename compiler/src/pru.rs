@@ -144,6 +144,21 @@ const MISSION_GRID: &str = "a mission grid has at most MAX_RESOURCES dimensions"
 const PARALLEL_ROWS: usize = 4096;
 
 fn discretise_activity(mission: &Mission, grid: &Grid, a: usize) -> Pru {
+    discretise_activity_rows(mission, grid, a, false)
+}
+
+/// Like [`discretise`], but only the branches of reachable input qualities are built:
+/// the others are left empty (no outcomes, `worst` all zero). What a backward solve
+/// needs, since it visits reachable rows only, at a fraction of the work (Figure 2:
+/// 105 of 303 `(level, quality)` rows are reachable; issue 3). Not for controllers or
+/// evaluation, which may look a branch up by any quality.
+pub fn discretise_reachable(mission: &Mission, grid: &Grid) -> Vec<Pru> {
+    (0..mission.activities.len())
+        .map(|a| discretise_activity_rows(mission, grid, a, true))
+        .collect()
+}
+
+fn discretise_activity_rows(mission: &Mission, grid: &Grid, a: usize, reachable_only: bool) -> Pru {
     let act = &mission.activities[a];
     let nq = mission.quality_levels;
     let nres = grid.dims.len();
@@ -162,27 +177,51 @@ fn discretise_activity(mission: &Mission, grid: &Grid, a: usize) -> Pru {
             })
             .collect(),
     };
-    // Modules are independent: discretise them all (over every level) in one batch,
-    // on both cores for the big generated files (issue 3), then deal them back out.
-    let all: Vec<&Module> = act.levels.iter().flat_map(|l| &l.modules).collect();
-    let rows: usize = all.iter().map(|m| m.outcomes.len()).sum();
-    let one = |m: &&Module| discretise_module(m, grid, nq);
-    let done: Vec<PruModule> = if rows >= PARALLEL_ROWS {
-        all.par_iter().map(one).collect()
-    } else {
-        all.iter().map(one).collect()
-    };
-    let mut done = done.into_iter();
-    let levels: Vec<PruLevel> = act
+    let rows: usize = act
         .levels
         .iter()
-        .map(|level| {
-            let mut modules = Vec::with_capacity(level.modules.len() + 1);
-            modules.push(skip.clone());
-            modules.extend(done.by_ref().take(level.modules.len()));
-            PruLevel { modules }
-        })
-        .collect();
+        .flat_map(|l| &l.modules)
+        .map(|m| m.outcomes.len())
+        .sum();
+    let parallel = rows >= PARALLEL_ROWS;
+    let batch = |modules: &[&Module], wanted: &[bool]| -> Vec<PruModule> {
+        let one = |m: &&Module| discretise_module(m, grid, nq, wanted);
+        if parallel {
+            modules.par_iter().map(one).collect()
+        } else {
+            modules.iter().map(one).collect()
+        }
+    };
+    let with_skip = |done: Vec<PruModule>| {
+        let mut modules = Vec::with_capacity(done.len() + 1);
+        modules.push(skip.clone());
+        modules.extend(done);
+        PruLevel { modules }
+    };
+    let levels: Vec<PruLevel> = if reachable_only {
+        // Level by level: the reachable qualities of a level are the outputs of the
+        // level before from its own reachable ones.
+        let mut wanted = vec![false; nq];
+        wanted[0] = true;
+        let mut levels = Vec::with_capacity(act.levels.len());
+        for level in &act.levels {
+            let modules: Vec<&Module> = level.modules.iter().collect();
+            let built = with_skip(batch(&modules, &wanted));
+            wanted = reached(&built, &wanted, nq);
+            levels.push(built);
+        }
+        levels
+    } else {
+        // Modules are independent: discretise them all (over every level) in one
+        // batch, on both cores for the big generated files (issue 3), then deal them
+        // back out.
+        let all: Vec<&Module> = act.levels.iter().flat_map(|l| &l.modules).collect();
+        let mut done = batch(&all, &vec![true; nq]).into_iter();
+        act.levels
+            .iter()
+            .map(|level| with_skip(done.by_ref().take(level.modules.len()).collect()))
+            .collect()
+    };
     let reachable = reachability(&levels, nq);
     Pru {
         activity: a,
@@ -196,7 +235,8 @@ fn discretise_activity(mission: &Mission, grid: &Grid, a: usize) -> Pru {
 /// One declared module: each row is walked once over its input range (not every row
 /// per input quality), and each branch's outcome list is allocated once at its final
 /// size bound (the rows with `p > 0` that apply to it), so nothing is regrown.
-fn discretise_module(m: &Module, grid: &Grid, nq: usize) -> PruModule {
+/// Only the branches of the `wanted` input qualities are built; the others stay empty.
+fn discretise_module(m: &Module, grid: &Grid, nq: usize, wanted: &[bool]) -> PruModule {
     let nres = grid.dims.len();
     let inputs = |row: &Outcome| row.from.lo..=row.from.hi.min(nq - 1);
     let mut bound = vec![0usize; nq];
@@ -218,7 +258,13 @@ fn discretise_module(m: &Module, grid: &Grid, nq: usize) -> PruModule {
         grid.cost_into(&row.use_, &mut all[..nres]);
         let cost = Cost::new(&all[..nres]).expect(MISSION_GRID);
         let offset = grid.flat(&cost);
-        for b in &mut branches[inputs(row)] {
+        let range = inputs(row);
+        let lo = *range.start();
+        for (b, _) in branches[range]
+            .iter_mut()
+            .zip(&wanted[lo..])
+            .filter(|(_, &w)| w)
+        {
             for (w, c) in b.worst.iter_mut().zip(cost.iter()) {
                 *w = (*w).max(*c);
             }
@@ -247,20 +293,54 @@ fn discretise_module(m: &Module, grid: &Grid, nq: usize) -> PruModule {
     }
 }
 
+/// The qualities `level`'s modules reach from the `from` ones.
+fn reached(level: &PruLevel, from: &[bool], nq: usize) -> Vec<bool> {
+    let mut next = vec![false; nq];
+    for (q, _) in from.iter().enumerate().filter(|(_, &r)| r) {
+        for m in &level.modules {
+            for o in &m.branches[q].outcomes {
+                next[o.q_out] = true;
+            }
+        }
+    }
+    next
+}
+
 fn reachability(levels: &[PruLevel], nq: usize) -> Vec<Vec<bool>> {
     let mut reach = vec![vec![false; nq]];
     reach[0][0] = true;
     for level in levels {
-        let cur = reach.last().expect("non-empty");
-        let mut next = vec![false; nq];
-        for (q, _) in cur.iter().enumerate().filter(|(_, &r)| r) {
-            for m in &level.modules {
-                for o in &m.branches[q].outcomes {
-                    next[o.q_out] = true;
-                }
-            }
-        }
+        let next = reached(level, reach.last().expect("non-empty"), nq);
         reach.push(next);
     }
     reach
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The reachable-only PRUs have the full ones' reachable branches, bit for bit,
+    /// and the same reachability.
+    #[test]
+    fn reachable_branches_are_the_full_ones() {
+        for m in [
+            rover_model::mission::default_mission(),
+            crate::bench::figure2::coarse_mission(&crate::bench::figure2::fine_mission(), 20),
+        ] {
+            let grid = Grid::new(&m);
+            let (full, lean) = (discretise(&m, &grid), discretise_reachable(&m, &grid));
+            assert_eq!(full.len(), lean.len());
+            for (f, r) in full.iter().zip(&lean) {
+                assert_eq!(f.reachable, r.reachable, "{}", m.name);
+                for (l, (fl, rl)) in f.levels.iter().zip(&r.levels).enumerate() {
+                    for (fm, rm) in fl.modules.iter().zip(&rl.modules) {
+                        for q in (0..f.qualities).filter(|&q| f.reachable[l][q]) {
+                            assert_eq!(fm.branches[q], rm.branches[q], "{} l{l} q{q}", m.name);
+                        }
+                    }
+                }
+            }
+        }
+    }
 }

@@ -24,12 +24,14 @@ pub struct Tap {
 /// A module's outcomes on one line of the grid, the first state of the line where
 /// it is admissible (`lo == len` if nowhere on this line), and a constant added to
 /// its sum (`0` but for a separable terminal, where it is the expected reward term:
-/// see `solve::single`).
+/// see `solve::single`). Its taps read `src` if given (a factored module's mixed
+/// row, `solve::factor`), else the line's `next`.
 #[derive(Debug, Clone, Copy)]
 pub struct LineModule<'a> {
     pub taps: &'a [Tap],
     pub lo: usize,
     pub c: f64,
+    pub src: Option<&'a [f64]>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -326,6 +328,15 @@ fn blocks<const FMA: bool, const AVX2: bool, const WIDE: usize, const FRESH: boo
         let lo = mods.iter().map(|m| m.lo).min().unwrap_or(len);
         (lo / WIDE) * WIDE
     };
+    #[cfg(target_arch = "x86_64")]
+    if AVX2 && FRESH {
+        while c + FRESH_AVX2 <= len {
+            // SAFETY: `AVX2` is only set on the paths `best_line` takes after `isa()`
+            // found avx2 and fma on this CPU.
+            unsafe { fresh_block_avx2(next, line_start, skip_c, c, mods, tol, row, pol) };
+            c += FRESH_AVX2;
+        }
+    }
     while c + WIDE <= len {
         block::<FMA, AVX2, WIDE, FRESH>(next, line_start, skip_c, c, mods, j0, tol, row, pol);
         c += WIDE;
@@ -369,6 +380,120 @@ fn blocks<const FMA: bool, const AVX2: bool, const WIDE: usize, const FRESH: boo
     }
 }
 
+/// States per block of [`fresh_block_avx2`].
+const FRESH_AVX2: usize = 16;
+
+/// [`block`] for a fresh block (`FRESH`, `j0 = 0`) of 16 states with AVX2, with
+/// everything in the 16 ymm registers: 4 accumulators, the 4 incumbent values and their
+/// 4 decisions (held as doubles, so that one compare mask selects both), the
+/// probability and the threshold. The generic block keeps 32 values and 32 byte
+/// decisions and spilled them at every module, narrowing each compare mask to bytes
+/// (issue 3: the last levels of Figure 2, 5 modules of 5 taps, ran at a fifth of the
+/// FMA rate). Same sums in the same order and the same comparisons as [`block`], so
+/// the same values and decisions bit for bit.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn fresh_block_avx2(
+    next: &[f64],
+    line_start: usize,
+    skip_c: Option<f64>,
+    c: usize,
+    mods: &[LineModule<'_>],
+    tol: f64,
+    row: &mut [f64],
+    pol: &mut [u8],
+) {
+    use std::arch::x86_64::*;
+    const B: usize = FRESH_AVX2;
+    let at = line_start + c;
+    let skip = &next[at..at + B];
+    let k = _mm256_set1_pd(skip_c.unwrap_or(0.0));
+    let mut best = [_mm256_setzero_pd(); 4];
+    for (r, v) in best.iter_mut().enumerate() {
+        // SAFETY: `skip` holds 16 doubles, lanes 4r..4r+4 are in bounds.
+        let x = unsafe { _mm256_loadu_pd(skip.as_ptr().add(4 * r)) };
+        // `next + 0.0` is `next` (also for -0.0 + 0.0 = 0.0, which compares equal).
+        *v = if skip_c.is_some() {
+            _mm256_add_pd(x, k)
+        } else {
+            x
+        };
+    }
+    let mut arg = [_mm256_setzero_pd(); 4];
+    let tol = _mm256_set1_pd(tol);
+    for (j, m) in mods.iter().enumerate() {
+        if m.lo >= c + B {
+            continue;
+        }
+        let src = m.src.unwrap_or(next);
+        let mut acc = [_mm256_set1_pd(m.c); 4];
+        let whole = m.lo <= c;
+        let inside = |tap: &Tap| {
+            let s = tap.base + at as isize;
+            s >= 0 && s as usize + B <= src.len()
+        };
+        if whole || m.taps.iter().all(inside) {
+            for tap in m.taps {
+                let s = (tap.base + at as isize) as usize;
+                // The bounds check of the scalar path, once per tap.
+                let v = &src[s..s + B];
+                let p = _mm256_set1_pd(tap.p);
+                for (r, a) in acc.iter_mut().enumerate() {
+                    // SAFETY: `v` holds 16 doubles, lanes 4r..4r+4 are in bounds.
+                    let x = unsafe { _mm256_loadu_pd(v.as_ptr().add(4 * r)) };
+                    *a = _mm256_fmadd_pd(p, x, *a);
+                }
+            }
+        }
+        if !whole {
+            // Admissible from inside the block: lanes below `lo` never win; where a
+            // source block leaves `src`, the admissible lanes are summed one by one.
+            let mut a = [0.0f64; B];
+            for (r, v) in acc.iter().enumerate() {
+                // SAFETY: `a` holds 16 doubles.
+                unsafe { _mm256_storeu_pd(a.as_mut_ptr().add(4 * r), *v) };
+            }
+            if !m.taps.iter().all(inside) {
+                for (t, x) in a.iter_mut().enumerate().skip(m.lo - c) {
+                    *x = m.c;
+                    for tap in m.taps {
+                        let s = (tap.base + (at + t) as isize) as usize;
+                        *x = tap.p.mul_add(src[s], *x);
+                    }
+                }
+            }
+            a[..m.lo - c].fill(f64::NEG_INFINITY);
+            for (r, v) in acc.iter_mut().enumerate() {
+                // SAFETY: `a` holds 16 doubles.
+                *v = unsafe { _mm256_loadu_pd(a.as_ptr().add(4 * r)) };
+            }
+        }
+        let jj = _mm256_set1_pd((j + 1) as f64);
+        for r in 0..4 {
+            let better = _mm256_cmp_pd::<_CMP_GT_OQ>(acc[r], _mm256_add_pd(best[r], tol));
+            best[r] = _mm256_blendv_pd(best[r], acc[r], better);
+            arg[r] = _mm256_blendv_pd(arg[r], jj, better);
+        }
+    }
+    let out = &mut row[c..c + B];
+    let mut d = [0i32; B];
+    for r in 0..4 {
+        // SAFETY: `out` holds 16 doubles and `d` 16 i32, lanes 4r..4r+4 are in bounds.
+        unsafe {
+            _mm256_storeu_pd(out.as_mut_ptr().add(4 * r), best[r]);
+            _mm_storeu_si128(
+                d.as_mut_ptr().add(4 * r).cast(),
+                _mm256_cvttpd_epi32(arg[r]),
+            );
+        }
+    }
+    // Decisions are module indices below 256.
+    for (p, x) in pol[c..c + B].iter_mut().zip(d) {
+        *p = x as u8;
+    }
+}
+
 /// States `c .. c + B` of the line, in registers.
 ///
 /// A module admissible only from inside the block (`c < lo < c + B`) is still summed
@@ -408,17 +533,18 @@ fn block<const FMA: bool, const AVX2: bool, const B: usize, const FRESH: bool>(
             continue;
         }
         let mut a = [m.c; B];
+        let src = m.src.unwrap_or(next);
         let inside = |tap: &Tap| {
             let s = tap.base + at as isize;
-            s >= 0 && s as usize + B <= next.len()
+            s >= 0 && s as usize + B <= src.len()
         };
         if m.lo <= c || m.taps.iter().all(inside) {
-            sum_taps::<FMA, AVX2, B>(next, m.taps, at, &mut a);
+            sum_taps::<FMA, AVX2, B>(src, m.taps, at, &mut a);
         } else {
             for (t, acc) in a.iter_mut().enumerate().skip(m.lo - c) {
                 for tap in m.taps {
                     let s = (tap.base + (at + t) as isize) as usize;
-                    *acc = madd::<FMA>(tap.p, next[s], *acc);
+                    *acc = madd::<FMA>(tap.p, src[s], *acc);
                 }
             }
         }
@@ -464,8 +590,9 @@ fn scalar<const FRESH: bool>(
                 continue;
             }
             let mut a = m.c;
+            let src = m.src.unwrap_or(next);
             for tap in m.taps {
-                a = madd(tap.p, next[(tap.base + at as isize) as usize], a);
+                a = madd(tap.p, src[(tap.base + at as isize) as usize], a);
             }
             if a > best + tol {
                 best = a;

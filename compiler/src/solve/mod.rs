@@ -8,6 +8,7 @@
 
 mod boxes;
 mod count;
+mod factor;
 mod kernel;
 mod plan;
 mod runs;
@@ -15,6 +16,7 @@ mod single;
 
 pub use boxes::{for_each_line, for_each_segment, Segment};
 pub use count::{plan_backups, plan_fmas, pru_backups, pru_fmas};
+pub use factor::{factor, factored, Factors};
 pub use kernel::{accumulate_outcomes, best_line, isa_lanes, isa_name, LineModule, Tap};
 pub use plan::{
     solve_plan, solve_plan_policy, solve_plan_runs, solve_plan_with, solve_position,
@@ -22,8 +24,9 @@ pub use plan::{
 };
 pub use runs::RunPolicy;
 pub use single::{
-    solve_pru, solve_pru_in, solve_pru_levels, solve_pru_separable_in, solve_pru_tol, taps,
-    tie_tolerance, PruLevels, Separable, Workspace, PARALLEL_STATES, TIE_RELATIVE,
+    solve_pru, solve_pru_in, solve_pru_levels, solve_pru_separable_in, solve_pru_separable_runs_in,
+    solve_pru_tol, taps, tie_tolerance, PruLevels, Separable, Workspace, PARALLEL_STATES,
+    TIE_RELATIVE,
 };
 
 use serde::{Deserialize, Serialize};

@@ -10,9 +10,11 @@ use std::time::Instant;
 
 use rover_model::{Grid, Mission};
 
-use super::single::{solve_pru_separable_in, Separable, Workspace, TIE_RELATIVE};
+use super::single::{
+    solve_pru_separable_in, solve_pru_separable_runs_in, Separable, Workspace, TIE_RELATIVE,
+};
 use super::{PolicyTable, PruSolution, RunPolicy};
-use crate::pru::{discretise, Pru};
+use crate::pru::{discretise_reachable, Pru};
 
 /// The optimal controller of a plan.
 #[derive(Debug, Clone, PartialEq)]
@@ -55,7 +57,7 @@ pub struct PlanRuns {
 /// Solve the mission's plan on `grid`.
 pub fn solve_plan(mission: &Mission, grid: &Grid) -> PlanSolution {
     let start = Instant::now();
-    let prus = discretise(mission, grid);
+    let prus = discretise_reachable(mission, grid);
     let mut sol = solve_plan_with(mission, &prus, grid);
     sol.seconds = start.elapsed().as_secs_f64();
     sol
@@ -65,7 +67,7 @@ pub fn solve_plan(mission: &Mission, grid: &Grid) -> PlanSolution {
 /// `V*(0, ·)`, bit for bit, with `n` fewer value arrays resident.
 pub fn solve_plan_policy(mission: &Mission, grid: &Grid) -> PlanPolicy {
     let start = Instant::now();
-    let prus = discretise(mission, grid);
+    let prus = discretise_reachable(mission, grid);
     let mut value0 = vec![0.0; grid.len()];
     let mut policies = Vec::with_capacity(mission.plan.len());
     let states = backward_plan(
@@ -74,7 +76,9 @@ pub fn solve_plan_policy(mission: &Mission, grid: &Grid) -> PlanPolicy {
         grid,
         &mut value0,
         |_, _| {},
-        |p, _| policies.push(p),
+        |pru, w, tol, ws, value| {
+            policies.push(solve_pru_separable_in(pru, grid, w, tol, ws, value))
+        },
     );
     policies.reverse();
     PlanPolicy {
@@ -90,7 +94,7 @@ pub fn solve_plan_policy(mission: &Mission, grid: &Grid) -> PlanPolicy {
 pub fn solve_plan_runs(mission: &Mission, grid: &Grid) -> Option<PlanRuns> {
     u32::try_from(grid.len()).ok()?;
     let start = Instant::now();
-    let prus = discretise(mission, grid);
+    let prus = discretise_reachable(mission, grid);
     let mut value0 = vec![0.0; grid.len()];
     let mut policies = Vec::with_capacity(mission.plan.len());
     let mut fits = true;
@@ -100,11 +104,8 @@ pub fn solve_plan_runs(mission: &Mission, grid: &Grid) -> Option<PlanRuns> {
         grid,
         &mut value0,
         |_, _| {},
-        // Unreachable rows were never written (nor their pages touched): each is one
-        // skip run without reading it.
-        |p, pru| match RunPolicy::from_table_known(&p, |k| {
-            !pru.reachable[k / pru.qualities][k % pru.qualities]
-        }) {
+        // Each row leaves the solver as runs: no one-byte-per-state table is built.
+        |pru, w, tol, ws, value| match solve_pru_separable_runs_in(pru, grid, w, tol, ws, value) {
             Some(r) => policies.push(r),
             None => fits = false,
         },
@@ -190,7 +191,9 @@ pub fn solve_plan_with(mission: &Mission, prus: &[Pru], grid: &Grid) -> PlanSolu
         grid,
         &mut value0,
         |i, v| v_star[i] = v.to_vec(),
-        |p, _| policies.push(p),
+        |pru, w, tol, ws, value| {
+            policies.push(solve_pru_separable_in(pru, grid, w, tol, ws, value))
+        },
     );
     policies.reverse();
     PlanSolution {
@@ -202,16 +205,17 @@ pub fn solve_plan_with(mission: &Mission, prus: &[Pru], grid: &Grid) -> PlanSolu
 }
 
 /// Backward over the plan. `value` comes in as `V*(n, ·)` (zeros) and leaves as
-/// `V*(0, ·)`; `keep(i, V*(i, ·))` sees every position's values as they are made and
-/// `store` every position's policy, last position first. Returns the number of
-/// decision states solved.
+/// `V*(0, ·)`; `keep(i, V*(i, ·))` sees every position's values as they are made.
+/// `solve(pru, terminal, tol, ws, value)` solves each position, last first, writing
+/// its `V*(i, ·)` into `value` and keeping its policy in the form the caller wants.
+/// Returns the number of decision states solved.
 fn backward_plan(
     mission: &Mission,
     prus: &[Pru],
     grid: &Grid,
     value: &mut Vec<f64>,
     mut keep: impl FnMut(usize, &[f64]),
-    mut store: impl FnMut(PolicyTable, &Pru),
+    mut solve: impl FnMut(&Pru, Separable<'_>, f64, &mut Workspace, &mut Vec<f64>),
 ) -> usize {
     let n = mission.plan.len();
     let states = grid.len();
@@ -230,11 +234,7 @@ fn backward_plan(
             super::tie_tolerance(&terminal(pru, entry.weight, &g)).to_bits()
         );
         weighted_reward(pru, entry.weight, &mut u);
-        let w = Separable { u: &u, g: &g };
-        store(
-            solve_pru_separable_in(pru, grid, w, tol, &mut ws, value),
-            pru,
-        );
+        solve(pru, Separable { u: &u, g: &g }, tol, &mut ws, value);
         solved += pru.reachable[..pru.level_count()]
             .iter()
             .map(|r| r.iter().filter(|&&x| x).count())

@@ -57,15 +57,45 @@ impl RunPolicy {
                 p.ends.push(row.len() as u32);
                 p.values.push(0);
             } else {
-                let mut r = 0;
-                while r < row.len() {
-                    let v = row[r];
-                    r += run_length(&row[r..], v);
-                    p.ends.push(r as u32);
-                    p.values.push(v);
-                }
+                push_runs(row, &mut p.ends, &mut p.values);
             }
             p.row_start.push(u32::try_from(p.ends.len()).ok()?);
+        }
+        Some(p)
+    }
+
+    /// The policy whose row `(l, q)` is `row(l, q)`, or all skip where that is `None`
+    /// (unreachable rows). `None` if a count does not fit the u32 indices.
+    pub(super) fn from_rows<'a>(
+        levels: usize,
+        qualities: usize,
+        states: usize,
+        row: impl Fn(usize, usize) -> Option<&'a RowRuns>,
+    ) -> Option<RunPolicy> {
+        let all_skip = u32::try_from(states).ok()?;
+        let mut p = RunPolicy {
+            levels,
+            qualities,
+            states,
+            row_start: Vec::with_capacity(levels * qualities + 1),
+            ends: Vec::new(),
+            values: Vec::new(),
+        };
+        p.row_start.push(0);
+        for l in 0..levels {
+            for q in 0..qualities {
+                match row(l, q) {
+                    Some(r) => {
+                        p.ends.extend_from_slice(&r.ends);
+                        p.values.extend_from_slice(&r.values);
+                    }
+                    None => {
+                        p.ends.push(all_skip);
+                        p.values.push(0);
+                    }
+                }
+                p.row_start.push(u32::try_from(p.ends.len()).ok()?);
+            }
         }
         Some(p)
     }
@@ -105,6 +135,34 @@ impl RunPolicy {
             }
         }
         t
+    }
+}
+
+/// The runs of one row, made as soon as the row is solved (so that no one-byte-per-
+/// state table is ever built: `solve::single`).
+#[derive(Debug, Clone, Default)]
+pub(super) struct RowRuns {
+    ends: Vec<u32>,
+    values: Vec<u8>,
+}
+
+impl RowRuns {
+    /// The runs of `row` (at most `u32::MAX` states: the caller checks the grid).
+    pub(super) fn of(row: &[u8]) -> RowRuns {
+        let mut r = RowRuns::default();
+        push_runs(row, &mut r.ends, &mut r.values);
+        r
+    }
+}
+
+/// Append the runs of `row` (exclusive ends, decisions).
+fn push_runs(row: &[u8], ends: &mut Vec<u32>, values: &mut Vec<u8>) {
+    let mut r = 0;
+    while r < row.len() {
+        let v = row[r];
+        r += run_length(&row[r..], v);
+        ends.push(r as u32);
+        values.push(v);
     }
 }
 

@@ -4,7 +4,9 @@
 use rayon::prelude::*;
 use rover_model::Grid;
 
-use super::kernel::{best_line, LineModule, Tap};
+use super::factor::factored;
+use super::kernel::{accumulate_outcomes, best_line, LineModule, Tap};
+use super::runs::{RowRuns, RunPolicy};
 use super::{for_each_line, PolicyTable, PruSolution};
 use crate::pru::{Branch, Pru};
 
@@ -85,7 +87,7 @@ pub fn solve_pru_in(
     ws: &mut Workspace,
     value0: &mut Vec<f64>,
 ) -> PolicyTable {
-    solve_in(pru, grid, Next::Rows(terminal), tol, ws, value0)
+    solve_in(pru, grid, Next::Rows(terminal, None), tol, ws, value0)
 }
 
 /// [`solve_pru_in`] with a separable terminal `W(q, r) = u[q] + g[r]` (see
@@ -102,6 +104,42 @@ pub fn solve_pru_separable_in(
     solve_in(pru, grid, Next::Separable(terminal), tol, ws, value0)
 }
 
+/// [`solve_pru_separable_in`] with the policy made as runs along r row by row
+/// ([`RunPolicy`]): no one-byte-per-state table is ever built (`rover solve`'s
+/// default; issue 3). `None` if a count does not fit the runs' u32 indices.
+pub fn solve_pru_separable_runs_in(
+    pru: &Pru,
+    grid: &Grid,
+    terminal: Separable<'_>,
+    tol: f64,
+    ws: &mut Workspace,
+    value0: &mut Vec<f64>,
+) -> Option<RunPolicy> {
+    u32::try_from(grid.len()).ok()?;
+    let states = grid.len();
+    let mut form = Form::Runs(vec![Vec::new(); pru.level_count()]);
+    backward(
+        pru,
+        grid,
+        Next::Separable(terminal),
+        tol,
+        ws,
+        &mut form,
+        |l, v, rows| {
+            if l == 0 {
+                level0(v, rows, states, value0);
+            }
+        },
+    );
+    let Form::Runs(levels) = form else {
+        unreachable!("backward keeps the form it is given")
+    };
+    let dense: Vec<Rows> = pru.reachable.iter().map(|r| Rows::of(r)).collect();
+    RunPolicy::from_rows(pru.level_count(), pru.qualities, states, |l, q| {
+        levels[l].get(dense[l].index[q] as usize)
+    })
+}
+
 fn solve_in(
     pru: &Pru,
     grid: &Grid,
@@ -111,65 +149,103 @@ fn solve_in(
     value0: &mut Vec<f64>,
 ) -> PolicyTable {
     let states = grid.len();
-    let mut got = false;
-    let policy = backward(pru, grid, terminal, tol, ws, false, |l, v| {
+    let mut form = Form::Dense(PolicyTable::new(pru.level_count(), pru.qualities, states));
+    backward(pru, grid, terminal, tol, ws, &mut form, |l, v, rows| {
         if l == 0 {
-            value0.clear();
-            value0.extend_from_slice(&v[..states]);
-            got = true;
+            level0(v, rows, states, value0);
         }
     });
-    debug_assert!(got, "level 0 is always seen");
-    policy
+    let Form::Dense(table) = form else {
+        unreachable!("backward keeps the form it is given")
+    };
+    table
 }
 
-/// `v.resize(n, 0.0)`, except that a fresh (empty) vector is allocated zeroed by the
-/// allocator (`calloc`: untouched pages stay unmapped) instead of written with zeros,
-/// so the pages of rows no solve ever writes are never faulted in (issue 3: in a
-/// one-shot `rover solve` of a Figure-2 file, first-touch page faults of rows that stay
-/// unreachable were a visible part of the process).
-pub(crate) fn resize_zeroed(v: &mut Vec<f64>, n: usize) {
-    if v.is_empty() {
-        *v = vec![0.0; n];
-    } else {
-        v.resize(n, 0.0);
-    }
+/// `V_0(q = 0, ·)` out of level 0's dense rows into `value0`.
+fn level0(v: &[f64], rows: &Rows, states: usize, value0: &mut Vec<f64>) {
+    let k = rows.index[0] as usize;
+    value0.clear();
+    value0.extend_from_slice(&v[k * states..(k + 1) * states]);
 }
 
 /// Like [`solve_pru`] but keeps the values of every level.
 pub fn solve_pru_levels(pru: &Pru, grid: &Grid, terminal: &[f64]) -> PruLevels {
     let levels = pru.level_count();
+    let states = grid.len();
     let mut values = vec![Vec::new(); levels + 1];
     values[levels] = terminal.to_vec();
-    let policy = backward(
+    let mut form = Form::Dense(PolicyTable::new(levels, pru.qualities, states));
+    backward(
         pru,
         grid,
-        Next::Rows(terminal),
+        Next::Rows(terminal, None),
         tie_tolerance(terminal),
         &mut Workspace::default(),
-        true,
-        |l, v| values[l] = v.to_vec(),
+        &mut form,
+        |l, v, rows| {
+            // The whole `Q x states` array, unreachable rows 0.
+            let mut full = vec![0.0; pru.qualities * states];
+            for (k, &q) in rows.q.iter().enumerate() {
+                full[q * states..(q + 1) * states]
+                    .copy_from_slice(&v[k * states..(k + 1) * states]);
+            }
+            values[l] = full;
+        },
     );
+    let Form::Dense(policy) = form else {
+        unreachable!("backward keeps the form it is given")
+    };
     PruLevels { values, policy }
 }
 
-/// The backward pass; `seen(l, values_l)` is called for each level `l < L` as soon as
-/// it is computed (only two value arrays are live at any time). With
-/// `zero_unreachable`, unreachable rows are set to 0 (callers that expose whole level
-/// arrays); otherwise they are not touched.
+/// The reachable rows `(l, q)` of one level, numbered densely in `q` order: a level
+/// array holds only these rows (issue 3: Figure 2's level arrays over all 101
+/// qualities are 8 MB each, of which 73 and 31 rows are reachable, and with huge
+/// pages a touched row faults in the whole 2 MiB around it).
+#[derive(Debug)]
+struct Rows {
+    /// `q` of each dense row, ascending.
+    q: Vec<usize>,
+    /// Dense row of each `q` (`u32::MAX` if unreachable).
+    index: Vec<u32>,
+}
+
+impl Rows {
+    fn of(reach: &[bool]) -> Rows {
+        let q: Vec<usize> = (0..reach.len()).filter(|&q| reach[q]).collect();
+        let mut index = vec![u32::MAX; reach.len()];
+        for (k, &q) in q.iter().enumerate() {
+            // At most MAX_QUALITY_LEVELS (256) rows.
+            index[q] = k as u32;
+        }
+        Rows { q, index }
+    }
+}
+
+/// What [`backward`] makes of each reachable row's decisions.
+enum Form {
+    /// One byte per state, every row (unreachable rows stay skip).
+    Dense(PolicyTable),
+    /// `runs[l][k]`: the runs of level `l`'s `k`-th reachable row ([`Rows`]).
+    Runs(Vec<Vec<RowRuns>>),
+}
+
+/// The backward pass; `seen(l, values_l, rows_l)` is called for each level `l < L` as
+/// soon as it is computed, with the level's reachable rows only (`values_l[k * states
+/// + r]` for the `k`-th reachable `q`); only two level arrays are live at any time.
 fn backward(
     pru: &Pru,
     grid: &Grid,
     terminal: Next<'_>,
     tol: f64,
     ws: &mut Workspace,
-    zero_unreachable: bool,
-    mut seen: impl FnMut(usize, &[f64]),
-) -> PolicyTable {
+    form: &mut Form,
+    mut seen: impl FnMut(usize, &[f64], &Rows),
+) {
     let states = grid.len();
     let nq = pru.qualities;
     match terminal {
-        Next::Rows(t) => assert_eq!(t.len(), nq * states, "terminal must be Q x states"),
+        Next::Rows(t, _) => assert_eq!(t.len(), nq * states, "terminal must be Q x states"),
         Next::Separable(t) => {
             assert_eq!(t.u.len(), nq, "terminal u must have one value per quality");
             assert_eq!(
@@ -180,66 +256,110 @@ fn backward(
         }
     }
     let levels = pru.level_count();
-    let mut policy = PolicyTable::new(levels, nq, states);
     if levels == 0 {
+        let all = Rows::of(&vec![true; nq]);
         match terminal {
-            Next::Rows(t) => seen(0, t),
-            Next::Separable(t) => seen(0, &t.g.iter().map(|g| t.u[0] + g).collect::<Vec<_>>()),
+            Next::Rows(t, _) => seen(0, t, &all),
+            Next::Separable(t) => {
+                let only0 = Rows::of(&[true]);
+                seen(
+                    0,
+                    &t.g.iter().map(|g| t.u[0] + g).collect::<Vec<_>>(),
+                    &only0,
+                )
+            }
         }
-        return policy;
+        return;
     }
-    // One level array for a one-level PRU, else two; a fresh buffer is zeroed, a
-    // reused one keeps its (never read) stale rows.
-    for b in ws.bufs.iter_mut().take(levels.min(2)) {
-        resize_zeroed(b, nq * states);
-    }
+    let rows: Vec<Rows> = pru.reachable[..levels]
+        .iter()
+        .map(|r| Rows::of(r))
+        .collect();
     for l in (0..levels).rev() {
-        let level_policy = &mut policy.table[l * nq * states..(l + 1) * nq * states];
-        let reach = &pru.reachable[l];
+        let n = rows[l].q.len() * states;
+        // Every reachable row is written whole before it is read, so a buffer is only
+        // replaced when too short (zeroed by the allocator: fresh pages stay unmapped
+        // until written), never cleared.
+        if ws.bufs[0].len() < n {
+            ws.bufs[0] = vec![0.0; n];
+        }
         let (a, b) = ws.bufs.split_at_mut(1);
-        // cur = bufs[0], next = bufs[1] (the level just solved) or the terminal
-        let cur: &mut [f64] = &mut a[0];
+        let cur: &mut [f64] = &mut a[0][..n];
         let next = if l + 1 == levels {
             terminal
         } else {
-            Next::Rows(&b[0])
+            Next::Rows(
+                &b[0][..rows[l + 1].q.len() * states],
+                Some(&rows[l + 1].index),
+            )
         };
-        let work = |(q, (row, pol)): (usize, (&mut [f64], &mut [u8]))| {
-            if !reach[q] {
-                if zero_unreachable {
-                    row.fill(0.0);
-                }
-                return;
-            }
+        let here = &rows[l];
+        let work = |k: usize, row: &mut [f64], pol: &mut [u8]| {
+            let q = here.q[k];
             let modules = pru.levels[l].modules.iter().map(|m| &m.branches[q]);
             best_row(grid, next, tol, modules, row, pol);
         };
         // Threads only pay off on big rows: small PRUs stay on the calling thread.
-        if states * reach.iter().filter(|&&x| x).count() >= PARALLEL_STATES {
-            cur.par_chunks_mut(states)
-                .zip(level_policy.par_chunks_mut(states))
-                .enumerate()
-                .for_each(work);
-        } else {
-            cur.chunks_mut(states)
-                .zip(level_policy.chunks_mut(states))
-                .enumerate()
-                .for_each(work);
+        let parallel = n >= PARALLEL_STATES;
+        match form {
+            Form::Dense(table) => {
+                let level_policy = &mut table.table[l * nq * states..(l + 1) * nq * states];
+                let mut pols: Vec<&mut [u8]> = level_policy
+                    .chunks_mut(states)
+                    .zip(&pru.reachable[l])
+                    .filter_map(|(p, &r)| r.then_some(p))
+                    .collect();
+                if parallel {
+                    cur.par_chunks_mut(states)
+                        .zip(pols.par_iter_mut())
+                        .enumerate()
+                        .for_each(|(k, (row, pol))| work(k, row, pol));
+                } else {
+                    cur.chunks_mut(states)
+                        .zip(pols.iter_mut())
+                        .enumerate()
+                        .for_each(|(k, (row, pol))| work(k, row, pol));
+                }
+            }
+            Form::Runs(runs) => {
+                // Each row's decisions go through a scratch row and leave as runs.
+                let encode = |pol: &mut Vec<u8>, (k, row): (usize, &mut [f64])| {
+                    work(k, row, pol);
+                    RowRuns::of(pol)
+                };
+                runs[l] = if parallel {
+                    cur.par_chunks_mut(states)
+                        .enumerate()
+                        .map_init(|| vec![0u8; states], encode)
+                        .collect()
+                } else {
+                    let mut pol = vec![0u8; states];
+                    cur.chunks_mut(states)
+                        .enumerate()
+                        .map(|x| encode(&mut pol, x))
+                        .collect()
+                };
+            }
         }
-        seen(l, cur);
+        seen(l, cur, here);
         ws.bufs.swap(0, 1);
     }
-    policy
 }
 
 /// Taps of a branch on `grid` for a next-level array with `states` per quality row.
 pub fn taps(branch: &Branch, grid: &Grid) -> Vec<Tap> {
+    taps_on(branch, grid, |q| q, 0)
+}
+
+/// Taps of a branch for a next-level array whose quality `q` is row `row_of(q)`, read
+/// from lines that start in row `from` (the skip row).
+fn taps_on(branch: &Branch, grid: &Grid, row_of: impl Fn(usize) -> usize, from: usize) -> Vec<Tap> {
     let states = grid.len() as isize;
     branch
         .outcomes
         .iter()
         .map(|o| Tap {
-            base: o.q_out as isize * states - grid.flat(&o.cost) as isize,
+            base: (row_of(o.q_out) as isize - from as isize) * states - grid.flat(&o.cost) as isize,
             p: o.p,
         })
         .collect()
@@ -248,8 +368,9 @@ pub fn taps(branch: &Branch, grid: &Grid) -> Vec<Tap> {
 /// What the level below looks like to [`best_row`].
 #[derive(Debug, Clone, Copy)]
 enum Next<'a> {
-    /// A `Q x states` array: `next[q * states + r]`.
-    Rows(&'a [f64]),
+    /// Rows of `states` values: quality `q` is row `index[q]` (row `q` if `None`:
+    /// a `Q x states` terminal).
+    Rows(&'a [f64], Option<&'a [u32]>),
     /// A separable terminal (see [`Separable`]).
     Separable(Separable<'a>),
 }
@@ -290,6 +411,59 @@ fn separable_taps(branch: &Branch, grid: &Grid, u: &[f64]) -> (Vec<Tap>, f64) {
     (taps, c)
 }
 
+/// How [`best_row`] sums one module: its taps, the constant added, and the row they
+/// read if not the next level's values (a factored branch's mixed row).
+struct ModuleSum {
+    taps: Vec<Tap>,
+    c: f64,
+    mixed: Option<Vec<f64>>,
+}
+
+/// A module's sum against next-level rows ([`Next::Rows`]): a factored branch
+/// ([`super::factor`]) mixes its output qualities' rows into one row over every state
+/// first and is summed over its costs on that row; any other over its outcomes.
+fn row_sum(
+    b: &Branch,
+    grid: &Grid,
+    values: &[f64],
+    row_of: impl Fn(usize) -> usize,
+    from: usize,
+) -> ModuleSum {
+    let states = grid.len();
+    let Some(f) = factored(b, grid) else {
+        return ModuleSum {
+            taps: taps_on(b, grid, row_of, from),
+            c: 0.0,
+            mixed: None,
+        };
+    };
+    let mix: Vec<Tap> = f
+        .qualities
+        .iter()
+        .map(|&(q, a)| Tap {
+            base: (row_of(q) as isize - from as isize) * states as isize,
+            p: a,
+        })
+        .collect();
+    let mut mixed = vec![0.0; states];
+    accumulate_outcomes(values, &mix, from * states, &mut mixed);
+    // The kernel reads a module's row at `base + line_start + t`, and lines start at
+    // `from * states` in `values`: the mixed row starts at 0.
+    let taps = f
+        .costs
+        .iter()
+        .map(|&(d, b)| Tap {
+            base: -(d as isize) - (from * states) as isize,
+            p: b,
+        })
+        .collect();
+    ModuleSum {
+        taps,
+        c: 0.0,
+        mixed: Some(mixed),
+    }
+}
+
 /// One row `(l, q)`: the best module at every `r`, skip (module 0) first, a later
 /// module replacing the incumbent only if strictly better (lowest index wins ties).
 /// Works line by line along the innermost resource; on each line a module is
@@ -305,27 +479,45 @@ fn best_row<'a>(
     let skip = modules.next().expect("skip is module 0");
     debug_assert!(skip.outcomes.len() == 1 && skip.outcomes[0].q_out == 0);
     let branches: Vec<&Branch> = modules.collect();
-    let (values, skip_c, all_taps): (&[f64], Option<f64>, Vec<(Vec<Tap>, f64)>) = match next {
-        Next::Rows(v) => (
-            v,
-            None,
-            branches.iter().map(|b| (taps(b, grid), 0.0)).collect(),
-        ),
-        Next::Separable(t) => (
-            t.g,
-            Some(t.u[0]),
-            branches
-                .iter()
-                .map(|b| separable_taps(b, grid, t.u))
-                .collect(),
-        ),
-    };
+    // Lines read `values` from `skip_row * states` on: skip lands on `q = 0`.
+    let (values, skip_row, skip_c, all_taps): (&[f64], usize, Option<f64>, Vec<ModuleSum>) =
+        match next {
+            Next::Rows(v, index) => {
+                let row_of = |q: usize| index.map_or(q, |ix| ix[q] as usize);
+                let from = row_of(0);
+                (
+                    v,
+                    from,
+                    None,
+                    branches
+                        .iter()
+                        .map(|b| row_sum(b, grid, v, row_of, from))
+                        .collect(),
+                )
+            }
+            Next::Separable(t) => (
+                t.g,
+                0,
+                Some(t.u[0]),
+                branches
+                    .iter()
+                    .map(|b| {
+                        let (taps, c) = separable_taps(b, grid, t.u);
+                        ModuleSum {
+                            taps,
+                            c,
+                            mixed: None,
+                        }
+                    })
+                    .collect(),
+            ),
+        };
     let line = grid.dims.last().copied().unwrap_or(1);
     let inner = grid.dims.len() - 1;
     let mut mods: Vec<LineModule<'_>> = Vec::with_capacity(branches.len());
     for_each_line(grid, |point, start| {
         mods.clear();
-        for (b, (t, c)) in branches.iter().zip(&all_taps) {
+        for (b, sum) in branches.iter().zip(&all_taps) {
             let w = &b.worst;
             let outer_ok = (0..inner).all(|k| w[k] <= point[k]);
             let lo = if outer_ok && !b.outcomes.is_empty() {
@@ -333,11 +525,16 @@ fn best_row<'a>(
             } else {
                 line
             };
-            mods.push(LineModule { taps: t, lo, c: *c });
+            mods.push(LineModule {
+                taps: &sum.taps,
+                lo,
+                c: sum.c,
+                src: sum.mixed.as_deref(),
+            });
         }
         best_line(
             values,
-            start,
+            skip_row * grid.len() + start,
             skip_c,
             &mods,
             tol,

@@ -1,0 +1,175 @@
+//! Branches whose outcome probabilities factor into a quality part and a cost part,
+//! `P(q', d) = a(q') b(d)`: the output quality and the resources used are
+//! independent, as in the paper's model of a module (a quality distribution and a
+//! duration distribution). A module's sum over its outcomes then splits in two:
+//!
+//! `sum_(q', d) P(q', d) V(q', r - d) = sum_d b(d) M(r - d)`, `M = sum_q' a(q') V(q', ·)`
+//!
+//! that is `|Q'|` multiply-adds per state to mix the rows once, plus `|D|` per
+//! admissible state, instead of `|Q'| x |D|` (Figure 2: 6 + 5 instead of 30). The
+//! factors are the row and column sums of the probability table; a branch is factored
+//! only if they reproduce every probability to within [`ULPS`] units in the last
+//! place, so the sums agree with the plain ones to rounding (~1e-15 relative; the
+//! brute-force and Monte-Carlo tests check values to 1e-9).
+
+use rover_model::Grid;
+
+use crate::pru::Branch;
+
+/// How far (relative, in units of `f64::EPSILON`) `a(q') b(d)` may be from a given
+/// probability: three sums of up to a few dozen terms each round by a few units.
+const ULPS: f64 = 16.0;
+
+/// The two factors of a branch: `(q_out, a)` and `(flat cost offset, b)`, each in the
+/// order of first appearance among the outcomes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Factors {
+    pub qualities: Vec<(usize, f64)>,
+    pub costs: Vec<(usize, f64)>,
+}
+
+impl Factors {
+    /// Multiply-adds of the factored sum on `grid`: the rows are mixed over every
+    /// state, the mixed row is shifted over the admissible ones.
+    pub fn fmas(&self, states: u64, admissible: u64) -> u64 {
+        self.qualities.len() as u64 * states + self.costs.len() as u64 * admissible
+    }
+}
+
+/// The factors of `branch` if the factored sum does fewer multiply-adds on `grid` than
+/// the plain one (`outcomes x admissible states`); what the solver uses.
+pub fn factored(branch: &Branch, grid: &Grid) -> Option<Factors> {
+    let f = factor(branch)?;
+    let adm = admissible(branch, grid);
+    let plain = branch.outcomes.len() as u64 * adm;
+    (f.fmas(grid.len() as u64, adm) < plain).then_some(f)
+}
+
+/// States of `grid` where `branch` is admissible (a box: `worst[k] <= r[k]`).
+pub fn admissible(branch: &Branch, grid: &Grid) -> u64 {
+    grid.dims
+        .iter()
+        .zip(&branch.worst)
+        .map(|(&d, &w)| d.saturating_sub(w) as u64)
+        .product()
+}
+
+/// The factors of `branch`, if its outcomes are a full `Q' x D` table (each output
+/// quality with each cost exactly once) of rank one to rounding.
+pub fn factor(branch: &Branch) -> Option<Factors> {
+    let n = branch.outcomes.len();
+    let mut qs: Vec<usize> = Vec::new();
+    let mut ds: Vec<usize> = Vec::new();
+    let mut cells = Vec::with_capacity(n);
+    for o in &branch.outcomes {
+        let i = position_or_push(&mut qs, o.q_out);
+        let j = position_or_push(&mut ds, o.offset);
+        cells.push((i, j, o.p));
+    }
+    let (nq, nd) = (qs.len(), ds.len());
+    if nq < 2 || nd < 2 || nq * nd != n {
+        return None;
+    }
+    let mut p = vec![f64::NAN; n];
+    for (i, j, pij) in cells {
+        let slot = &mut p[i * nd + j];
+        if !slot.is_nan() || pij.is_nan() || pij < 0.0 {
+            return None; // a pair given twice (or a NaN)
+        }
+        *slot = pij;
+    }
+    let total: f64 = p.iter().sum();
+    if total.is_nan() || total <= 0.0 {
+        return None;
+    }
+    let a: Vec<f64> = p.chunks_exact(nd).map(|row| row.iter().sum()).collect();
+    let b: Vec<f64> = (0..nd)
+        .map(|j| (0..nq).map(|i| p[i * nd + j]).sum::<f64>() / total)
+        .collect();
+    for i in 0..nq {
+        for j in 0..nd {
+            let pij = p[i * nd + j];
+            if (a[i] * b[j] - pij).abs() > ULPS * f64::EPSILON * pij {
+                return None;
+            }
+        }
+    }
+    Some(Factors {
+        qualities: qs.into_iter().zip(a).collect(),
+        costs: ds.into_iter().zip(b).collect(),
+    })
+}
+
+fn position_or_push(v: &mut Vec<usize>, x: usize) -> usize {
+    match v.iter().position(|&y| y == x) {
+        Some(i) => i,
+        None => {
+            v.push(x);
+            v.len() - 1
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pru::{Cost, PruOutcome};
+
+    fn branch(rows: &[(usize, usize, f64)]) -> Branch {
+        Branch {
+            outcomes: rows
+                .iter()
+                .map(|&(q_out, offset, p)| PruOutcome {
+                    q_out,
+                    p,
+                    cost: Cost::new(&[offset]).expect("one resource"),
+                    offset,
+                })
+                .collect(),
+            worst: vec![rows.iter().map(|r| r.1).max().unwrap_or(0)],
+        }
+    }
+
+    #[test]
+    fn independent_quality_and_cost_factor() {
+        let (qa, db) = ([(3, 0.2), (5, 0.5), (9, 0.3)], [(10, 0.25), (20, 0.75)]);
+        let rows: Vec<_> = qa
+            .iter()
+            .flat_map(|&(q, a)| db.iter().map(move |&(d, b)| (q, d, a * b)))
+            .collect();
+        let f = factor(&branch(&rows)).expect("rank one");
+        for ((q, a), (q0, a0)) in f.qualities.iter().zip(&qa) {
+            assert_eq!(q, q0);
+            assert!((a - a0).abs() < 1e-15);
+        }
+        for ((d, b), (d0, b0)) in f.costs.iter().zip(&db) {
+            assert_eq!(d, d0);
+            assert!((b - b0).abs() < 1e-15);
+        }
+        assert_eq!(f.fmas(100, 50), 3 * 100 + 2 * 50);
+    }
+
+    #[test]
+    fn dependent_or_incomplete_tables_do_not() {
+        // Quality 1 comes with cost 10 more often than with cost 20.
+        assert!(factor(&branch(&[
+            (1, 10, 0.4),
+            (1, 20, 0.1),
+            (2, 10, 0.1),
+            (2, 20, 0.4)
+        ]))
+        .is_none());
+        // A missing pair.
+        assert!(factor(&branch(&[(1, 10, 0.3), (1, 20, 0.3), (2, 10, 0.4)])).is_none());
+        // A pair given twice.
+        assert!(factor(&branch(&[
+            (1, 10, 0.25),
+            (1, 10, 0.25),
+            (2, 20, 0.25),
+            (2, 20, 0.25)
+        ]))
+        .is_none());
+        // One quality or one cost: nothing to split.
+        assert!(factor(&branch(&[(1, 10, 0.5), (1, 20, 0.5)])).is_none());
+    }
+}
