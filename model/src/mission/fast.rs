@@ -17,7 +17,7 @@
 //! Numbers are converted exactly as `toml_edit` does (`str::parse` of the decimal
 //! text, `i as f64` where an integer stands for a number; outcome rows in the
 //! generators' spelling take an exact shortcut that gives the same bits, see
-//! [`plain_probability`]), so the values, and the model hash, are bit-identical.
+//! [`number::probability`]), so the values, and the model hash, are bit-identical.
 //!
 //! It reads bytes, not a `str`, so that `load` can hand it a mapping of the file
 //! (`source.rs`): outside strings and comments it accepts only ASCII, and it checks
@@ -55,6 +55,7 @@ pub(crate) fn parse_chunked(text: &str, origin: &str, chunks: usize) -> Option<M
     build(raw, origin)
 }
 
+mod number;
 mod split;
 pub use split::PARALLEL_BYTES;
 
@@ -126,9 +127,13 @@ enum Number {
 struct Scanner<'a> {
     b: &'a [u8],
     i: usize,
-    /// Rows of the module being read, reused from module to module so that each
-    /// module's rows end up in one exactly sized allocation (no growth copies).
-    rows: Vec<Outcome>,
+    /// Rows of the last module read: the capacity the next module's rows start with.
+    /// Generated files give the modules of a level about as many rows each, so the
+    /// rows are read straight into their own Vec with (almost) no growth, then shrunk
+    /// in place (no scratch buffer and no copy of it, issue 3).
+    rows_hint: usize,
+    /// Probabilities converted by `str::parse` so far (see `number.rs`).
+    decimals: number::Decimals,
 }
 
 /// Set `slot` once; a key given twice is a TOML error (the full loader reports it).
@@ -160,7 +165,8 @@ impl<'a> Scanner<'a> {
         Scanner {
             b,
             i: 0,
-            rows: Vec::new(),
+            rows_hint: 0,
+            decimals: number::Decimals::default(),
         }
     }
 
@@ -366,22 +372,8 @@ impl<'a> Scanner<'a> {
                 match key {
                     b"name" => set(&mut md.name, self.string()?),
                     b"outcomes" => {
-                        let mut rows = std::mem::take(&mut self.rows);
-                        rows.clear();
-                        self.array(true, |s| {
-                            let row = match s.generated_row(ql) {
-                                Some(row) => row,
-                                None => s.row(ql)?,
-                            };
-                            rows.push(row);
-                            Some(())
-                        })?;
-                        // A copy into an exactly sized Vec, not `mem::take`: the scratch
-                        // keeps its (already touched) pages for the next module.
-                        #[allow(clippy::drain_collect)]
-                        let exact: Vec<Outcome> = rows.drain(..).collect();
-                        self.rows = rows;
-                        set(&mut md.outcomes, exact)
+                        let rows = self.outcome_rows(ql)?;
+                        set(&mut md.outcomes, rows)
                     }
                     _ => None,
                 }
@@ -534,6 +526,47 @@ impl<'a> Scanner<'a> {
         Some(out[..n].to_vec())
     }
 
+    /// A module's `outcomes = [...]` array (as [`Scanner::array`] with one row per
+    /// element), read into a Vec of [`Scanner::rows_hint`] rows to start with and
+    /// shrunk to its length at the end: glibc shrinks a block in place, and the rows
+    /// are never copied unless a module has more rows than the last one.
+    fn outcome_rows(&mut self, ql: usize) -> Fast<Vec<Outcome>> {
+        if self.peek() != Some(b'[') {
+            return None;
+        }
+        self.i += 1;
+        let mut rows = Vec::with_capacity(self.rows_hint);
+        loop {
+            self.skip_blank()?;
+            if self.peek() == Some(b']') {
+                self.i += 1;
+                break;
+            }
+            let row = match self.generated_row(ql) {
+                Some(row) => row,
+                None => self.row(ql)?,
+            };
+            rows.push(row);
+            // The generators end a row with `,` and a newline: skip them at once.
+            if self.b.get(self.i..self.i + 2) == Some(b",\n") {
+                self.i += 2;
+                continue;
+            }
+            self.skip_blank()?;
+            match self.peek()? {
+                b',' => self.i += 1,
+                b']' => {
+                    self.i += 1;
+                    break;
+                }
+                _ => return None,
+            }
+        }
+        self.rows_hint = rows.len();
+        rows.shrink_to_fit();
+        Some(rows)
+    }
+
     /// An outcome row spelled exactly as the generators write it,
     /// `{ from = [a, b], q = c, p = x, use = [u, ...] }` (single spaces, decimal
     /// numbers), read without the general key/value machinery: the big files are
@@ -549,17 +582,17 @@ impl<'a> Scanner<'a> {
             Some(())
         };
         lit(&mut i, b"{ from = [")?;
-        let lo = plain_uint(b, &mut i)?;
+        let lo = number::uint(b, &mut i)?;
         lit(&mut i, b", ")?;
-        let hi = plain_uint(b, &mut i)?;
+        let hi = number::uint(b, &mut i)?;
         lit(&mut i, b"], q = ")?;
-        let q = plain_uint(b, &mut i)?;
+        let q = number::uint(b, &mut i)?;
         lit(&mut i, b", p = ")?;
-        let p = plain_probability(b, &mut i)?;
+        let p = number::probability(b, &mut i, &mut self.decimals)?;
         lit(&mut i, b", use = [")?;
         let (mut use_, mut n) = ([0u64; MAX_RESOURCES], 0);
         loop {
-            *use_.get_mut(n)? = plain_uint(b, &mut i)?;
+            *use_.get_mut(n)? = number::uint(b, &mut i)?;
             n += 1;
             if lit(&mut i, b", ").is_none() {
                 break;
@@ -637,61 +670,6 @@ impl<'a> Scanner<'a> {
             p,
             use_: use_?,
         })
-    }
-}
-
-/// Digits of a non-negative decimal integer in TOML's form (no leading zero) below
-/// 10^18, so surely an i64 as TOML requires; `None` for anything else (the general
-/// scanner decides).
-fn plain_uint(b: &[u8], i: &mut usize) -> Option<u64> {
-    let start = *i;
-    let mut v = 0u64;
-    while let Some(&c @ b'0'..=b'9') = b.get(*i) {
-        v = v * 10 + u64::from(c - b'0');
-        *i += 1;
-        if *i - start > 18 {
-            return None;
-        }
-    }
-    let n = *i - start;
-    (n == 1 || (n > 1 && b[start] != b'0')).then_some(v)
-}
-
-/// `10^k` for `k <= 22`: exactly representable in an f64.
-const POW10: [f64; 23] = [
-    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16,
-    1e17, 1e18, 1e19, 1e20, 1e21, 1e22,
-];
-
-/// An unsigned integer or `int.frac` decimal without exponent (how the generators
-/// write probabilities), as the general scanner converts it: an integer by `as f64`,
-/// a decimal by `str::parse`. The common case, at most 2^53 as an integer of all
-/// its digits and at most 22 fraction digits, is one exact division: both operands
-/// are exact f64s, so the quotient is the correctly rounded value of the decimal,
-/// which is what `str::parse` returns too (Clinger's fast path, also the first one
-/// `core` tries).
-fn plain_probability(b: &[u8], i: &mut usize) -> Option<f64> {
-    let start = *i;
-    let int = plain_uint(b, i)?;
-    if b.get(*i) != Some(&b'.') {
-        return Some(int as f64);
-    }
-    *i += 1;
-    let frac_start = *i;
-    let mut w = Some(int);
-    while let Some(&c @ b'0'..=b'9') = b.get(*i) {
-        w = w
-            .and_then(|w| w.checked_mul(10))
-            .and_then(|w| w.checked_add(u64::from(c - b'0')));
-        *i += 1;
-    }
-    let frac = *i - frac_start;
-    if frac == 0 || matches!(b.get(*i), Some(b'e' | b'E')) {
-        return None;
-    }
-    match w {
-        Some(w) if w <= 1 << 53 && frac < POW10.len() => Some(w as f64 / POW10[frac]),
-        _ => float_text(&b[start..*i]),
     }
 }
 
