@@ -201,7 +201,7 @@ fn search_dynamic_gain() {
                     from: rover_model::QualityRange { lo: 0, hi: 2 },
                     q: g.gen_range(1..=2),
                     p: if k == 1 { 1.0 } else { 0.5 },
-                    use_: vec![50 * g.gen_range(1..=6), 10 * g.gen_range(0..=6)],
+                    use_: [50 * g.gen_range(1..=6), 10 * g.gen_range(0..=6)].into(),
                 });
             }
             Module {

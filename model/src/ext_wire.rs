@@ -184,7 +184,8 @@ fn skip_choice(name: &str, nres: usize, nq: usize) -> Module {
             },
             q: 0,
             p: 1.0,
-            use_: vec![0; nres],
+            // A mission has at most MAX_RESOURCES resources.
+            use_: mission::Use::zeros(nres).unwrap_or_default(),
         }],
     }
 }

@@ -18,6 +18,6 @@ pub mod transport;
 
 pub use grid::Grid;
 pub use mission::{
-    ActivityType, Level, Mission, Module, Outcome, PlanEntry, QualityRange, Resource,
+    ActivityType, Level, Mission, Module, Outcome, PlanEntry, QualityRange, Resource, Use,
     MAX_MODULES_PER_LEVEL, MAX_QUALITY_LEVELS, MAX_RESOURCES, SKIP,
 };

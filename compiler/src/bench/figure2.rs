@@ -7,7 +7,7 @@
 use std::collections::BTreeMap;
 
 use rover_model::{
-    ActivityType, Grid, Level, Mission, Module, Outcome, PlanEntry, QualityRange, Resource,
+    ActivityType, Grid, Level, Mission, Module, Outcome, PlanEntry, QualityRange, Resource, Use,
 };
 use serde::Serialize;
 
@@ -49,7 +49,7 @@ pub fn fine_mission() -> Mission {
                                     from: QualityRange { lo: q, hi: q },
                                     q: q_out,
                                     p: pq * pd,
-                                    use_: vec![(mean * f).round() as u64],
+                                    use_: [(mean * f).round() as u64].into(),
                                 });
                             }
                         }
@@ -122,7 +122,7 @@ pub fn coarse_mission(fine: &Mission, u: u64) -> Mission {
                 let mut rows = Vec::new();
                 for qc in 0..nq {
                     let bucket: Vec<usize> = members(qc);
-                    let mut agg: BTreeMap<(usize, Vec<u64>), f64> = BTreeMap::new();
+                    let mut agg: BTreeMap<(usize, Use), f64> = BTreeMap::new();
                     for &q in &bucket {
                         for o in fine_module.outcomes_from(q) {
                             *agg.entry((map(o.q), o.use_.clone())).or_default() +=

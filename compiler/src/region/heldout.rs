@@ -6,7 +6,7 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rover_model::{
-    ActivityType, Level, Mission, Module, Outcome, PlanEntry, QualityRange, Resource,
+    ActivityType, Level, Mission, Module, Outcome, PlanEntry, QualityRange, Resource, Use,
 };
 
 const Q: usize = 4;
@@ -25,10 +25,10 @@ fn module(rng: &mut ChaCha8Rng, k: usize, tier: usize, first_level: bool) -> Mod
         let p = rng.gen_range(0.5..0.9);
         // The good outcome is the cheaper one half of the time: uncertainty in both
         // quality and consumption, as in the paper's module descriptors.
-        let base: Vec<u64> = (0..k)
+        let base: Use = (0..k)
             .map(|_| rng.gen_range(tier as u64..=2 * tier as u64 + 1))
             .collect();
-        let extra: Vec<u64> = base
+        let extra: Use = base
             .iter()
             .map(|&b| b + rng.gen_range(1..=tier as u64 + 2))
             .collect();

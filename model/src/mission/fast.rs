@@ -29,7 +29,7 @@ use std::path::Path;
 
 use super::validate;
 use super::{
-    ActivityType, Level, Mission, Module, Outcome, PlanEntry, QualityRange, Resource,
+    ActivityType, Level, Mission, Module, Outcome, PlanEntry, QualityRange, Resource, Use,
     MAX_MODULES_PER_LEVEL, MAX_QUALITY_LEVELS, MAX_RESOURCES,
 };
 
@@ -513,17 +513,16 @@ impl<'a> Scanner<'a> {
         }
     }
 
-    /// A row's `use` amounts, in an exactly sized Vec (one small allocation per row
-    /// instead of a four-element one). More than [`MAX_RESOURCES`] amounts cannot match
-    /// any mission's resources, so the fast path gives up on them.
-    fn uints(&mut self) -> Fast<Vec<u64>> {
+    /// A row's `use` amounts. More than [`MAX_RESOURCES`] amounts cannot match any
+    /// mission's resources, so the fast path gives up on them.
+    fn uints(&mut self) -> Fast<Use> {
         let (mut out, mut n) = ([0u64; MAX_RESOURCES], 0);
         self.array(false, |s| {
             *out.get_mut(n)? = uint(s.number()?)?;
             n += 1;
             Some(())
         })?;
-        Some(out[..n].to_vec())
+        Use::new(&out[..n])
     }
 
     /// A module's `outcomes = [...]` array (as [`Scanner::array`] with one row per
@@ -611,7 +610,7 @@ impl<'a> Scanner<'a> {
             },
             q: q as usize,
             p,
-            use_: use_[..n].to_vec(),
+            use_: Use::new(&use_[..n])?,
         })
     }
 

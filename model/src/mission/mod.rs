@@ -77,8 +77,9 @@ pub struct Outcome {
     /// Output quality index.
     pub q: usize,
     pub p: f64,
-    /// Consumption of each resource in base units, in resource order.
-    pub use_: Vec<u64>,
+    /// Consumption of each resource in base units, in resource order (one amount per
+    /// resource, held inline: see `usage.rs`).
+    pub use_: Use,
 }
 
 /// An inclusive range of input quality indices.
@@ -140,6 +141,7 @@ pub(crate) mod parse;
 mod plan;
 pub(crate) mod reader;
 mod source;
+mod usage;
 pub mod validate;
 
 pub use error::{MissionError, Problem};
@@ -147,6 +149,7 @@ pub use extended::{load_extended, parse_extended_str, parse_extended_str_full};
 /// Mission texts at least this long are parsed on every core (rayon).
 pub use fast::PARALLEL_BYTES as PARALLEL_PARSE_BYTES;
 pub use parse::{load, parse_str, parse_str_full};
+pub use usage::{TooManyAmounts, Use};
 
 /// The fast path of the loader alone: `Some` only for a plain file the full loader
 /// accepts as the same mission (for tests and benchmarks; see `fast.rs`).

@@ -32,8 +32,8 @@ use super::reader::{describe, Reader, Tab};
 use super::source::Source;
 use super::validate;
 use super::{
-    ActivityType, Level, Mission, Module, Outcome, QualityRange, Resource, MAX_MODULES_PER_LEVEL,
-    MAX_QUALITY_LEVELS, MAX_RESOURCES,
+    ActivityType, Level, Mission, Module, Outcome, QualityRange, Resource, Use,
+    MAX_MODULES_PER_LEVEL, MAX_QUALITY_LEVELS, MAX_RESOURCES,
 };
 
 const ROOT_KEYS: &[&str] = &["name", "quality_levels", "resource", "activity", "plan"];
@@ -633,7 +633,7 @@ fn parse_use(
     row: Tab<'_>,
     entry: &str,
     n_resources: Option<usize>,
-) -> Option<Vec<u64>> {
+) -> Option<Use> {
     let arr = rd.array(row, entry, "use", true)?;
     let mut out = Vec::new();
     let mut ok = true;
@@ -656,5 +656,8 @@ fn parse_use(
             ok = false;
         }
     }
-    ok.then_some(out)
+    // More amounts than any mission has resources: the resources' own problem (there
+    // are more than MAX_RESOURCES, or none) or the length check above refuses the
+    // file, so the row is not needed.
+    ok.then(|| Use::new(&out)).flatten()
 }

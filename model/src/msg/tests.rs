@@ -12,7 +12,7 @@ fn mission() -> Mission {
             from: QualityRange { lo: 0, hi: 2 },
             q: 2,
             p: 1.0,
-            use_: vec![3, 1],
+            use_: [3, 1].into(),
         }],
     };
     Mission {
