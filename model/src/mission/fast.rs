@@ -98,6 +98,18 @@ struct RawModule {
     /// Rows already range-checked against `quality_levels` (their `use` length is
     /// checked in [`module`], as resources may be declared after activities).
     outcomes: Option<Vec<Outcome>>,
+    /// What [`Scanner::outcome_rows`] found of the rows while reading them.
+    checked: Rows,
+}
+
+/// Checks of a module's rows made as they are read (a second pass over a big module
+/// cost a tenth of the loader's time, issue 3).
+#[derive(Default)]
+struct Rows {
+    /// The `use` length of every row, `None` if they differ (or there are none).
+    use_len: Option<usize>,
+    /// Every input quality's rows sum to 1 ([`validate::coverage`] has no problem).
+    covered: bool,
 }
 
 #[derive(Default)]
@@ -372,7 +384,8 @@ impl<'a> Scanner<'a> {
                 match key {
                     b"name" => set(&mut md.name, self.string()?),
                     b"outcomes" => {
-                        let rows = self.outcome_rows(ql)?;
+                        let (rows, checked) = self.outcome_rows(ql)?;
+                        md.checked = checked;
                         set(&mut md.outcomes, rows)
                     }
                     _ => None,
@@ -522,19 +535,23 @@ impl<'a> Scanner<'a> {
             n += 1;
             Some(())
         })?;
-        Use::new(&out[..n])
+        Use::from_array(out, n)
     }
 
     /// A module's `outcomes = [...]` array (as [`Scanner::array`] with one row per
     /// element), read into a Vec of [`Scanner::rows_hint`] rows to start with and
     /// shrunk to its length at the end: glibc shrinks a block in place, and the rows
     /// are never copied unless a module has more rows than the last one.
-    fn outcome_rows(&mut self, ql: usize) -> Fast<Vec<Outcome>> {
-        if self.peek() != Some(b'[') {
+    fn outcome_rows(&mut self, ql: usize) -> Fast<(Vec<Outcome>, Rows)> {
+        // Out of range is refused by `build`; checked here before `Sums` allocates.
+        if self.peek() != Some(b'[') || !(2..=MAX_QUALITY_LEVELS).contains(&ql) {
             return None;
         }
         self.i += 1;
-        let mut rows = Vec::with_capacity(self.rows_hint);
+        let mut rows: Vec<Outcome> = Vec::with_capacity(self.rows_hint);
+        let mut sums = validate::Sums::new(ql);
+        let mut use_len = None;
+        let mut uniform = true;
         loop {
             self.skip_blank()?;
             if self.peek() == Some(b']') {
@@ -545,6 +562,8 @@ impl<'a> Scanner<'a> {
                 Some(row) => row,
                 None => self.row(ql)?,
             };
+            sums.add(row.from, row.p);
+            uniform &= *use_len.get_or_insert(row.use_.len()) == row.use_.len();
             rows.push(row);
             // The generators end a row with `,` and a newline: skip them at once.
             if self.b.get(self.i..self.i + 2) == Some(b",\n") {
@@ -563,7 +582,11 @@ impl<'a> Scanner<'a> {
         }
         self.rows_hint = rows.len();
         rows.shrink_to_fit();
-        Some(rows)
+        let checked = Rows {
+            use_len: use_len.filter(|_| uniform),
+            covered: sums.is_valid(),
+        };
+        Some((rows, checked))
     }
 
     /// An outcome row spelled exactly as the generators write it,
@@ -610,7 +633,7 @@ impl<'a> Scanner<'a> {
             },
             q: q as usize,
             p,
-            use_: Use::new(&use_[..n])?,
+            use_: Use::from_array(use_, n)?,
         })
     }
 
@@ -780,7 +803,7 @@ fn activity(a: RawActivity, ql: usize, n_resources: usize) -> Fast<ActivityType>
                 .modules
                 .into_iter()
                 .enumerate()
-                .map(|(j, md)| module(md, j, ql, n_resources))
+                .map(|(j, md)| module(md, j, n_resources))
                 .collect::<Option<Vec<_>>>()?;
             unique(modules.iter().map(|m| &m.name))?;
             Some(Level {
@@ -797,17 +820,18 @@ fn activity(a: RawActivity, ql: usize, n_resources: usize) -> Fast<ActivityType>
     })
 }
 
-fn module(md: RawModule, j: usize, ql: usize, n_resources: usize) -> Fast<Module> {
+fn module(md: RawModule, j: usize, n_resources: usize) -> Fast<Module> {
     let mname = match md.name {
         Some(n) => given_name(n)?,
         None => format!("module {}", j + 1),
     };
     let outcomes = md.outcomes?;
-    let ok = !outcomes.is_empty() && outcomes.iter().all(|o| o.use_.len() == n_resources);
-    (ok && validate::coverage(outcomes.iter().map(|o| (o.from, o.p)), ql).is_empty()).then_some(
-        Module {
-            name: mname,
-            outcomes,
-        },
-    )
+    // Every row has one amount per resource, and the rows cover every input quality
+    // (`validate::coverage` has no problem): both checked as the rows were read, for
+    // the file's `quality_levels` (the `ql` that `build` checks).
+    let ok = !outcomes.is_empty() && md.checked.use_len == Some(n_resources);
+    (ok && md.checked.covered).then_some(Module {
+        name: mname,
+        outcomes,
+    })
 }

@@ -33,24 +33,62 @@ pub fn coverage(
     rows: impl IntoIterator<Item = (QualityRange, f64)>,
     quality_levels: usize,
 ) -> Vec<CoverageProblem> {
-    // (number of applicable rows, sum) per input quality. Each row is added to the
-    // qualities it covers, in row order, so every sum is the same sequence of f64
-    // additions as filtering the rows per quality (bit-identical), at the cost of the
-    // rows' range lengths rather than rows x quality levels (issue 3: a Figure-2 module
-    // has 3,000 single-quality rows over 101 levels).
-    let mut per_q: Vec<(usize, f64)> = vec![(0, 0.0); quality_levels];
+    let mut sums = Sums::new(quality_levels);
     for (from, p) in rows {
-        let hi = from.hi.min(quality_levels.saturating_sub(1));
-        for slot in per_q.iter_mut().take(hi + 1).skip(from.lo) {
+        sums.add(from, p);
+    }
+    sums.problems()
+}
+
+/// The per-input-quality sums behind [`coverage`], one row at a time, so that a loader
+/// can add each row while it is still in cache (issue 3: the fast loader's second
+/// pass over a big module's rows cost a tenth of its time).
+pub struct Sums {
+    /// (number of applicable rows, sum of their `p`) per input quality.
+    per_q: Vec<(usize, f64)>,
+}
+
+impl Sums {
+    pub fn new(quality_levels: usize) -> Sums {
+        Sums {
+            per_q: vec![(0, 0.0); quality_levels],
+        }
+    }
+
+    /// Add a row to the qualities it covers. Rows added in row order give every sum
+    /// the same sequence of f64 additions as filtering the rows per quality
+    /// (bit-identical), at the cost of the rows' range lengths rather than rows x
+    /// quality levels (a Figure-2 module has 3,000 single-quality rows over 101 levels).
+    #[inline]
+    pub fn add(&mut self, from: QualityRange, p: f64) {
+        let hi = from.hi.min(self.per_q.len().saturating_sub(1));
+        for slot in self.per_q.iter_mut().take(hi + 1).skip(from.lo) {
             slot.0 += 1;
             slot.1 += p;
         }
     }
-    let bad = |&(n, s): &(usize, f64)| n == 0 || (s - 1.0).abs() > PROBABILITY_TOLERANCE;
+
+    /// Whether [`Sums::problems`] is empty, without building it.
+    pub fn is_valid(&self) -> bool {
+        !self.per_q.iter().any(bad_sum)
+    }
+
+    /// The problems [`coverage`] reports for the rows added.
+    pub fn problems(&self) -> Vec<CoverageProblem> {
+        problems(&self.per_q)
+    }
+}
+
+/// A quality no row applies to, or whose rows' probabilities do not sum to 1.
+fn bad_sum(&(n, s): &(usize, f64)) -> bool {
+    n == 0 || (s - 1.0).abs() > PROBABILITY_TOLERANCE
+}
+
+fn problems(per_q: &[(usize, f64)]) -> Vec<CoverageProblem> {
     let mut out: Vec<CoverageProblem> = Vec::new();
     let mut q = 0;
     while q < per_q.len() {
-        if !bad(&per_q[q]) {
+        if !bad_sum(&per_q[q]) {
             q += 1;
             continue;
         }
