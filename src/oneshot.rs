@@ -42,12 +42,14 @@ pub use rover_compiler::solve::PARALLEL_STATES;
 
 /// Make glibc malloc keep what a one-shot process frees: no `munmap` of big blocks
 /// and no heap trimming (both only make the next big block fault its pages in
-/// again), and at most one arena per core. One arena for all threads was tried: the
-/// parse of a big file on both cores then spent most of its time on the arena's lock
-/// (figure2-unit1: load 21 ms with one arena, 6 ms with two, in fresh processes).
+/// again), and one arena for all threads, the main heap, which [`huge_page_heap`]
+/// backs with huge pages: a second thread's own arena is faulted in 4 KiB at a time
+/// (figure2-unit1: ~375 faults, ~1.4 ms, for the parse's second core). The arena's
+/// lock is no bottleneck since outcome rows hold their amounts inline (one malloc per
+/// module, not per row): with one allocation per row the two-core parse spent most of
+/// its time on that lock (load 21 ms with one arena, 6 ms with two, back then).
 pub fn keep_freed_memory() {
-    let arenas = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let arenas = i32::try_from(arenas).unwrap_or(i32::MAX);
+    let arenas = 1;
     // SAFETY: `mallopt` only changes malloc's tuning parameters; it takes malloc's
     // lock, and a value it does not accept is refused (status 0) with no effect.
     unsafe {

@@ -52,7 +52,10 @@ fn oneshot_heap() {
     unsafe {
         libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
         libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX);
-        libc::mallopt(libc::M_ARENA_MAX, 2);
+        libc::mallopt(
+            libc::M_ARENA_MAX,
+            std::env::var("ARENAS").map_or(2, |s| s.parse().unwrap_or(2)),
+        );
         libc::mallopt(libc::M_TOP_PAD, 256 << 20);
         let start = libc::sbrk(0) as usize;
         let top = libc::mallinfo2().keepcost;
