@@ -54,7 +54,8 @@ fn oneshot_heap() {
         libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX);
         libc::mallopt(
             libc::M_ARENA_MAX,
-            std::env::var("ARENAS").map_or(2, |s| s.parse().unwrap_or(2)),
+            // One arena as `rover solve` (`ARENAS=2`: the second thread gets its own).
+            std::env::var("ARENAS").map_or(1, |s| s.parse().unwrap_or(1)),
         );
         libc::mallopt(libc::M_TOP_PAD, 256 << 20);
         let start = libc::sbrk(0) as usize;
