@@ -61,6 +61,7 @@ impl Grid {
     }
 
     /// [`Grid::cost`] into `out` (one entry per resource), without allocating.
+    #[inline]
     pub fn cost_into(&self, use_: &[u64], out: &mut [usize]) {
         for ((c, &u), &s) in out.iter_mut().zip(use_).zip(&self.steps) {
             *c = u.div_ceil(s) as usize;
@@ -78,6 +79,7 @@ impl Grid {
     }
 
     /// Flat index of a grid point.
+    #[inline]
     pub fn flat(&self, point: &[usize]) -> usize {
         point.iter().zip(&self.strides).map(|(p, s)| p * s).sum()
     }

@@ -27,6 +27,7 @@ pub struct Use {
 
 impl Use {
     /// The amounts `a`, or `None` if there are more than [`MAX_RESOURCES`].
+    #[inline]
     pub fn new(a: &[u64]) -> Option<Use> {
         let mut u = Use::default();
         u.amounts.get_mut(..a.len())?.copy_from_slice(a);
@@ -54,6 +55,7 @@ impl Use {
     }
 
     /// `n` zero amounts, or `None` if `n` is more than [`MAX_RESOURCES`].
+    #[inline]
     pub fn zeros(n: usize) -> Option<Use> {
         (n <= MAX_RESOURCES).then_some(Use {
             len: n as u8,
@@ -61,10 +63,12 @@ impl Use {
         })
     }
 
+    #[inline]
     pub fn as_slice(&self) -> &[u64] {
         &self.amounts[..usize::from(self.len)]
     }
 
+    #[inline]
     pub fn as_mut_slice(&mut self) -> &mut [u64] {
         &mut self.amounts[..usize::from(self.len)]
     }
@@ -72,12 +76,14 @@ impl Use {
 
 impl Deref for Use {
     type Target = [u64];
+    #[inline]
     fn deref(&self) -> &[u64] {
         self.as_slice()
     }
 }
 
 impl DerefMut for Use {
+    #[inline]
     fn deref_mut(&mut self) -> &mut [u64] {
         self.as_mut_slice()
     }
@@ -85,6 +91,7 @@ impl DerefMut for Use {
 
 impl<const N: usize> From<[u64; N]> for Use {
     /// A literal list of amounts (checked at compile time to fit).
+    #[inline]
     fn from(a: [u64; N]) -> Use {
         const { assert!(N <= MAX_RESOURCES, "more amounts than MAX_RESOURCES") };
         let mut u = Use::default();
@@ -101,6 +108,7 @@ pub struct TooManyAmounts(pub usize);
 
 impl TryFrom<&[u64]> for Use {
     type Error = TooManyAmounts;
+    #[inline]
     fn try_from(a: &[u64]) -> Result<Use, TooManyAmounts> {
         Use::new(a).ok_or(TooManyAmounts(a.len()))
     }
@@ -134,12 +142,14 @@ impl FromIterator<u64> for Use {
 impl<'a> IntoIterator for &'a Use {
     type Item = &'a u64;
     type IntoIter = std::slice::Iter<'a, u64>;
+    #[inline]
     fn into_iter(self) -> Self::IntoIter {
         self.as_slice().iter()
     }
 }
 
 impl PartialEq for Use {
+    #[inline]
     fn eq(&self, other: &Use) -> bool {
         self.as_slice() == other.as_slice()
     }
@@ -148,24 +158,28 @@ impl PartialEq for Use {
 impl Eq for Use {}
 
 impl PartialEq<[u64]> for Use {
+    #[inline]
     fn eq(&self, other: &[u64]) -> bool {
         self.as_slice() == other
     }
 }
 
 impl PartialEq<&[u64]> for Use {
+    #[inline]
     fn eq(&self, other: &&[u64]) -> bool {
         self.as_slice() == *other
     }
 }
 
 impl PartialEq<Vec<u64>> for Use {
+    #[inline]
     fn eq(&self, other: &Vec<u64>) -> bool {
         self.as_slice() == other.as_slice()
     }
 }
 
 impl<const N: usize> PartialEq<[u64; N]> for Use {
+    #[inline]
     fn eq(&self, other: &[u64; N]) -> bool {
         self.as_slice() == other.as_slice()
     }
@@ -173,18 +187,21 @@ impl<const N: usize> PartialEq<[u64; N]> for Use {
 
 /// Ordered as the `Vec<u64>` of the amounts (lexicographically).
 impl Ord for Use {
+    #[inline]
     fn cmp(&self, other: &Use) -> Ordering {
         self.as_slice().cmp(other.as_slice())
     }
 }
 
 impl PartialOrd for Use {
+    #[inline]
     fn partial_cmp(&self, other: &Use) -> Option<Ordering> {
         Some(self.cmp(other))
     }
 }
 
 impl Hash for Use {
+    #[inline]
     fn hash<H: Hasher>(&self, state: &mut H) {
         self.as_slice().hash(state);
     }
