@@ -17,7 +17,7 @@
 //! Numbers are converted exactly as `toml_edit` does (`str::parse` of the decimal
 //! text, `i as f64` where an integer stands for a number; outcome rows in the
 //! generators' spelling take an exact shortcut that gives the same bits, see
-//! [`plain_probability`]), so the values, and the model hash, are bit-identical.
+//! [`number::probability`]), so the values, and the model hash, are bit-identical.
 //!
 //! It reads bytes, not a `str`, so that `load` can hand it a mapping of the file
 //! (`source.rs`): outside strings and comments it accepts only ASCII, and it checks
@@ -29,7 +29,7 @@ use std::path::Path;
 
 use super::validate;
 use super::{
-    ActivityType, Level, Mission, Module, Outcome, PlanEntry, QualityRange, Resource,
+    ActivityType, Level, Mission, Module, Outcome, PlanEntry, QualityRange, Resource, Use,
     MAX_MODULES_PER_LEVEL, MAX_QUALITY_LEVELS, MAX_RESOURCES,
 };
 
@@ -55,6 +55,7 @@ pub(crate) fn parse_chunked(text: &str, origin: &str, chunks: usize) -> Option<M
     build(raw, origin)
 }
 
+mod number;
 mod split;
 pub use split::PARALLEL_BYTES;
 
@@ -97,6 +98,18 @@ struct RawModule {
     /// Rows already range-checked against `quality_levels` (their `use` length is
     /// checked in [`module`], as resources may be declared after activities).
     outcomes: Option<Vec<Outcome>>,
+    /// What [`Scanner::outcome_rows`] found of the rows while reading them.
+    checked: Rows,
+}
+
+/// Checks of a module's rows made as they are read (a second pass over a big module
+/// cost a tenth of the loader's time, issue 3).
+#[derive(Default)]
+struct Rows {
+    /// The `use` length of every row, `None` if they differ (or there are none).
+    use_len: Option<usize>,
+    /// Every input quality's rows sum to 1 ([`validate::coverage`] has no problem).
+    covered: bool,
 }
 
 #[derive(Default)]
@@ -126,9 +139,13 @@ enum Number {
 struct Scanner<'a> {
     b: &'a [u8],
     i: usize,
-    /// Rows of the module being read, reused from module to module so that each
-    /// module's rows end up in one exactly sized allocation (no growth copies).
-    rows: Vec<Outcome>,
+    /// Rows of the last module read: the capacity the next module's rows start with.
+    /// Generated files give the modules of a level about as many rows each, so the
+    /// rows are read straight into their own Vec with (almost) no growth, then shrunk
+    /// in place (no scratch buffer and no copy of it, issue 3).
+    rows_hint: usize,
+    /// Probabilities converted by `str::parse` so far (see `number.rs`).
+    decimals: number::Decimals,
 }
 
 /// Set `slot` once; a key given twice is a TOML error (the full loader reports it).
@@ -160,7 +177,8 @@ impl<'a> Scanner<'a> {
         Scanner {
             b,
             i: 0,
-            rows: Vec::new(),
+            rows_hint: 0,
+            decimals: number::Decimals::default(),
         }
     }
 
@@ -366,22 +384,9 @@ impl<'a> Scanner<'a> {
                 match key {
                     b"name" => set(&mut md.name, self.string()?),
                     b"outcomes" => {
-                        let mut rows = std::mem::take(&mut self.rows);
-                        rows.clear();
-                        self.array(true, |s| {
-                            let row = match s.generated_row(ql) {
-                                Some(row) => row,
-                                None => s.row(ql)?,
-                            };
-                            rows.push(row);
-                            Some(())
-                        })?;
-                        // A copy into an exactly sized Vec, not `mem::take`: the scratch
-                        // keeps its (already touched) pages for the next module.
-                        #[allow(clippy::drain_collect)]
-                        let exact: Vec<Outcome> = rows.drain(..).collect();
-                        self.rows = rows;
-                        set(&mut md.outcomes, exact)
+                        let (rows, checked) = self.outcome_rows(ql)?;
+                        md.checked = checked;
+                        set(&mut md.outcomes, rows)
                     }
                     _ => None,
                 }
@@ -521,17 +526,67 @@ impl<'a> Scanner<'a> {
         }
     }
 
-    /// A row's `use` amounts, in an exactly sized Vec (one small allocation per row
-    /// instead of a four-element one). More than [`MAX_RESOURCES`] amounts cannot match
-    /// any mission's resources, so the fast path gives up on them.
-    fn uints(&mut self) -> Fast<Vec<u64>> {
+    /// A row's `use` amounts. More than [`MAX_RESOURCES`] amounts cannot match any
+    /// mission's resources, so the fast path gives up on them.
+    fn uints(&mut self) -> Fast<Use> {
         let (mut out, mut n) = ([0u64; MAX_RESOURCES], 0);
         self.array(false, |s| {
             *out.get_mut(n)? = uint(s.number()?)?;
             n += 1;
             Some(())
         })?;
-        Some(out[..n].to_vec())
+        Use::from_array(out, n)
+    }
+
+    /// A module's `outcomes = [...]` array (as [`Scanner::array`] with one row per
+    /// element), read into a Vec of [`Scanner::rows_hint`] rows to start with and
+    /// shrunk to its length at the end: glibc shrinks a block in place, and the rows
+    /// are never copied unless a module has more rows than the last one.
+    fn outcome_rows(&mut self, ql: usize) -> Fast<(Vec<Outcome>, Rows)> {
+        // Out of range is refused by `build`; checked here before `Sums` allocates.
+        if self.peek() != Some(b'[') || !(2..=MAX_QUALITY_LEVELS).contains(&ql) {
+            return None;
+        }
+        self.i += 1;
+        let mut rows: Vec<Outcome> = Vec::with_capacity(self.rows_hint);
+        let mut sums = validate::Sums::new(ql);
+        let mut use_len = None;
+        let mut uniform = true;
+        loop {
+            self.skip_blank()?;
+            if self.peek() == Some(b']') {
+                self.i += 1;
+                break;
+            }
+            let row = match self.generated_row(ql) {
+                Some(row) => row,
+                None => self.row(ql)?,
+            };
+            sums.add(row.from, row.p);
+            uniform &= *use_len.get_or_insert(row.use_.len()) == row.use_.len();
+            rows.push(row);
+            // The generators end a row with `,` and a newline: skip them at once.
+            if self.b.get(self.i..self.i + 2) == Some(b",\n") {
+                self.i += 2;
+                continue;
+            }
+            self.skip_blank()?;
+            match self.peek()? {
+                b',' => self.i += 1,
+                b']' => {
+                    self.i += 1;
+                    break;
+                }
+                _ => return None,
+            }
+        }
+        self.rows_hint = rows.len();
+        rows.shrink_to_fit();
+        let checked = Rows {
+            use_len: use_len.filter(|_| uniform),
+            covered: sums.is_valid(),
+        };
+        Some((rows, checked))
     }
 
     /// An outcome row spelled exactly as the generators write it,
@@ -549,17 +604,17 @@ impl<'a> Scanner<'a> {
             Some(())
         };
         lit(&mut i, b"{ from = [")?;
-        let lo = plain_uint(b, &mut i)?;
+        let lo = number::uint(b, &mut i)?;
         lit(&mut i, b", ")?;
-        let hi = plain_uint(b, &mut i)?;
+        let hi = number::uint(b, &mut i)?;
         lit(&mut i, b"], q = ")?;
-        let q = plain_uint(b, &mut i)?;
+        let q = number::uint(b, &mut i)?;
         lit(&mut i, b", p = ")?;
-        let p = plain_probability(b, &mut i)?;
+        let p = number::probability(b, &mut i, &mut self.decimals)?;
         lit(&mut i, b", use = [")?;
         let (mut use_, mut n) = ([0u64; MAX_RESOURCES], 0);
         loop {
-            *use_.get_mut(n)? = plain_uint(b, &mut i)?;
+            *use_.get_mut(n)? = number::uint(b, &mut i)?;
             n += 1;
             if lit(&mut i, b", ").is_none() {
                 break;
@@ -578,7 +633,7 @@ impl<'a> Scanner<'a> {
             },
             q: q as usize,
             p,
-            use_: use_[..n].to_vec(),
+            use_: Use::from_array(use_, n)?,
         })
     }
 
@@ -637,61 +692,6 @@ impl<'a> Scanner<'a> {
             p,
             use_: use_?,
         })
-    }
-}
-
-/// Digits of a non-negative decimal integer in TOML's form (no leading zero) below
-/// 10^18, so surely an i64 as TOML requires; `None` for anything else (the general
-/// scanner decides).
-fn plain_uint(b: &[u8], i: &mut usize) -> Option<u64> {
-    let start = *i;
-    let mut v = 0u64;
-    while let Some(&c @ b'0'..=b'9') = b.get(*i) {
-        v = v * 10 + u64::from(c - b'0');
-        *i += 1;
-        if *i - start > 18 {
-            return None;
-        }
-    }
-    let n = *i - start;
-    (n == 1 || (n > 1 && b[start] != b'0')).then_some(v)
-}
-
-/// `10^k` for `k <= 22`: exactly representable in an f64.
-const POW10: [f64; 23] = [
-    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16,
-    1e17, 1e18, 1e19, 1e20, 1e21, 1e22,
-];
-
-/// An unsigned integer or `int.frac` decimal without exponent (how the generators
-/// write probabilities), as the general scanner converts it: an integer by `as f64`,
-/// a decimal by `str::parse`. The common case, at most 2^53 as an integer of all
-/// its digits and at most 22 fraction digits, is one exact division: both operands
-/// are exact f64s, so the quotient is the correctly rounded value of the decimal,
-/// which is what `str::parse` returns too (Clinger's fast path, also the first one
-/// `core` tries).
-fn plain_probability(b: &[u8], i: &mut usize) -> Option<f64> {
-    let start = *i;
-    let int = plain_uint(b, i)?;
-    if b.get(*i) != Some(&b'.') {
-        return Some(int as f64);
-    }
-    *i += 1;
-    let frac_start = *i;
-    let mut w = Some(int);
-    while let Some(&c @ b'0'..=b'9') = b.get(*i) {
-        w = w
-            .and_then(|w| w.checked_mul(10))
-            .and_then(|w| w.checked_add(u64::from(c - b'0')));
-        *i += 1;
-    }
-    let frac = *i - frac_start;
-    if frac == 0 || matches!(b.get(*i), Some(b'e' | b'E')) {
-        return None;
-    }
-    match w {
-        Some(w) if w <= 1 << 53 && frac < POW10.len() => Some(w as f64 / POW10[frac]),
-        _ => float_text(&b[start..*i]),
     }
 }
 
@@ -803,7 +803,7 @@ fn activity(a: RawActivity, ql: usize, n_resources: usize) -> Fast<ActivityType>
                 .modules
                 .into_iter()
                 .enumerate()
-                .map(|(j, md)| module(md, j, ql, n_resources))
+                .map(|(j, md)| module(md, j, n_resources))
                 .collect::<Option<Vec<_>>>()?;
             unique(modules.iter().map(|m| &m.name))?;
             Some(Level {
@@ -820,17 +820,18 @@ fn activity(a: RawActivity, ql: usize, n_resources: usize) -> Fast<ActivityType>
     })
 }
 
-fn module(md: RawModule, j: usize, ql: usize, n_resources: usize) -> Fast<Module> {
+fn module(md: RawModule, j: usize, n_resources: usize) -> Fast<Module> {
     let mname = match md.name {
         Some(n) => given_name(n)?,
         None => format!("module {}", j + 1),
     };
     let outcomes = md.outcomes?;
-    let ok = !outcomes.is_empty() && outcomes.iter().all(|o| o.use_.len() == n_resources);
-    (ok && validate::coverage(outcomes.iter().map(|o| (o.from, o.p)), ql).is_empty()).then_some(
-        Module {
-            name: mname,
-            outcomes,
-        },
-    )
+    // Every row has one amount per resource, and the rows cover every input quality
+    // (`validate::coverage` has no problem): both checked as the rows were read, for
+    // the file's `quality_levels` (the `ql` that `build` checks).
+    let ok = !outcomes.is_empty() && md.checked.use_len == Some(n_resources);
+    (ok && md.checked.covered).then_some(Module {
+        name: mname,
+        outcomes,
+    })
 }
