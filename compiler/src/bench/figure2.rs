@@ -125,7 +125,7 @@ pub fn coarse_mission(fine: &Mission, u: u64) -> Mission {
                     let mut agg: BTreeMap<(usize, Use), f64> = BTreeMap::new();
                     for &q in &bucket {
                         for o in fine_module.outcomes_from(q) {
-                            *agg.entry((map(o.q), o.use_.clone())).or_default() +=
+                            *agg.entry((map(o.q), o.use_)).or_default() +=
                                 o.p / bucket.len() as f64;
                         }
                     }
