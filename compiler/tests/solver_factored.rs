@@ -11,7 +11,7 @@ use rand_chacha::ChaCha8Rng;
 use rover_compiler::pru::discretise;
 use rover_compiler::solve::{factored, solve_plan};
 use rover_model::{
-    ActivityType, Grid, Level, Mission, Module, Outcome, PlanEntry, QualityRange, Resource,
+    ActivityType, Grid, Level, Mission, Module, Outcome, PlanEntry, QualityRange, Resource, Use,
 };
 use solver_common::{close, Brute};
 
@@ -56,7 +56,7 @@ fn independent_mission(seed: u64, long: bool) -> Mission {
                         }
                         let nd = rng.gen_range(2..=4);
                         // Distinct costs: the innermost resource's use grows by row.
-                        let uses: Vec<Vec<u64>> = (0..nd)
+                        let uses: Vec<Use> = (0..nd)
                             .map(|d| {
                                 (0..nres)
                                     .map(|k| {
