@@ -253,13 +253,16 @@ fn discretise_module(m: &Module, grid: &Grid, nq: usize, wanted: &[bool]) -> Pru
         })
         .collect();
     for row in &m.outcomes {
+        let range = inputs(row);
+        let lo = *range.start();
+        if !wanted[range.clone()].contains(&true) {
+            continue; // no branch of this row is built
+        }
         // `Grid::cost` without a Vec per row.
         let mut all = [0usize; MAX_RESOURCES];
         grid.cost_into(&row.use_, &mut all[..nres]);
         let cost = Cost::new(&all[..nres]).expect(MISSION_GRID);
         let offset = grid.flat(&cost);
-        let range = inputs(row);
-        let lo = *range.start();
         for (b, _) in branches[range]
             .iter_mut()
             .zip(&wanted[lo..])
