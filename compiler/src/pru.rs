@@ -17,6 +17,8 @@ use rayon::prelude::*;
 use rover_model::mission::{Module, Outcome};
 use rover_model::{Grid, Mission, MAX_RESOURCES};
 
+use crate::solve::{factored, Factors};
+
 /// One outcome of a module for one input quality, in grid units.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PruOutcome {
@@ -78,6 +80,10 @@ pub struct Branch {
     /// Largest grid cost per resource over every applicable row (including `p == 0`
     /// rows): the module is admissible in `(q, r)` iff `worst[k] <= r[k]` for all `k`.
     pub worst: Vec<usize>,
+    /// The branch's outcome probabilities as a quality part times a cost part, when
+    /// the solver sums it that way on the grid it was discretised for
+    /// ([`crate::solve::factored`]); found once here, not at every plan position.
+    pub factors: Option<Factors>,
 }
 
 impl Branch {
@@ -174,6 +180,7 @@ fn discretise_activity_rows(mission: &Mission, grid: &Grid, a: usize, reachable_
                     offset: 0,
                 }],
                 worst: vec![0; nres],
+                factors: None,
             })
             .collect(),
     };
@@ -250,6 +257,7 @@ fn discretise_module(m: &Module, grid: &Grid, nq: usize, wanted: &[bool]) -> Pru
         .map(|&n| Branch {
             outcomes: Vec::with_capacity(n),
             worst: vec![0; nres],
+            factors: None,
         })
         .collect();
     for row in &m.outcomes {
@@ -289,6 +297,13 @@ fn discretise_module(m: &Module, grid: &Grid, nq: usize, wanted: &[bool]) -> Pru
                 }),
             }
         }
+    }
+    for b in branches
+        .iter_mut()
+        .zip(wanted)
+        .filter_map(|(b, &w)| w.then_some(b))
+    {
+        b.factors = factored(b, grid);
     }
     PruModule {
         name: m.name.clone(),

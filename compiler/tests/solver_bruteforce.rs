@@ -8,7 +8,7 @@ use rover_compiler::controllers::{base_controller, Controller, BASE_NAMES};
 use rover_compiler::evaluate::{evaluate_plan, evaluate_plan_values};
 use rover_compiler::solve::solve_plan;
 use rover_model::Grid;
-use solver_common::{close, random_mission, Brute, BruteEval};
+use solver_common::{assert_v0_is_brute_force, close, random_mission, Brute, BruteEval};
 
 const MISSIONS: u64 = 300;
 
@@ -115,15 +115,7 @@ fn solve_and_evaluate_match_brute_force_on_long_lines() {
         let grid = Grid::new(&m);
         assert!(*grid.dims.last().unwrap() >= 100);
         let sol = solve_plan(&m, &grid);
-        let mut bf = Brute::new(&m);
-        for r in bf.g.all_points() {
-            let want = bf.plan_value(0, &r);
-            let got = sol.v_star[0][bf.g.flat(&r)];
-            assert!(
-                close(got, want, 1e-9),
-                "seed {seed}: V*(0, {r:?}) = {got}, brute force {want}"
-            );
-        }
+        assert_v0_is_brute_force(seed, &m, &sol.v_star[0], |_| true);
         let optimum = sol.v_star[0][grid.flat(&grid.point(&m.initial()))];
         for name in ["optimal", "myopic", "greedy", "open-loop"] {
             let c = base_controller(name, &m, &grid, &sol).unwrap();

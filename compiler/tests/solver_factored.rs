@@ -9,11 +9,11 @@ mod solver_common;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rover_compiler::pru::discretise;
-use rover_compiler::solve::{factored, solve_plan};
+use rover_compiler::solve::solve_plan;
 use rover_model::{
     ActivityType, Grid, Level, Mission, Module, Outcome, PlanEntry, QualityRange, Resource, Use,
 };
-use solver_common::{close, Brute};
+use solver_common::assert_v0_is_brute_force;
 
 /// A random mission whose modules draw, for each input quality, 2-4 output qualities
 /// and 2-4 costs independently: `p = a(q') b(d)` for every pair.
@@ -77,7 +77,7 @@ fn independent_mission(seed: u64, long: bool) -> Mission {
                                     from,
                                     q: *qo,
                                     p: pa * pb,
-                                    use_: u.clone(),
+                                    use_: *u,
                                 });
                             }
                         }
@@ -124,7 +124,7 @@ fn factored_branches(m: &Mission, grid: &Grid) -> usize {
                     .map(move |q| &md.branches[q])
             })
         })
-        .filter(|b| factored(b, grid).is_some())
+        .filter(|b| b.factors.is_some())
         .count()
 }
 
@@ -135,47 +135,27 @@ fn factored_sums_match_brute_force() {
         let m = independent_mission(seed, false);
         let grid = Grid::new(&m);
         factored += factored_branches(&m, &grid);
-        let sol = solve_plan(&m, &grid);
-        let mut bf = Brute::new(&m);
-        for r in bf.g.all_points() {
-            let want = bf.plan_value(0, &r);
-            let got = sol.v_star[0][bf.g.flat(&r)];
-            assert!(
-                close(got, want, 1e-9),
-                "seed {seed}: V*(0, {r:?}) = {got}, brute force {want}"
-            );
-        }
+        assert_v0_is_brute_force(seed, &m, &solve_plan(&m, &grid).v_star[0], |_| true);
     }
     assert!(factored > 20, "only {factored} branches factored");
 }
 
 #[test]
 fn factored_sums_match_brute_force_on_long_lines() {
-    let mut fewer = 0; // missions with a factored sum
+    let mut with_factors = 0;
     for seed in 0..12 {
         let m = independent_mission(500 + seed, true);
         let grid = Grid::new(&m);
         if factored_branches(&m, &grid) > 0 {
-            fewer += 1;
+            with_factors += 1;
         }
-        let sol = solve_plan(&m, &grid);
-        let mut bf = Brute::new(&m);
+        let v0 = solve_plan(&m, &grid).v_star.swap_remove(0);
         let r0 = grid.point(&m.initial());
-        for r in
-            bf.g.all_points()
-                .into_iter()
-                .filter(|r| r[r.len() - 1] % 7 == 0 || *r == r0)
-        {
-            let want = bf.plan_value(0, &r);
-            let got = sol.v_star[0][bf.g.flat(&r)];
-            assert!(
-                close(got, want, 1e-9),
-                "seed {seed}: V*(0, {r:?}) = {got}, brute force {want}"
-            );
-        }
+        // Every seventh point along the long line, and the initial one.
+        assert_v0_is_brute_force(seed, &m, &v0, |r| r[r.len() - 1] % 7 == 0 || *r == r0);
     }
     assert!(
-        fewer >= 6,
-        "the factored sums did not cut the work: {fewer} of 12"
+        with_factors >= 6,
+        "only {with_factors} of 12 missions had a factored sum"
     );
 }

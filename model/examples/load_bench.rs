@@ -1,8 +1,9 @@
 //! Times `mission::load` of one file (issue 3): `cargo run --release -p rover-model
 //! --example load_bench -- FILE [REPEATS] [THREADS]`. The first load is what a fresh
-//! `rover solve` process pays (the process is tuned as `src/oneshot.rs` tunes it for a
-//! big file: malloc keeps freed memory, a huge-page heap, the pool with this thread as
-//! worker 0); the later ones are the compute cost alone (memory mostly faulted in).
+//! `rover solve` process pays (the process is tuned as `rover solve` tunes it for a
+//! big file, with `rover_model::heap`: malloc keeps freed memory, a huge-page heap,
+//! the pool with this thread as worker 0); the later ones are the compute cost alone
+//! (memory mostly faulted in).
 use std::time::Instant;
 
 fn main() {
@@ -41,40 +42,12 @@ fn main() {
     std::mem::forget(kept);
 }
 
-/// A copy of `src/oneshot.rs`'s `keep_freed_memory` and `huge_page_heap` (the
-/// binary's module, not reachable from here), so the first load is timed as in
-/// `rover solve`.
+/// The heap as `rover solve` tunes it for a big file ([`rover_model::heap`]);
+/// `ARENAS=n` gives malloc `n` arenas instead of one (to compare).
 fn oneshot_heap() {
-    const HUGE_PAGE: usize = 2 << 20;
-    // SAFETY: as in `src/oneshot.rs`: malloc tuning, reads of the break and of
-    // malloc's statistics, one spacer block, and MADV_HUGEPAGE on a range inside the
-    // heap (never changes contents).
-    unsafe {
-        libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
-        libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX);
-        libc::mallopt(
-            libc::M_ARENA_MAX,
-            // One arena as `rover solve` (`ARENAS=2`: the second thread gets its own).
-            std::env::var("ARENAS").map_or(1, |s| s.parse().unwrap_or(1)),
-        );
-        libc::mallopt(libc::M_TOP_PAD, 256 << 20);
-        let start = libc::sbrk(0) as usize;
-        let top = libc::mallinfo2().keepcost;
-        if start == usize::MAX || top > start {
-            return;
-        }
-        let top_start = start - top;
-        let mut lo = (start + 4096).next_multiple_of(HUGE_PAGE);
-        if lo - top_start < 1 << 20 {
-            lo += HUGE_PAGE;
-        }
-        let spacer = std::hint::black_box(libc::malloc(lo - top_start - 64));
-        let end = libc::sbrk(0) as usize;
-        let hi = end & !(HUGE_PAGE - 1);
-        if spacer as usize != top_start + 16 || hi <= lo {
-            libc::free(spacer);
-            return;
-        }
-        libc::madvise(lo as *mut libc::c_void, hi - lo, libc::MADV_HUGEPAGE);
+    rover_model::heap::huge_page_heap();
+    if let Some(n) = std::env::var("ARENAS").ok().and_then(|s| s.parse().ok()) {
+        // SAFETY: `mallopt` only changes malloc's tuning; a refused value changes nothing.
+        unsafe { libc::mallopt(libc::M_ARENA_MAX, n) };
     }
 }

@@ -8,6 +8,7 @@
 pub mod ext;
 pub mod ext_wire;
 pub mod grid;
+pub mod heap;
 pub mod heartbeat;
 pub mod library;
 pub mod mission;

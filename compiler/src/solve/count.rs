@@ -6,7 +6,7 @@
 
 use rover_model::{Grid, Mission};
 
-use super::factor::{admissible, factored};
+use super::factor::admissible;
 use crate::pru::{Branch, Pru};
 
 /// Backups of one PRU solve: over reachable `(l, q)` and modules `j > 0`, outcomes x
@@ -28,7 +28,7 @@ pub fn pru_fmas(pru: &Pru, grid: &Grid) -> u64 {
             costs.sort_unstable();
             costs.dedup();
             costs.len() as u64 * adm
-        } else if let Some(f) = factored(b, grid) {
+        } else if let Some(f) = &b.factors {
             f.fmas(grid.len() as u64, adm)
         } else {
             b.outcomes.len() as u64 * adm

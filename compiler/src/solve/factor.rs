@@ -37,7 +37,8 @@ impl Factors {
 }
 
 /// The factors of `branch` if the factored sum does fewer multiply-adds on `grid` than
-/// the plain one (`outcomes x admissible states`); what the solver uses.
+/// the plain one (`outcomes x admissible states`): what discretisation keeps in
+/// [`Branch::factors`] for the solver.
 pub fn factored(branch: &Branch, grid: &Grid) -> Option<Factors> {
     let f = factor(branch)?;
     let adm = admissible(branch, grid);
@@ -127,6 +128,7 @@ mod tests {
                 })
                 .collect(),
             worst: vec![rows.iter().map(|r| r.1).max().unwrap_or(0)],
+            factors: None,
         }
     }
 

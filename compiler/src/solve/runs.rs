@@ -30,16 +30,6 @@ pub struct RunPolicy {
 impl RunPolicy {
     /// Compress a table (`None` if a count does not fit the u32 indices).
     pub fn from_table(t: &PolicyTable) -> Option<RunPolicy> {
-        RunPolicy::from_table_known(t, |_| false)
-    }
-
-    /// [`RunPolicy::from_table`] where `all_skip(k)` says row `k = l * qualities + q`
-    /// is known to hold only skip (unreachable rows): it becomes one run without being
-    /// read (its pages were never touched; reading them would fault them in).
-    pub fn from_table_known(
-        t: &PolicyTable,
-        all_skip: impl Fn(usize) -> bool,
-    ) -> Option<RunPolicy> {
         let rows = t.levels * t.qualities;
         u32::try_from(t.states).ok()?;
         let mut p = RunPolicy {
@@ -51,26 +41,20 @@ impl RunPolicy {
             values: Vec::new(),
         };
         p.row_start.push(0);
-        for (k, row) in t.table.chunks_exact(t.states.max(1)).take(rows).enumerate() {
-            if all_skip(k) {
-                debug_assert!(row.iter().all(|&x| x == 0));
-                p.ends.push(row.len() as u32);
-                p.values.push(0);
-            } else {
-                push_runs(row, &mut p.ends, &mut p.values);
-            }
+        for row in t.table.chunks_exact(t.states.max(1)).take(rows) {
+            push_runs(row, &mut p.ends, &mut p.values);
             p.row_start.push(u32::try_from(p.ends.len()).ok()?);
         }
         Some(p)
     }
 
-    /// The policy whose row `(l, q)` is `row(l, q)`, or all skip where that is `None`
-    /// (unreachable rows). `None` if a count does not fit the u32 indices.
+    /// The policy whose rows `(l, q)`, in that order, are `rows`: `None` for an
+    /// all-skip row (unreachable). `None` if a count does not fit the u32 indices.
     pub(super) fn from_rows<'a>(
         levels: usize,
         qualities: usize,
         states: usize,
-        row: impl Fn(usize, usize) -> Option<&'a RowRuns>,
+        rows: impl IntoIterator<Item = Option<&'a RowRuns>>,
     ) -> Option<RunPolicy> {
         let all_skip = u32::try_from(states).ok()?;
         let mut p = RunPolicy {
@@ -82,21 +66,20 @@ impl RunPolicy {
             values: Vec::new(),
         };
         p.row_start.push(0);
-        for l in 0..levels {
-            for q in 0..qualities {
-                match row(l, q) {
-                    Some(r) => {
-                        p.ends.extend_from_slice(&r.ends);
-                        p.values.extend_from_slice(&r.values);
-                    }
-                    None => {
-                        p.ends.push(all_skip);
-                        p.values.push(0);
-                    }
+        for row in rows.into_iter().take(levels * qualities) {
+            match row {
+                Some(r) => {
+                    p.ends.extend_from_slice(&r.ends);
+                    p.values.extend_from_slice(&r.values);
                 }
-                p.row_start.push(u32::try_from(p.ends.len()).ok()?);
+                None => {
+                    p.ends.push(all_skip);
+                    p.values.push(0);
+                }
             }
+            p.row_start.push(u32::try_from(p.ends.len()).ok()?);
         }
+        debug_assert_eq!(p.row_start.len(), levels * qualities + 1);
         Some(p)
     }
 

@@ -4,7 +4,6 @@
 use rayon::prelude::*;
 use rover_model::Grid;
 
-use super::factor::factored;
 use super::kernel::{accumulate_outcomes, best_line, LineModule, Tap};
 use super::runs::{RowRuns, RunPolicy};
 use super::{for_each_line, PolicyTable, PruSolution};
@@ -75,9 +74,8 @@ pub struct Workspace {
 }
 
 /// [`solve_pru_tol`] reusing `ws`; `V_0(0, ·)` is written into `value0` (resized to
-/// the grid). Unreachable rows of the level arrays are left as they are (stale values
-/// from an earlier solve): no reachable row ever reads them, because every outcome of
-/// a reachable `(l, q)` lands on a reachable `(l + 1, q')` (that is how
+/// the grid). The level arrays hold reachable rows only: every outcome of a reachable
+/// `(l, q)` lands on a reachable `(l + 1, q')` (that is how
 /// [`crate::pru::Pru::reachable`] is built) and skip lands on `q = 0`.
 pub fn solve_pru_in(
     pru: &Pru,
@@ -134,10 +132,14 @@ pub fn solve_pru_separable_runs_in(
     let Form::Runs(levels) = form else {
         unreachable!("backward keeps the form it is given")
     };
-    let dense: Vec<Rows> = pru.reachable.iter().map(|r| Rows::of(r)).collect();
-    RunPolicy::from_rows(pru.level_count(), pru.qualities, states, |l, q| {
-        levels[l].get(dense[l].index[q] as usize)
-    })
+    // Level `l`'s runs are its reachable rows' in `q` order.
+    let rows = pru.reachable.iter().zip(&levels).flat_map(|(reach, runs)| {
+        let mut runs = runs.iter();
+        reach
+            .iter()
+            .map(move |&r| if r { runs.next() } else { None })
+    });
+    RunPolicy::from_rows(pru.level_count(), pru.qualities, states, rows)
 }
 
 fn solve_in(
@@ -430,7 +432,7 @@ fn row_sum(
     from: usize,
 ) -> ModuleSum {
     let states = grid.len();
-    let Some(f) = factored(b, grid) else {
+    let Some(f) = &b.factors else {
         return ModuleSum {
             taps: taps_on(b, grid, row_of, from),
             c: 0.0,

@@ -335,6 +335,20 @@ where
 }
 
 /// |a - b| within `rel` relative (absolute near 0).
+/// `v0[r]` (a solver's `V*(0, ·)`) is the brute force's `V*(0, r)` to 1e-9 at every
+/// grid point `r` that `at` keeps.
+pub fn assert_v0_is_brute_force(seed: u64, m: &Mission, v0: &[f64], at: impl Fn(&[usize]) -> bool) {
+    let mut bf = Brute::new(m);
+    for r in bf.g.all_points().into_iter().filter(|r| at(r)) {
+        let want = bf.plan_value(0, &r);
+        let got = v0[bf.g.flat(&r)];
+        assert!(
+            close(got, want, 1e-9),
+            "seed {seed}: V*(0, {r:?}) = {got}, brute force {want}"
+        );
+    }
+}
+
 pub fn close(a: f64, b: f64, rel: f64) -> bool {
     (a - b).abs() <= rel * a.abs().max(b.abs()).max(1.0)
 }

@@ -515,15 +515,23 @@ impl<'a> Scanner<'a> {
             }
             element(self)?;
             gap(self)?;
-            match self.peek()? {
-                b',' => self.i += 1,
-                b']' => {
-                    self.i += 1;
-                    return Some(());
-                }
-                _ => return None,
+            if !self.comma_or(b']')? {
+                return Some(());
             }
         }
+    }
+
+    /// After an element of a list closed by `close`: `,` (more may follow: true) or
+    /// `close` (the list ends: false), consumed; anything else is not the fast path's.
+    #[inline]
+    fn comma_or(&mut self, close: u8) -> Fast<bool> {
+        let more = match self.peek()? {
+            b',' => true,
+            c if c == close => false,
+            _ => return None,
+        };
+        self.i += 1;
+        Some(more)
     }
 
     /// A row's `use` amounts. More than [`MAX_RESOURCES`] amounts cannot match any
@@ -571,13 +579,8 @@ impl<'a> Scanner<'a> {
                 continue;
             }
             self.skip_blank()?;
-            match self.peek()? {
-                b',' => self.i += 1,
-                b']' => {
-                    self.i += 1;
-                    break;
-                }
-                _ => return None,
+            if !self.comma_or(b']')? {
+                break;
             }
         }
         self.rows_hint = rows.len();
@@ -670,13 +673,8 @@ impl<'a> Scanner<'a> {
                 _ => return None,
             }
             self.skip_spaces();
-            match self.peek()? {
-                b',' => self.i += 1,
-                b'}' => {
-                    self.i += 1;
-                    break;
-                }
-                _ => return None,
+            if !self.comma_or(b'}')? {
+                break;
             }
         }
         let ql64 = ql as u64;
