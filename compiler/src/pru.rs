@@ -254,8 +254,11 @@ fn discretise_module(m: &Module, grid: &Grid, nq: usize, wanted: &[bool]) -> Pru
     }
     let mut branches: Vec<Branch> = bound
         .iter()
-        .map(|&n| Branch {
-            outcomes: Vec::with_capacity(n),
+        .zip(wanted)
+        .map(|(&n, &w)| Branch {
+            // Unwanted branches stay empty: no block for them (a fresh process faults
+            // in every page a block header lands on).
+            outcomes: Vec::with_capacity(if w { n } else { 0 }),
             worst: vec![0; nres],
             factors: None,
         })

@@ -86,8 +86,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let svg = args.out.join("figure2.svg");
     plot::figure2_svg(&rows, &svg).context("drawing the Figure 2 plot")?;
     let unit1 = &rows[0];
-    // The fraction of the FMA peak is what the kernels execute, not the model's
-    // outcome backups (the separable last level does fewer multiply-adds).
+    // The fraction of the FMA peak is what the dense kernel executes, timed on its own
+    // (`solve_plan_dense`): the default solve holds Figure 2's levels as runs and
+    // does far fewer multiply-adds than either the backups or the dense kernel.
     let fraction = unit1.fmas_per_s / peak.fma_per_s;
     let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
     let scale = if args.no_scaling {
@@ -100,7 +101,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         let out = serde_json::json!({
             "rows": rows,
             "unit1": { "seconds": unit1.seconds, "backups": unit1.backups,
-                        "backups_per_s": unit1.backups_per_s, "fmas": unit1.fmas,
+                        "backups_per_s": unit1.backups_per_s,
+                        "dense_seconds": unit1.dense_seconds,
+                        "dense_backups_per_s": unit1.dense_backups_per_s, "fmas": unit1.fmas,
                         "fmas_per_s": unit1.fmas_per_s, "fraction_of_fma_peak": fraction },
             "machine": peak,
             "scaling": scale,
@@ -114,10 +117,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     println!("Figure 2 sweep: 1 PRU, 3 levels x (5 modules + skip), 10,000 time units, 101 qualities (median of {})", args.repeats);
     println!(
-        "{:>5} {:>11} {:>9} {:>11} {:>13} {:>11} {:>11} {:>13} {:>12}",
+        "{:>5} {:>11} {:>9} {:>9} {:>11} {:>13} {:>11} {:>11} {:>13} {:>12}",
         "unit",
         "ms",
         "cpu ms",
+        "dense ms",
         "states",
         "policy bytes",
         "rle bytes",
@@ -127,10 +131,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     );
     for r in &rows {
         println!(
-            "{:>5} {:>11.3} {:>9.3} {:>11} {:>13} {:>11} {:>10.3}% {:>13} {:>12.3e}",
+            "{:>5} {:>11.3} {:>9.3} {:>9.3} {:>11} {:>13} {:>11} {:>10.3}% {:>13} {:>12.3e}",
             r.unit,
             r.seconds * 1e3,
             r.cpu_seconds * 1e3,
+            r.dense_seconds * 1e3,
             r.states,
             r.policy_bytes,
             r.policy_bytes_rle
@@ -141,8 +146,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         );
     }
     println!(
-        "machine: {} cores x {} FMA units x {} f64 lanes ({}) x {:.2} GHz = {:.3e} FMA/s peak; unit 1 runs at {:.3e} outcome backups/s, executing {:.3e} FMA/s = {:.1}% of the peak",
-        peak.cores, peak.fma_units, peak.lanes, peak.isa, peak.ghz, peak.fma_per_s, unit1.backups_per_s, unit1.fmas_per_s, fraction * 100.0
+        "machine: {} cores x {} FMA units x {} f64 lanes ({}) x {:.2} GHz = {:.3e} FMA/s peak\n\
+         unit 1: {:.3e} outcome backups/s (levels held as runs: one sum per run of equal values, not per state);\n\
+         unit 1, every level through the dense kernel: {:.3} ms, {:.3e} backups/s, executing {:.3e} FMA/s = {:.1}% of the peak",
+        peak.cores, peak.fma_units, peak.lanes, peak.isa, peak.ghz, peak.fma_per_s, unit1.backups_per_s,
+        unit1.dense_seconds * 1e3, unit1.dense_backups_per_s, unit1.fmas_per_s, fraction * 100.0
     );
     if !scale.is_empty() {
         println!("\nScaling (median of {}):", args.repeats.min(3));

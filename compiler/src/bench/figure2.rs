@@ -15,7 +15,8 @@ use super::median_times;
 use crate::evaluate::evaluate_pru;
 use crate::pru::discretise;
 use crate::solve::{
-    plan_backups, plan_fmas, solve_plan, solve_plan_terminal, PolicyTable, RunPolicy,
+    plan_backups, plan_fmas, solve_plan, solve_plan_dense, solve_plan_terminal, PolicyTable,
+    RunPolicy,
 };
 
 pub const UNITS: [u64; 5] = [1, 10, 20, 40, 80];
@@ -176,11 +177,18 @@ pub struct SweepRow {
     pub value_loss: f64,
     pub value: f64,
     /// Outcome backups of the model (outcomes x admissible states: what an explicit
-    /// MDP solver does per transition).
+    /// MDP solver does per transition), and per second of `seconds`. Levels held as
+    /// runs (`solve::steps`) sum once per run instead of once per state, so this can
+    /// exceed the machine's FMA rate.
     pub backups: u64,
     pub backups_per_s: f64,
-    /// Multiply-adds the kernels execute (fewer: the last level sums over distinct
-    /// costs, see `solve::plan_fmas`).
+    /// The same solve with every level through the dense kernel (`solve_plan_dense`,
+    /// timed in the same run): median wall seconds, and backups per second.
+    pub dense_seconds: f64,
+    pub dense_backups_per_s: f64,
+    /// Multiply-adds the dense kernel executes (fewer than the backups: the last
+    /// level sums over distinct costs, factored modules mix first, see
+    /// `solve::plan_fmas`), and per second of `dense_seconds`.
     pub fmas: u64,
     pub fmas_per_s: f64,
 }
@@ -200,6 +208,11 @@ pub fn sweep(repeats: usize) -> Vec<SweepRow> {
         let m = coarse_mission(&fine, u);
         let grid = Grid::new(&m);
         let (seconds, cpu_seconds, sol) = median_times(repeats, || solve_plan(&m, &grid));
+        let (dense_seconds, _, dense) = median_times(repeats, || solve_plan_dense(&m, &grid));
+        assert!(
+            dense.v_star[0] == sol.v_star[0] && dense.policies == sol.policies,
+            "unit {u}: the dense kernel and the runs disagree"
+        );
         let prus = discretise(&m, &grid);
         let backups = plan_backups(&m, &prus, &grid);
         let fmas = plan_fmas(&m, &prus, &grid);
@@ -223,8 +236,10 @@ pub fn sweep(repeats: usize) -> Vec<SweepRow> {
             value,
             backups,
             backups_per_s: backups as f64 / seconds,
+            dense_seconds,
+            dense_backups_per_s: backups as f64 / dense_seconds,
             fmas,
-            fmas_per_s: fmas as f64 / seconds,
+            fmas_per_s: fmas as f64 / dense_seconds,
         });
     }
     rows

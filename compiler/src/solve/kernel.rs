@@ -59,6 +59,12 @@ fn isa() -> Isa {
     })
 }
 
+/// Whether the kernels fuse each multiply-add (every instruction set but the
+/// baseline): code that must reproduce their sums bit for bit rounds the same way.
+pub(super) fn fused() -> bool {
+    isa() != Isa::Base
+}
+
 /// Name of the instruction set the kernels run with (for benchmark reports).
 pub fn isa_name() -> &'static str {
     match isa() {

@@ -13,14 +13,16 @@ mod kernel;
 mod plan;
 mod runs;
 mod single;
+mod steps;
 
 pub use boxes::{for_each_line, for_each_segment, Segment};
 pub use count::{plan_backups, plan_fmas, pru_backups, pru_fmas};
 pub use factor::{factor, factored, Factors};
 pub use kernel::{accumulate_outcomes, best_line, isa_lanes, isa_name, LineModule, Tap};
 pub use plan::{
-    solve_plan, solve_plan_policy, solve_plan_runs, solve_plan_with, solve_position,
-    terminal as solve_plan_terminal, PlanPolicy, PlanRuns, PlanSolution,
+    solve_plan, solve_plan_dense, solve_plan_policy, solve_plan_runs, solve_plan_with,
+    solve_position, solve_position_in, terminal as solve_plan_terminal, PlanPolicy, PlanRuns,
+    PlanSolution,
 };
 pub use runs::RunPolicy;
 pub use single::{

@@ -75,6 +75,7 @@ pub fn solve_plan_policy(mission: &Mission, grid: &Grid) -> PlanPolicy {
         &prus,
         grid,
         &mut value0,
+        &mut Workspace::default(),
         |_, _| {},
         |pru, w, tol, ws, value| {
             policies.push(solve_pru_separable_in(pru, grid, w, tol, ws, value))
@@ -103,6 +104,7 @@ pub fn solve_plan_runs(mission: &Mission, grid: &Grid) -> Option<PlanRuns> {
         &prus,
         grid,
         &mut value0,
+        &mut Workspace::default(),
         |_, _| {},
         // Each row leaves the solver as runs: no one-byte-per-state table is built.
         |pru, w, tol, ws, value| match solve_pru_separable_runs_in(pru, grid, w, tol, ws, value) {
@@ -134,6 +136,17 @@ pub fn terminal(pru: &Pru, weight: f64, next: &[f64]) -> Vec<f64> {
 /// that position (the separable terminal and the same near-tie tolerance), so its
 /// policy and `V_0` are bit-identical to the plan's when `next` is `V*(i + 1, ·)`.
 pub fn solve_position(pru: &Pru, grid: &Grid, weight: f64, next: &[f64]) -> PruSolution {
+    solve_position_in(pru, grid, weight, next, &mut Workspace::default())
+}
+
+/// [`solve_position`] in a given workspace (for instance [`Workspace::dense_only`]).
+pub fn solve_position_in(
+    pru: &Pru,
+    grid: &Grid,
+    weight: f64,
+    next: &[f64],
+    ws: &mut Workspace,
+) -> PruSolution {
     let mut u = Vec::new();
     weighted_reward(pru, weight, &mut u);
     let tol = terminal_tolerance(pru, weight, next);
@@ -143,7 +156,7 @@ pub fn solve_position(pru: &Pru, grid: &Grid, weight: f64, next: &[f64]) -> PruS
         grid,
         Separable { u: &u, g: next },
         tol,
-        &mut Workspace::default(),
+        ws,
         &mut value0,
     );
     PruSolution { value0, policy }
@@ -177,8 +190,23 @@ fn min_max(v: impl Iterator<Item = f64>) -> (f64, f64) {
     })
 }
 
+/// [`solve_plan`] with every level through the dense kernel, none held as runs
+/// (`solve::steps`): the same values and policies bit for bit; for benchmarks of the
+/// kernel itself.
+pub fn solve_plan_dense(mission: &Mission, grid: &Grid) -> PlanSolution {
+    let start = Instant::now();
+    let prus = discretise_reachable(mission, grid);
+    let mut sol = solve_plan_in(mission, &prus, grid, Workspace::dense_only());
+    sol.seconds = start.elapsed().as_secs_f64();
+    sol
+}
+
 /// [`solve_plan`] on already discretised PRUs (`prus[a]` for activity type `a`).
 pub fn solve_plan_with(mission: &Mission, prus: &[Pru], grid: &Grid) -> PlanSolution {
+    solve_plan_in(mission, prus, grid, Workspace::default())
+}
+
+fn solve_plan_in(mission: &Mission, prus: &[Pru], grid: &Grid, mut ws: Workspace) -> PlanSolution {
     let start = Instant::now();
     let n = mission.plan.len();
     let mut v_star = vec![Vec::new(); n + 1];
@@ -190,6 +218,7 @@ pub fn solve_plan_with(mission: &Mission, prus: &[Pru], grid: &Grid) -> PlanSolu
         prus,
         grid,
         &mut value0,
+        &mut ws,
         |i, v| v_star[i] = v.to_vec(),
         |pru, w, tol, ws, value| {
             policies.push(solve_pru_separable_in(pru, grid, w, tol, ws, value))
@@ -214,13 +243,13 @@ fn backward_plan(
     prus: &[Pru],
     grid: &Grid,
     value: &mut Vec<f64>,
+    ws: &mut Workspace,
     mut keep: impl FnMut(usize, &[f64]),
     mut solve: impl FnMut(&Pru, Separable<'_>, f64, &mut Workspace, &mut Vec<f64>),
 ) -> usize {
     let n = mission.plan.len();
     let states = grid.len();
     let mut solved = 0usize;
-    let mut ws = Workspace::default();
     // V*(i + 1, ·), read while V*(i, ·) is written into `value`.
     let mut g = Vec::with_capacity(states);
     let mut u = Vec::new();
@@ -234,7 +263,7 @@ fn backward_plan(
             super::tie_tolerance(&terminal(pru, entry.weight, &g)).to_bits()
         );
         weighted_reward(pru, entry.weight, &mut u);
-        solve(pru, Separable { u: &u, g: &g }, tol, &mut ws, value);
+        solve(pru, Separable { u: &u, g: &g }, tol, ws, value);
         solved += pru.reachable[..pru.level_count()]
             .iter()
             .map(|r| r.iter().filter(|&&x| x).count())

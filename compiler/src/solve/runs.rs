@@ -136,6 +136,26 @@ impl RowRuns {
         push_runs(row, &mut r.ends, &mut r.values);
         r
     }
+
+    /// Append the decision `v` up to `end`, extending the last run if it has `v`.
+    pub(super) fn push(&mut self, end: u32, v: u8) {
+        match (self.ends.last_mut(), self.values.last()) {
+            (Some(e), Some(&x)) if x == v => *e = end,
+            _ => {
+                self.ends.push(end);
+                self.values.push(v);
+            }
+        }
+    }
+
+    /// Write the decisions densely into `pol`.
+    pub(super) fn write(&self, pol: &mut [u8]) {
+        let mut r = 0;
+        for (&e, &v) in self.ends.iter().zip(&self.values) {
+            pol[r..e as usize].fill(v);
+            r = e as usize;
+        }
+    }
 }
 
 /// Append the runs of `row` (exclusive ends, decisions).

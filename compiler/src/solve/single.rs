@@ -4,8 +4,9 @@
 use rayon::prelude::*;
 use rover_model::Grid;
 
-use super::kernel::{accumulate_outcomes, best_line, LineModule, Tap};
+use super::kernel::{accumulate_outcomes, best_line, fused, LineModule, Tap};
 use super::runs::{RowRuns, RunPolicy};
+use super::steps::{self, Steps};
 use super::{for_each_line, PolicyTable, PruSolution};
 use crate::pru::{Branch, Pru};
 
@@ -71,6 +72,26 @@ pub fn solve_pru_tol(pru: &Pru, grid: &Grid, terminal: &[f64], tol: f64) -> PruS
 #[derive(Debug, Default)]
 pub struct Workspace {
     bufs: [Vec<f64>; 2],
+    /// Never hold a level as runs ([`super::steps`]): every level through the dense
+    /// kernel (to compare the two, and to measure the kernel alone).
+    dense_only: bool,
+    /// Levels solved as runs so far.
+    run_levels: usize,
+}
+
+impl Workspace {
+    /// A workspace whose solves run every level through the dense kernel.
+    pub fn dense_only() -> Workspace {
+        Workspace {
+            dense_only: true,
+            ..Workspace::default()
+        }
+    }
+
+    /// How many levels the solves in this workspace held as runs ([`super::steps`]).
+    pub fn run_levels(&self) -> usize {
+        self.run_levels
+    }
 }
 
 /// [`solve_pru_tol`] reusing `ws`; `V_0(0, ·)` is written into `value0` (resized to
@@ -85,7 +106,7 @@ pub fn solve_pru_in(
     ws: &mut Workspace,
     value0: &mut Vec<f64>,
 ) -> PolicyTable {
-    solve_in(pru, grid, Next::Rows(terminal, None), tol, ws, value0)
+    solve_in(pru, grid, Next::Rows(terminal, None, None), tol, ws, value0)
 }
 
 /// [`solve_pru_in`] with a separable terminal `W(q, r) = u[q] + g[r]` (see
@@ -180,7 +201,7 @@ pub fn solve_pru_levels(pru: &Pru, grid: &Grid, terminal: &[f64]) -> PruLevels {
     backward(
         pru,
         grid,
-        Next::Rows(terminal, None),
+        Next::Rows(terminal, None, None),
         tie_tolerance(terminal),
         &mut Workspace::default(),
         &mut form,
@@ -247,7 +268,7 @@ fn backward(
     let states = grid.len();
     let nq = pru.qualities;
     match terminal {
-        Next::Rows(t, _) => assert_eq!(t.len(), nq * states, "terminal must be Q x states"),
+        Next::Rows(t, _, _) => assert_eq!(t.len(), nq * states, "terminal must be Q x states"),
         Next::Separable(t) => {
             assert_eq!(t.u.len(), nq, "terminal u must have one value per quality");
             assert_eq!(
@@ -261,7 +282,7 @@ fn backward(
     if levels == 0 {
         let all = Rows::of(&vec![true; nq]);
         match terminal {
-            Next::Rows(t, _) => seen(0, t, &all),
+            Next::Rows(t, _, _) => seen(0, t, &all),
             Next::Separable(t) => {
                 let only0 = Rows::of(&[true]);
                 seen(
@@ -277,32 +298,105 @@ fn backward(
         .iter()
         .map(|r| Rows::of(r))
         .collect();
+    // Levels as runs (`steps`): one resource, and a separable terminal whose `g` has
+    // few runs (the end of a plan: `V*(n, ·) = 0`); the levels above stay runs while
+    // their rows do.
+    let cap = steps::max_runs(states);
+    let runs_ok = !ws.dense_only && grid.dims.len() == 1 && states <= (u32::MAX / 2) as usize;
+    let g_runs = match terminal {
+        Next::Separable(t) if runs_ok => Steps::of(t.g, cap),
+        _ => None,
+    };
+    // Level `l + 1` as runs, when it was solved as runs.
+    let mut next_runs: Option<Vec<Steps>> = None;
     for l in (0..levels).rev() {
         let n = rows[l].q.len() * states;
+        let here = &rows[l];
+        let parallel = n >= PARALLEL_STATES;
+        let step_next = match (&g_runs, &next_runs, terminal) {
+            (Some(g), _, Next::Separable(t)) if l + 1 == levels => {
+                Some(StepNext::Separable(g, t.u))
+            }
+            (_, Some(r), _) => Some(StepNext::Rows(r, &rows[l + 1].index)),
+            _ => None,
+        };
+        if let Some(solved) =
+            step_next.and_then(|sn| step_level(pru, l, here, grid, sn, tol, parallel))
+        {
+            let (values, decisions): (Vec<Steps>, Vec<RowRuns>) = solved.into_iter().unzip();
+            match form {
+                Form::Dense(table) => {
+                    for (&q, d) in here.q.iter().zip(&decisions) {
+                        d.write(table.row_mut(l, q));
+                    }
+                }
+                Form::Runs(runs) => runs[l] = decisions,
+            }
+            if l == 0 {
+                if ws.bufs[0].len() < n {
+                    ws.bufs[0] = vec![0.0; n];
+                }
+                let cur = &mut ws.bufs[0][..n];
+                for (row, v) in cur.chunks_mut(states).zip(&values) {
+                    v.write(row);
+                }
+                seen(l, cur, here);
+            }
+            ws.run_levels += 1;
+            next_runs = Some(values);
+            continue;
+        }
         // Every reachable row is written whole before it is read, so a buffer is only
         // replaced when too short (zeroed by the allocator: fresh pages stay unmapped
         // until written), never cleared.
         if ws.bufs[0].len() < n {
             ws.bufs[0] = vec![0.0; n];
         }
+        // The level below held as runs: factored modules mix from its runs; the skip
+        // row, and every row if some module reads rows directly, are written out.
+        let below = next_runs.take();
+        let mut skip_index = Vec::new();
+        if let Some(r) = &below {
+            let reads_rows = here.q.iter().any(|&q| {
+                pru.levels[l].modules[1..]
+                    .iter()
+                    .any(|m| m.branches[q].factors.is_none() && !m.branches[q].outcomes.is_empty())
+            });
+            let written: Vec<&Steps> = if reads_rows {
+                r.iter().collect()
+            } else {
+                skip_index = vec![u32::MAX; nq];
+                skip_index[0] = 0;
+                vec![&r[rows[l + 1].index[0] as usize]]
+            };
+            let m = written.len() * states;
+            if ws.bufs[1].len() < m {
+                ws.bufs[1] = vec![0.0; m];
+            }
+            for (row, v) in ws.bufs[1].chunks_mut(states).zip(written) {
+                v.write(row);
+            }
+        }
         let (a, b) = ws.bufs.split_at_mut(1);
         let cur: &mut [f64] = &mut a[0][..n];
         let next = if l + 1 == levels {
             terminal
         } else {
-            Next::Rows(
-                &b[0][..rows[l + 1].q.len() * states],
-                Some(&rows[l + 1].index),
-            )
+            let index = &rows[l + 1].index;
+            match &below {
+                None => Next::Rows(&b[0][..rows[l + 1].q.len() * states], Some(index), None),
+                Some(r) if skip_index.is_empty() => {
+                    Next::Rows(&b[0][..r.len() * states], Some(index), Some((r, index)))
+                }
+                Some(r) => Next::Rows(&b[0][..states], Some(&skip_index), Some((r, index))),
+            }
         };
-        let here = &rows[l];
         let work = |k: usize, row: &mut [f64], pol: &mut [u8]| {
             let q = here.q[k];
             let modules = pru.levels[l].modules.iter().map(|m| &m.branches[q]);
             best_row(grid, next, tol, modules, row, pol);
         };
         // Threads only pay off on big rows: small PRUs stay on the calling thread.
-        let parallel = n >= PARALLEL_STATES;
         match form {
             Form::Dense(table) => {
                 let level_policy = &mut table.table[l * nq * states..(l + 1) * nq * states];
@@ -371,8 +465,14 @@ fn taps_on(branch: &Branch, grid: &Grid, row_of: impl Fn(usize) -> usize, from: 
 #[derive(Debug, Clone, Copy)]
 enum Next<'a> {
     /// Rows of `states` values: quality `q` is row `index[q]` (row `q` if `None`:
-    /// a `Q x states` terminal).
-    Rows(&'a [f64], Option<&'a [u32]>),
+    /// a `Q x states` terminal). With the level's runs (`steps`; row `index[q]` of
+    /// them for quality `q`), factored modules mix from those, and the dense rows may
+    /// hold only what is read directly.
+    Rows(
+        &'a [f64],
+        Option<&'a [u32]>,
+        Option<(&'a [Steps], &'a [u32])>,
+    ),
     /// A separable terminal (see [`Separable`]).
     Separable(Separable<'a>),
 }
@@ -430,6 +530,7 @@ fn row_sum(
     values: &[f64],
     row_of: impl Fn(usize) -> usize,
     from: usize,
+    runs: Option<(&[Steps], &[u32])>,
 ) -> ModuleSum {
     let states = grid.len();
     let Some(f) = &b.factors else {
@@ -439,16 +540,28 @@ fn row_sum(
             mixed: None,
         };
     };
-    let mix: Vec<Tap> = f
-        .qualities
-        .iter()
-        .map(|&(q, a)| Tap {
-            base: (row_of(q) as isize - from as isize) * states as isize,
-            p: a,
-        })
-        .collect();
     let mut mixed = vec![0.0; states];
-    accumulate_outcomes(values, &mix, from * states, &mut mixed);
+    match runs {
+        Some((rows, index)) => {
+            let terms: Vec<(&Steps, f64)> = f
+                .qualities
+                .iter()
+                .map(|&(q, a)| (&rows[index[q] as usize], a))
+                .collect();
+            steps::mix_into(&terms, fused(), &mut mixed);
+        }
+        None => {
+            let mix: Vec<Tap> = f
+                .qualities
+                .iter()
+                .map(|&(q, a)| Tap {
+                    base: (row_of(q) as isize - from as isize) * states as isize,
+                    p: a,
+                })
+                .collect();
+            accumulate_outcomes(values, &mix, from * states, &mut mixed);
+        }
+    }
     // The kernel reads a module's row at `base + line_start + t`, and lines start at
     // `from * states` in `values`: the mixed row starts at 0.
     let taps = f
@@ -484,7 +597,7 @@ fn best_row<'a>(
     // Lines read `values` from `skip_row * states` on: skip lands on `q = 0`.
     let (values, skip_row, skip_c, all_taps): (&[f64], usize, Option<f64>, Vec<ModuleSum>) =
         match next {
-            Next::Rows(v, index) => {
+            Next::Rows(v, index, runs) => {
                 let row_of = |q: usize| index.map_or(q, |ix| ix[q] as usize);
                 let from = row_of(0);
                 (
@@ -493,7 +606,7 @@ fn best_row<'a>(
                     None,
                     branches
                         .iter()
-                        .map(|b| row_sum(b, grid, v, row_of, from))
+                        .map(|b| row_sum(b, grid, v, row_of, from, runs))
                         .collect(),
                 )
             }
@@ -544,4 +657,100 @@ fn best_row<'a>(
             &mut pol[start..start + line],
         );
     });
+}
+
+/// The level below as [`step_level`] reads it.
+#[derive(Clone, Copy)]
+enum StepNext<'a> {
+    /// A separable terminal: `g` as runs, and `u`.
+    Separable(&'a Steps, &'a [f64]),
+    /// The next level's reachable rows as runs; quality `q` is row `index[q]`.
+    Rows(&'a [Steps], &'a [u32]),
+}
+
+/// Level `l` solved row by row on runs ([`super::steps`]), for one resource: each
+/// row's values and decisions, or `None` as soon as a row (or a sum on the way)
+/// would have more than [`steps::max_runs`] runs. Same sums, in the same order, and
+/// the same tie rule as [`best_row`].
+fn step_level(
+    pru: &Pru,
+    l: usize,
+    here: &Rows,
+    grid: &Grid,
+    next: StepNext<'_>,
+    tol: f64,
+    parallel: bool,
+) -> Option<Vec<(Steps, RowRuns)>> {
+    let row = |&q: &usize| {
+        let modules = pru.levels[l].modules.iter().map(|m| &m.branches[q]);
+        step_row(grid, next, tol, modules)
+    };
+    if parallel {
+        here.q.par_iter().map(row).collect()
+    } else {
+        here.q.iter().map(row).collect()
+    }
+}
+
+/// One row `(l, q)` on runs (see [`step_level`]).
+fn step_row<'a>(
+    grid: &Grid,
+    next: StepNext<'_>,
+    tol: f64,
+    mut modules: impl Iterator<Item = &'a Branch>,
+) -> Option<(Steps, RowRuns)> {
+    let states = grid.len();
+    let end = states as u32;
+    let (cap, fused) = (steps::max_runs(states), fused());
+    let _skip = modules.next().expect("skip is module 0");
+    let (skip, skip_c) = match next {
+        StepNext::Separable(g, u) => (g, Some(u[0])),
+        StepNext::Rows(rows, index) => (&rows[index[0] as usize], None),
+    };
+    let mut sums = Vec::new();
+    for b in modules {
+        // As in `best_row`: admissible from `worst` on, nowhere without outcomes.
+        let lo = if b.outcomes.is_empty() {
+            states
+        } else {
+            b.worst[0].min(states)
+        };
+        if lo >= states {
+            sums.push(None);
+            continue;
+        }
+        let lo = lo as u32;
+        let sum = match (next, &b.factors) {
+            (StepNext::Separable(g, u), _) => {
+                let (taps, c) = separable_taps(b, grid, u);
+                let terms: Vec<(&Steps, u32, f64)> =
+                    taps.iter().map(|t| (g, (-t.base) as u32, t.p)).collect();
+                steps::sum(&terms, c, lo, end, fused, cap)?
+            }
+            (StepNext::Rows(rows, index), Some(f)) => {
+                let mix: Vec<(&Steps, u32, f64)> = f
+                    .qualities
+                    .iter()
+                    .map(|&(q, a)| (&rows[index[q] as usize], 0, a))
+                    .collect();
+                let mixed = steps::sum(&mix, 0.0, 0, end, fused, cap)?;
+                let terms: Vec<(&Steps, u32, f64)> = f
+                    .costs
+                    .iter()
+                    .map(|&(d, p)| (&mixed, d as u32, p))
+                    .collect();
+                steps::sum(&terms, 0.0, lo, end, fused, cap)?
+            }
+            (StepNext::Rows(rows, index), None) => {
+                let terms: Vec<(&Steps, u32, f64)> = b
+                    .outcomes
+                    .iter()
+                    .map(|o| (&rows[index[o.q_out] as usize], o.offset as u32, o.p))
+                    .collect();
+                steps::sum(&terms, 0.0, lo, end, fused, cap)?
+            }
+        };
+        sums.push(Some(sum));
+    }
+    steps::best(skip, skip_c, &sums, tol, cap)
 }
