@@ -52,6 +52,18 @@ impl Cost {
         all.get_mut(..c.len())?.copy_from_slice(c);
         Some(Cost { all, len: c.len() })
     }
+
+    /// The cost `all[..len]`, where `all` is zero past `len` (`None` if `len >
+    /// MAX_RESOURCES`), taken as a whole array: [`Cost::new`] copies (or a fill past
+    /// `len` zeroes) a run-time length with a call to memcpy (memset), and reading the
+    /// cost right after it stalled on store forwarding (a quarter of discretisation,
+    /// issue 3).
+    fn of_array(all: [usize; MAX_RESOURCES], len: usize) -> Option<Cost> {
+        debug_assert!(all
+            .get(len..)
+            .is_none_or(|rest| rest.iter().all(|&x| x == 0)));
+        (len <= MAX_RESOURCES).then_some(Cost { all, len })
+    }
 }
 
 impl std::ops::Deref for Cost {
@@ -252,6 +264,10 @@ fn discretise_module(m: &Module, grid: &Grid, nq: usize, wanted: &[bool]) -> Pru
             *n += 1;
         }
     }
+    // Per branch, a bit per hash of the (output quality, offset) pairs it holds: a row
+    // whose bit is clear is new without scanning the outcomes (Figure 2: 30 distinct
+    // outcomes per branch, so a scan for each was most of the dedupe's work).
+    let mut seen = vec![0u128; nq];
     let mut branches: Vec<Branch> = bound
         .iter()
         .zip(wanted)
@@ -272,12 +288,16 @@ fn discretise_module(m: &Module, grid: &Grid, nq: usize, wanted: &[bool]) -> Pru
         // `Grid::cost` without a Vec per row.
         let mut all = [0usize; MAX_RESOURCES];
         grid.cost_into(&row.use_, &mut all[..nres]);
-        let cost = Cost::new(&all[..nres]).expect(MISSION_GRID);
+        // `all` is zero past `nres`: `cost_into` wrote only `..nres`.
+        let cost = Cost::of_array(all, nres).expect(MISSION_GRID);
         let offset = grid.flat(&cost);
-        for (b, _) in branches[range]
+        let key = ((row.q as u64) << 40) ^ offset as u64;
+        let bit = 1u128 << (key.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 57);
+        for ((b, _), seen) in branches[range.clone()]
             .iter_mut()
             .zip(&wanted[lo..])
-            .filter(|(_, &w)| w)
+            .zip(&mut seen[range])
+            .filter(|((_, &w), _)| w)
         {
             for (w, c) in b.worst.iter_mut().zip(cost.iter()) {
                 *w = (*w).max(*c);
@@ -286,11 +306,11 @@ fn discretise_module(m: &Module, grid: &Grid, nq: usize, wanted: &[bool]) -> Pru
             if row.p <= 0.0 {
                 continue;
             }
-            match b
-                .outcomes
-                .iter_mut()
-                .find(|o| o.q_out == row.q && o.offset == offset && o.cost == cost)
-            {
+            let known = *seen & bit != 0;
+            *seen |= bit;
+            let same =
+                |o: &&mut PruOutcome| o.q_out == row.q && o.offset == offset && o.cost == cost;
+            match known.then(|| b.outcomes.iter_mut().find(same)).flatten() {
                 Some(o) => o.p += row.p,
                 None => b.outcomes.push(PruOutcome {
                     q_out: row.q,
