@@ -16,7 +16,8 @@ use rover_model::{
 };
 use solver_common::{assert_v0_is_brute_force, random_mission_shaped};
 
-/// One resource of 60-1500 grid points; modules either independent in quality and
+/// One resource of 60-1500 grid points (runs are tried from `steps::MIN_STATES`, 512,
+/// on); modules either independent in quality and
 /// cost (factored sums) or with rows drawn freely, some with zero-probability rows.
 fn one_resource_mission(seed: u64) -> Mission {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -153,6 +154,7 @@ fn runs_give_the_dense_kernels_bits() {
         runs += r;
         levels += l;
     }
+    println!("{runs} of {levels} levels held as runs");
     // Both paths are taken: most levels as runs, some abandoned for the dense kernel.
     assert!(
         runs * 2 > levels,
@@ -173,6 +175,7 @@ fn runs_give_the_dense_kernels_bits_on_the_shared_generator() {
             runs += compare_both_ways(seed, &m).0;
         }
     }
+    println!("{runs} levels held as runs");
     assert!(runs > 10, "only {runs} levels held as runs");
 }
 

@@ -5,6 +5,11 @@
 //! a module replaces the incumbent only if its value is greater by more than a tiny
 //! tolerance (`TIE_RELATIVE` x the spread of the terminal values), so exact ties that
 //! rounding would otherwise split at random go to the lowest index, deterministically.
+//!
+//! A level's rows go through the dense vector kernel (`kernel`, factored modules via
+//! `factor`) or, with one resource and few runs of equal values along r, run by run
+//! (`steps`); both give the same bits, and the policy leaves as runs (`runs`) or one
+//! byte per state.
 
 mod boxes;
 mod count;

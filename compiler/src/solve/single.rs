@@ -302,7 +302,9 @@ fn backward(
     // few runs (the end of a plan: `V*(n, ·) = 0`); the levels above stay runs while
     // their rows do.
     let cap = steps::max_runs(states);
-    let runs_ok = !ws.dense_only && grid.dims.len() == 1 && states <= (u32::MAX / 2) as usize;
+    let runs_ok = !ws.dense_only
+        && grid.dims.len() == 1
+        && (steps::MIN_STATES..=(u32::MAX / 2) as usize).contains(&states);
     let g_runs = match terminal {
         Next::Separable(t) if runs_ok => Steps::of(t.g, cap),
         _ => None,

@@ -36,6 +36,12 @@ pub(super) fn max_runs(states: usize) -> usize {
     states / 64
 }
 
+/// Fewest states for which rows are tried as runs at all: below it the cap is under
+/// 8 runs, fewer than the admission thresholds of a typical row, and the failed
+/// attempts cost more than they save (Figure 2 at units 40 and 80, 251 and 126
+/// states: 11-17 % slower with them).
+pub(super) const MIN_STATES: usize = 512;
+
 impl Steps {
     /// The runs of a dense row, `None` if there are more than `cap`.
     pub(super) fn of(row: &[f64], cap: usize) -> Option<Steps> {
