@@ -21,8 +21,10 @@ pub struct ScalingRow {
     /// CPU seconds (all threads) of the median run.
     pub cpu_seconds: f64,
     pub states: usize,
-    /// Outcome backups of the model and the kernels' multiply-adds (as
-    /// [`super::figure2::SweepRow`]).
+    /// Outcome backups of the model and the dense kernel's multiply-adds (as
+    /// [`super::figure2::SweepRow`]), per second of `seconds`. With one resource some
+    /// levels may be held as runs (`solve::steps`), which execute fewer: `fmas_per_s`
+    /// is then the dense kernel's work per second of the solve, not what ran.
     pub backups: u64,
     pub backups_per_s: f64,
     pub fmas: u64,
