@@ -354,31 +354,11 @@ fn backward(
         if ws.bufs[0].len() < n {
             ws.bufs[0] = vec![0.0; n];
         }
-        // The level below held as runs: factored modules mix from its runs; the skip
-        // row, and every row if some module reads rows directly, are written out.
         let below = next_runs.take();
-        let mut skip_index = Vec::new();
-        if let Some(r) = &below {
-            let reads_rows = here.q.iter().any(|&q| {
-                pru.levels[l].modules[1..]
-                    .iter()
-                    .any(|m| m.branches[q].factors.is_none() && !m.branches[q].outcomes.is_empty())
-            });
-            let written: Vec<&Steps> = if reads_rows {
-                r.iter().collect()
-            } else {
-                skip_index = vec![u32::MAX; nq];
-                skip_index[0] = 0;
-                vec![&r[rows[l + 1].index[0] as usize]]
-            };
-            let m = written.len() * states;
-            if ws.bufs[1].len() < m {
-                ws.bufs[1] = vec![0.0; m];
-            }
-            for (row, v) in ws.bufs[1].chunks_mut(states).zip(written) {
-                v.write(row);
-            }
-        }
+        let skip_index = match &below {
+            Some(r) => write_below(pru, l, here, r, &rows[l + 1], states, &mut ws.bufs[1]),
+            None => Vec::new(),
+        };
         let (a, b) = ws.bufs.split_at_mut(1);
         let cur: &mut [f64] = &mut a[0][..n];
         let next = if l + 1 == levels {
@@ -659,6 +639,43 @@ fn best_row<'a>(
             &mut pol[start..start + line],
         );
     });
+}
+
+/// A dense level `l` over a level below held as runs (`below`, its reachable rows
+/// `rows_below`): factored modules mix from the runs, so only the rows read directly
+/// are written out into `buf`: the skip row (`q = 0`) alone, or every row if some
+/// module of a reachable row sums its outcomes unfactored. Returns the quality-to-row
+/// index of the skip row alone (`q = 0` is row 0, no other quality is written), or an
+/// empty index if every row was written (in `rows_below` order).
+fn write_below(
+    pru: &Pru,
+    l: usize,
+    here: &Rows,
+    below: &[Steps],
+    rows_below: &Rows,
+    states: usize,
+    buf: &mut Vec<f64>,
+) -> Vec<u32> {
+    let reads_rows = here.q.iter().any(|&q| {
+        pru.levels[l].modules[1..]
+            .iter()
+            .any(|m| m.branches[q].factors.is_none() && !m.branches[q].outcomes.is_empty())
+    });
+    let (written, skip_index): (Vec<&Steps>, Vec<u32>) = if reads_rows {
+        (below.iter().collect(), Vec::new())
+    } else {
+        let mut index = vec![u32::MAX; pru.qualities];
+        index[0] = 0;
+        (vec![&below[rows_below.index[0] as usize]], index)
+    };
+    let m = written.len() * states;
+    if buf.len() < m {
+        *buf = vec![0.0; m];
+    }
+    for (row, v) in buf.chunks_mut(states).zip(written) {
+        v.write(row);
+    }
+    skip_index
 }
 
 /// The level below as [`step_level`] reads it.
