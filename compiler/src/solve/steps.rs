@@ -194,39 +194,13 @@ fn sum_generic(
 }
 
 /// `out[r] = sum_k a_k X_k(r)` over the whole row (the kernel's mixed row of a
-/// factored module, `solve::factor`), summed once per run of constant terms.
+/// factored module, `solve::factor`): [`sum`] from 0 with no shift and no cap,
+/// written out densely.
 pub(super) fn mix_into(terms: &[(&Steps, f64)], fused: bool, out: &mut [f64]) {
-    #[cfg(target_arch = "x86_64")]
-    if fused && std::arch::is_x86_feature_detected!("fma") {
-        // SAFETY: the CPU has FMA (checked just above).
-        return unsafe { mix_into_fma(terms, out) };
-    }
-    mix_into_generic(terms, fused, out)
-}
-
-/// [`mix_into`] compiled with FMA (see [`sum_fma`]).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "fma")]
-unsafe fn mix_into_fma(terms: &[(&Steps, f64)], out: &mut [f64]) {
-    mix_into_generic(terms, true, out)
-}
-
-#[inline(always)]
-fn mix_into_generic(terms: &[(&Steps, f64)], fused: bool, out: &mut [f64]) {
-    let end = out.len() as u32;
-    let mut cur: Vec<Cursor<'_>> = terms.iter().map(|&(x, _)| Cursor::at(x, 0, 0)).collect();
-    let mut r = 0;
-    while r < end {
-        let mut acc = 0.0;
-        let mut next = end;
-        for (cu, &(_, a)) in cur.iter().zip(terms) {
-            acc = madd(fused, a, cu.value(), acc);
-            next = next.min(cu.change());
-        }
-        out[r as usize..next as usize].fill(acc);
-        r = next;
-        cur.iter_mut().for_each(|cu| cu.advance(r));
-    }
+    let terms: Vec<(&Steps, u32, f64)> = terms.iter().map(|&(x, a)| (x, 0, a)).collect();
+    sum(&terms, 0.0, 0, out.len() as u32, fused, usize::MAX)
+        .expect("no cap")
+        .write(out);
 }
 
 /// The best module at every `r` of a row: skip is `skip(r) + skip_c` and always
