@@ -33,14 +33,25 @@ pub use rover_compiler::solve::PARALLEL_STATES;
 /// sol-100 (189,100) was faster with both cores.
 pub const THREADED_VALUES: usize = 1 << 17;
 
-/// Build rayon's global pool with the calling thread as worker 0 and `threads`
-/// threads in all (0: rayon's default count). Compared with the pool rayon builds
+/// Make the calling thread worker 0 of a rayon pool of `threads` threads in all (0:
+/// rayon's default count), for the rest of the process: every parallel loop this
+/// thread starts runs in that pool. Compared with the global pool rayon builds
 /// lazily: one thread fewer to start, the calling thread works instead of sleeping
 /// until the workers are done, and with 1 no thread is started at all (parallel
-/// loops run inline). A no-op if the pool exists already.
+/// loops run inline). A no-op if the calling thread is in a pool already.
+///
+/// Not `build_global`: it waits until every worker thread has started, and on the
+/// 2-core VM waking the idle second vCPU for a new thread took 0.5-3.4 ms, most of a
+/// 4.5 ms `rover solve` of figure2-unit2. This pool's workers join whenever they get
+/// to run and steal work then; until they do, the calling thread does it all.
 pub fn solver_pool(threads: usize) {
-    let _ = rayon::ThreadPoolBuilder::new()
+    if let Ok(pool) = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .use_current_thread()
-        .build_global();
+        .build()
+    {
+        // The calling thread stays the pool's worker 0 until the process exits, so the
+        // pool must too: dropping it would stop the other workers.
+        std::mem::forget(pool);
+    }
 }

@@ -73,6 +73,21 @@ impl std::ops::Deref for Cost {
     }
 }
 
+impl std::ops::DerefMut for Cost {
+    /// The resources' entries only, so the zeros past them stay zero.
+    fn deref_mut(&mut self) -> &mut [usize] {
+        &mut self.all[..self.len]
+    }
+}
+
+impl<'a> IntoIterator for &'a Cost {
+    type Item = &'a usize;
+    type IntoIter = std::slice::Iter<'a, usize>;
+    fn into_iter(self) -> Self::IntoIter {
+        self.iter()
+    }
+}
+
 impl std::fmt::Debug for Cost {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_list().entries(self.iter()).finish()
@@ -91,7 +106,8 @@ pub struct Branch {
     pub outcomes: Vec<PruOutcome>,
     /// Largest grid cost per resource over every applicable row (including `p == 0`
     /// rows): the module is admissible in `(q, r)` iff `worst[k] <= r[k]` for all `k`.
-    pub worst: Vec<usize>,
+    /// Inline, as [`Cost`]: a `Vec` was a malloc per branch under the one arena's lock.
+    pub worst: Cost,
     /// The branch's outcome probabilities as a quality part times a cost part, when
     /// the solver sums it that way on the grid it was discretised for
     /// ([`crate::solve::factored`]); found once here, not at every plan position.
@@ -180,7 +196,7 @@ fn discretise_activity_rows(mission: &Mission, grid: &Grid, a: usize, reachable_
     let act = &mission.activities[a];
     let nq = mission.quality_levels;
     let nres = grid.dims.len();
-    let zero = Cost::new(&vec![0; nres]).expect(MISSION_GRID);
+    let zero = Cost::new(&[0; MAX_RESOURCES][..nres]).expect(MISSION_GRID);
     let skip = PruModule {
         name: "skip".into(),
         branches: (0..nq)
@@ -191,7 +207,7 @@ fn discretise_activity_rows(mission: &Mission, grid: &Grid, a: usize, reachable_
                     cost: zero,
                     offset: 0,
                 }],
-                worst: vec![0; nres],
+                worst: zero,
                 factors: None,
             })
             .collect(),
@@ -268,6 +284,7 @@ fn discretise_module(m: &Module, grid: &Grid, nq: usize, wanted: &[bool]) -> Pru
     // whose bit is clear is new without scanning the outcomes (Figure 2: 30 distinct
     // outcomes per branch, so a scan for each was most of the dedupe's work).
     let mut seen = vec![0u128; nq];
+    let zero = Cost::new(&[0; MAX_RESOURCES][..nres]).expect(MISSION_GRID);
     let mut branches: Vec<Branch> = bound
         .iter()
         .zip(wanted)
@@ -275,7 +292,7 @@ fn discretise_module(m: &Module, grid: &Grid, nq: usize, wanted: &[bool]) -> Pru
             // Unwanted branches stay empty: no block for them (a fresh process faults
             // in every page a block header lands on).
             outcomes: Vec::with_capacity(if w { n } else { 0 }),
-            worst: vec![0; nres],
+            worst: zero,
             factors: None,
         })
         .collect();

@@ -58,54 +58,58 @@ pub fn admissible(branch: &Branch, grid: &Grid) -> u64 {
 /// The factors of `branch`, if its outcomes are a full `Q' x D` table (each output
 /// quality with each cost exactly once) of rank one to rounding.
 pub fn factor(branch: &Branch) -> Option<Factors> {
+    // Three allocations, the two factors and the table: discretisation factors every
+    // branch on both cores, and every malloc beyond the thread cache takes the one
+    // arena's lock (see `rover_model::heap`).
     let n = branch.outcomes.len();
-    let mut qs: Vec<usize> = Vec::new();
-    let mut ds: Vec<usize> = Vec::new();
-    let mut cells = Vec::with_capacity(n);
+    // A module's distributions have a few entries each (Figure 2: 6 and 5).
+    let mut qualities: Vec<(usize, f64)> = Vec::with_capacity(8);
+    let mut costs: Vec<(usize, f64)> = Vec::with_capacity(8);
     for o in &branch.outcomes {
-        let i = position_or_push(&mut qs, o.q_out);
-        let j = position_or_push(&mut ds, o.offset);
-        cells.push((i, j, o.p));
+        position_or_push(&mut qualities, o.q_out);
+        position_or_push(&mut costs, o.offset);
     }
-    let (nq, nd) = (qs.len(), ds.len());
+    let (nq, nd) = (qualities.len(), costs.len());
     if nq < 2 || nd < 2 || nq * nd != n {
         return None;
     }
     let mut p = vec![f64::NAN; n];
-    for (i, j, pij) in cells {
+    for o in &branch.outcomes {
+        let i = position_or_push(&mut qualities, o.q_out);
+        let j = position_or_push(&mut costs, o.offset);
         let slot = &mut p[i * nd + j];
-        if !slot.is_nan() || pij.is_nan() || pij < 0.0 {
+        if !slot.is_nan() || o.p.is_nan() || o.p < 0.0 {
             return None; // a pair given twice (or a NaN)
         }
-        *slot = pij;
+        *slot = o.p;
     }
     let total: f64 = p.iter().sum();
     if total.is_nan() || total <= 0.0 {
         return None;
     }
-    let a: Vec<f64> = p.chunks_exact(nd).map(|row| row.iter().sum()).collect();
-    let b: Vec<f64> = (0..nd)
-        .map(|j| (0..nq).map(|i| p[i * nd + j]).sum::<f64>() / total)
-        .collect();
-    for i in 0..nq {
-        for j in 0..nd {
+    for (row, (_, a)) in p.chunks_exact(nd).zip(&mut qualities) {
+        *a = row.iter().sum();
+    }
+    for (j, (_, b)) in costs.iter_mut().enumerate() {
+        *b = (0..nq).map(|i| p[i * nd + j]).sum::<f64>() / total;
+    }
+    for (i, &(_, a)) in qualities.iter().enumerate() {
+        for (j, &(_, b)) in costs.iter().enumerate() {
             let pij = p[i * nd + j];
-            if (a[i] * b[j] - pij).abs() > ULPS * f64::EPSILON * pij {
+            if (a * b - pij).abs() > ULPS * f64::EPSILON * pij {
                 return None;
             }
         }
     }
-    Some(Factors {
-        qualities: qs.into_iter().zip(a).collect(),
-        costs: ds.into_iter().zip(b).collect(),
-    })
+    Some(Factors { qualities, costs })
 }
 
-fn position_or_push(v: &mut Vec<usize>, x: usize) -> usize {
-    match v.iter().position(|&y| y == x) {
+/// The index of the first entry for `x` in `v`, pushed (with a zero factor) if none.
+fn position_or_push(v: &mut Vec<(usize, f64)>, x: usize) -> usize {
+    match v.iter().position(|&(y, _)| y == x) {
         Some(i) => i,
         None => {
-            v.push(x);
+            v.push((x, 0.0));
             v.len() - 1
         }
     }
@@ -127,7 +131,7 @@ mod tests {
                     offset,
                 })
                 .collect(),
-            worst: vec![rows.iter().map(|r| r.1).max().unwrap_or(0)],
+            worst: Cost::new(&[rows.iter().map(|r| r.1).max().unwrap_or(0)]).unwrap(),
             factors: None,
         }
     }

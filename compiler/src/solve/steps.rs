@@ -171,9 +171,19 @@ fn sum_generic(
         .iter()
         .map(|&(x, d, _)| Cursor::at(x, d, lo))
         .collect();
+    // The row's runs, at most the terms' runs together (and the cap): room for them
+    // at once, as growing by doubling means several reallocs per row, each a trip
+    // through malloc's one arena lock while the other core does the same.
+    let room = terms
+        .iter()
+        .map(|t| t.0.runs())
+        .fold(1usize, usize::saturating_add)
+        .min(cap.saturating_add(1))
+        .min((end - lo) as usize);
     let mut y = Steps {
         start: lo,
-        ..Steps::default()
+        ends: Vec::with_capacity(room),
+        vals: Vec::with_capacity(room),
     };
     let mut r = lo;
     while r < end {

@@ -93,14 +93,17 @@ impl Map {
         }
         // SAFETY: a fresh mapping (address chosen by the kernel, so no existing memory
         // is replaced) of an open file descriptor, read-only and private; the result
-        // is checked against MAP_FAILED. MAP_POPULATE maps every page now (the file is
-        // read from start to end right away), instead of one fault per 16 pages.
+        // is checked against MAP_FAILED. No MAP_POPULATE: mapping every page at once
+        // is one thread's work before the parse can start (0.16 ms for figure2-unit2's
+        // 1.5 MB on the 2-core VM, against 0.02 ms without), while faults map 16 pages
+        // each and happen in the parse's threads, each on its own chunk (the parse was
+        // no slower: medians of 40 runs).
         let ptr = unsafe {
             libc::mmap(
                 std::ptr::null_mut(),
                 len,
                 libc::PROT_READ,
-                libc::MAP_PRIVATE | libc::MAP_POPULATE,
+                libc::MAP_PRIVATE,
                 file.as_raw_fd(),
                 0,
             )
