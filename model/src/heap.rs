@@ -31,6 +31,10 @@ const HUGE_PAGE: usize = 2 << 20;
 /// lock is no bottleneck since outcome rows hold their amounts inline (one malloc per
 /// module, not per row): with one allocation per row the two-core parse spent most of
 /// its time on that lock (load 21 ms with one arena, 6 ms with two, back then).
+/// Every malloc past the thread cache still takes it, so the code that runs on both
+/// cores keeps its allocations few (the compiler's discretisation and runs: a malloc
+/// per branch and growing Vecs had cost figure2-unit2 0.3 ms of its 0.84 ms
+/// discretisation in futex waits and allocator work).
 pub fn keep_freed_memory() {
     let arenas = 1;
     // SAFETY: `mallopt` only changes malloc's tuning parameters; it takes malloc's
