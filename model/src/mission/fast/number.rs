@@ -5,9 +5,11 @@
 //! A word of eight text bytes tells at once how many of them are digits (no branch
 //! per digit, so no misprediction on numbers of varying length) and gives their value
 //! with three multiplications (the method of simdjson's `parse_eight_digits`).
-//! Probabilities take the exact division of [`probability`] where it applies, and
-//! otherwise `str::parse` once per distinct decimal ([`Decimals`]): a generated file
-//! repeats a handful of probabilities thousands of times.
+//! A generated file repeats a handful of probabilities thousands of times, so a
+//! probability is first looked up by its text ([`Decimals`]; one-thread load of
+//! figure2-unit1 2.9 -> 2.5 ms warm); a new one takes the exact division of
+//! [`probability`] where it applies, and otherwise `str::parse` once per distinct
+//! decimal.
 
 /// `0x0101...01`: a byte-wise constant's multiplier.
 const ONES: u64 = 0x0101_0101_0101_0101;
@@ -119,19 +121,89 @@ const POW10: [f64; 23] = [
 /// Slots of [`Decimals`]: a generated file has a handful of distinct probabilities.
 const DECIMAL_SLOTS: usize = 32;
 
-/// `str::parse` results of decimals `w / 10^frac` seen before (direct-mapped by
-/// `(w, frac)`). The key is the decimal's exact value (all its digits as an integer
-/// `w`, and the number of fraction digits), and `str::parse` returns the correctly
-/// rounded f64 of that value, so two texts with the same key parse to the same bits.
+/// Bytes of a probability's text that [`Decimals`] keys by text: three words.
+const TEXT_BYTES: usize = 24;
+
+/// A probability's text as a key: its bytes (up to [`TEXT_BYTES`], zero past `len`)
+/// as three little-endian words, and its length.
+#[derive(Clone, Copy, PartialEq)]
+struct TextKey {
+    words: [u64; 3],
+    len: usize,
+}
+
+impl TextKey {
+    /// The run of digit and `.` bytes at `i` as a key, if it is shorter than
+    /// [`TEXT_BYTES`] and not followed by an exponent (which [`probability`] refuses).
+    #[inline(always)]
+    fn at(b: &[u8], i: usize) -> Option<TextKey> {
+        let mut words = [0u64; 3];
+        let mut len = 0;
+        for (k, w) in words.iter_mut().enumerate() {
+            let x = word(b, i + 8 * k);
+            let n = number_bytes(x);
+            len += n;
+            if n == 8 {
+                *w = x;
+                continue;
+            }
+            // The first `n < 8` bytes; the words after stay zero.
+            *w = x & ((1u64 << (8 * n)) - 1);
+            break;
+        }
+        if len == 0 || len >= TEXT_BYTES || matches!(b.get(i + len), Some(b'e' | b'E')) {
+            return None;
+        }
+        Some(TextKey { words, len })
+    }
+
+    fn slot(&self) -> usize {
+        let [a, b, c] = self.words;
+        let h = (a ^ b.rotate_left(21) ^ c.rotate_left(42) ^ self.len as u64)
+            .wrapping_mul(0x9e37_79b9_7f4a_7c15)
+            >> 59;
+        h as usize % DECIMAL_SLOTS
+    }
+}
+
+/// How many of the first bytes (lowest first) of `w` are ASCII digits or `.`, 0..=8.
+#[inline(always)]
+fn number_bytes(w: u64) -> usize {
+    let top = 0x80 * ONES;
+    let d = w ^ (0x30 * ONES);
+    let non_digit = ((d & !top).wrapping_add(0x76 * ONES) | d) & top;
+    // A byte of `x` is zero iff adding 0x7f to its low seven bits leaves its top bit
+    // clear and it had none (no carry between bytes: at most 0x7f + 0x7f).
+    let x = w ^ (b'.' as u64 * ONES);
+    let dot = !(((x & !top).wrapping_add(0x7f * ONES)) | x) & top;
+    ((non_digit & !dot).trailing_zeros() / 8) as usize
+}
+
+/// Probabilities seen before: by their text (a generated file writes each of its
+/// few distinct probabilities the same way thousands of times, so a row's `p` is
+/// mostly one lookup, without converting its digits), and the `str::parse` results
+/// of decimals past the exact division (direct-mapped by `(w, frac)`: all the
+/// decimal's digits as an integer `w`, and the number of fraction digits; `str::parse`
+/// returns the correctly rounded f64 of that value, so two texts with the same key
+/// parse to the same bits).
 pub(super) struct Decimals {
     slots: [(u64, usize, f64); DECIMAL_SLOTS],
+    texts: [(TextKey, f64); DECIMAL_SLOTS],
 }
 
 impl Default for Decimals {
     fn default() -> Decimals {
-        // `frac == 0` never occurs as a key (a decimal has fraction digits).
+        // `frac == 0` never occurs as a key (a decimal has fraction digits), nor does
+        // a text of length 0.
         Decimals {
             slots: [(0, 0, 0.0); DECIMAL_SLOTS],
+            texts: [(
+                TextKey {
+                    words: [0; 3],
+                    len: 0,
+                },
+                0.0,
+            ); DECIMAL_SLOTS],
         }
     }
 }
@@ -153,13 +225,36 @@ impl Decimals {
 
 /// An unsigned integer or `int.frac` decimal without exponent (how the generators
 /// write probabilities), as the general scanner converts it: an integer by `as f64`,
-/// a decimal by `str::parse`. The common case, at most 2^53 as an integer of all
-/// its digits and at most 22 fraction digits, is one exact division: both operands
-/// are exact f64s, so the quotient is the correctly rounded value of the decimal,
-/// which is what `str::parse` returns too (Clinger's fast path, also the first one
-/// `core` tries). Other decimals of at most 19 digits go through `decimals`.
+/// a decimal by `str::parse`. A text seen before (and accepted then) is looked up
+/// ([`Decimals`]): the same bytes, followed by a byte that ends the number the same
+/// way, give the same value and length.
 #[inline(always)]
 pub(super) fn probability(b: &[u8], i: &mut usize, decimals: &mut Decimals) -> Option<f64> {
+    let start = *i;
+    let key = TextKey::at(b, start);
+    if let Some(k) = key {
+        let (seen, x) = decimals.texts[k.slot()];
+        if seen == k {
+            *i = start + k.len;
+            return Some(x);
+        }
+    }
+    let x = convert(b, i, decimals)?;
+    // Only a text read whole is a key: "0.5.5" reads as 0.5 and stops at the second
+    // point, which the caller then refuses.
+    if let Some(k) = key.filter(|k| *i - start == k.len) {
+        decimals.texts[k.slot()] = (k, x);
+    }
+    Some(x)
+}
+
+/// [`probability`] without the text lookup. The common case, at most 2^53 as an
+/// integer of all its digits and at most 22 fraction digits, is one exact division:
+/// both operands are exact f64s, so the quotient is the correctly rounded value of the
+/// decimal, which is what `str::parse` returns too (Clinger's fast path, also the
+/// first one `core` tries). Other decimals of at most 19 digits go through `decimals`.
+#[inline(always)]
+fn convert(b: &[u8], i: &mut usize, decimals: &mut Decimals) -> Option<f64> {
     let start = *i;
     let int = uint(b, i)?;
     if b.get(*i) != Some(&b'.') {
@@ -253,6 +348,45 @@ mod tests {
         }
         for bad in ["0.", "0.5e3", "00.5", ".5"] {
             assert_eq!(probability(bad.as_bytes(), &mut 0, &mut decimals), None);
+        }
+    }
+
+    /// A text looked up by its bytes reads exactly as it did the first time, whatever
+    /// follows it, and texts the conversion stops inside are never looked up.
+    #[test]
+    fn texts_seen_before_read_as_the_first_time() {
+        let fresh = |t: &str| {
+            let mut i = 0;
+            let x = probability(t.as_bytes(), &mut i, &mut Decimals::default());
+            (x.map(f64::to_bits), i)
+        };
+        let mut decimals = Decimals::default();
+        let texts = [
+            "0.25, ",
+            "0.25]",
+            "0.25",
+            "0.25e3",
+            "0.25E3",
+            "0.25.5, ",
+            "0.25, ",
+            "0.0025000000000000005 }",
+            "0.0025000000000000005",
+            "12345678901234567.8901",
+            "12345678901234567.89012",
+            "12345678901234567.89012, ",
+            "1, ",
+            "1",
+            "1.",
+            "01.5",
+            "7.5x",
+            "7.5",
+        ];
+        for _ in 0..3 {
+            for t in texts {
+                let mut i = 0;
+                let got = probability(t.as_bytes(), &mut i, &mut decimals);
+                assert_eq!((got.map(f64::to_bits), i), fresh(t), "{t}");
+            }
         }
     }
 }
