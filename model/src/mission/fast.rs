@@ -561,7 +561,11 @@ impl<'a> Scanner<'a> {
         let mut use_len = None;
         let mut uniform = true;
         loop {
-            self.skip_blank()?;
+            // A generated row is indented with spaces: no call for them.
+            self.skip_spaces();
+            if self.peek() != Some(b'{') {
+                self.skip_blank()?;
+            }
             if self.peek() == Some(b']') {
                 self.i += 1;
                 break;

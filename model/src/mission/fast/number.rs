@@ -83,10 +83,23 @@ pub(super) fn uint(b: &[u8], i: &mut usize) -> Option<u64> {
         return None;
     }
     *i += n;
+    if n <= 4 {
+        return Some(value4(d, n));
+    }
     if n < 8 {
         return Some(value(d, n));
     }
     long_uint(b, i, value(d, 8))
+}
+
+/// [`value`] of at most four digits, on the low half of the word: two
+/// multiplications instead of three (a row's qualities and amounts are short).
+#[inline(always)]
+fn value4(d: u64, n: usize) -> u64 {
+    debug_assert!((1..=4).contains(&n));
+    let v = ((d as u32) << (8 * (4 - n))) as u64;
+    let v = v.wrapping_mul(10 * 256 + 1) >> 8;
+    (v & 0x00ff_00ff).wrapping_mul(100 * 65536 + 1) >> 16 & 0xffff
 }
 
 /// [`uint`] past its first eight digits `v` (rare in a row: kept out of line so that
