@@ -62,7 +62,8 @@ impl Sums {
     #[inline]
     pub fn add(&mut self, from: QualityRange, p: f64) {
         let hi = from.hi.min(self.per_q.len().saturating_sub(1));
-        for slot in self.per_q.iter_mut().take(hi + 1).skip(from.lo) {
+        // `lo..=hi` is empty (or not a range: `None`) when `lo > hi`.
+        for slot in self.per_q.get_mut(from.lo..=hi).unwrap_or_default() {
             slot.0 += 1;
             slot.1 += p;
         }
