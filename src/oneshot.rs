@@ -33,25 +33,23 @@ pub use rover_compiler::solve::PARALLEL_STATES;
 /// sol-100 (189,100) was faster with both cores.
 pub const THREADED_VALUES: usize = 1 << 17;
 
-/// Make the calling thread worker 0 of a rayon pool of `threads` threads in all (0:
-/// rayon's default count), for the rest of the process: every parallel loop this
-/// thread starts runs in that pool. Compared with the global pool rayon builds
+/// Build rayon's global pool with the calling thread as worker 0 and `threads`
+/// threads in all (0: rayon's default count). Compared with the pool rayon builds
 /// lazily: one thread fewer to start, the calling thread works instead of sleeping
 /// until the workers are done, and with 1 no thread is started at all (parallel
-/// loops run inline). A no-op if the calling thread is in a pool already.
+/// loops run inline). A no-op if the pool exists already.
 ///
-/// Not `build_global`: it waits until every worker thread has started, and on the
-/// 2-core VM waking the idle second vCPU for a new thread took 0.5-3.4 ms, most of a
-/// 4.5 ms `rover solve` of figure2-unit2. This pool's workers join whenever they get
-/// to run and steal work then; until they do, the calling thread does it all.
+/// `build_global` waits until every worker has started. On the 2-core VM that wait
+/// took 0.5-3.4 ms at times (ten runs on a busy host), so a pool that does not wait
+/// (`ThreadPoolBuilder::build`, the calling thread as its worker 0) was tried: in
+/// another busy spell its second worker then began its share of the parse 0.7-1.3 ms
+/// late (figure2-unit1 and unit2, medians of 40 runs), against 0.04 ms after the
+/// wait, and whole runs were 0.5-1.2 ms slower. A new thread starts fastest here while the
+/// calling thread sleeps and leaves its core free; a bounded wait on a start handler
+/// did not get that either. So the pool waits.
 pub fn solver_pool(threads: usize) {
-    if let Ok(pool) = rayon::ThreadPoolBuilder::new()
+    let _ = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .use_current_thread()
-        .build()
-    {
-        // The calling thread stays the pool's worker 0 until the process exits, so the
-        // pool must too: dropping it would stop the other workers.
-        std::mem::forget(pool);
-    }
+        .build_global();
 }
