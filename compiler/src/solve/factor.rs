@@ -66,17 +66,18 @@ pub fn factor(branch: &Branch) -> Option<Factors> {
     let mut qualities: Vec<(usize, f64)> = Vec::with_capacity(8);
     let mut costs: Vec<(usize, f64)> = Vec::with_capacity(8);
     for o in &branch.outcomes {
-        position_or_push(&mut qualities, o.q_out);
-        position_or_push(&mut costs, o.offset);
+        push_new(&mut qualities, o.q_out);
+        push_new(&mut costs, o.offset);
     }
     let (nq, nd) = (qualities.len(), costs.len());
     if nq < 2 || nd < 2 || nq * nd != n {
         return None;
     }
     let mut p = vec![f64::NAN; n];
+    let at = |v: &[(usize, f64)], x: usize| v.iter().position(|&(y, _)| y == x);
     for o in &branch.outcomes {
-        let i = position_or_push(&mut qualities, o.q_out);
-        let j = position_or_push(&mut costs, o.offset);
+        // Both were pushed in the first pass.
+        let (i, j) = (at(&qualities, o.q_out)?, at(&costs, o.offset)?);
         let slot = &mut p[i * nd + j];
         if !slot.is_nan() || o.p.is_nan() || o.p < 0.0 {
             return None; // a pair given twice (or a NaN)
@@ -104,14 +105,10 @@ pub fn factor(branch: &Branch) -> Option<Factors> {
     Some(Factors { qualities, costs })
 }
 
-/// The index of the first entry for `x` in `v`, pushed (with a zero factor) if none.
-fn position_or_push(v: &mut Vec<(usize, f64)>, x: usize) -> usize {
-    match v.iter().position(|&(y, _)| y == x) {
-        Some(i) => i,
-        None => {
-            v.push((x, 0.0));
-            v.len() - 1
-        }
+/// Push an entry for `x` (with a zero factor) unless `v` has one.
+fn push_new(v: &mut Vec<(usize, f64)>, x: usize) {
+    if !v.iter().any(|&(y, _)| y == x) {
+        v.push((x, 0.0));
     }
 }
 

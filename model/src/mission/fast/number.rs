@@ -35,14 +35,21 @@ fn word(b: &[u8], i: usize) -> u64 {
 /// how many of its first bytes (lowest first) are ASCII digits, 0..=8.
 #[inline(always)]
 fn digit_run(w: u64) -> (u64, usize) {
+    let (d, non_digit) = digits(w);
+    // No non-digit byte: 64 / 8 = 8 digits.
+    (d, (non_digit.trailing_zeros() / 8) as usize)
+}
+
+/// The digit values (`c - b'0'`) of the bytes of `w`, and the top bit set in each byte
+/// that is not an ASCII digit.
+#[inline(always)]
+fn digits(w: u64) -> (u64, u64) {
     // A byte is a digit iff `c ^ 0x30 <= 9`. Adding 0x76 to the low seven bits sets
     // the top bit iff they are >= 10, and cannot carry into the next byte (at most
     // 0x7f + 0x76 = 0xf5); a byte with the top bit already set is no digit either.
     let d = w ^ (0x30 * ONES);
     let top = 0x80 * ONES;
-    let non_digit = ((d & !top).wrapping_add(0x76 * ONES) | d) & top;
-    // No non-digit byte: 64 / 8 = 8 digits.
-    (d, (non_digit.trailing_zeros() / 8) as usize)
+    (d, ((d & !top).wrapping_add(0x76 * ONES) | d) & top)
 }
 
 /// The value of the first `n` (1..=8) digits of a [`digit_run`] word.
@@ -183,8 +190,7 @@ impl TextKey {
 #[inline(always)]
 fn number_bytes(w: u64) -> usize {
     let top = 0x80 * ONES;
-    let d = w ^ (0x30 * ONES);
-    let non_digit = ((d & !top).wrapping_add(0x76 * ONES) | d) & top;
+    let (_, non_digit) = digits(w);
     // A byte of `x` is zero iff adding 0x7f to its low seven bits leaves its top bit
     // clear and it had none (no carry between bytes: at most 0x7f + 0x7f).
     let x = w ^ (b'.' as u64 * ONES);
@@ -244,9 +250,9 @@ impl Decimals {
 #[inline(always)]
 pub(super) fn probability(b: &[u8], i: &mut usize, decimals: &mut Decimals) -> Option<f64> {
     let start = *i;
-    let key = TextKey::at(b, start);
-    if let Some(k) = key {
-        let (seen, x) = decimals.texts[k.slot()];
+    let key = TextKey::at(b, start).map(|k| (k, k.slot()));
+    if let Some((k, slot)) = key {
+        let (seen, x) = decimals.texts[slot];
         if seen == k {
             *i = start + k.len;
             return Some(x);
@@ -255,8 +261,8 @@ pub(super) fn probability(b: &[u8], i: &mut usize, decimals: &mut Decimals) -> O
     let x = convert(b, i, decimals)?;
     // Only a text read whole is a key: "0.5.5" reads as 0.5 and stops at the second
     // point, which the caller then refuses.
-    if let Some(k) = key.filter(|k| *i - start == k.len) {
-        decimals.texts[k.slot()] = (k, x);
+    if let Some((k, slot)) = key.filter(|(k, _)| *i - start == k.len) {
+        decimals.texts[slot] = (k, x);
     }
     Some(x)
 }
