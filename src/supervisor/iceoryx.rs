@@ -119,6 +119,65 @@ pub fn cleanup_stuck_services(
     removed
 }
 
+/// Where POSIX shared memory objects live on Linux.
+const SHM_DIR: &str = "/dev/shm";
+
+/// Remove iceoryx2 shared memory objects (`/dev/shm/<prefix>...`) that a process was
+/// SIGKILLed while creating: created write-only (iceoryx2's initial permission) and
+/// killed before it gave them a size. iceoryx2 0.10 waits for such an object to be
+/// finished without its timeout (`MappingSizeIsZero` is retried every 1 ms, forever),
+/// so every later open of it, the dead-node cleanup's included, hangs. Found by the
+/// kill-any fault test: the executive killed 42 ms after start left a zero-size
+/// `.connection`, and `rover up` spun on it until the test's 240 s limit, and so did
+/// every later `rover up` of this user. A creator sizes the object right after
+/// creating it; one still empty and write-only after `min_age` (at least iceoryx2's
+/// creation timeout) belongs to a dead process, whichever program it was.
+pub fn cleanup_unsized_shared_memory(config: &Config, min_age: std::time::Duration) -> u64 {
+    cleanup_unsized_in(
+        std::path::Path::new(SHM_DIR),
+        &config.global.prefix.to_string(),
+        min_age,
+    )
+}
+
+fn cleanup_unsized_in(dir: &std::path::Path, prefix: &str, min_age: std::time::Duration) -> u64 {
+    use std::os::unix::fs::PermissionsExt;
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return 0;
+    };
+    let mut removed = 0;
+    for e in entries.flatten() {
+        let name = e.file_name();
+        let Some(name) = name.to_str() else { continue };
+        if !name.starts_with(prefix) {
+            continue;
+        }
+        let Ok(meta) = e.metadata() else { continue };
+        // 0o200: iceoryx2's INIT_PERMISSIONS for dynamic storage (owner write only).
+        if !meta.is_file() || meta.len() != 0 || meta.permissions().mode() & 0o777 != 0o200 {
+            continue;
+        }
+        let old = meta
+            .modified()
+            .ok()
+            .and_then(|t| t.elapsed().ok())
+            .is_some_and(|age| age >= min_age);
+        if !old {
+            continue;
+        }
+        match std::fs::remove_file(e.path()) {
+            Ok(()) => {
+                tracing::warn!("removed an iceoryx2 shared memory object left unsized by a dead process: {name}");
+                removed += 1;
+            }
+            Err(err) => {
+                tracing::warn!("cannot remove the unsized shared memory object {name}: {err}")
+            }
+        }
+    }
+    removed
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -146,6 +205,34 @@ mod tests {
         f.set_modified(SystemTime::now() - age).unwrap();
         std::fs::set_permissions(&p, std::fs::Permissions::from_mode(mode)).unwrap();
         p
+    }
+
+    #[test]
+    fn only_old_empty_write_only_objects_are_removed() {
+        let dir = std::env::temp_dir().join(format!("rover-unsized-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = |name: &str, mode: u32, bytes: &[u8], age: Duration| {
+            let p = dir.join(name);
+            std::fs::write(&p, bytes).unwrap();
+            let f = std::fs::File::options().write(true).open(&p).unwrap();
+            f.set_modified(SystemTime::now() - age).unwrap();
+            std::fs::set_permissions(&p, std::fs::Permissions::from_mode(mode)).unwrap();
+            p
+        };
+        let old = Duration::from_secs(30);
+        let stuck = file("iox2_a.connection", 0o200, b"", old);
+        let young = file("iox2_b.connection", 0o200, b"", Duration::ZERO);
+        let sized = file("iox2_c.connection", 0o200, b"x", old);
+        let finished = file("iox2_d.connection", 0o600, b"", old);
+        let foreign = file("other_e.connection", 0o200, b"", old);
+        let removed = cleanup_unsized_in(&dir, "iox2_", Duration::from_secs(5));
+        let exists: Vec<bool> = [&stuck, &young, &sized, &finished, &foreign]
+            .iter()
+            .map(|p| p.exists())
+            .collect();
+        let _ = std::fs::remove_dir_all(&dir);
+        assert_eq!(removed, 1);
+        assert_eq!(exists, vec![false, true, true, true, true]);
     }
 
     #[test]

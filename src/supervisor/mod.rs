@@ -29,7 +29,9 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 
 #[allow(unused_imports)]
-pub use iceoryx::{cleanup_dead_nodes, cleanup_stuck_services, NodeCleanup};
+pub use iceoryx::{
+    cleanup_dead_nodes, cleanup_stuck_services, cleanup_unsized_shared_memory, NodeCleanup,
+};
 #[allow(unused_imports)]
 pub use parent_watch::{watch_parent, ORPHAN_EXIT, PARENT_ENV};
 #[allow(unused_imports)]
@@ -141,6 +143,8 @@ pub struct SupervisorStats {
     pub nodes_cleaned: u64,
     /// Services of the set left stuck in creation by a killed process, removed.
     pub stuck_services_removed: u64,
+    /// iceoryx2 shared memory objects left unsized by a killed creator, removed.
+    pub unsized_shm_removed: u64,
     /// For each restart: from the death being seen to the new process's first
     /// heartbeat (its main loop running again).
     pub recovery_times: Vec<Duration>,
@@ -344,13 +348,15 @@ impl Supervisor {
             .iceoryx_config
             .clone()
             .unwrap_or_else(|| iceoryx2::config::Config::global_config().clone());
+        let min_age = config
+            .global
+            .creation_timeout
+            .max(Duration::from_millis(500));
+        // First: the dead-node cleanup would hang opening one of them.
+        self.stats.unsized_shm_removed += cleanup_unsized_shared_memory(&config, min_age);
         let c = cleanup_dead_nodes(&config);
         self.stats.nodes_cleaned += c.removed;
         if let Some(prefix) = &self.policy.service_prefix {
-            let min_age = config
-                .global
-                .creation_timeout
-                .max(Duration::from_millis(500));
             self.stats.stuck_services_removed += cleanup_stuck_services(&config, prefix, min_age);
         }
     }

@@ -125,6 +125,12 @@ pub fn run_set(args: &Args, set: &Set) -> anyhow::Result<SetOutcome> {
             stats.stuck_services_removed
         );
     }
+    if stats.unsized_shm_removed > 0 {
+        info!(
+            "{} iceoryx2 shared memory object(s) left unsized by a killed process were removed",
+            stats.unsized_shm_removed
+        );
+    }
     if stats.not_restarted > 0 || stats.killed_while_stopping > 0 {
         info!(
             "{} death(s) not restarted and {} outside kill(s) while the set was stopping",
