@@ -8,6 +8,8 @@
 //! threads is not free either. A one-shot process exits right after printing, so
 //! memory it frees is never worth giving back to the kernel.
 
+use std::sync::OnceLock;
+
 pub use rover_model::heap::{huge_page_heap, keep_freed_memory};
 
 /// Mission files at least this big use huge pages from the start: parsing them fills
@@ -33,23 +35,100 @@ pub use rover_compiler::solve::PARALLEL_STATES;
 /// sol-100 (189,100) was faster with both cores.
 pub const THREADED_VALUES: usize = 1 << 17;
 
-/// Build rayon's global pool with the calling thread as worker 0 and `threads`
-/// threads in all (0: rayon's default count). Compared with the pool rayon builds
-/// lazily: one thread fewer to start, the calling thread works instead of sleeping
-/// until the workers are done, and with 1 no thread is started at all (parallel
-/// loops run inline). A no-op if the pool exists already.
+/// Build the solver's pool, with the calling thread as worker 0 and `threads` threads
+/// in all (0: rayon's default count), and keep it for the life of the process. The
+/// calling thread stays registered as that pool's worker, so the parallel loops it
+/// runs (the parse, discretisation and levels) use the pool without `install`.
+/// Compared with the pool rayon builds lazily: one thread fewer to start, the calling
+/// thread works instead of sleeping until the workers are done, and with 1 no thread
+/// is started at all (parallel loops run inline). A no-op after the first call.
 ///
-/// `build_global` waits until every worker has started. On the 2-core VM that wait
-/// took 0.5-3.4 ms at times (ten runs on a busy host), so a pool that does not wait
-/// (`ThreadPoolBuilder::build`, the calling thread as its worker 0) was tried: in
-/// another busy spell its second worker then began its share of the parse 0.7-1.3 ms
-/// late (figure2-unit1 and unit2, medians of 40 runs), against 0.04 ms after the
-/// wait, and whole runs were 0.5-1.2 ms slower. A new thread starts fastest here while the
-/// calling thread sleeps and leaves its core free; a bounded wait on a start handler
-/// did not get that either. So the pool waits.
+/// The workers are started on the other cores ([`spawn_on_other_cores`]) and not
+/// waited for. On the 2-core VM a new thread is queued on its creator's core: it
+/// started 0.10 ms after spawn while the creator slept, but 2.1-2.8 ms after while the
+/// creator kept working, the idle core not taking it (`/tmp` microbenchmark, medians of
+/// 60 processes). So rayon's `build_global`, which waits for every worker, was the
+/// better of the two plain pools (a non-waiting one left the parse's second half
+/// 0.7-1.3 ms late), and its wait still cost the calling thread ~0.3 ms. Placed on the
+/// other core from the start, the worker started 0.10 ms after spawn with the creator
+/// busy meanwhile; whole `rover solve` processes were 0.2 ms faster on figure2-unit2
+/// (3.42 -> 3.22 ms) and 0.4 ms on unit1 (4.69 -> 4.28 ms), alternating runs.
 pub fn solver_pool(threads: usize) {
-    let _ = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .use_current_thread()
-        .build_global();
+    static POOL: OnceLock<Option<rayon::ThreadPool>> = OnceLock::new();
+    POOL.get_or_init(|| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .use_current_thread()
+            .spawn_handler(spawn_on_other_cores)
+            .build()
+            .ok()
+    });
+}
+
+/// rayon's spawn handler: a std thread that runs `worker`, allowed at first only on
+/// the cores other than the calling thread's, and on all of this process's cores
+/// again once it runs. The scheduler then places it on an idle core at once rather
+/// than behind its busy creator. Where the cores cannot be read or there is no other
+/// one, the thread is started unpinned.
+fn spawn_on_other_cores(worker: rayon::ThreadBuilder) -> std::io::Result<()> {
+    let allowed = affinity::current();
+    let elsewhere = allowed.as_ref().and_then(affinity::without_current_core);
+    let mut builder = std::thread::Builder::new();
+    if let Some(size) = worker.stack_size() {
+        builder = builder.stack_size(size);
+    }
+    let handle = builder.spawn(move || {
+        if let Some(all) = &allowed {
+            affinity::set_own(all);
+        }
+        worker.run()
+    })?;
+    if let Some(cores) = &elsewhere {
+        affinity::set_for(&handle, cores);
+    }
+    Ok(())
+}
+
+/// CPU affinity masks through `sched_getaffinity` and `pthread_setaffinity_np`.
+/// Failures only lose the placement, never correctness, so they are not reported.
+mod affinity {
+    use std::os::unix::thread::JoinHandleExt;
+
+    const SIZE: usize = std::mem::size_of::<libc::cpu_set_t>();
+
+    /// The calling thread's allowed cores.
+    pub fn current() -> Option<libc::cpu_set_t> {
+        // SAFETY: `cpu_set_t` is a plain bit array, valid zeroed; `sched_getaffinity`
+        // writes at most `SIZE` bytes into it.
+        let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+        (unsafe { libc::sched_getaffinity(0, SIZE, &mut set) } == 0).then_some(set)
+    }
+
+    /// `allowed` without the core the calling thread runs on, if any core is left.
+    pub fn without_current_core(allowed: &libc::cpu_set_t) -> Option<libc::cpu_set_t> {
+        // SAFETY: `sched_getcpu` only reads the current core's number.
+        let cpu = unsafe { libc::sched_getcpu() };
+        let cpu = usize::try_from(cpu).ok().filter(|&c| c < libc::CPU_SETSIZE as usize)?;
+        let mut set = *allowed;
+        // SAFETY: `cpu` is below `CPU_SETSIZE`, inside the set; counting reads it.
+        let left = unsafe {
+            libc::CPU_CLR(cpu, &mut set);
+            libc::CPU_COUNT(&set)
+        };
+        (left > 0).then_some(set)
+    }
+
+    /// Allow the calling thread the cores of `set`.
+    pub fn set_own(set: &libc::cpu_set_t) {
+        // SAFETY: `set` is a valid mask of `SIZE` bytes; 0 names the calling thread.
+        unsafe { libc::sched_setaffinity(0, SIZE, set) };
+    }
+
+    /// Allow the thread of `handle` (still running or not yet started: a handle that
+    /// has not been joined keeps its pthread id valid) the cores of `set`.
+    pub fn set_for<T>(handle: &std::thread::JoinHandle<T>, set: &libc::cpu_set_t) {
+        // SAFETY: the pthread id comes from a live, unjoined handle; `set` is a valid
+        // mask of `SIZE` bytes.
+        unsafe { libc::pthread_setaffinity_np(handle.as_pthread_t(), SIZE, set) };
+    }
 }
