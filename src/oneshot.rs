@@ -57,12 +57,24 @@ pub fn solver_pool(threads: usize) {
     static POOL: OnceLock<Option<rayon::ThreadPool>> = OnceLock::new();
     POOL.get_or_init(|| {
         rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
+            .num_threads(if threads == 0 { default_threads() } else { threads })
             .use_current_thread()
             .spawn_handler(spawn_on_other_cores)
             .build()
             .ok()
     });
+}
+
+/// The cores this process may run on, as `nproc` counts them; 0 (rayon's default,
+/// `available_parallelism`) if they cannot be read or `RAYON_NUM_THREADS` is set.
+/// `available_parallelism` also reads the cgroup's CPU quota, 15 system calls through
+/// `/proc/self/cgroup` and `/sys/fs/cgroup` (~60 us of a ~3 ms process); a quota below
+/// the allowed cores only time-slices the threads, which split their work by stealing.
+fn default_threads() -> usize {
+    if std::env::var_os("RAYON_NUM_THREADS").is_some() {
+        return 0;
+    }
+    affinity::current().map_or(0, |set| affinity::count(&set))
 }
 
 /// rayon's spawn handler: a std thread that runs `worker`, allowed at first only on
@@ -104,18 +116,22 @@ mod affinity {
         (unsafe { libc::sched_getaffinity(0, SIZE, &mut set) } == 0).then_some(set)
     }
 
+    /// The number of cores in `set`.
+    pub fn count(set: &libc::cpu_set_t) -> usize {
+        // SAFETY: counting only reads the set.
+        let n = unsafe { libc::CPU_COUNT(set) };
+        usize::try_from(n).unwrap_or(0)
+    }
+
     /// `allowed` without the core the calling thread runs on, if any core is left.
     pub fn without_current_core(allowed: &libc::cpu_set_t) -> Option<libc::cpu_set_t> {
         // SAFETY: `sched_getcpu` only reads the current core's number.
         let cpu = unsafe { libc::sched_getcpu() };
         let cpu = usize::try_from(cpu).ok().filter(|&c| c < libc::CPU_SETSIZE as usize)?;
         let mut set = *allowed;
-        // SAFETY: `cpu` is below `CPU_SETSIZE`, inside the set; counting reads it.
-        let left = unsafe {
-            libc::CPU_CLR(cpu, &mut set);
-            libc::CPU_COUNT(&set)
-        };
-        (left > 0).then_some(set)
+        // SAFETY: `cpu` is below `CPU_SETSIZE`, inside the set.
+        unsafe { libc::CPU_CLR(cpu, &mut set) };
+        (count(&set) > 0).then_some(set)
     }
 
     /// Allow the calling thread the cores of `set`.
