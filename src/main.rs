@@ -103,7 +103,22 @@ fn plain_solve_args(
     })
 }
 
+/// Errors capture no backtrace unless `RUST_LIB_BACKTRACE` asks for one. With
+/// `RUST_BACKTRACE=1`, anyhow captured a backtrace with every error, and rover never
+/// prints one: errors print as their chain of causes (`cli::exit`, logs with `{e:#}`).
+/// In the statically linked executable the first capture also sorts the unwinder's
+/// table of every function's frame (crtbeginT registers it): an error exit took 6.7 ms
+/// instead of 0.9 ms. Panics still print theirs (`RUST_BACKTRACE`); set for this
+/// process, the variable also reaches the roles `rover up` spawns.
+fn quiet_error_backtraces() {
+    if std::env::var_os("RUST_LIB_BACKTRACE").is_none() {
+        // No other thread exists yet, so nothing reads the environment meanwhile.
+        std::env::set_var("RUST_LIB_BACKTRACE", "0");
+    }
+}
+
 fn main() -> ExitCode {
+    quiet_error_backtraces();
     if let Some(a) = plain_solve_args(std::env::args_os().skip(1)) {
         return cli::exit(cli::solve::run(a));
     }
