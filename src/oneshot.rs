@@ -8,7 +8,7 @@
 //! threads is not free either. A one-shot process exits right after printing, so
 //! memory it frees is never worth giving back to the kernel.
 
-use std::sync::OnceLock;
+use std::sync::{Arc, Mutex, OnceLock, PoisonError};
 
 pub use rover_model::heap::{huge_page_heap, keep_freed_memory};
 
@@ -51,8 +51,9 @@ pub const THREADED_VALUES: usize = 1 << 17;
 /// better of the two plain pools (a non-waiting one left the parse's second half
 /// 0.7-1.3 ms late), and its wait still cost the calling thread ~0.3 ms. Placed on the
 /// other core from the start, the worker started 0.10 ms after spawn with the creator
-/// busy meanwhile; whole `rover solve` processes were 0.2 ms faster on figure2-unit2
-/// (3.42 -> 3.22 ms) and 0.4 ms on unit1 (4.69 -> 4.28 ms), alternating runs.
+/// busy meanwhile. Against `build_global`, whole `rover solve` processes took 5.87
+/// against 6.97 ms on figure2-unit2 and 6.22 against 7.30 ms on unit1 (61 and 41
+/// alternating runs, a busy host).
 pub fn solver_pool(threads: usize) {
     static POOL: OnceLock<Option<rayon::ThreadPool>> = OnceLock::new();
     POOL.get_or_init(|| {
@@ -82,23 +83,50 @@ fn default_threads() -> usize {
 /// again once it runs. The scheduler then places it on an idle core at once rather
 /// than behind its busy creator. Where the cores cannot be read or there is no other
 /// one, the thread is started unpinned.
+///
+/// The new thread often runs before its creator pins it (33 of 40 figure2-unit2
+/// processes): a thread that already runs is left unpinned, and a pinned one unpins
+/// itself when it runs, so it never stays pinned. Left pinned (the first version of
+/// this), a worker woken between two parallel loops could only run on its one core:
+/// whole processes were 0.4-0.7 ms slower (figure2-unit2 4.49 and 5.72 ms against 4.06
+/// and 5.00, unit1 7.00 against 6.51; alternating runs, a busy host).
 fn spawn_on_other_cores(worker: rayon::ThreadBuilder) -> std::io::Result<()> {
     let allowed = affinity::current();
     let elsewhere = allowed.as_ref().and_then(affinity::without_current_core);
+    let placement = Arc::new(Mutex::new(Placement::New));
     let mut builder = std::thread::Builder::new();
     if let Some(size) = worker.stack_size() {
         builder = builder.stack_size(size);
     }
-    let handle = builder.spawn(move || {
-        if let Some(all) = &allowed {
-            affinity::set_own(all);
-        }
-        worker.run()
-    })?;
+    let handle = {
+        let placement = Arc::clone(&placement);
+        builder.spawn(move || {
+            let mut p = placement.lock().unwrap_or_else(PoisonError::into_inner);
+            if let (Placement::Pinned, Some(all)) = (*p, &allowed) {
+                affinity::set_own(all);
+            }
+            *p = Placement::Running;
+            drop(p);
+            worker.run()
+        })?
+    };
     if let Some(cores) = &elsewhere {
-        affinity::set_for(&handle, cores);
+        let mut p = placement.lock().unwrap_or_else(PoisonError::into_inner);
+        if *p == Placement::New {
+            affinity::set_for(&handle, cores);
+            *p = Placement::Pinned;
+        }
     }
     Ok(())
+}
+
+/// Where a new worker stands (see [`spawn_on_other_cores`]): not yet running, pinned
+/// by its creator before it ran, or running.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Placement {
+    New,
+    Pinned,
+    Running,
 }
 
 /// CPU affinity masks through `sched_getaffinity` and `pthread_setaffinity_np`.
