@@ -58,7 +58,11 @@ pub fn solver_pool(threads: usize) {
     static POOL: OnceLock<Option<rayon::ThreadPool>> = OnceLock::new();
     POOL.get_or_init(|| {
         rayon::ThreadPoolBuilder::new()
-            .num_threads(if threads == 0 { default_threads() } else { threads })
+            .num_threads(if threads == 0 {
+                default_threads()
+            } else {
+                threads
+            })
             .use_current_thread()
             .spawn_handler(spawn_on_other_cores)
             .build()
@@ -155,7 +159,9 @@ mod affinity {
     pub fn without_current_core(allowed: &libc::cpu_set_t) -> Option<libc::cpu_set_t> {
         // SAFETY: `sched_getcpu` only reads the current core's number.
         let cpu = unsafe { libc::sched_getcpu() };
-        let cpu = usize::try_from(cpu).ok().filter(|&c| c < libc::CPU_SETSIZE as usize)?;
+        let cpu = usize::try_from(cpu)
+            .ok()
+            .filter(|&c| c < libc::CPU_SETSIZE as usize)?;
         let mut set = *allowed;
         // SAFETY: `cpu` is below `CPU_SETSIZE`, inside the set.
         unsafe { libc::CPU_CLR(cpu, &mut set) };

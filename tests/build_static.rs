@@ -10,7 +10,10 @@ const PT_INTERP: u32 = 3;
 
 /// The program header types of a 64-bit little-endian ELF file.
 fn program_header_types(elf: &[u8]) -> Vec<u32> {
-    assert!(elf.len() >= 64 && &elf[..4] == b"\x7fELF", "not an ELF file");
+    assert!(
+        elf.len() >= 64 && &elf[..4] == b"\x7fELF",
+        "not an ELF file"
+    );
     assert_eq!((elf[4], elf[5]), (2, 1), "not 64-bit little-endian");
     let u16_at = |o: usize| u16::from_le_bytes([elf[o], elf[o + 1]]) as usize;
     let phoff = u64::from_le_bytes(elf[0x20..0x28].try_into().unwrap()) as usize;
