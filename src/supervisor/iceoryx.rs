@@ -64,7 +64,6 @@ pub fn cleanup_stuck_services(
     service_prefix: &str,
     min_age: std::time::Duration,
 ) -> u64 {
-    use std::os::unix::fs::PermissionsExt;
     let dir = std::path::PathBuf::from(config.global.service_dir().to_string());
     let suffix = config
         .global
@@ -72,29 +71,9 @@ pub fn cleanup_stuck_services(
         .static_config_storage_suffix
         .to_string();
     let want = format!("service_name = \"{service_prefix}");
-    let Ok(entries) = std::fs::read_dir(&dir) else {
-        return 0;
-    };
     let mut removed = 0;
-    for e in entries.flatten() {
-        let name = e.file_name();
-        let Some(name) = name.to_str() else { continue };
-        if !name.ends_with(&suffix) {
-            continue;
-        }
-        let Ok(meta) = e.metadata() else { continue };
-        // 0o600: iceoryx2's INIT_PERMISSIONS; a finished service file is 0o400.
-        if !meta.is_file() || meta.permissions().mode() & 0o777 != 0o600 {
-            continue;
-        }
-        let old = meta
-            .modified()
-            .ok()
-            .and_then(|t| t.elapsed().ok())
-            .is_some_and(|age| age >= min_age);
-        if !old {
-            continue;
-        }
+    // 0o600: iceoryx2's INIT_PERMISSIONS; a finished service file is 0o400.
+    for e in left_in_creation(&dir, 0o600, min_age, |name, _| name.ends_with(&suffix)) {
         let Ok(text) = std::fs::read_to_string(e.path()) else {
             continue;
         };
@@ -119,6 +98,41 @@ pub fn cleanup_stuck_services(
     removed
 }
 
+/// The regular files of `dir` that `wanted` (name, metadata) picks, still with
+/// iceoryx2's initial permission `mode` and unchanged for at least `min_age`: what a
+/// process killed while creating them leaves behind (a live creator finishes within
+/// iceoryx2's creation timeout, which `min_age` is at least).
+fn left_in_creation(
+    dir: &std::path::Path,
+    mode: u32,
+    min_age: std::time::Duration,
+    wanted: impl Fn(&str, &std::fs::Metadata) -> bool,
+) -> Vec<std::fs::DirEntry> {
+    use std::os::unix::fs::PermissionsExt;
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Vec::new();
+    };
+    entries
+        .flatten()
+        .filter(|e| {
+            let Ok(meta) = e.metadata() else { return false };
+            let name = e.file_name();
+            let Some(name) = name.to_str() else {
+                return false;
+            };
+            let old = meta
+                .modified()
+                .ok()
+                .and_then(|t| t.elapsed().ok())
+                .is_some_and(|age| age >= min_age);
+            meta.is_file()
+                && meta.permissions().mode() & 0o777 == mode
+                && old
+                && wanted(name, &meta)
+        })
+        .collect()
+}
+
 /// Where POSIX shared memory objects live on Linux.
 const SHM_DIR: &str = "/dev/shm";
 
@@ -141,30 +155,12 @@ pub fn cleanup_unsized_shared_memory(config: &Config, min_age: std::time::Durati
 }
 
 fn cleanup_unsized_in(dir: &std::path::Path, prefix: &str, min_age: std::time::Duration) -> u64 {
-    use std::os::unix::fs::PermissionsExt;
-    let Ok(entries) = std::fs::read_dir(dir) else {
-        return 0;
-    };
     let mut removed = 0;
-    for e in entries.flatten() {
+    // 0o200: iceoryx2's INIT_PERMISSIONS for dynamic storage (owner write only).
+    let empty = |name: &str, meta: &std::fs::Metadata| name.starts_with(prefix) && meta.len() == 0;
+    for e in left_in_creation(dir, 0o200, min_age, empty) {
         let name = e.file_name();
-        let Some(name) = name.to_str() else { continue };
-        if !name.starts_with(prefix) {
-            continue;
-        }
-        let Ok(meta) = e.metadata() else { continue };
-        // 0o200: iceoryx2's INIT_PERMISSIONS for dynamic storage (owner write only).
-        if !meta.is_file() || meta.len() != 0 || meta.permissions().mode() & 0o777 != 0o200 {
-            continue;
-        }
-        let old = meta
-            .modified()
-            .ok()
-            .and_then(|t| t.elapsed().ok())
-            .is_some_and(|age| age >= min_age);
-        if !old {
-            continue;
-        }
+        let name = name.to_string_lossy();
         match std::fs::remove_file(e.path()) {
             Ok(()) => {
                 tracing::warn!("removed an iceoryx2 shared memory object left unsized by a dead process: {name}");
