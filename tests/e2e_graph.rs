@@ -93,9 +93,9 @@ fn check_graph_journal(records: &[Record], rm: &RoleMission) -> GraphFacts {
                         s.command_id
                     );
                 }
-                for k in 0..left.len() {
-                    assert!(s.used[k] <= left[k], "used more than left: {gst:?}");
-                    assert_eq!(s.resources_after[k], left[k] - s.used[k], "{gst:?}");
+                for (k, &have) in left.iter().enumerate() {
+                    assert!(s.used[k] <= have, "used more than left: {gst:?}");
+                    assert_eq!(s.resources_after[k], have - s.used[k], "{gst:?}");
                 }
                 left = s.resources_after.clone();
                 facts.steps += 1;

@@ -258,11 +258,7 @@ fn search_dynamic_gain() {
             for a in &m.activities {
                 println!("  {} reward {:?}", a.name, a.reward);
                 for md in &a.levels[0].modules {
-                    let o: Vec<_> = md
-                        .outcomes
-                        .iter()
-                        .map(|o| (o.q, o.p, o.use_.clone()))
-                        .collect();
+                    let o: Vec<_> = md.outcomes.iter().map(|o| (o.q, o.p, o.use_)).collect();
                     println!("    {}: {:?}", md.name, o);
                 }
             }

@@ -41,12 +41,11 @@ fn open_loop_runs_as_planned_and_its_worst_case_fits() {
         );
         let g = Plain::new(&m);
         let r0 = g.initial();
-        for k in 0..r0.len() {
+        for (k, &have) in r0.iter().enumerate() {
             let total: usize = c.chosen.iter().map(|s| s.worst[k]).sum();
             assert!(
-                total <= r0[k],
-                "seed {seed}: worst case {total} exceeds {}",
-                r0[k]
+                total <= have,
+                "seed {seed}: worst case {total} exceeds {have}"
             );
         }
     }

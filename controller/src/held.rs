@@ -74,9 +74,10 @@ impl Geometry {
     #[inline]
     fn flat(&self, r: &[u64; MAX_RESOURCES]) -> usize {
         let mut flat = 0;
-        for i in 0..self.n {
-            let p = ((r[i] / self.steps[i]) as usize).min(self.dims[i] - 1);
-            flat += p * self.strides[i];
+        let axes = r.iter().zip(&self.steps).zip(&self.dims).zip(&self.strides);
+        for (((&amount, &step), &dim), &stride) in axes.take(self.n) {
+            let p = ((amount / step) as usize).min(dim - 1);
+            flat += p * stride;
         }
         flat
     }

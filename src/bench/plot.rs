@@ -122,7 +122,8 @@ pub fn refresh_svg(dir: &Path, rows: &[super::output::RefreshRow]) -> Result<()>
         .y_desc("latency (us)")
         .draw()
         .map_err(err)?;
-    let series: [(&str, RGBColor, fn(&super::report::Summary) -> f64); 3] = [
+    type Stat = fn(&super::report::Summary) -> f64;
+    let series: [(&str, RGBColor, Stat); 3] = [
         ("p50", BLUE, |s| s.p50_us),
         ("p99", RED, |s| s.p99_us),
         ("max", BLACK, |s| s.max_us),

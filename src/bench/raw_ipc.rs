@@ -131,7 +131,7 @@ pub fn serve<S: Service, E: Exchange>(
                 std::hint::spin_loop();
                 idle = idle.wrapping_add(1);
                 // Look at the clock/stop flag only now and then: they cost more than a poll.
-                if idle % 256 == 0 && (t0.elapsed() >= b || stop.load(Ordering::Relaxed)) {
+                if idle.is_multiple_of(256) && (t0.elapsed() >= b || stop.load(Ordering::Relaxed)) {
                     break;
                 }
             }
@@ -225,7 +225,7 @@ impl<S: Service, E: Exchange> RawClient<S, E> {
             }
             n = n.wrapping_add(1);
             // The clock costs more than a poll: look at it now and then.
-            if n % 64 == 0 {
+            if n.is_multiple_of(64) {
                 let el = t0.elapsed();
                 if el > timeout {
                     bail!("raw iceoryx2: no answer within {timeout:?}");

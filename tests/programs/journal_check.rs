@@ -107,11 +107,11 @@ pub fn check_run_dir(run_dir: &Path, runs: u64) -> JournalFacts {
                 assert_eq!(s.activity as usize, act, "activity of step at record {i}");
                 assert!((s.level as usize) < mission.activities[act].levels.len());
                 assert_eq!(s.used.len(), resources.len());
-                for k in 0..resources.len() {
-                    let after = resources[k].checked_sub(s.used[k]).unwrap_or_else(|| {
+                for (k, &have) in resources.iter().enumerate() {
+                    let after = have.checked_sub(s.used[k]).unwrap_or_else(|| {
                         panic!(
-                            "resource {k} below zero at record {i}: {} - {}",
-                            resources[k], s.used[k]
+                            "resource {k} below zero at record {i}: {have} - {}",
+                            s.used[k]
                         )
                     });
                     assert_eq!(

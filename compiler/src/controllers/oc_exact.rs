@@ -175,7 +175,7 @@ impl Controller for OcExact {
         &self.tables[i][key]
     }
     fn library_bytes(&self) -> Option<usize> {
-        Some(self.tables.iter().map(|t| table_bytes(t)).sum())
+        Some(self.tables.iter().map(table_bytes).sum())
     }
     fn compile_seconds(&self) -> Option<f64> {
         Some(self.seconds)

@@ -435,12 +435,12 @@ impl CurvesOc {
                 return None;
             }
             m.swap(col, piv);
-            for r in 0..d {
-                if r != col {
-                    let t = m[r][col] / m[col][col];
-                    for c in col..=d {
-                        m[r][c] -= t * m[col][c];
-                    }
+            let (above, rest) = m.split_at_mut(col);
+            let (pivot, below) = rest.split_first_mut().expect("col < d");
+            for row in above.iter_mut().chain(below) {
+                let t = row[col] / pivot[col];
+                for (x, &p) in row[col..].iter_mut().zip(&pivot[col..]) {
+                    *x -= t * p;
                 }
             }
         }

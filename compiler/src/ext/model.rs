@@ -172,8 +172,8 @@ impl ExtLevel {
 pub fn step(grid: &Grid, point: &[usize], o: &ExtOutcome) -> Step {
     let fits = o.cost.iter().zip(point).all(|(c, r)| c <= r);
     let mut dest = 0usize;
-    for k in 0..point.len() {
-        let left = point[k].saturating_sub(o.cost[k]);
+    for (k, &r) in point.iter().enumerate() {
+        let left = r.saturating_sub(o.cost[k]);
         let after = if fits {
             left.saturating_add(o.renew[k])
                 .min(grid.dims[k].saturating_sub(1))

@@ -87,6 +87,9 @@ fn in_band(base: &[usize], d: usize) -> impl Fn(u64) -> bool + '_ {
     }
 }
 
+/// Kept sets in discovery order and their pairs (index into the sets, entry).
+type Kept = (Vec<u64>, Vec<(usize, usize)>);
+
 /// The kept sets (breadth first from the empty set) and their pairs, or `None` past
 /// `limit` pairs.
 fn enumerate(
@@ -94,7 +97,7 @@ fn enumerate(
     n: usize,
     keep: &dyn Fn(u64) -> bool,
     limit: usize,
-) -> Option<(Vec<u64>, Vec<(usize, usize)>)> {
+) -> Option<Kept> {
     let full = if n == 64 { u64::MAX } else { (1u64 << n) - 1 };
     let mut sets = vec![0u64];
     let mut seen: HashMap<u64, ()> = HashMap::from([(0, ())]);

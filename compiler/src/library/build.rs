@@ -100,15 +100,15 @@ fn one_draw_cap(grid_len: usize, lengths: usize) -> usize {
     (12_000_000 / (grid_len.max(1) * lengths.max(1))).clamp(2, 64)
 }
 
+/// A training suffix: (index of its sample plan, remaining plan, exact V* over the grid).
+type Suffix<'a> = (usize, &'a PlanSummary, &'a [f64]);
+
 /// The suffixes re-ordered for [`CurveOrder::Spread`]: grouped by length (the
 /// estimator's cap is per length), each group in farthest-point order of value shares
 /// `top_a * wsum_a / z` under L1 (what the estimator's neighbour distance compares),
 /// starting from the group's first suffix in training order; ties go to the earlier
 /// suffix, so the order is deterministic.
-fn spread_order<'a>(
-    model: &TypeModel,
-    all: Vec<(usize, &'a PlanSummary, &'a [f64])>,
-) -> Vec<(usize, &'a PlanSummary, &'a [f64])> {
+fn spread_order<'a>(model: &TypeModel, all: Vec<Suffix<'a>>) -> Vec<Suffix<'a>> {
     let top: Vec<f64> = model
         .alone
         .iter()
@@ -124,8 +124,7 @@ fn spread_order<'a>(
         let z: f64 = x.iter().sum();
         x.iter().map(|v| v / z.max(1e-12)).collect()
     };
-    let mut by_len: std::collections::BTreeMap<usize, Vec<(usize, &'a PlanSummary, &'a [f64])>> =
-        Default::default();
+    let mut by_len: std::collections::BTreeMap<usize, Vec<Suffix<'a>>> = Default::default();
     for item in all {
         by_len.entry(item.1.len).or_default().push(item);
     }
@@ -441,7 +440,7 @@ impl Training {
                 self.choice_kept(&store, &chosen)
             };
             tracing::debug!("regions:{n}:{}: training choice keeps {v:.5}", k.name());
-            if best.as_ref().map_or(true, |b| v > b.0) {
+            if best.as_ref().is_none_or(|b| v > b.0) {
                 best = Some((v, store.estimator.clone()));
             }
         }

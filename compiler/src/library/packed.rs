@@ -76,7 +76,7 @@ pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<Vec<PolicyTabl
             }
             let mut table = Vec::with_capacity(len);
             for (n, b) in p.runs {
-                table.extend(std::iter::repeat(b).take(n as usize));
+                table.extend(std::iter::repeat_n(b, n as usize));
             }
             if let Some(r) = out.last().and_then(|prev| prev.get(a)) {
                 if r.table.len() == len {

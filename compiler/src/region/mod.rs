@@ -77,8 +77,9 @@ pub fn parse_name(name: &str) -> anyhow::Result<Option<(usize, EstimatorKind)>> 
 /// of one `rover evaluate --controller all` shares it. Keyed by the model hash and the
 /// grid, never by the plan's solution.
 pub fn training_for(mission: &Mission, grid: &Grid) -> Arc<Training> {
-    static CACHE: OnceLock<Mutex<HashMap<(u64, Vec<usize>, usize), Arc<Training>>>> =
-        OnceLock::new();
+    /// Model hash, grid dims, plan length.
+    type Key = (u64, Vec<usize>, usize);
+    static CACHE: OnceLock<Mutex<HashMap<Key, Arc<Training>>>> = OnceLock::new();
     let key = (mission.model_hash(), grid.dims.clone(), mission.plan.len());
     let cache = CACHE.get_or_init(|| Mutex::new(HashMap::new()));
     if let Some(t) = cache.lock().map(|c| c.get(&key).cloned()).ok().flatten() {

@@ -40,7 +40,7 @@ impl SampleConfig {
             plans: (40_000_000 / (mean.max(1) * states)).clamp(6, 192),
             min_len,
             max_len,
-            seed: 0x5eed_0f_0c,
+            seed: 0x5eed_0f0c,
             mixed: 2,
         }
     }

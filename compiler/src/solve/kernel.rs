@@ -183,7 +183,7 @@ fn sum_taps<const FMA: bool, const AVX2: bool, const B: usize>(
     a: &mut [f64; B],
 ) {
     #[cfg(target_arch = "x86_64")]
-    if AVX2 && B % 4 == 0 && B <= 4 * AVX2_REGS {
+    if AVX2 && B.is_multiple_of(4) && B <= 4 * AVX2_REGS {
         // SAFETY: `AVX2` is only set on the paths `best_line`/`accumulate_outcomes`
         // take after `isa()` found avx2 and fma on this CPU.
         unsafe { sum_taps_avx2::<B>(next, taps, at, a) };
@@ -315,6 +315,8 @@ fn best_line_generic<const FMA: bool, const AVX2: bool, const WIDE: usize>(
 
 /// The blocks of a line for the modules `mods` (numbered from `j0 + 1`); `FRESH`
 /// starts from skip (`next`, decision 0), otherwise from the incumbent in `row`/`pol`.
+// The same line state `block` and `scalar` take; a struct would touch the hot kernel's codegen.
+#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn blocks<const FMA: bool, const AVX2: bool, const WIDE: usize, const FRESH: bool>(
     next: &[f64],

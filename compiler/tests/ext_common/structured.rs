@@ -81,8 +81,8 @@ pub fn random_structured(
                     used[k] = true;
                 }
             }
-            for k in 0..n - 1 {
-                if !used[k] {
+            for (k, &u) in used[..n - 1].iter().enumerate() {
+                if !u {
                     preds[n - 1].push(k);
                 }
             }
@@ -113,8 +113,11 @@ pub struct BruteS<'a> {
     /// Restrict the plan to this order (a fixed linear extension) when set.
     pub fixed: Option<Vec<usize>>,
     memo_plan: HashMap<(u64, Vec<usize>), f64>,
-    memo_act: HashMap<(u64, usize, u32, Vec<u8>, usize, Vec<usize>), f64>,
+    memo_act: HashMap<ActKey, f64>,
 }
+
+/// The arguments of [`BruteS::act`]: `(done, i, fin, outs, att, r)`.
+type ActKey = (u64, usize, u32, Vec<u8>, usize, Vec<usize>);
 
 impl<'a> BruteS<'a> {
     pub fn new(m: &'a Mission, ext: &'a Extensions) -> BruteS<'a> {

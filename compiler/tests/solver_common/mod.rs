@@ -186,7 +186,7 @@ impl<'a> Plain<'a> {
                     .use_
                     .iter()
                     .zip(&self.m.resources)
-                    .map(|(u, res)| ((u + res.step - 1) / res.step) as usize)
+                    .map(|(u, res)| u.div_ceil(res.step) as usize)
                     .collect();
                 out.push((row.q, row.p, cost));
             }

@@ -322,7 +322,7 @@ impl<'a> LibraryView<'a> {
             return Err(dims_err("table_len", table_len, expected_len));
         }
         let offset = rd_u64(b, e + E_TABLE_OFFSET);
-        if offset % TABLE_ALIGN as u64 != 0 {
+        if !offset.is_multiple_of(TABLE_ALIGN as u64) {
             return Err(LibraryError::Misaligned {
                 table: t,
                 offset,

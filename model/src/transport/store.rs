@@ -36,7 +36,7 @@ pub fn list(run_dir: &Path) -> Vec<(u64, u64, PathBuf)> {
             Some((epoch, pv, e.path()))
         })
         .collect();
-    out.sort_by(|a, b| b.0.cmp(&a.0));
+    out.sort_by_key(|e| std::cmp::Reverse(e.0));
     out
 }
 

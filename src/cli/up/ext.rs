@@ -231,7 +231,7 @@ pub fn orders_run(fix: &mut OrderFix, partial: &str, records: &[rover_executive:
             episodes,
         })
         .collect();
-    v.sort_by(|a, b| b.episodes.cmp(&a.episodes));
+    v.sort_by_key(|c| std::cmp::Reverse(c.episodes));
     fix.orders_run = v;
     ns.sort_unstable();
     fix.choices = ns.len() as u64;
