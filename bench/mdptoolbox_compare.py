@@ -21,6 +21,10 @@ For each mission, in one run:
    discretisation, solve, output) timed from spawn to exit, median of --repeats runs;
    the child's CPU time (user + sys, both threads) is reported too.
 4. The values at the initial state must agree to 1e-6 relative.
+5. The exec floor: a program that does nothing (a static C one, or --floor) is spawned and
+   timed the same way, between rover's runs (median). `ceiling_ratio`, the toolbox's
+   time over it, bounds what any exec'd process can reach; where it is under the
+   target, the `>=30x` column says `floor` instead of `NO` (`passes` stays false).
 
 The toolbox keeps V as an S x (N+1) array and the policy as S x N int64, so its memory
 grows with states x horizon. The script estimates it first and skips (and reports) an
@@ -34,6 +38,7 @@ import contextlib
 import io
 import json
 import os
+import shutil
 import statistics
 import subprocess
 import sys
@@ -107,9 +112,21 @@ def mem_available():
     return 0
 
 
-def time_rover(rover, mission, repeats):
-    walls, cpus, value, out = [], [], None, None
-    for _ in range(repeats):
+def spawn_wall(argv):
+    """Wall seconds of one process, from `Popen` to `wait4`, its output discarded."""
+    t = time.perf_counter()
+    p = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    os.wait4(p.pid, 0)
+    return time.perf_counter() - t
+
+
+def time_rover(rover, mission, repeats, floor_argv):
+    """rover's runs, each next to one run of `floor_argv` (the exec floor: a process
+    that does nothing, timed the same way in the same spell), in alternating order."""
+    walls, cpus, value, out, floors = [], [], None, None, []
+    for k in range(repeats):
+        if k % 2 == 0:
+            floors.append(spawn_wall(floor_argv))
         t = time.perf_counter()
         p = subprocess.Popen([rover, "solve", mission, "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
         _, status, ru = os.wait4(p.pid, 0)
@@ -123,8 +140,22 @@ def time_rover(rover, mission, repeats):
         cpus.append(ru.ru_utime + ru.ru_stime)
         out = json.loads(stdout)
         value = out["value"]
+        if k % 2 == 1:
+            floors.append(spawn_wall(floor_argv))
     i = sorted(range(len(walls)), key=lambda k: walls[k])[len(walls) // 2]
-    return statistics.median(walls), cpus[i], value, out, walls
+    return statistics.median(walls), cpus[i], value, out, walls, statistics.median(floors)
+
+
+def do_nothing(d):
+    """The fastest do-nothing program at hand: a static C one (no dynamic loader, as
+    `rover` here), else `true` (dynamically linked: ~0.2 ms slower to start here)."""
+    src, exe = os.path.join(d, "nop.c"), os.path.join(d, "nop")
+    with open(src, "w") as f:
+        f.write("int main(void) { return 0; }\n")
+    cc = shutil.which("cc")
+    if cc and subprocess.run([cc, "-O2", "-static", "-o", exe, src], capture_output=True).returncode == 0:
+        return exe
+    return shutil.which("true") or "/bin/true"
 
 
 def time_toolbox(P, R, N, s0, repeats):
@@ -151,8 +182,13 @@ def main():
     ap.add_argument("--tool-repeats", type=int, default=3, help="toolbox runs per mission (median)")
     ap.add_argument("--max-gb", type=float, default=None, help="skip instances whose toolbox run needs more")
     ap.add_argument("--target", type=float, default=30.0, help="ratio the issue asks for")
+    ap.add_argument("--floor", default=None,
+                    help="a program that does nothing, timed beside rover: the exec floor"
+                         " (default: `int main(){return 0;}` linked statically with cc, else `true`)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
+    floor_dir = tempfile.TemporaryDirectory()
+    args.floor = args.floor or do_nothing(floor_dir.name)
     results = []
     for mission in args.missions:
         limit = args.max_gb * 2**30 if args.max_gb else 0.6 * mem_available()
@@ -183,7 +219,8 @@ def main():
             P, R, N, s0, nnz = load_mdp(mdp_file)
         tool_s, tool_cpu, tool_value, tool_all = time_toolbox(P, R, N, s0, args.tool_repeats)
         del P, R
-        rover_s, rover_cpu, rover_value, rover_out, rover_all = time_rover(args.rover, mission, args.repeats)
+        rover_s, rover_cpu, rover_value, rover_out, rover_all, floor_s = time_rover(
+            args.rover, mission, args.repeats, [args.floor])
         agree = abs(tool_value - rover_value) <= 1e-6 * max(1.0, abs(rover_value))
         row.update({
             "transitions": nnz,
@@ -192,28 +229,35 @@ def main():
             "rover_solver_s": rover_out.get("seconds"), "decision_states": rover_out.get("states"),
             "ratio": tool_s / rover_s, "ratio_cpu": tool_cpu / rover_cpu if rover_cpu > 0 else None,
             "passes": tool_s / rover_s >= args.target and agree,
+            # No exec'd process beats the toolbox by more than this ceiling: a row under
+            # the target here cannot pass, whatever the solver does.
+            "exec_floor_s": floor_s, "ceiling_ratio": tool_s / floor_s,
+            "target_reachable": tool_s / floor_s >= args.target,
             "mdptoolbox_value": tool_value, "rover_value": rover_value, "values_agree": agree,
         })
         results.append(row)
         print(f"# {mission}: toolbox {tool_s:.4f} s (cpu {tool_cpu:.4f}), rover {rover_s:.4f} s (cpu {rover_cpu:.4f}),"
-              f" {tool_s / rover_s:.1f}x wall, {row['ratio_cpu'] or 0:.1f}x cpu", file=sys.stderr)
+              f" {tool_s / rover_s:.1f}x wall, {row['ratio_cpu'] or 0:.1f}x cpu;"
+              f" exec floor {floor_s * 1e3:.2f} ms, ceiling {tool_s / floor_s:.1f}x", file=sys.stderr)
     env = {"mdptoolbox_hiive": toolbox_version(), "numpy": np.__version__, "scipy": scipy.__version__,
            "python": sys.version.split()[0], "loadavg": open("/proc/loadavg").read().strip(),
-           "rover_repeats": args.repeats, "tool_repeats": args.tool_repeats, "target_ratio": args.target}
+           "rover_repeats": args.repeats, "tool_repeats": args.tool_repeats, "target_ratio": args.target,
+           "exec_floor_program": "static C do-nothing" if args.floor.startswith(floor_dir.name) else args.floor}
     if args.json:
         print(json.dumps({"results": results, "env": env}))
     else:
         print(f"mdptoolbox-hiive {env['mdptoolbox_hiive']}, numpy {env['numpy']}, scipy {env['scipy']}; "
               f"medians of {args.tool_repeats} toolbox / {args.repeats} rover runs; load average {env['loadavg']}")
         print(f"{'mission':<36} {'MDP states':>10} {'N':>4} {'nnz':>11} {'toolbox s':>10} {'rover s':>9}"
-              f" {'rover cpu':>9} {'ratio':>8} {'cpu ratio':>9}  {'>=' + str(int(args.target)) + 'x':<5} values")
+              f" {'rover cpu':>9} {'ratio':>8} {'cpu ratio':>9} {'ceiling':>8}  {'>=' + str(int(args.target)) + 'x':<5} values")
         for r in results:
             if "skipped" in r:
                 print(f"{r['mission']:<36} {r['states']:>10} {r['horizon']:>4} {r['transitions']:>11}  skipped: {r['skipped']}")
                 continue
             print(f"{r['mission']:<36} {r['states']:>10} {r['horizon']:>4} {r['transitions']:>11} "
                   f"{r['mdptoolbox_solve_s']:>10.4f} {r['rover_process_s']:>9.4f} {r['rover_process_cpu_s']:>9.4f} "
-                  f"{r['ratio']:>7.1f}x {r['ratio_cpu'] or 0:>8.1f}x  {'yes' if r['passes'] else 'NO':<5} "
+                  f"{r['ratio']:>7.1f}x {r['ratio_cpu'] or 0:>8.1f}x {r['ceiling_ratio']:>7.1f}x  "
+                  f"{'yes' if r['passes'] else 'NO' if r['target_reachable'] else 'floor':<5} "
                   f"{r['mdptoolbox_value']:.9g} vs {r['rover_value']:.9g} {'agree' if r['values_agree'] else 'DIFFER'}")
     return 0 if all(r.get("values_agree", True) for r in results) else 1
 
