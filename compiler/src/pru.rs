@@ -268,30 +268,29 @@ fn discretise_activity_rows(mission: &Mission, grid: &Grid, a: usize, reachable_
 }
 
 /// One declared module: each row is walked once over its input range (not every row
-/// per input quality), and each branch's outcome list is allocated once at its final
-/// size bound (the rows with `p > 0` that apply to it), so nothing is regrown.
-/// Only the branches of the `wanted` input qualities are built; the others stay empty.
+/// per input quality). Only the branches of the `wanted` input qualities are built;
+/// the others stay empty.
 fn discretise_module(m: &Module, grid: &Grid, nq: usize, wanted: &[bool]) -> PruModule {
     let nres = grid.dims.len();
     let inputs = |row: &Outcome| row.from.lo..=row.from.hi.min(nq - 1);
-    let mut bound = vec![0usize; nq];
-    for row in m.outcomes.iter().filter(|r| r.p > 0.0) {
-        for n in &mut bound[inputs(row)] {
-            *n += 1;
-        }
-    }
+    // Each branch's outcome list starts at twice the module's rows per input quality:
+    // a generated module (Figure 2: ~30 rows per quality, each for one quality) never
+    // regrows one. The exact sizes would take a pass over the rows first, which cost
+    // more than it saved: figure2-unit2 5.57 -> 5.20 ms, unit1 6.38 -> 6.18 ms without
+    // it (alternating fresh processes, medians of 61 and 41). Rows that cover many
+    // qualities each regrow some lists, a few doublings at most.
+    let capacity = m.outcomes.len() / nq * 2 + 8;
     // Per branch, a bit per hash of the (output quality, offset) pairs it holds: a row
     // whose bit is clear is new without scanning the outcomes (Figure 2: 30 distinct
     // outcomes per branch, so a scan for each was most of the dedupe's work).
     let mut seen = vec![0u128; nq];
     let zero = Cost::new(&[0; MAX_RESOURCES][..nres]).expect(MISSION_GRID);
-    let mut branches: Vec<Branch> = bound
+    let mut branches: Vec<Branch> = wanted
         .iter()
-        .zip(wanted)
-        .map(|(&n, &w)| Branch {
+        .map(|&w| Branch {
             // Unwanted branches stay empty: no block for them (a fresh process faults
             // in every page a block header lands on).
-            outcomes: Vec::with_capacity(if w { n } else { 0 }),
+            outcomes: Vec::with_capacity(if w { capacity } else { 0 }),
             worst: zero,
             factors: None,
         })
