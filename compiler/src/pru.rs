@@ -13,6 +13,8 @@
 //! - rows with `p == 0` are dropped from the outcome list but still count for the
 //!   worst case, because admission is "every applicable row fits" (DESIGN section 2).
 
+use std::cell::RefCell;
+
 use rayon::prelude::*;
 use rover_model::mission::{Module, Outcome};
 use rover_model::{Grid, Mission, MAX_RESOURCES};
@@ -267,76 +269,95 @@ fn discretise_activity_rows(mission: &Mission, grid: &Grid, a: usize, reachable_
     }
 }
 
+thread_local! {
+    /// Per thread, one outcome list per input quality, reused from module to module
+    /// by [`discretise_module`].
+    static SCRATCH: RefCell<Vec<Vec<PruOutcome>>> = const { RefCell::new(Vec::new()) };
+}
+
 /// One declared module: each row is walked once over its input range (not every row
 /// per input quality). Only the branches of the `wanted` input qualities are built;
 /// the others stay empty.
+///
+/// A branch is built in this thread's scratch list for its quality and leaves as a copy
+/// of exactly its size: its final size is not known before the walk, and counting it
+/// first (a pass over the rows) or allocating for the worst case both cost more.
+/// figure2-unit2, alternating fresh processes: 5.77 ms with the counting pass, 5.36 ms
+/// with lists at twice the rows per quality instead (which took an extra 2 MiB huge
+/// page: peak RSS 9.3 -> 11.8 MB), and 10.0 MB with this scratch, as fast or a little
+/// faster (p25 of 121 runs 5.10 -> 4.99 ms).
 fn discretise_module(m: &Module, grid: &Grid, nq: usize, wanted: &[bool]) -> PruModule {
     let nres = grid.dims.len();
     let inputs = |row: &Outcome| row.from.lo..=row.from.hi.min(nq - 1);
-    // Each branch's outcome list starts at twice the module's rows per input quality:
-    // a generated module (Figure 2: ~30 rows per quality, each for one quality) never
-    // regrows one. The exact sizes would take a pass over the rows first, which cost
-    // more than it saved: figure2-unit2 5.57 -> 5.20 ms, unit1 6.38 -> 6.18 ms without
-    // it (alternating fresh processes, medians of 61 and 41). Rows that cover many
-    // qualities each regrow some lists, a few doublings at most.
-    let capacity = m.outcomes.len() / nq * 2 + 8;
     // Per branch, a bit per hash of the (output quality, offset) pairs it holds: a row
     // whose bit is clear is new without scanning the outcomes (Figure 2: 30 distinct
     // outcomes per branch, so a scan for each was most of the dedupe's work).
     let mut seen = vec![0u128; nq];
     let zero = Cost::new(&[0; MAX_RESOURCES][..nres]).expect(MISSION_GRID);
-    let mut branches: Vec<Branch> = wanted
-        .iter()
-        .map(|&w| Branch {
-            // Unwanted branches stay empty: no block for them (a fresh process faults
-            // in every page a block header lands on).
-            outcomes: Vec::with_capacity(if w { capacity } else { 0 }),
-            worst: zero,
-            factors: None,
-        })
-        .collect();
-    for row in &m.outcomes {
-        let range = inputs(row);
-        let lo = *range.start();
-        if !wanted[range.clone()].contains(&true) {
-            continue; // no branch of this row is built
+    let mut worst = vec![zero; nq];
+    // No parallel call inside: a rayon join here could run another module's job on
+    // this thread while the scratch is borrowed.
+    let mut branches: Vec<Branch> = SCRATCH.with_borrow_mut(|lists| {
+        if lists.len() < nq {
+            lists.resize_with(nq, Vec::new);
         }
-        // `Grid::cost` without a Vec per row.
-        let mut all = [0usize; MAX_RESOURCES];
-        grid.cost_into(&row.use_, &mut all[..nres]);
-        // `all` is zero past `nres`: `cost_into` wrote only `..nres`.
-        let cost = Cost::of_array(all, nres).expect(MISSION_GRID);
-        let offset = grid.flat(&cost);
-        let key = ((row.q as u64) << 40) ^ offset as u64;
-        let bit = 1u128 << (key.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 57);
-        for ((b, _), seen) in branches[range.clone()]
-            .iter_mut()
-            .zip(&wanted[lo..])
-            .zip(&mut seen[range])
-            .filter(|((_, &w), _)| w)
-        {
-            for (w, c) in b.worst.iter_mut().zip(cost.iter()) {
-                *w = (*w).max(*c);
+        let lists = &mut lists[..nq];
+        lists.iter_mut().for_each(Vec::clear);
+        for row in &m.outcomes {
+            let range = inputs(row);
+            let lo = *range.start();
+            if !wanted[range.clone()].contains(&true) {
+                continue; // no branch of this row is built
             }
-            // `p == 0` rows count for the worst case only (see the module comment).
-            if row.p <= 0.0 {
-                continue;
-            }
-            let known = *seen & bit != 0;
-            *seen |= bit;
-            let same =
-                |o: &&mut PruOutcome| o.q_out == row.q && o.offset == offset && o.cost == cost;
-            match known.then(|| b.outcomes.iter_mut().find(same)).flatten() {
-                Some(o) => o.p += row.p,
-                None => b.outcomes.push(PruOutcome {
-                    q_out: row.q,
-                    p: row.p,
-                    offset,
-                    cost,
-                }),
+            // `Grid::cost` without a Vec per row.
+            let mut all = [0usize; MAX_RESOURCES];
+            grid.cost_into(&row.use_, &mut all[..nres]);
+            // `all` is zero past `nres`: `cost_into` wrote only `..nres`.
+            let cost = Cost::of_array(all, nres).expect(MISSION_GRID);
+            let offset = grid.flat(&cost);
+            let key = ((row.q as u64) << 40) ^ offset as u64;
+            let bit = 1u128 << (key.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 57);
+            for (((list, worst), _), seen) in lists[range.clone()]
+                .iter_mut()
+                .zip(&mut worst[range.clone()])
+                .zip(&wanted[lo..])
+                .zip(&mut seen[range])
+                .filter(|((_, &w), _)| w)
+            {
+                for (w, c) in worst.iter_mut().zip(cost.iter()) {
+                    *w = (*w).max(*c);
+                }
+                // `p == 0` rows count for the worst case only (see the module comment).
+                if row.p <= 0.0 {
+                    continue;
+                }
+                let known = *seen & bit != 0;
+                *seen |= bit;
+                let same =
+                    |o: &&mut PruOutcome| o.q_out == row.q && o.offset == offset && o.cost == cost;
+                match known.then(|| list.iter_mut().find(same)).flatten() {
+                    Some(o) => o.p += row.p,
+                    None => list.push(PruOutcome {
+                        q_out: row.q,
+                        p: row.p,
+                        offset,
+                        cost,
+                    }),
+                }
             }
         }
-    }
+        lists
+            .iter()
+            .zip(worst)
+            .map(|(list, worst)| Branch {
+                // Unwanted branches stay empty: no block for them (a fresh process
+                // faults in every page a block header lands on).
+                outcomes: list.to_vec(),
+                worst,
+                factors: None,
+            })
+            .collect()
+    });
     for b in branches
         .iter_mut()
         .zip(wanted)
