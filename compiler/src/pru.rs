@@ -16,6 +16,7 @@
 use std::cell::RefCell;
 
 use rayon::prelude::*;
+use rover_model::mission::MAX_QUALITY_LEVELS;
 use rover_model::mission::{Module, Outcome};
 use rover_model::{Grid, Mission, MAX_RESOURCES};
 
@@ -221,7 +222,7 @@ fn discretise_activity_rows(mission: &Mission, grid: &Grid, a: usize, reachable_
         .map(|m| m.outcomes.len())
         .sum();
     let parallel = rows >= PARALLEL_ROWS;
-    let batch = |modules: &[&Module], wanted: &[bool]| -> Vec<PruModule> {
+    let batch = |modules: &[&Module], wanted: &[bool]| -> Vec<(PruModule, Qualities)> {
         let one = |m: &&Module| discretise_module(m, grid, nq, wanted);
         if parallel {
             modules.par_iter().map(one).collect()
@@ -235,31 +236,43 @@ fn discretise_activity_rows(mission: &Mission, grid: &Grid, a: usize, reachable_
         modules.extend(done);
         PruLevel { modules }
     };
-    let levels: Vec<PruLevel> = if reachable_only {
+    let (levels, reachable) = if reachable_only {
         // Level by level: the reachable qualities of a level are the outputs of the
-        // level before from its own reachable ones.
+        // level before from its own reachable ones, which its modules collect while
+        // they are built (what `reached` gives on the built level, without walking
+        // every outcome again), plus quality 0: the skip module's.
         let mut wanted = vec![false; nq];
         wanted[0] = true;
         let mut levels = Vec::with_capacity(act.levels.len());
+        let mut reachable = Vec::with_capacity(act.levels.len() + 1);
         for level in &act.levels {
             let modules: Vec<&Module> = level.modules.iter().collect();
-            let built = with_skip(batch(&modules, &wanted));
-            wanted = reached(&built, &wanted, nq);
-            levels.push(built);
+            let (built, outputs): (Vec<PruModule>, Vec<Qualities>) =
+                batch(&modules, &wanted).into_iter().unzip();
+            let mut next = vec![false; nq];
+            next[0] = true;
+            for (q, r) in next.iter_mut().enumerate() {
+                *r |= outputs.iter().any(|o| o[q / 64] >> (q % 64) & 1 == 1);
+            }
+            levels.push(with_skip(built));
+            reachable.push(std::mem::replace(&mut wanted, next));
         }
-        levels
+        reachable.push(wanted);
+        (levels, reachable)
     } else {
         // Modules are independent: discretise them all (over every level) in one
         // batch, on both cores for the big generated files (issue 3), then deal them
         // back out.
         let all: Vec<&Module> = act.levels.iter().flat_map(|l| &l.modules).collect();
-        let mut done = batch(&all, &vec![true; nq]).into_iter();
-        act.levels
+        let mut done = batch(&all, &vec![true; nq]).into_iter().map(|(m, _)| m);
+        let levels: Vec<PruLevel> = act
+            .levels
             .iter()
             .map(|level| with_skip(done.by_ref().take(level.modules.len()).collect()))
-            .collect()
+            .collect();
+        let reachable = reachability(&levels, nq);
+        (levels, reachable)
     };
-    let reachable = reachability(&levels, nq);
     Pru {
         activity: a,
         qualities: nq,
@@ -268,6 +281,9 @@ fn discretise_activity_rows(mission: &Mission, grid: &Grid, a: usize, reachable_
         reachable,
     }
 }
+
+/// A set of quality indices, a bit each (`MAX_QUALITY_LEVELS` is a multiple of 64).
+type Qualities = [u64; MAX_QUALITY_LEVELS / 64];
 
 thread_local! {
     /// Per thread, one outcome list per input quality, reused from module to module
@@ -286,7 +302,12 @@ thread_local! {
 /// with lists at twice the rows per quality instead (which took an extra 2 MiB huge
 /// page: peak RSS 9.3 -> 11.8 MB), and 10.0 MB with this scratch, as fast or a little
 /// faster (p25 of 121 runs 5.10 -> 4.99 ms).
-fn discretise_module(m: &Module, grid: &Grid, nq: usize, wanted: &[bool]) -> PruModule {
+fn discretise_module(
+    m: &Module,
+    grid: &Grid,
+    nq: usize,
+    wanted: &[bool],
+) -> (PruModule, Qualities) {
     let nres = grid.dims.len();
     let inputs = |row: &Outcome| row.from.lo..=row.from.hi.min(nq - 1);
     // Per branch, a bit per hash of the (output quality, offset) pairs it holds: a row
@@ -295,6 +316,7 @@ fn discretise_module(m: &Module, grid: &Grid, nq: usize, wanted: &[bool]) -> Pru
     let mut seen = vec![0u128; nq];
     let zero = Cost::new(&[0; MAX_RESOURCES][..nres]).expect(MISSION_GRID);
     let mut worst = vec![zero; nq];
+    let mut outputs: Qualities = [0; MAX_QUALITY_LEVELS / 64];
     // No parallel call inside: a rayon join here could run another module's job on
     // this thread while the scratch is borrowed.
     let mut branches: Vec<Branch> = SCRATCH.with_borrow_mut(|lists| {
@@ -337,12 +359,15 @@ fn discretise_module(m: &Module, grid: &Grid, nq: usize, wanted: &[bool]) -> Pru
                     |o: &&mut PruOutcome| o.q_out == row.q && o.offset == offset && o.cost == cost;
                 match known.then(|| list.iter_mut().find(same)).flatten() {
                     Some(o) => o.p += row.p,
-                    None => list.push(PruOutcome {
-                        q_out: row.q,
-                        p: row.p,
-                        offset,
-                        cost,
-                    }),
+                    None => {
+                        outputs[row.q / 64] |= 1 << (row.q % 64);
+                        list.push(PruOutcome {
+                            q_out: row.q,
+                            p: row.p,
+                            offset,
+                            cost,
+                        })
+                    }
                 }
             }
         }
@@ -365,10 +390,11 @@ fn discretise_module(m: &Module, grid: &Grid, nq: usize, wanted: &[bool]) -> Pru
     {
         b.factors = factored(b, grid);
     }
-    PruModule {
+    let module = PruModule {
         name: m.name.clone(),
         branches,
-    }
+    };
+    (module, outputs)
 }
 
 /// The qualities `level`'s modules reach from the `from` ones.
