@@ -20,6 +20,9 @@ use crate::pru::Branch;
 /// probability: three sums of up to a few dozen terms each round by a few units.
 const ULPS: f64 = 16.0;
 
+/// Probability tables up to this many entries are factored on the stack.
+const SMALL_TABLE: usize = 64;
+
 /// The two factors of a branch: `(q_out, a)` and `(flat cost offset, b)`, each in the
 /// order of first appearance among the outcomes.
 #[derive(Debug, Clone, PartialEq)]
@@ -58,9 +61,9 @@ pub fn admissible(branch: &Branch, grid: &Grid) -> u64 {
 /// The factors of `branch`, if its outcomes are a full `Q' x D` table (each output
 /// quality with each cost exactly once) of rank one to rounding.
 pub fn factor(branch: &Branch) -> Option<Factors> {
-    // Three allocations, the two factors and the table: discretisation factors every
-    // branch on both cores, and every malloc beyond the thread cache takes the one
-    // arena's lock (see `rover_model::heap`).
+    // Two allocations, the two factors (and the table if it is big): discretisation
+    // factors every branch on both cores, and every malloc beyond the thread cache
+    // takes the one arena's lock (see `rover_model::heap`).
     let n = branch.outcomes.len();
     // A module's distributions have a few entries each (Figure 2: 6 and 5).
     let mut qualities: Vec<(usize, f64)> = Vec::with_capacity(8);
@@ -73,7 +76,16 @@ pub fn factor(branch: &Branch) -> Option<Factors> {
     if nq < 2 || nd < 2 || nq * nd != n {
         return None;
     }
-    let mut p = vec![f64::NAN; n];
+    // The table on the stack when it is small (Figure 2: 30 entries): no malloc and
+    // free per branch on the one arena's lock.
+    let (mut small, mut big);
+    let p: &mut [f64] = if n <= SMALL_TABLE {
+        small = [f64::NAN; SMALL_TABLE];
+        &mut small[..n]
+    } else {
+        big = vec![f64::NAN; n];
+        &mut big
+    };
     let at = |v: &[(usize, f64)], x: usize| v.iter().position(|&(y, _)| y == x);
     for o in &branch.outcomes {
         // Both were pushed in the first pass.
