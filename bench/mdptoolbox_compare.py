@@ -4,7 +4,7 @@ induction on the same mission flattened to an explicit MDP, side by side.
 
     python3 -m venv /tmp/mdptoolbox-venv && /tmp/mdptoolbox-venv/bin/pip install mdptoolbox-hiive
     cargo build --release
-    /tmp/mdptoolbox-venv/bin/python bench/mdptoolbox_compare.py missions/sol-default.toml missions/bench-*.toml
+    /tmp/mdptoolbox-venv/bin/python bench/mdptoolbox_compare.py missions/risky.toml bench/missions/bench-*.toml
 
 For each mission, in one run:
 1. `rover bench compile --export-mdp FILE --mission M` writes the flattened MDP
