@@ -90,15 +90,30 @@ pub(super) fn document_in(b: &[u8], chunks: usize) -> Fast<RawMission> {
 }
 
 /// Where the chunks after the first begin: for each of `n - 1` evenly spaced points
-/// after `from`, the next line that starts with a module header; increasing.
+/// after `from`, the line nearest to it that starts with a module header; increasing.
+/// The nearest, not the next: a module is ~100 KB of a Figure-2 file, and always
+/// cutting after the point made the first chunk the longer one.
 fn chunk_starts(b: &[u8], from: usize, n: usize) -> Vec<usize> {
-    let finder = memmem::Finder::new(MODULE_LINE);
+    let next = memmem::Finder::new(MODULE_LINE);
+    let before = memmem::FinderRev::new(MODULE_LINE);
     let mut starts: Vec<usize> = Vec::new();
     for j in 1..n {
-        let at = (from + (b.len() - from) * j / n).max(starts.last().copied().unwrap_or(from));
-        match finder.find(&b[at..]) {
-            // The newline found is at or after `at`, so past the previous start.
-            Some(k) => starts.push(at + k + 1),
+        // Past the previous start, so a cut before the point still leaves that chunk
+        // non-empty.
+        let low = starts.last().copied().unwrap_or(from);
+        let at = (from + (b.len() - from) * j / n).max(low);
+        let after = next.find(&b[at..]).map(|k| at + k + 1);
+        // A header line that starts after `low` (its newline at or after `low`).
+        let earlier = before
+            .rfind(&b[low..at])
+            .map(|k| low + k + 1)
+            .filter(|&c| c > low);
+        let cut = match (earlier, after) {
+            (Some(e), Some(a)) => Some(if at - e <= a - at { e } else { a }),
+            (e, a) => a.or(e),
+        };
+        match cut {
+            Some(c) => starts.push(c),
             None => break,
         }
     }
