@@ -103,11 +103,8 @@ fn chunk_starts(b: &[u8], from: usize, n: usize) -> Vec<usize> {
         let low = starts.last().copied().unwrap_or(from);
         let at = (from + (b.len() - from) * j / n).max(low);
         let after = next.find(&b[at..]).map(|k| at + k + 1);
-        // A header line that starts after `low` (its newline at or after `low`).
-        let earlier = before
-            .rfind(&b[low..at])
-            .map(|k| low + k + 1)
-            .filter(|&c| c > low);
+        // A header line that starts after `low`: its newline is at or after `low`.
+        let earlier = before.rfind(&b[low..at]).map(|k| low + k + 1);
         let cut = match (earlier, after) {
             (Some(e), Some(a)) => Some(if at - e <= a - at { e } else { a }),
             (e, a) => a.or(e),
