@@ -44,9 +44,9 @@ pub struct CurvesSettings {
 impl Default for CurvesSettings {
     fn default() -> Self {
         CurvesSettings {
-            neighbours: NEIGHBOURS,
-            length_weight: 0.25,
-            ridge: 0.0,
+            neighbours: super::knob("NB", NEIGHBOURS as f64) as usize,
+            length_weight: super::knob("LW", 0.25),
+            ridge: super::knob("RIDGE", 0.0),
         }
     }
 }
@@ -146,7 +146,7 @@ impl CurvesOc {
             .collect::<std::collections::BTreeSet<_>>()
             .len()
             .max(1);
-        let per_len = (BUDGET_POINTS / (grid.len().max(1) * lengths)).clamp(2, 64);
+        let per_len = (BUDGET_POINTS / (grid.len().max(1) * lengths)).clamp(2, super::knob("CAP", 64.0) as usize);
         let mut taken = vec![0usize; max_len + 1];
         for (source, s, v) in all {
             if taken[s.len] >= per_len {

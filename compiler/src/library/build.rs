@@ -422,7 +422,10 @@ impl Training {
             training_value_kept: kept,
             training_choice_kept: 0.0,
             build_seconds: 0.0,
-            choice: ChoiceRule::default(),
+            choice: match crate::estimator::knob("BETA", -1.0) {
+                b if b >= 0.0 => ChoiceRule::Robust { beta: b },
+                _ => ChoiceRule::default(),
+            },
             prus: self.model.prus.clone(),
             distinct: Default::default(),
         };

@@ -26,7 +26,20 @@ impl RegionController {
     /// the estimator, and the best one is taken at each start state (lowest region on
     /// ties, as in `region_for`).
     pub fn new(store: RegionStore, mission: &Mission) -> RegionController {
-        Self::build(store, mission, true)
+        Self::build(store, mission, true, None)
+    }
+
+    /// The mean choice rule with the estimate replaced by given value-to-go arrays
+    /// (`v_next[i]`: the value of what follows position `i`, over the flat grid). With
+    /// the exact `V*(i + 1, ·)` this separates the two sources of loss: what remains is
+    /// the choice and the regions themselves, not the estimate. For measurement only.
+    #[doc(hidden)]
+    pub fn with_continuation(
+        store: RegionStore,
+        mission: &Mission,
+        v_next: &[Vec<f64>],
+    ) -> RegionController {
+        Self::build(store, mission, true, Some(v_next))
     }
 
     /// [`new`](Self::new) without folding regions whose policy for the activity type is
@@ -34,10 +47,15 @@ impl RegionController {
     /// reference the fast path is tested against (`regions_fast` test).
     #[doc(hidden)]
     pub fn new_reference(store: RegionStore, mission: &Mission) -> RegionController {
-        Self::build(store, mission, false)
+        Self::build(store, mission, false, None)
     }
 
-    fn build(store: RegionStore, mission: &Mission, fold: bool) -> RegionController {
+    fn build(
+        store: RegionStore,
+        mission: &Mission,
+        fold: bool,
+        given: Option<&[Vec<f64>]>,
+    ) -> RegionController {
         let t0 = std::time::Instant::now();
         let grid = store.grid.clone();
         let states = grid.len();
@@ -59,7 +77,11 @@ impl RegionController {
             };
             let rest = PlanSummary::new(&mission.plan[i + 1..]);
             let est = store.estimator.prepare(&rest);
-            let rule = store.choice;
+            let rule = if given.is_some() {
+                ChoiceRule::Mean
+            } else {
+                store.choice
+            };
             let terms = rule.terms(&est);
             let weights: Vec<f64> = (0..terms).map(|j| rule.term_weight(&est, j)).collect();
             let pru = &store.prus[e.activity];
@@ -69,7 +91,9 @@ impl RegionController {
                 // The mean rule's one term is the estimate itself: the same grid for
                 // every N of this estimator, shared inside an
                 // `evaluate::share_estimates` scope (`rover evaluate --controller all`).
-                let vhat: std::sync::Arc<Vec<f64>> = if rule == ChoiceRule::Mean {
+                let vhat: std::sync::Arc<Vec<f64>> = if let Some(v) = given {
+                    std::sync::Arc::new(v[i].clone())
+                } else if rule == ChoiceRule::Mean {
                     estimates.values(&rest)
                 } else {
                     std::sync::Arc::new(

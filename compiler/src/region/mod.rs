@@ -6,6 +6,7 @@
 
 pub mod cluster;
 pub mod controller;
+pub mod family;
 pub mod heldout;
 pub mod occupancy;
 pub mod report;

@@ -33,11 +33,11 @@ impl SampleConfig {
     pub fn for_mission(mission: &Mission) -> SampleConfig {
         let n = mission.plan.len().max(1);
         let max_len = (n + n / 2).max(8);
-        let min_len = (n / 2).max(1);
+        let min_len = ((n as f64 * crate::estimator::knob("MINF", 0.5)) as usize).max(1);
         let mean = (min_len + max_len) / 2;
         let states = rover_model::Grid::new(mission).len().max(1);
         SampleConfig {
-            plans: (40_000_000 / (mean.max(1) * states)).clamp(6, 192),
+            plans: (40_000_000 / (mean.max(1) * states)).clamp(6, crate::estimator::knob("PLANS", 192.0) as usize),
             min_len,
             max_len,
             seed: 0x5eed_0f0c,
