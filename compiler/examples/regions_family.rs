@@ -39,6 +39,9 @@ struct Args {
     /// region alone is chosen with the exact value-to-go (default estimator only).
     #[arg(long)]
     positions_below: Option<f64>,
+    /// Print each mission's plan and resources (Debug form).
+    #[arg(long)]
+    dump: bool,
 }
 
 fn main() -> anyhow::Result<()> {
@@ -69,6 +72,19 @@ fn main() -> anyhow::Result<()> {
     let mut worst_missions: Vec<(f64, String)> = Vec::new();
     for &cell in &cells {
         for seed in lo..hi {
+            if a.dump {
+                let m = rover_compiler::region::family::family_mission(seed, cell);
+                println!("{} resources {:?}", m.name, m.resources);
+                println!("  plan {:?}", m.plan.iter().map(|e| (e.activity, e.weight)).collect::<Vec<_>>());
+                for t in &m.activities {
+                    println!("  {} reward {:?}", t.name, t.reward);
+                    for l in &t.levels {
+                        for md in &l.modules {
+                            println!("    {} {}: {:?}", l.name, md.name, md.outcomes.iter().map(|o| (o.from.lo, o.from.hi, o.q, (o.p * 1000.0).round() / 1000.0, o.use_.as_slice().to_vec())).collect::<Vec<_>>());
+                        }
+                    }
+                }
+            }
             let r = measure(seed, cell, a.regions, &kinds, a.exact_choice);
             myopic.entry(cell).or_default().push(r.myopic);
             let mut line = format!(

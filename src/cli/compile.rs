@@ -7,14 +7,19 @@
 //! time. It is built from the mission's activity types and random plans drawn from
 //! them, never from the exact solution of the mission's plan.
 //!
-//! `--report` also measures, on the mission's plan: each estimator's error against the
-//! exact OC and its timing, and the exact value of `regions:M:E` for M = 1..32 and each
-//! estimator as a fraction of the optimum (the plan's exact solution is used only
-//! here, to measure).
+//! `--report` also measures, on the mission's plan: first the exact expected value of
+//! the library just built (its N regions and estimator, choosing as on board) and its
+//! ratio to the optimum, so the ground knows what the library costs before uplink;
+//! then each estimator's error against the exact OC and its timing, and the exact
+//! value of `regions:M:E` for M = 1..32 and each estimator as a fraction of the
+//! optimum. The plan's exact solution is used only here, to measure: the library never
+//! sees it.
 use std::{path::PathBuf, process::ExitCode, time::Instant};
 
 use anyhow::Context;
 use rover_compiler::estimator::EstimatorKind;
+use rover_compiler::evaluate::evaluate_plan;
+use rover_compiler::region::RegionController;
 use rover_compiler::library::{Training, TrainingConfig};
 use rover_compiler::region::{report::report, DEFAULT_ESTIMATOR, STANDARD_REGIONS};
 use rover_compiler::solve::solve_plan;
@@ -96,6 +101,22 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if args.report {
         progress("solving the plan exactly (for measurement only)");
         let plan = solve_plan(&m, &grid);
+        let optimal = plan.v_star[0][grid.flat(&grid.point(&m.initial()))];
+        // The library's own controller: the store just built, the run-time choice rule.
+        let value = evaluate_plan(&m, &grid, &RegionController::new(store.clone(), &m));
+        let fraction = if optimal > 0.0 { value / optimal } else { 1.0 };
+        out["optimal"] = serde_json::json!(optimal);
+        out["library_value"] = serde_json::json!(value);
+        out["library_fraction"] = serde_json::json!(fraction);
+        if !args.json {
+            println!(
+                "library regions:{}:{} on the mission's own plan: expected value {value:.4} of the optimum {optimal:.4} ({:.3} %, {:.3} % lost)",
+                store.region_count(),
+                store.estimator_kind().name(),
+                100.0 * fraction,
+                100.0 * (1.0 - fraction)
+            );
+        }
         let mut kinds = vec![DEFAULT_ESTIMATOR];
         kinds.extend(
             EstimatorKind::ALL

@@ -44,14 +44,20 @@ pub struct CurvesSettings {
 impl Default for CurvesSettings {
     fn default() -> Self {
         CurvesSettings {
-            neighbours: super::knob("NB", NEIGHBOURS as f64) as usize,
-            length_weight: super::knob("LW", 0.25),
-            ridge: super::knob("RIDGE", 0.0),
+            neighbours: NEIGHBOURS,
+            length_weight: 0.25,
+            ridge: 0.0,
         }
     }
 }
 /// Most curve points kept in a store (f32), whatever the grid: 48 MB.
 const BUDGET_POINTS: usize = 12_000_000;
+/// Most curves kept per remaining length. Was 64: on small grids the point budget
+/// allows far more, and more curves near each short remaining plan is what the
+/// validation family's worst cases lacked (`region::family`; regions:16 on its 36
+/// very tight missions, seeds 0..4: mean 99.04 -> 99.38 % with up to 1024 training
+/// plans). The search prunes by length and value scale, so a choice reads few of them.
+const MAX_PER_LENGTH: usize = 1024;
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Curve {
@@ -146,7 +152,7 @@ impl CurvesOc {
             .collect::<std::collections::BTreeSet<_>>()
             .len()
             .max(1);
-        let per_len = (BUDGET_POINTS / (grid.len().max(1) * lengths)).clamp(2, super::knob("CAP", 64.0) as usize);
+        let per_len = (BUDGET_POINTS / (grid.len().max(1) * lengths)).clamp(2, MAX_PER_LENGTH);
         let mut taken = vec![0usize; max_len + 1];
         for (source, s, v) in all {
             if taken[s.len] >= per_len {

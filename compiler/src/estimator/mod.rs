@@ -28,15 +28,6 @@ pub use lagrange::LagrangeOc;
 pub use learned::LearnedOc;
 pub use types::TypeModel;
 
-/// Experiment knob (temporary): `ROVER_KNOB_<name>` from the environment, else `default`.
-#[doc(hidden)]
-pub fn knob(name: &str, default: f64) -> f64 {
-    std::env::var(format!("ROVER_KNOB_{name}"))
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(default)
-}
-
 /// The remaining plan reduced to what estimators use: entries grouped by (activity
 /// type, weight), so a 100-entry plan of 3 types costs 3 terms, not 100.
 #[derive(Debug, Clone, Default, PartialEq)]

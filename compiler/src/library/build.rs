@@ -94,10 +94,10 @@ impl TrainingConfig {
 }
 
 /// Curves per remaining length one `curves` estimator keeps: the rule of
-/// `CurvesOc::build` (a budget of 12e6 curve points, 2..=64 per length), repeated here
+/// `CurvesOc::build` (a budget of 12e6 curve points, 2..=1024 per length), repeated here
 /// so an ensemble can split that budget between its members.
 fn one_draw_cap(grid_len: usize, lengths: usize) -> usize {
-    (12_000_000 / (grid_len.max(1) * lengths.max(1))).clamp(2, 64)
+    (12_000_000 / (grid_len.max(1) * lengths.max(1))).clamp(2, 1024)
 }
 
 /// A training suffix: (index of its sample plan, remaining plan, exact V* over the grid).
@@ -422,10 +422,7 @@ impl Training {
             training_value_kept: kept,
             training_choice_kept: 0.0,
             build_seconds: 0.0,
-            choice: match crate::estimator::knob("BETA", -1.0) {
-                b if b >= 0.0 => ChoiceRule::Robust { beta: b },
-                _ => ChoiceRule::default(),
-            },
+            choice: ChoiceRule::default(),
             prus: self.model.prus.clone(),
             distinct: Default::default(),
         };

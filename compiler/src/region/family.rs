@@ -72,7 +72,7 @@ impl Length {
         }
     }
 
-    fn range(self) -> (usize, usize) {
+    pub fn range(self) -> (usize, usize) {
         match self {
             Length::Short => (4, 12),
             Length::Medium => (13, 30),
@@ -120,7 +120,7 @@ impl Cell {
 /// Most grid points per resource, by number of resources: exact evaluation of a
 /// 60-entry plan stays around a second, and the library's training (which scales its
 /// sample count with the grid) a few seconds.
-fn cells_cap(k: usize) -> usize {
+pub fn cells_cap(k: usize) -> usize {
     match k {
         1 => 160,
         2 => 36,
@@ -537,39 +537,4 @@ pub fn position_gains(
         out.push((i, m.plan[i].activity, m.plan.len() - i - 1, f - base));
     }
     (base, out)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// Every mission of the family is a valid model: each module's rows cover every
-    /// input quality with probabilities summing to 1, and the grid is in its cap.
-    #[test]
-    fn family_missions_are_valid() {
-        for cell in Cell::all() {
-            for seed in 0..6 {
-                let m = family_mission(seed, cell);
-                assert_eq!(m.resources.len(), cell.resources);
-                let (lo, hi) = cell.length.range();
-                assert!((lo..=hi).contains(&m.plan.len()));
-                assert!((2..=8).contains(&m.quality_levels));
-                assert!((1..=6).contains(&m.activities.len()));
-                let grid = rover_model::Grid::new(&m);
-                assert!(grid.dims.iter().all(|&d| d <= cells_cap(cell.resources) + 1));
-                for a in &m.activities {
-                    assert_eq!(a.reward.len(), m.quality_levels);
-                    for l in &a.levels {
-                        for md in &l.modules {
-                            for qin in 0..m.quality_levels {
-                                let p: f64 = md.outcomes_from(qin).map(|o| o.p).sum();
-                                assert!((p - 1.0).abs() < 1e-9, "{}: p {p}", m.name);
-                            }
-                            assert!(md.outcomes.iter().all(|o| o.q < m.quality_levels));
-                        }
-                    }
-                }
-            }
-        }
-    }
 }

@@ -11,6 +11,9 @@ use super::occupancy::forward;
 use crate::estimator::TypeModel;
 use crate::solve::solve_plan_with;
 
+/// Most training plans of one draw (the budget binds first on grids above ~4,000 points).
+pub const MAX_PLANS: usize = 1024;
+
 /// How much training data to make.
 #[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize)]
 pub struct SampleConfig {
@@ -30,14 +33,19 @@ impl SampleConfig {
     /// more on small grids: the estimators that learn from samples need many suffixes
     /// of every length), at least 6 plans, with plan lengths around the mission's so the
     /// suffixes cover every remaining length it can have.
+    ///
+    /// At most [`MAX_PLANS`]: on the validation family (`region::family`) the `curves`
+    /// estimator's misses on small grids are sparse neighbours (a remaining plan of 5
+    /// entries of 6 types has few training suffixes near it), and the budget allows far
+    /// more than the former cap of 192 there.
     pub fn for_mission(mission: &Mission) -> SampleConfig {
         let n = mission.plan.len().max(1);
         let max_len = (n + n / 2).max(8);
-        let min_len = ((n as f64 * crate::estimator::knob("MINF", 0.5)) as usize).max(1);
+        let min_len = (n / 2).max(1);
         let mean = (min_len + max_len) / 2;
         let states = rover_model::Grid::new(mission).len().max(1);
         SampleConfig {
-            plans: (40_000_000 / (mean.max(1) * states)).clamp(6, crate::estimator::knob("PLANS", 192.0) as usize),
+            plans: (40_000_000 / (mean.max(1) * states)).clamp(6, MAX_PLANS),
             min_len,
             max_len,
             seed: 0x5eed_0f0c,
