@@ -162,6 +162,23 @@ fn design_example_round_trips() {
         ),
         (0, 1, 1)
     );
+    // The factored module: its product, 3 quality rows x 2 consumption rows.
+    let mosaic = &a.levels[1].modules[1];
+    assert_eq!(mosaic.name, "mosaic");
+    let from3: Vec<(usize, f64, Vec<u64>)> = mosaic
+        .outcomes_from(3)
+        .map(|o| (o.q, o.p, o.use_.to_vec()))
+        .collect();
+    assert_eq!(
+        from3,
+        vec![
+            (3, 0.7 * 0.5, vec![120, 6]),
+            (3, 0.7 * 0.5, vec![180, 8]),
+            (2, 0.3 * 0.5, vec![120, 6]),
+            (2, 0.3 * 0.5, vec![180, 8]),
+        ]
+    );
+    assert_eq!(mosaic.outcomes_from(0).count(), 2);
     assert_eq!(m.plan.len(), 2);
     assert_eq!((m.plan[0].activity, m.plan[0].weight), (0, 1.0));
     assert_eq!((m.plan[1].activity, m.plan[1].weight), (0, 2.0));

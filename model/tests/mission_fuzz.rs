@@ -211,24 +211,6 @@ fn apply(text: &mut Vec<u8>, m: &Mutation) {
 /// Returns whether the text was still a valid mission.
 fn exercise(text: &str, seed_mission: &rover_model::Mission) -> bool {
     let parsed = parse_str(text, "fuzz.toml");
-    // The loader's fast path (mission/fast.rs) must agree with the full loader wherever
-    // it accepts, and `parse_str` must give exactly what the full loader gives.
-    let full = mission::parse_str_full(text, "fuzz.toml");
-    if let Some(fast) = mission::parse_str_fast(text, "fuzz.toml") {
-        FAST.fetch_add(1, Ordering::Relaxed);
-        match &full {
-            Ok(m) => {
-                assert_eq!(&fast, m);
-                assert_eq!(fast.model_hash(), m.model_hash());
-            }
-            Err(e) => panic!("fast path accepted a file the full loader refuses: {e}\n{text}"),
-        }
-    }
-    match (&parsed, &full) {
-        (Ok(a), Ok(b)) => assert_eq!(a, b),
-        (Err(a), Err(b)) => assert_eq!(a.lines(), b.lines()),
-        (a, b) => panic!("parse_str {a:?} but the full loader {b:?}"),
-    }
     // The extended loader must not panic either; it accepts every base file unchanged.
     match (mission::parse_extended_str(text, "fuzz.toml"), &parsed) {
         (Ok((m, ext)), base) => {
@@ -309,8 +291,6 @@ fn seeds() -> Vec<String> {
 }
 
 static INPUTS: AtomicUsize = AtomicUsize::new(0);
-/// Inputs the fast path accepted (and that were checked against the full loader).
-static FAST: AtomicUsize = AtomicUsize::new(0);
 
 #[test]
 fn mutated_missions_never_panic() {
@@ -343,12 +323,11 @@ fn mutated_missions_never_panic() {
         .unwrap();
     let n = INPUTS.load(Ordering::Relaxed);
     println!(
-        "mission parser fuzz: {n} mutated inputs ran ({} still valid, {} of them through the fast path, checked against the full loader), no panic",
+        "mission parser fuzz: {n} mutated inputs ran ({} still valid), no panic",
         still_valid.load(Ordering::Relaxed),
-        FAST.load(Ordering::Relaxed)
     );
-    // The differential check above must actually have run.
-    assert!(FAST.load(Ordering::Relaxed) > 0);
+    // The checks on valid missions must actually have run.
+    assert!(still_valid.load(Ordering::Relaxed) > 0);
     let _ = std::fs::write(
         Path::new(env!("CARGO_TARGET_TMPDIR")).join("mission_fuzz_inputs.txt"),
         format!("{n}\n"),

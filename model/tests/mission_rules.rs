@@ -441,7 +441,11 @@ fn empty_outcomes() {
 fn outcomes_missing() {
     expect(
         &mutate("outcomes = [ { q = 1, p = 1.0, use = [10, 1] } ]", ""),
-        &["module \"low-res\"", "missing `outcomes`"],
+        &[
+            "module \"low-res\"",
+            "missing the module's descriptor",
+            "`outcomes`",
+        ],
     );
 }
 

@@ -67,14 +67,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         return Ok(ExitCode::SUCCESS);
     }
     fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
-    let fine = figure2::fine_mission();
     for u in figure2::UNITS.into_iter().chain(figure2::EXTRA_UNITS) {
         let path = args.out.join(format!("figure2-unit{u}.toml"));
-        fs::write(
-            &path,
-            toml_out::mission_toml(&figure2::coarse_mission(&fine, u)),
-        )
-        .with_context(|| format!("writing {}", path.display()))?;
+        let (m, forms) = figure2::instance(u);
+        // Factored (quality and consumption lists): the product written out is up to
+        // 2.7 MB of outcome rows.
+        let text = toml_out::mission_toml_with(&m, |_, l, j| Some(&forms[l][j]));
+        fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
     }
     for (stem, m) in scaling::instances() {
         let path = args.out.join(format!("{stem}.toml"));

@@ -108,11 +108,6 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if bytes >= oneshot::HUGE_FILE_BYTES {
         oneshot::huge_page_heap();
     }
-    if bytes >= mission::PARALLEL_PARSE_BYTES as u64 {
-        // The parse runs on every core: build the pool now, with this thread as a
-        // worker, or the parse would build rayon's default one (see `run_base`).
-        oneshot::solver_pool(0);
-    }
     // A file the base loader accepts means exactly its base model (the extended loader
     // gives it the neutral extensions), so a base file is solved without building them:
     // one allocation per outcome row less (issue 3: big generated files). Anything else,

@@ -6,9 +6,8 @@
 
 use std::collections::BTreeMap;
 
-use rover_model::{
-    ActivityType, Grid, Level, Mission, Module, Outcome, PlanEntry, QualityRange, Resource, Use,
-};
+use rover_model::mission::{ConsumptionRow, Factored, QualityRow};
+use rover_model::{ActivityType, Grid, Level, Mission, Module, PlanEntry, QualityRange, Resource};
 use serde::Serialize;
 
 use super::median_times;
@@ -25,66 +24,196 @@ pub const EXTRA_UNITS: [u64; 2] = [2, 5];
 const Q: usize = 101;
 const ALLOCATION: u64 = 10_000;
 
+/// The factored descriptor of every module, by level then module: what the mission
+/// files are written with (`toml_out::factored_toml`), and what a [`Mission`]'s outcome
+/// rows are the product of.
+pub type Forms = Vec<Vec<Factored>>;
+
+/// Five durations around the module's mean, with their probabilities.
+const DUR_FACTOR: [f64; 5] = [0.6, 0.8, 1.0, 1.25, 1.5];
+const DUR_P: [f64; 5] = [0.1, 0.2, 0.4, 0.2, 0.1];
+/// Six output qualities around the module's target, with their probabilities.
+const Q_OFF: [i64; 6] = [-12, -6, -2, 2, 6, 10];
+const Q_P: [f64; 6] = [0.05, 0.15, 0.3, 0.3, 0.15, 0.05];
+
 /// The fine (unit 1) instance; deterministic.
 pub fn fine_mission() -> Mission {
-    // Five durations around the module's mean and six output qualities around its
-    // target: 30 outcomes per module and input quality (fewer where clamping merges).
-    let dur_factor = [0.6, 0.8, 1.0, 1.25, 1.5];
-    let dur_p = [0.1, 0.2, 0.4, 0.2, 0.1];
-    let q_off: [i64; 6] = [-12, -6, -2, 2, 6, 10];
-    let q_p = [0.05, 0.15, 0.3, 0.3, 0.15, 0.05];
-    let levels = (0..3)
-        .map(|l| Level {
+    instance(1).0
+}
+
+/// The instance at unit `u` (resource step `u`, qualities bucketed by `u`, see
+/// [`coarse_mission`]) and the factored form of its modules. The mission's outcome
+/// rows are exactly the product of the factors ([`Factored::expand`]), which is what
+/// its mission file (written factored) loads as.
+pub fn instance(u: u64) -> (Mission, Forms) {
+    let fine = fine_forms();
+    let forms = if u == 1 {
+        fine
+    } else {
+        fine.iter()
+            .map(|level| level.iter().map(|f| coarse_form(f, u)).collect())
+            .collect()
+    };
+    let (nq, map) = coarse_quality(u);
+    let members = |qc: usize| -> Vec<usize> { (0..Q).filter(|&q| map(q) == qc).collect() };
+    // Convex reward: high quality is worth disproportionately more. A coarse level's
+    // reward is the mean reward of its bucket.
+    let fine_reward: Vec<f64> = (0..Q)
+        .map(|q| 10.0 * (q as f64 / 100.0).powf(1.5))
+        .collect();
+    let reward = if u == 1 {
+        fine_reward
+    } else {
+        (0..nq)
+            .map(|qc| {
+                let v: Vec<f64> = members(qc).into_iter().map(|q| fine_reward[q]).collect();
+                v.iter().sum::<f64>() / v.len() as f64
+            })
+            .collect()
+    };
+    let levels = forms
+        .iter()
+        .enumerate()
+        .map(|(l, level)| Level {
             name: format!("level{l}"),
-            modules: (1..=5)
-                .map(|j| {
-                    let mean = 380.0 * j as f64 * (1.0 + 0.3 * l as f64);
-                    let gain = 0.12 + 0.15 * j as f64; // fraction of the gap to 100 closed
-                    let mut outcomes = Vec::new();
-                    for q in 0..Q {
-                        let target = q as f64 + (100.0 - q as f64) * gain.min(0.95);
-                        for (dq, pq) in q_off.iter().zip(q_p) {
-                            let q_out = (target.round() as i64 + dq).clamp(0, 100) as usize;
-                            for (f, pd) in dur_factor.iter().zip(dur_p) {
-                                outcomes.push(Outcome {
-                                    from: QualityRange { lo: q, hi: q },
-                                    q: q_out,
-                                    p: pq * pd,
-                                    use_: [(mean * f).round() as u64].into(),
-                                });
-                            }
-                        }
-                    }
-                    Module {
-                        name: format!("m{}-{}", l, j),
-                        outcomes,
-                    }
+            modules: level
+                .iter()
+                .enumerate()
+                .map(|(j, f)| Module {
+                    name: format!("m{}-{}", l, j + 1),
+                    outcomes: f.expand(),
                 })
                 .collect(),
         })
         .collect();
-    Mission {
+    let mission = Mission {
         name: "figure2".into(),
-        quality_levels: Q,
+        quality_levels: nq,
         resources: vec![Resource {
             name: "time".into(),
             unit: "s".into(),
             initial: ALLOCATION,
-            step: 1,
+            step: u,
         }],
         activities: vec![ActivityType {
             name: "task".into(),
-            // convex reward: high quality is worth disproportionately more
-            reward: (0..Q)
-                .map(|q| 10.0 * (q as f64 / 100.0).powf(1.5))
-                .collect(),
+            reward,
             levels,
         }],
         plan: vec![PlanEntry {
             activity: 0,
             weight: 1.0,
         }],
+    };
+    (mission, forms)
+}
+
+/// The fine modules: from input quality `q`, module `j` of level `l` closes a share of
+/// the gap to quality 100 (six output qualities around that target) and takes one of
+/// five durations around its mean, independently: 30 outcomes per input quality (fewer
+/// distinct ones where clamping at 100 merges qualities).
+fn fine_forms() -> Forms {
+    (0..3)
+        .map(|l| {
+            (1..=5)
+                .map(|j| {
+                    let mean = 380.0 * j as f64 * (1.0 + 0.3 * l as f64);
+                    let gain = 0.12 + 0.15 * j as f64; // fraction of the gap to 100 closed
+                    let per_q: Vec<Vec<(usize, usize, f64)>> = (0..Q)
+                        .map(|q| {
+                            let target = q as f64 + (100.0 - q as f64) * gain.min(0.95);
+                            Q_OFF
+                                .iter()
+                                .zip(Q_P)
+                                .enumerate()
+                                .map(|(i, (dq, pq))| {
+                                    let q_out = (target.round() as i64 + dq).clamp(0, 100) as usize;
+                                    (i, q_out, pq)
+                                })
+                                .collect()
+                        })
+                        .collect();
+                    Factored {
+                        quality: merge_runs(&per_q),
+                        consumption: DUR_FACTOR
+                            .iter()
+                            .zip(DUR_P)
+                            .map(|(f, pd)| ConsumptionRow {
+                                from: QualityRange { lo: 0, hi: Q - 1 },
+                                p: pd,
+                                use_: [(mean * f).round() as u64].into(),
+                            })
+                            .collect(),
+                    }
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// A coarse module at unit `u`: a coarse input quality's output-quality distribution
+/// averages those of its bucket's fine input qualities (output qualities mapped to
+/// their coarse level); the durations are the fine ones (the resource's step coarsens
+/// them).
+fn coarse_form(fine: &Factored, u: u64) -> Factored {
+    let (nq, map) = coarse_quality(u);
+    let per_q: Vec<Vec<(usize, usize, f64)>> = (0..nq)
+        .map(|qc| {
+            let bucket: Vec<usize> = (0..Q).filter(|&q| map(q) == qc).collect();
+            let mut agg: BTreeMap<usize, f64> = BTreeMap::new();
+            for &q in &bucket {
+                for r in fine.quality.iter().filter(|r| r.from.contains(q)) {
+                    *agg.entry(map(r.q)).or_default() += r.p / bucket.len() as f64;
+                }
+            }
+            agg.into_iter().map(|(q, p)| (q, q, p)).collect()
+        })
+        .collect();
+    let all = QualityRange { lo: 0, hi: nq - 1 };
+    Factored {
+        quality: merge_runs(&per_q),
+        consumption: fine
+            .consumption
+            .iter()
+            .map(|c| ConsumptionRow { from: all, ..*c })
+            .collect(),
     }
+}
+
+/// Quality rows from each input quality's `(key, q, p)` entries (keys distinct and
+/// ascending within an input quality): one row per run of consecutive input qualities
+/// with the same entry for a key, rows ordered by key then run. Every input quality
+/// then meets its entries in key order, so the product rows that apply to it come in
+/// the order of writing them out one input quality at a time.
+fn merge_runs(per_q: &[Vec<(usize, usize, f64)>]) -> Vec<QualityRow> {
+    let mut runs: Vec<(usize, QualityRow)> = Vec::new();
+    for (q, entries) in per_q.iter().enumerate() {
+        for &(key, q_out, p) in entries {
+            // The open run of this key, if it ends at the previous input quality with
+            // the same entry.
+            let open = runs
+                .iter_mut()
+                .rev()
+                .find(|(k, _)| *k == key)
+                .filter(|(_, r)| {
+                    r.from.hi + 1 == q && r.q == q_out && r.p.to_bits() == p.to_bits()
+                });
+            match open {
+                Some((_, r)) => r.from.hi = q,
+                None => runs.push((
+                    key,
+                    QualityRow {
+                        from: QualityRange { lo: q, hi: q },
+                        q: q_out,
+                        p,
+                    },
+                )),
+            }
+        }
+    }
+    // Stable: runs of a key stay in input-quality order.
+    runs.sort_by_key(|(k, _)| *k);
+    runs.into_iter().map(|(_, r)| r).collect()
 }
 
 /// Quality levels at unit `u` and the map of a fine quality to its coarse level.
@@ -93,55 +222,13 @@ pub fn coarse_quality(u: u64) -> (usize, impl Fn(usize) -> usize) {
     (levels, move |q: usize| (q / u as usize).min(levels - 1))
 }
 
-/// The mission at unit `u`: resource step `u`, qualities bucketed by `u`. A coarse
-/// input quality's rows average the rows of its bucket's fine input qualities, and its
-/// reward is the bucket's mean reward.
+/// The mission at unit `u`: resource step `u`, qualities bucketed by `u` (the
+/// modules of [`instance`]); `fine` is the unit-1 instance, returned for `u = 1`.
 pub fn coarse_mission(fine: &Mission, u: u64) -> Mission {
     if u == 1 {
         return fine.clone();
     }
-    let (nq, map) = coarse_quality(u);
-    let fine_q = fine.quality_levels;
-    let members = |qc: usize| -> Vec<usize> { (0..fine_q).filter(|&q| map(q) == qc).collect() };
-    let mut m = fine.clone();
-    m.quality_levels = nq;
-    for r in &mut m.resources {
-        r.step *= u;
-    }
-    for (act, fine_act) in m.activities.iter_mut().zip(&fine.activities) {
-        act.reward = (0..nq)
-            .map(|qc| {
-                let v: Vec<f64> = members(qc)
-                    .into_iter()
-                    .map(|q| fine_act.reward[q])
-                    .collect();
-                v.iter().sum::<f64>() / v.len() as f64
-            })
-            .collect();
-        for (level, fine_level) in act.levels.iter_mut().zip(&fine_act.levels) {
-            for (module, fine_module) in level.modules.iter_mut().zip(&fine_level.modules) {
-                let mut rows = Vec::new();
-                for qc in 0..nq {
-                    let bucket: Vec<usize> = members(qc);
-                    let mut agg: BTreeMap<(usize, Use), f64> = BTreeMap::new();
-                    for &q in &bucket {
-                        for o in fine_module.outcomes_from(q) {
-                            *agg.entry((map(o.q), o.use_)).or_default() +=
-                                o.p / bucket.len() as f64;
-                        }
-                    }
-                    rows.extend(agg.into_iter().map(|((q, use_), p)| Outcome {
-                        from: QualityRange { lo: qc, hi: qc },
-                        q,
-                        p,
-                        use_,
-                    }));
-                }
-                module.outcomes = rows;
-            }
-        }
-    }
-    m
+    instance(u).0
 }
 
 /// The coarse policy as a fine table: fine state `(l, q, r)` takes the coarse decision

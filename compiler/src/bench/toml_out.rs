@@ -3,6 +3,7 @@
 
 use std::fmt::Write;
 
+use rover_model::mission::{Factored, QualityRange};
 use rover_model::Mission;
 
 fn s(x: &str) -> String {
@@ -14,7 +15,19 @@ fn f(x: f64) -> String {
     format!("{x:?}")
 }
 
+/// `m` with every module's outcome rows written out.
 pub fn mission_toml(m: &Mission) -> String {
+    mission_toml_with(m, |_, _, _| None)
+}
+
+/// `m` with module `j` (0-based, skip not counted) of level `l` of activity `a` written
+/// in the factored form `factored(a, l, j)` where that gives one; it must be the
+/// module's descriptor (its product is the module's outcome rows), which the loader
+/// reads back as exactly `m` (`bench/tests` and `compiler/tests/bench_mission_files.rs`).
+pub fn mission_toml_with<'f>(
+    m: &Mission,
+    factored: impl Fn(usize, usize, usize) -> Option<&'f Factored>,
+) -> String {
     let mut out = String::new();
     let _ = writeln!(
         out,
@@ -32,7 +45,7 @@ pub fn mission_toml(m: &Mission) -> String {
             r.step
         );
     }
-    for a in &m.activities {
+    for (ai, a) in m.activities.iter().enumerate() {
         let reward: Vec<String> = a.reward.iter().map(|x| f(*x)).collect();
         let _ = writeln!(
             out,
@@ -40,9 +53,13 @@ pub fn mission_toml(m: &Mission) -> String {
             s(&a.name),
             reward.join(", ")
         );
-        for l in &a.levels {
+        for (li, l) in a.levels.iter().enumerate() {
             let _ = writeln!(out, "[[activity.level]]\nname = {}\n", s(&l.name));
-            for md in &l.modules {
+            for (j, md) in l.modules.iter().enumerate() {
+                if let Some(form) = factored(ai, li, j) {
+                    write_factored(&mut out, &md.name, form, m.quality_levels);
+                    continue;
+                }
                 let _ = writeln!(
                     out,
                     "[[activity.level.module]]\nname = {}\noutcomes = [",
@@ -73,4 +90,45 @@ pub fn mission_toml(m: &Mission) -> String {
         );
     }
     out
+}
+
+/// ` from = ..,` for a row applying to `r` (nothing when it applies to every input
+/// quality, one index when to one).
+fn from(r: QualityRange, quality_levels: usize) -> String {
+    if r.lo == 0 && r.hi + 1 >= quality_levels {
+        String::new()
+    } else if r.lo == r.hi {
+        format!(" from = {},", r.lo)
+    } else {
+        format!(" from = [{}, {}],", r.lo, r.hi)
+    }
+}
+
+fn write_factored(out: &mut String, name: &str, form: &Factored, quality_levels: usize) {
+    let _ = writeln!(
+        out,
+        "[[activity.level.module]]\nname = {}\nquality = [",
+        s(name)
+    );
+    for r in &form.quality {
+        let _ = writeln!(
+            out,
+            "  {{{} q = {}, p = {} }},",
+            from(r.from, quality_levels),
+            r.q,
+            f(r.p)
+        );
+    }
+    let _ = writeln!(out, "]\nconsumption = [");
+    for r in &form.consumption {
+        let uses: Vec<String> = r.use_.iter().map(|u| u.to_string()).collect();
+        let _ = writeln!(
+            out,
+            "  {{{} p = {}, use = [{}] }},",
+            from(r.from, quality_levels),
+            f(r.p),
+            uses.join(", ")
+        );
+    }
+    let _ = writeln!(out, "]\n");
 }

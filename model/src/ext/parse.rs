@@ -66,7 +66,7 @@ pub(crate) fn read(doc: &ImDocument<String>, rd: &mut Reader<'_>, mission: &Miss
             let modules = rd.tables(lvl, &entry, "module", false).unwrap_or_default();
             for (j, (&m, module)) in modules.iter().zip(&level.modules).enumerate() {
                 let mentry = join(&entry, &entry_name("module", Some(&module.name), j));
-                let rows = rd.tables(m, &mentry, "outcomes", true).unwrap_or_default();
+                let rows = rd.tables(m, &mentry, "outcomes", false).unwrap_or_default();
                 for (k, &row) in rows.iter().enumerate() {
                     let rentry = join(&mentry, &format!("outcome row {}", k + 1));
                     if let Some(renew) = read_renew(rd, row, &rentry, &ext.renewable, mission) {

@@ -5,7 +5,7 @@ use std::path::Path;
 use super::error::MissionError;
 use super::parse::{document, parse_doc};
 use super::reader::Reader;
-use super::source::Source;
+use super::source::read_text;
 use super::Mission;
 use crate::ext::{parse::read, Extensions};
 
@@ -14,32 +14,11 @@ use crate::ext::{parse::read, Extensions};
 /// gives.
 pub fn load_extended(path: &Path) -> Result<(Mission, Extensions), MissionError> {
     let origin = path.display().to_string();
-    let source = Source::open(path, &origin)?;
-    // As `parse_extended_str`, with the fast path on the file's bytes (mapped).
-    if let Some(m) = super::fast::parse_bytes(source.bytes(), &origin) {
-        let ext = Extensions::none(&m);
-        return Ok((m, ext));
-    }
-    parse_extended_str_full(&source.into_text(&origin)?, &origin)
+    parse_extended_str(&read_text(path, &origin)?, &origin)
 }
 
 /// [`load_extended`] on text; `origin` names it in errors.
 pub fn parse_extended_str(text: &str, origin: &str) -> Result<(Mission, Extensions), MissionError> {
-    // The fast path accepts only base files (it gives up on any extension key), whose
-    // extensions are the neutral ones.
-    if let Some(m) = super::fast::parse(text, origin) {
-        let ext = Extensions::none(&m);
-        return Ok((m, ext));
-    }
-    parse_extended_str_full(text, origin)
-}
-
-/// [`parse_extended_str`] without the fast path (the reference it is tested against).
-#[doc(hidden)]
-pub fn parse_extended_str_full(
-    text: &str,
-    origin: &str,
-) -> Result<(Mission, Extensions), MissionError> {
     let doc = document(text, origin)?;
     let mut rd = Reader::new(origin, text);
     rd.extended = true;

@@ -135,7 +135,7 @@ impl Mission {
 
 mod error;
 mod extended;
-mod fast;
+pub mod factored;
 mod hash;
 pub(crate) mod parse;
 mod plan;
@@ -145,26 +145,11 @@ mod usage;
 pub mod validate;
 
 pub use error::{MissionError, Problem};
-pub use extended::{load_extended, parse_extended_str, parse_extended_str_full};
-/// Mission texts at least this long are parsed on every core (rayon).
-pub use fast::PARALLEL_BYTES as PARALLEL_PARSE_BYTES;
-pub use parse::{load, parse_str, parse_str_full};
-pub use usage::{TooManyAmounts, Use};
-
-/// The fast path of the loader alone: `Some` only for a plain file the full loader
-/// accepts as the same mission (for tests and benchmarks; see `fast.rs`).
-#[doc(hidden)]
-pub fn parse_str_fast(text: &str, origin: &str) -> Option<Mission> {
-    fast::parse(text, origin)
-}
-
-/// [`parse_str_fast`] with the text cut into at most `chunks` chunks read in parallel,
-/// whatever its size (big files are cut by default; for tests).
-#[doc(hidden)]
-pub fn parse_str_fast_chunked(text: &str, origin: &str, chunks: usize) -> Option<Mission> {
-    fast::parse_chunked(text, origin, chunks)
-}
+pub use extended::{load_extended, parse_extended_str};
+pub use factored::{ConsumptionRow, Factored, QualityRow};
+pub use parse::{load, parse_str};
 pub use plan::plan_from_str;
+pub use usage::{TooManyAmounts, Use};
 
 /// The mission embedded in the binary (`missions/sol-default.toml`), run by
 /// `cargo run --release` / `rover up` without arguments.

@@ -27,9 +27,10 @@ use std::path::Path;
 use toml_edit::{ImDocument, TableLike, Value};
 
 use super::error::{MissionError, Problem};
+use super::factored::{expand, ConsumptionRow, QualityRow};
 use super::plan::parse_plan_entries;
 use super::reader::{describe, Reader, Tab};
-use super::source::Source;
+use super::source::read_text;
 use super::validate;
 use super::{
     ActivityType, Level, Mission, Module, Outcome, QualityRange, Resource, Use,
@@ -40,8 +41,10 @@ const ROOT_KEYS: &[&str] = &["name", "quality_levels", "resource", "activity", "
 const RESOURCE_KEYS: &[&str] = &["name", "unit", "initial", "step"];
 const ACTIVITY_KEYS: &[&str] = &["name", "reward", "level"];
 const LEVEL_KEYS: &[&str] = &["name", "module"];
-const MODULE_KEYS: &[&str] = &["name", "outcomes"];
+const MODULE_KEYS: &[&str] = &["name", "outcomes", "quality", "consumption"];
 const OUTCOME_KEYS: &[&str] = &["from", "q", "p", "use"];
+const QUALITY_KEYS: &[&str] = &["from", "q", "p"];
+const CONSUMPTION_KEYS: &[&str] = &["from", "p", "use"];
 // Extension keys (crate::ext), with the extension each belongs to: accepted by
 // `load_extended` only; the base loader refuses them so nothing ignores them silently.
 const RESOURCE_EXT_KEYS: &[(&str, &str)] = &[("capacity", "renewable resources")];
@@ -104,29 +107,12 @@ pub(crate) fn document(text: &str, origin: &str) -> Result<ImDocument<String>, M
 /// Read, parse and validate a mission file (extension keys are refused).
 pub fn load(path: &Path) -> Result<Mission, MissionError> {
     let origin = path.display().to_string();
-    let source = Source::open(path, &origin)?;
-    // As `parse_str`, with the fast path on the file's bytes (mapped, not copied).
-    if let Some(m) = super::fast::parse_bytes(source.bytes(), &origin) {
-        return Ok(m);
-    }
-    parse_str_full(&source.into_text(&origin)?, &origin)
+    parse_str(&read_text(path, &origin)?, &origin)
 }
 
 /// Parse and validate mission text; `origin` names it in errors (usually the path).
 /// Extension keys are refused (see [`crate::ext`]).
 pub fn parse_str(text: &str, origin: &str) -> Result<Mission, MissionError> {
-    // Plain valid files (the big generated ones) take the fast path; anything else,
-    // and every error report, the full loader below.
-    if let Some(m) = super::fast::parse(text, origin) {
-        return Ok(m);
-    }
-    parse_str_full(text, origin)
-}
-
-/// [`parse_str`] without the fast path: `toml_edit` and the walker alone (the
-/// reference the fast path is tested against).
-#[doc(hidden)]
-pub fn parse_str_full(text: &str, origin: &str) -> Result<Mission, MissionError> {
     let doc = document(text, origin)?;
     let mut rd = Reader::new(origin, text);
     let mission = parse_doc(&doc, &mut rd, origin);
@@ -448,7 +434,7 @@ fn parse_modules(
             None => Some(format!("module {}", i + 1)),
             Some(_) => name_of(rd, tab, &entry, false),
         };
-        let outcomes = parse_outcomes(rd, tab, &entry, quality_levels, n_resources);
+        let outcomes = parse_descriptor(rd, tab, &entry, quality_levels, n_resources);
         if let Some(n) = &name {
             named.push((n.clone(), tab));
         }
@@ -461,22 +447,206 @@ fn parse_modules(
     out
 }
 
-fn parse_outcomes(
+/// A module's descriptor: its `outcomes` rows, or the product of its factored
+/// `quality` and `consumption` lists (see `factored.rs`). Every list present is
+/// checked, so a module that mixes the two forms also gets its rows' problems.
+fn parse_descriptor(
     rd: &mut Reader<'_>,
     module: Tab<'_>,
     parent: &str,
     quality_levels: Option<usize>,
     n_resources: Option<usize>,
 ) -> Vec<Outcome> {
-    let Some(rows) = rd.tables(module, parent, "outcomes", true) else {
-        return Vec::new();
-    };
-    if rows.is_empty() {
-        let span = rd.span_of(module, "outcomes");
+    let has = |key: &str| module.table.contains_key(key);
+    let (outcomes, quality, consumption) = (has("outcomes"), has("quality"), has("consumption"));
+    if !quality && !consumption {
+        if !outcomes {
+            rd.report(
+                &module.span(),
+                parent,
+                "missing the module's descriptor: give `outcomes` rows { q, p, use }, or the factored \
+                 `quality` rows { q, p } and `consumption` rows { p, use }",
+            );
+            return Vec::new();
+        }
+        return parse_rows(
+            rd,
+            module,
+            parent,
+            &OUTCOME_ROWS,
+            quality_levels,
+            n_resources,
+        )
+        .into_iter()
+        .map(|r| Outcome {
+            from: r.from,
+            q: r.q,
+            p: r.p,
+            use_: r.use_,
+        })
+        .collect();
+    }
+    let before = rd.problems.len();
+    if outcomes {
+        parse_rows(
+            rd,
+            module,
+            parent,
+            &OUTCOME_ROWS,
+            quality_levels,
+            n_resources,
+        );
+        let key = if quality { "quality" } else { "consumption" };
+        let span = rd.span_of(module, key);
         rd.report(
             &span,
             parent,
-            "`outcomes` is empty: a module needs outcome rows { q, p, use } (with `from` where they depend on the input quality)",
+            format!(
+                "`outcomes` and `{key}` in one module: a module gives either `outcomes` or the factored \
+                 `quality` and `consumption` lists, never a mix of the two forms"
+            ),
+        );
+    } else if quality != consumption {
+        let (given, missing) = if quality {
+            ("quality", "consumption")
+        } else {
+            ("consumption", "quality")
+        };
+        let span = rd.span_of(module, given);
+        rd.report(
+            &span,
+            parent,
+            format!(
+                "`{given}` without `{missing}`: the factored form needs both lists, the distribution of \
+                 the output quality (`quality` rows {{ q, p }}) and that of the consumption \
+                 (`consumption` rows {{ p, use }})"
+            ),
+        );
+    }
+    let quality = quality.then(|| {
+        parse_rows(
+            rd,
+            module,
+            parent,
+            &QUALITY_ROWS,
+            quality_levels,
+            n_resources,
+        )
+        .into_iter()
+        .map(|r| QualityRow {
+            from: r.from,
+            q: r.q,
+            p: r.p,
+        })
+        .collect::<Vec<_>>()
+    });
+    let consumption = consumption.then(|| {
+        parse_rows(
+            rd,
+            module,
+            parent,
+            &CONSUMPTION_ROWS,
+            quality_levels,
+            n_resources,
+        )
+        .into_iter()
+        .map(|r| ConsumptionRow {
+            from: r.from,
+            p: r.p,
+            use_: r.use_,
+        })
+        .collect::<Vec<_>>()
+    });
+    match (quality, consumption) {
+        (Some(quality), Some(consumption)) if rd.problems.len() == before => {
+            expand(&quality, &consumption)
+        }
+        _ => Vec::new(),
+    }
+}
+
+/// One of the three row lists a module descriptor is written with.
+struct RowList {
+    /// The module key holding the list.
+    key: &'static str,
+    /// A row in messages: `outcome row 2`, `quality row 1`, ...
+    row: &'static str,
+    keys: &'static [&'static str],
+    ext: &'static [(&'static str, &'static str)],
+    /// Rows have an output quality `q`.
+    has_q: bool,
+    /// Rows have a consumption `use`.
+    has_use: bool,
+    /// Where the probability sums are reported: the module header (`outcomes`, as it
+    /// always was) or the list's own line.
+    sums_at_list: bool,
+}
+
+const OUTCOME_ROWS: RowList = RowList {
+    key: "outcomes",
+    row: "outcome",
+    keys: OUTCOME_KEYS,
+    ext: OUTCOME_EXT_KEYS,
+    has_q: true,
+    has_use: true,
+    sums_at_list: false,
+};
+const QUALITY_ROWS: RowList = RowList {
+    key: "quality",
+    row: "quality",
+    keys: QUALITY_KEYS,
+    ext: &[],
+    has_q: true,
+    has_use: false,
+    sums_at_list: true,
+};
+const CONSUMPTION_ROWS: RowList = RowList {
+    key: "consumption",
+    row: "consumption",
+    keys: CONSUMPTION_KEYS,
+    ext: &[],
+    has_q: false,
+    has_use: true,
+    sums_at_list: true,
+};
+
+/// A well-formed row of any [`RowList`]; `q` is 0 and `use_` empty where the list has
+/// none.
+struct Row {
+    from: QualityRange,
+    q: usize,
+    p: f64,
+    use_: Use,
+}
+
+/// The rows of `list` in `module` that have no problem (the problems are reported),
+/// and the probability sums per input quality when every row's `from` and `p` are
+/// well formed.
+fn parse_rows(
+    rd: &mut Reader<'_>,
+    module: Tab<'_>,
+    parent: &str,
+    list: &RowList,
+    quality_levels: Option<usize>,
+    n_resources: Option<usize>,
+) -> Vec<Row> {
+    let Some(rows) = rd.tables(module, parent, list.key, true) else {
+        return Vec::new();
+    };
+    if rows.is_empty() {
+        let span = rd.span_of(module, list.key);
+        let shape = match (list.has_q, list.has_use) {
+            (true, true) => "outcome rows { q, p, use }",
+            (true, false) => "quality rows { q, p }",
+            _ => "consumption rows { p, use }",
+        };
+        rd.report(
+            &span,
+            parent,
+            format!(
+                "`{}` is empty: a module needs {shape} (with `from` where they depend on the input quality)",
+                list.key
+            ),
         );
         return Vec::new();
     }
@@ -485,24 +655,27 @@ fn parse_outcomes(
     // `p` is broken (the sums would then be meaningless).
     let mut sum_rows: Option<Vec<(QualityRange, f64)>> = Some(Vec::new());
     for (i, &row) in rows.iter().enumerate() {
-        let entry = join(parent, &format!("outcome row {}", i + 1));
+        let entry = join(parent, &format!("{} row {}", list.row, i + 1));
         let before = rd.problems.len();
-        check_keys(rd, row, &entry, OUTCOME_KEYS, OUTCOME_EXT_KEYS);
+        check_keys(rd, row, &entry, list.keys, list.ext);
         let from = parse_from(rd, row, &entry, quality_levels);
-        let q = rd
-            .uint(row, &entry, "q", true)
-            .and_then(|q| match quality_levels {
-                Some(ql) if q >= ql as u64 => {
-                    let span = rd.span_of(row, "q");
-                    rd.report(
-                        &span,
-                        &entry,
-                        format!("output quality `q` = {q} is out of range 0..={}", ql - 1),
-                    );
-                    None
-                }
-                _ => Some(q as usize),
-            });
+        let q = if list.has_q {
+            rd.uint(row, &entry, "q", true)
+                .and_then(|q| match quality_levels {
+                    Some(ql) if q >= ql as u64 => {
+                        let span = rd.span_of(row, "q");
+                        rd.report(
+                            &span,
+                            &entry,
+                            format!("output quality `q` = {q} is out of range 0..={}", ql - 1),
+                        );
+                        None
+                    }
+                    _ => Some(q as usize),
+                })
+        } else {
+            Some(0)
+        };
         let p = rd.number(row, &entry, "p", true).and_then(|p| {
             if (0.0..=1.0).contains(&p) {
                 Some(p)
@@ -516,7 +689,11 @@ fn parse_outcomes(
                 None
             }
         });
-        let use_ = parse_use(rd, row, &entry, n_resources);
+        let use_ = if list.has_use {
+            parse_use(rd, row, &entry, n_resources)
+        } else {
+            Some(Use::default())
+        };
         match (from, p) {
             (Some(from), Some(p)) => {
                 if let Some(s) = sum_rows.as_mut() {
@@ -528,13 +705,18 @@ fn parse_outcomes(
         if let (Some(from), Some(q), Some(p), Some(use_), true) =
             (from, q, p, use_, rd.problems.len() == before)
         {
-            out.push(Outcome { from, q, p, use_ });
+            out.push(Row { from, q, p, use_ });
         }
     }
     if let (Some(rows), Some(ql)) = (sum_rows, quality_levels) {
-        for problem in validate::coverage(rows.iter().copied(), ql) {
+        let span = if list.sums_at_list {
+            rd.span_of(module, list.key)
+        } else {
+            module.span()
+        };
+        for problem in validate::coverage_of(rows.iter().copied(), ql, list.row) {
             let entry = join(parent, &problem.entry());
-            rd.report(&module.span(), &entry, problem.message);
+            rd.report(&span, &entry, problem.message);
         }
     }
     out

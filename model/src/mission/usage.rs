@@ -35,25 +35,6 @@ impl Use {
         Some(u)
     }
 
-    /// The first `n` of `amounts`, or `None` if `n` is more than [`MAX_RESOURCES`].
-    /// For the loader's row scanner: a whole array moved in, no variable-length copy
-    /// (whose byte-wise stores the next wide load would wait for).
-    #[inline]
-    pub(crate) fn from_array(mut amounts: [u64; MAX_RESOURCES], n: usize) -> Option<Use> {
-        if n > MAX_RESOURCES {
-            return None;
-        }
-        for (k, x) in amounts.iter_mut().enumerate() {
-            if k >= n {
-                *x = 0;
-            }
-        }
-        Some(Use {
-            len: n as u8,
-            amounts,
-        })
-    }
-
     /// `n` zero amounts, or `None` if `n` is more than [`MAX_RESOURCES`].
     #[inline]
     pub fn zeros(n: usize) -> Option<Use> {

@@ -33,50 +33,47 @@ pub fn coverage(
     rows: impl IntoIterator<Item = (QualityRange, f64)>,
     quality_levels: usize,
 ) -> Vec<CoverageProblem> {
+    coverage_of(rows, quality_levels, "outcome")
+}
+
+/// [`coverage`] of one of a module's row lists, `row` naming its rows in the messages
+/// (`outcome`, or `quality` and `consumption` for the factored form: each list's
+/// applicable rows sum to 1 on its own).
+pub fn coverage_of(
+    rows: impl IntoIterator<Item = (QualityRange, f64)>,
+    quality_levels: usize,
+    row: &str,
+) -> Vec<CoverageProblem> {
     let mut sums = Sums::new(quality_levels);
     for (from, p) in rows {
         sums.add(from, p);
     }
-    sums.problems()
+    problems(&sums.per_q, row)
 }
 
-/// The per-input-quality sums behind [`coverage`], one row at a time, so that a loader
-/// can add each row while it is still in cache (issue 3: the fast loader's second
-/// pass over a big module's rows cost a tenth of its time).
-pub struct Sums {
+/// The per-input-quality sums behind [`coverage`].
+struct Sums {
     /// (number of applicable rows, sum of their `p`) per input quality.
     per_q: Vec<(usize, f64)>,
 }
 
 impl Sums {
-    pub fn new(quality_levels: usize) -> Sums {
+    fn new(quality_levels: usize) -> Sums {
         Sums {
             per_q: vec![(0, 0.0); quality_levels],
         }
     }
 
     /// Add a row to the qualities it covers. Rows added in row order give every sum
-    /// the same sequence of f64 additions as filtering the rows per quality
-    /// (bit-identical), at the cost of the rows' range lengths rather than rows x
-    /// quality levels (a Figure-2 module has 3,000 single-quality rows over 101 levels).
-    #[inline]
-    pub fn add(&mut self, from: QualityRange, p: f64) {
+    /// the same sequence of f64 additions as filtering the rows per quality, at the
+    /// cost of the rows' range lengths rather than rows x quality levels.
+    fn add(&mut self, from: QualityRange, p: f64) {
         let hi = from.hi.min(self.per_q.len().saturating_sub(1));
         // `lo..=hi` is empty (or not a range: `None`) when `lo > hi`.
         for slot in self.per_q.get_mut(from.lo..=hi).unwrap_or_default() {
             slot.0 += 1;
             slot.1 += p;
         }
-    }
-
-    /// Whether [`Sums::problems`] is empty, without building it.
-    pub fn is_valid(&self) -> bool {
-        !self.per_q.iter().any(bad_sum)
-    }
-
-    /// The problems [`coverage`] reports for the rows added.
-    pub fn problems(&self) -> Vec<CoverageProblem> {
-        problems(&self.per_q)
     }
 }
 
@@ -85,7 +82,7 @@ fn bad_sum(&(n, s): &(usize, f64)) -> bool {
     n == 0 || (s - 1.0).abs() > PROBABILITY_TOLERANCE
 }
 
-fn problems(per_q: &[(usize, f64)]) -> Vec<CoverageProblem> {
+fn problems(per_q: &[(usize, f64)], row: &str) -> Vec<CoverageProblem> {
     let mut out: Vec<CoverageProblem> = Vec::new();
     let mut q = 0;
     while q < per_q.len() {
@@ -104,12 +101,13 @@ fn problems(per_q: &[(usize, f64)]) -> Vec<CoverageProblem> {
             }
         }
         let message = if n == 0 {
-            "no outcome row applies (every input quality needs rows whose `from` covers it; \
-             add rows or widen a `from` range)"
-                .to_string()
+            format!(
+                "no {row} row applies (every input quality needs rows whose `from` covers it; \
+                 add rows or widen a `from` range)"
+            )
         } else {
             format!(
-                "the probabilities `p` of the {n} applicable outcome row(s) sum to {s}, not 1 \
+                "the probabilities `p` of the {n} applicable {row} row(s) sum to {s}, not 1 \
                  (tolerance {PROBABILITY_TOLERANCE:e})"
             )
         };
