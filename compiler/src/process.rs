@@ -1,4 +1,4 @@
-//! The compiler process (DESIGN section 5): follows the executive's progress,
+//! The compiler process: follows the executive's progress,
 //! re-estimates the OC after each activity and each plan change, and when the region
 //! changes publishes the library for the new region into shared memory (history 1, so
 //! a late or restarted controller receives it too). In `--policy exact` mode it
@@ -18,10 +18,10 @@ pub use policy::Policy;
 
 use std::path::PathBuf;
 
-use rover_model::transport::RoleArgs;
+use rover_model::transport::{push_flag, push_path, RoleArgs, RoleCommandLine};
 
 /// Command line of the `compiler` role (spawned by `rover up`).
-#[derive(clap::Args, Debug, Clone)]
+#[derive(clap::Args, Debug, Clone, PartialEq)]
 pub struct Args {
     #[command(flatten)]
     pub role: RoleArgs,
@@ -37,6 +37,16 @@ pub struct Args {
     /// directory and publishes the pairs' policies (`process/order.rs`).
     #[arg(long)]
     pub partial_order: Option<PathBuf>,
+}
+
+impl RoleCommandLine for Args {
+    fn to_args(&self) -> Vec<String> {
+        let mut v = self.role.to_args();
+        push_flag(&mut v, "--policy", &self.policy);
+        push_path(&mut v, "--store", &self.store);
+        push_path(&mut v, "--partial-order", &self.partial_order);
+        v
+    }
 }
 
 /// Entry point of the role.

@@ -1,4 +1,4 @@
-//! The controller process (DESIGN section 5): answers decision requests from the
+//! The controller process: answers decision requests from the
 //! policy library in force, read in place from the compiler's shared-memory sample.
 //! It never computes a policy. Between two decisions it switches to a newer library
 //! (higher epoch) once that library has been validated; a torn, foreign or older
@@ -13,16 +13,24 @@ pub use serve::LibraryInForce;
 use std::path::PathBuf;
 
 use anyhow::Context;
-use rover_model::transport::RoleArgs;
+use rover_model::transport::{push_path, RoleArgs, RoleCommandLine};
 
 /// Command line of the `controller` role (spawned by `rover up`).
-#[derive(clap::Args, Debug, Clone)]
+#[derive(clap::Args, Debug, Clone, PartialEq)]
 pub struct Args {
     #[command(flatten)]
     pub role: RoleArgs,
     /// Serve this library file until the compiler publishes one (benchmarks, tests).
     #[arg(long)]
     pub library: Option<PathBuf>,
+}
+
+impl RoleCommandLine for Args {
+    fn to_args(&self) -> Vec<String> {
+        let mut v = self.role.to_args();
+        push_path(&mut v, "--library", &self.library);
+        v
+    }
 }
 
 /// Entry point of the role.

@@ -1,4 +1,4 @@
-//! The executive process (DESIGN section 5): walks the plan, asks the controller for
+//! The executive process: walks the plan, asks the controller for
 //! each module (never waiting past a deadline), commands the sim, applies outcomes,
 //! tracks the resources actually left (never negative), journals every step and
 //! publishes progress; takes plan updates between activities. A restarted executive
@@ -14,10 +14,10 @@ pub mod repair;
 mod run;
 pub mod state;
 
-use rover_model::transport::RoleArgs;
+use rover_model::transport::{push_flag, push_path, RoleArgs, RoleCommandLine};
 
 /// Command line of the `executive` role (spawned by `rover up`).
-#[derive(clap::Args, Debug, Clone)]
+#[derive(clap::Args, Debug, Clone, PartialEq)]
 pub struct Args {
     #[command(flatten)]
     pub role: RoleArgs,
@@ -51,6 +51,23 @@ pub struct Args {
     /// comparison).
     #[arg(long, value_enum, default_value_t = repair::RepairRule::Curves)]
     pub repair_rule: repair::RepairRule,
+}
+
+impl RoleCommandLine for Args {
+    fn to_args(&self) -> Vec<String> {
+        let mut v = self.role.to_args();
+        push_flag(&mut v, "--runs", self.runs);
+        push_flag(&mut v, "--deadline-us", self.deadline_us);
+        push_flag(&mut v, "--resend-ms", self.resend_ms);
+        push_flag(&mut v, "--plan-sync-ms", self.plan_sync_ms);
+        push_flag(&mut v, "--region-sync-ms", self.region_sync_ms);
+        push_flag(&mut v, "--startup-ms", self.startup_ms);
+        push_path(&mut v, "--order-table", &self.order_table);
+        let rule = clap::ValueEnum::to_possible_value(&self.repair_rule)
+            .expect("no repair rule is hidden");
+        push_flag(&mut v, "--repair-rule", rule.get_name());
+        v
+    }
 }
 
 /// Journal file in the run directory.

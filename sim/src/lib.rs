@@ -1,4 +1,4 @@
-//! The sim process (DESIGN section 5): the rover hardware (clock, battery, storage)
+//! The sim process: the rover hardware (clock, battery, storage)
 //! and the truth model. It executes each command id at most once: the outcome of
 //! every executed command is journaled, and a repeat (the executive re-sending a
 //! command in flight) is answered with the recorded outcome, also after a restart.
@@ -15,10 +15,10 @@ pub mod truth;
 
 use std::path::PathBuf;
 
-use rover_model::transport::RoleArgs;
+use rover_model::transport::{push_flag, push_path, RoleArgs, RoleCommandLine};
 
 /// Command line of the `sim` role (spawned by `rover up`).
-#[derive(clap::Args, Debug, Clone)]
+#[derive(clap::Args, Debug, Clone, PartialEq)]
 pub struct Args {
     #[command(flatten)]
     pub role: RoleArgs,
@@ -31,6 +31,17 @@ pub struct Args {
     /// Scenario file perturbing the truth model (see `scenario`).
     #[arg(long)]
     pub scenario: Option<PathBuf>,
+}
+
+impl RoleCommandLine for Args {
+    fn to_args(&self) -> Vec<String> {
+        let mut v = self.role.to_args();
+        push_flag(&mut v, "--seed", self.seed);
+        // `f64`'s `Display` is the shortest text that parses back to the same value.
+        push_flag(&mut v, "--speed", self.speed);
+        push_path(&mut v, "--scenario", &self.scenario);
+        v
+    }
 }
 
 /// Entry point of the role.

@@ -27,6 +27,6 @@ pub use library::{LibraryPublisher, LibrarySample, LibrarySubscriber};
 pub use names::{Namespace, Role};
 pub use node::{create_node, IpcNode};
 pub use pubsub::{Receiver, Sender, Topic};
-pub use role::{RoleArgs, StopFlag};
+pub use role::{push_flag, push_path, RoleArgs, RoleCommandLine, StopFlag};
 pub use service::IpcService;
 pub use wait::{set_process_wait_mode, WaitMode, WaitSession, Waiter, Waker, DEFAULT_SPIN};

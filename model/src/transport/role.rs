@@ -9,7 +9,7 @@ use super::{Namespace, TransportError, WaitMode};
 use crate::mission::{Mission, MissionError};
 
 /// Options common to `rover executive|controller|sim|compiler`.
-#[derive(clap::Args, Debug, Clone)]
+#[derive(clap::Args, Debug, Clone, PartialEq)]
 pub struct RoleArgs {
     /// Mission file; the embedded default mission when absent.
     #[arg(long)]
@@ -38,8 +38,8 @@ impl RoleArgs {
     }
 
     /// Load the mission (file or embedded default) and its model hash.
-    /// An extended file (issue 8) gives its wire mission and hash (`crate::ext_wire`):
-    /// what every message and library is checked against.
+    /// A file using renewals, aborts, retries or a task graph gives its wire mission
+    /// and hash (`crate::ext_wire`): what every message and library is checked against.
     pub fn load_mission(&self) -> Result<(Mission, u64), MissionError> {
         let rm = self.load_role_mission()?;
         Ok((rm.wire, rm.hash))
@@ -49,23 +49,56 @@ impl RoleArgs {
     pub fn load_role_mission(&self) -> Result<crate::ext_wire::RoleMission, MissionError> {
         crate::ext_wire::load(self.mission.as_deref())
     }
+}
 
-    /// The arguments as a command line (for the supervisor).
-    pub fn to_args(&self) -> Vec<String> {
-        let mut v = vec![
-            "--ns".into(),
-            self.ns.clone(),
-            "--run-dir".into(),
-            self.run_dir.display().to_string(),
-            "--wait".into(),
-            self.wait.to_string(),
-            "--spin-us".into(),
-            self.spin_us.to_string(),
-        ];
-        if let Some(m) = &self.mission {
-            v.push("--mission".into());
-            v.push(m.display().to_string());
-        }
+/// A role's command line, both ways: the supervisor renders it ([`to_args`]) and the
+/// role parses it back (clap, the same derive that reads `rover ROLE ...`), so the two
+/// cannot drift apart. Every field is rendered, defaults included, so the command line
+/// in a run's `set.json` says everything the role was given.
+///
+/// [`to_args`]: RoleCommandLine::to_args
+pub trait RoleCommandLine: clap::Args {
+    /// The arguments as a command line (what follows `rover ROLE`).
+    fn to_args(&self) -> Vec<String>;
+
+    /// Parse a command line (what follows `rover ROLE`), as the role does.
+    fn from_args<I, T>(args: I) -> Result<Self, clap::Error>
+    where
+        I: IntoIterator<Item = T>,
+        T: Into<std::ffi::OsString> + Clone,
+    {
+        let cmd = Self::augment_args(clap::Command::new("role").no_binary_name(true));
+        Self::from_arg_matches(&cmd.try_get_matches_from(args)?)
+    }
+
+    /// The arguments a role gets when none are given (clap's defaults).
+    fn defaults() -> Self {
+        Self::from_args(std::iter::empty::<std::ffi::OsString>())
+            .expect("every role argument has a default or is optional")
+    }
+}
+
+/// Render `--flag value`.
+pub fn push_flag(v: &mut Vec<String>, flag: &str, value: impl std::fmt::Display) {
+    v.push(flag.into());
+    v.push(value.to_string());
+}
+
+/// Render `--flag path` when the path is set.
+pub fn push_path(v: &mut Vec<String>, flag: &str, value: &Option<PathBuf>) {
+    if let Some(p) = value {
+        push_flag(v, flag, p.display());
+    }
+}
+
+impl RoleCommandLine for RoleArgs {
+    fn to_args(&self) -> Vec<String> {
+        let mut v = Vec::new();
+        push_path(&mut v, "--mission", &self.mission);
+        push_flag(&mut v, "--ns", &self.ns);
+        push_flag(&mut v, "--run-dir", self.run_dir.display());
+        push_flag(&mut v, "--wait", self.wait);
+        push_flag(&mut v, "--spin-us", self.spin_us);
         v
     }
 }
@@ -86,5 +119,26 @@ impl StopFlag {
 
     pub fn stopped(&self) -> bool {
         self.0.load(Ordering::Relaxed)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn role_args_round_trip() {
+        let defaults = RoleArgs::defaults();
+        assert_eq!(defaults.mission, None);
+        assert_eq!(RoleArgs::from_args(defaults.to_args()).unwrap(), defaults);
+        let given = RoleArgs {
+            mission: Some("dir with space/m.toml".into()),
+            ns: "up-12-34".into(),
+            run_dir: "/tmp/run".into(),
+            wait: WaitMode::Spin,
+            spin_us: 7,
+        };
+        assert_eq!(RoleArgs::from_args(given.to_args()).unwrap(), given);
+        assert!(RoleArgs::from_args(["--wait", "sometimes"]).is_err());
     }
 }

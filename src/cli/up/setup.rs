@@ -1,9 +1,10 @@
 //! Preparing a run: mission, run directory, namespace, role command lines.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use rover_model::mission;
+use rover_model::transport::{RoleArgs, RoleCommandLine};
 use rover_model::Mission;
 
 use super::options::{Resume, RunOptions};
@@ -14,7 +15,8 @@ use crate::supervisor::RoleSpec;
 pub struct Set {
     /// The mission as the file says.
     pub mission: Mission,
-    /// Its extensions and wire mission (issue 8; `wire == mission` for a base file).
+    /// Its renewals, aborts, retries or task graph and its wire mission
+    /// (`wire == mission` for a file that uses none).
     pub rm: rover_model::ext_wire::RoleMission,
     /// The wire hash every message carries.
     pub hash: u64,
@@ -23,21 +25,66 @@ pub struct Set {
     pub roles: Vec<RoleSpec>,
     /// Set when this is `--resume`: what the journal scan found.
     pub resume: Option<Resume>,
-    /// A partially ordered plan (issue 8): how it runs (the roles read the pair plan
-    /// or the fixed order as plan).
+    /// A partially ordered plan: how it runs (the roles read the pair plan or the
+    /// fixed order as plan).
     pub order_fix: Option<super::ext::OrderFix>,
     /// Dynamic order: the original partially ordered text (`PARTIAL_FILE`).
     pub partial: Option<String>,
 }
 
-fn default_run_dir() -> PathBuf {
-    let now = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap_or_default();
-    PathBuf::from("runs").join(format!("{}-{}", now.as_secs(), std::process::id()))
+/// The mission a run executes, once its plan order is settled.
+struct Planned {
+    /// The text the roles read (`RUN_DIR/mission.toml`).
+    text: String,
+    rm: rover_model::ext_wire::RoleMission,
+    order_fix: Option<super::ext::OrderFix>,
+    partial: Option<String>,
+}
+
+/// Where a run's files are.
+struct RunFiles {
+    run_dir: PathBuf,
+    mission: PathBuf,
+    partial: PathBuf,
 }
 
 pub fn prepare(args: &Args, resume: Option<Resume>) -> anyhow::Result<Set> {
+    let (text, origin) = mission_text(args, resume.is_some())?;
+    let planned = plan(args, text, &origin)?;
+    check_options(args)?;
+    let files = run_files(args)?;
+    if resume.is_none() {
+        write_mission(&files, &planned)?;
+    }
+    let ns = namespace();
+    let roles = role_specs(args, &files, &ns, planned.partial.is_some());
+    write_set_json(args, &files, &ns, &roles)?;
+    let m = planned.rm.mission.clone();
+    let hash = planned.rm.hash;
+    if resume.is_none() {
+        // What `--resume` reproduces (paths absolute, as the roles got them).
+        let mut recorded = args.clone();
+        recorded.scenario = args.scenario.as_deref().map(absolute);
+        recorded.store = args.store.as_deref().map(absolute);
+        RunOptions::of(&recorded, &m.name, hash).write(&files.run_dir)?;
+    }
+    Ok(Set {
+        mission: m,
+        rm: planned.rm,
+        hash,
+        run_dir: files.run_dir,
+        ns,
+        roles,
+        resume,
+        order_fix: planned.order_fix,
+        partial: planned.partial,
+    })
+}
+
+/// The mission's text and where it came from (for error lines). A resumed
+/// dynamic-order run's mission.toml is the pair plan; the partial order it came from
+/// is in the run directory, and is what the run is planned from again.
+fn mission_text(args: &Args, resuming: bool) -> anyhow::Result<(String, String)> {
     let (mut text, origin) = match &args.mission {
         Some(p) => (
             std::fs::read_to_string(p)
@@ -49,9 +96,7 @@ pub fn prepare(args: &Args, resume: Option<Resume>) -> anyhow::Result<Set> {
             mission::DEFAULT_MISSION_ORIGIN.to_string(),
         ),
     };
-    // A resumed dynamic-order run: its mission.toml is the pair plan; the partial
-    // order it came from is in the run directory.
-    if resume.is_some() {
+    if resuming {
         if let Some(p) = args
             .run_dir
             .as_ref()
@@ -63,22 +108,35 @@ pub fn prepare(args: &Args, resume: Option<Resume>) -> anyhow::Result<Set> {
             }
         }
     }
-    // A partially ordered plan (issue 8): the pair plan with the order chosen on
-    // board (`--order dynamic`), or one fixed order chosen here.
+    Ok((text, origin))
+}
+
+/// Parse the mission and settle a partially ordered plan: the pair plan with the
+/// order chosen on board (`--order dynamic`), or one fixed order chosen here. Refuses
+/// a policy the mission cannot run under.
+fn plan(args: &Args, text: String, origin: &str) -> anyhow::Result<Planned> {
     let (text, order_fix, partial) =
-        match super::ext::plan_order(&text, &origin, args.order == "dynamic")? {
+        match super::ext::plan_order(&text, origin, args.order == "dynamic")? {
             Some(run) => (run.text, Some(run.fix), run.partial),
             None => (text, None, None),
         };
     if partial.is_some() && args.policy != "exact" {
         return Err(user_error(rover_compiler::process::ORDER_REGIONS_REFUSED));
     }
-    let rm =
-        rover_model::ext_wire::parse(&text, &origin).map_err(|e| user_error(format!("{e}")))?;
-    let m = rm.mission.clone();
+    let rm = rover_model::ext_wire::parse(&text, origin).map_err(|e| user_error(format!("{e}")))?;
     let policy = rover_compiler::process::Policy::parse(&args.policy)
         .map_err(|e| user_error(format!("{e:#}")))?;
     super::ext::check_policy(&rm, policy)?;
+    Ok(Planned {
+        text,
+        rm,
+        order_fix,
+        partial,
+    })
+}
+
+/// The options checked before anything is written.
+fn check_options(args: &Args) -> anyhow::Result<()> {
     if args.runs == 0 {
         return Err(user_error("--runs must be at least 1"));
     }
@@ -92,123 +150,191 @@ pub fn prepare(args: &Args, resume: Option<Resume>) -> anyhow::Result<Set> {
             }
         }
     }
-    let run_dir = args.run_dir.clone().unwrap_or_else(default_run_dir);
-    std::fs::create_dir_all(&run_dir).with_context(|| format!("creating {}", run_dir.display()))?;
-    let run_dir = run_dir.canonicalize().unwrap_or(run_dir);
-    let mission_file = run_dir.join("mission.toml");
-    let partial_file = run_dir.join(super::ext::PARTIAL_FILE);
-    if resume.is_none() {
-        std::fs::write(&mission_file, &text)
-            .with_context(|| format!("writing {}", mission_file.display()))?;
-        if let Some(p) = &partial {
-            std::fs::write(&partial_file, p)
-                .with_context(|| format!("writing {}", partial_file.display()))?;
-        }
-    }
+    Ok(())
+}
+
+fn default_run_dir() -> PathBuf {
     let now = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .unwrap_or_default();
-    let ns = format!(
+    PathBuf::from("runs").join(format!("{}-{}", now.as_secs(), std::process::id()))
+}
+
+/// Create the run directory (absolute from here on: the roles get its path).
+fn run_files(args: &Args) -> anyhow::Result<RunFiles> {
+    let run_dir = args.run_dir.clone().unwrap_or_else(default_run_dir);
+    std::fs::create_dir_all(&run_dir).with_context(|| format!("creating {}", run_dir.display()))?;
+    let run_dir = run_dir.canonicalize().unwrap_or(run_dir);
+    Ok(RunFiles {
+        mission: run_dir.join("mission.toml"),
+        partial: run_dir.join(super::ext::PARTIAL_FILE),
+        run_dir,
+    })
+}
+
+/// The mission the roles read, and the partial order of a dynamic-order run.
+fn write_mission(files: &RunFiles, planned: &Planned) -> anyhow::Result<()> {
+    std::fs::write(&files.mission, &planned.text)
+        .with_context(|| format!("writing {}", files.mission.display()))?;
+    if let Some(p) = &planned.partial {
+        std::fs::write(&files.partial, p)
+            .with_context(|| format!("writing {}", files.partial.display()))?;
+    }
+    Ok(())
+}
+
+/// The iceoryx2 namespace of this set: unique per `rover up` process and start.
+fn namespace() -> String {
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap_or_default();
+    format!(
         "up-{}-{}",
         std::process::id(),
         now.as_millis() % 1_000_000_000
-    );
+    )
+}
 
-    let common = |v: &mut Vec<String>| {
-        v.extend([
-            "--mission".into(),
-            mission_file.display().to_string(),
-            "--ns".into(),
-            ns.clone(),
-            "--run-dir".into(),
-            run_dir.display().to_string(),
-            "--wait".into(),
-            args.wait.to_string(),
-            "--spin-us".into(),
-            args.spin_us.to_string(),
-        ])
+fn absolute(p: &Path) -> PathBuf {
+    p.canonicalize().unwrap_or_else(|_| p.to_path_buf())
+}
+
+/// The four roles' arguments, each rendered by its own `RoleCommandLine`.
+fn role_specs(args: &Args, files: &RunFiles, ns: &str, partial: bool) -> Vec<RoleSpec> {
+    let role = RoleArgs {
+        mission: Some(files.mission.clone()),
+        ns: ns.to_string(),
+        run_dir: files.run_dir.clone(),
+        wait: args.wait,
+        spin_us: args.spin_us,
     };
-    let abs = |p: &PathBuf| {
-        p.canonicalize()
-            .unwrap_or_else(|_| p.clone())
-            .display()
-            .to_string()
+    let compiler = rover_compiler::process::Args {
+        role: role.clone(),
+        policy: args.policy.clone(),
+        store: args.store.as_deref().map(absolute),
+        partial_order: partial.then(|| files.partial.clone()),
     };
-    let mut controller = Vec::new();
-    common(&mut controller);
-    let mut compiler = Vec::new();
-    common(&mut compiler);
-    compiler.extend(["--policy".into(), args.policy.clone()]);
-    if let Some(s) = &args.store {
-        compiler.extend(["--store".into(), abs(s)]);
-    }
-    if partial.is_some() {
-        compiler.extend(["--partial-order".into(), partial_file.display().to_string()]);
-    }
-    let mut sim = Vec::new();
-    common(&mut sim);
-    sim.extend([
-        "--seed".into(),
-        args.seed.to_string(),
-        "--speed".into(),
-        args.speed.to_string(),
-    ]);
-    if let Some(s) = &args.scenario {
-        sim.extend(["--scenario".into(), abs(s)]);
-    }
-    let mut executive = Vec::new();
-    common(&mut executive);
-    executive.extend([
-        "--runs".into(),
-        args.runs.to_string(),
-        "--deadline-us".into(),
-        args.deadline_us.to_string(),
-    ]);
-    if partial.is_some() {
-        executive.extend([
-            "--order-table".into(),
-            run_dir
-                .join(rover_model::order_table::ORDER_TABLE)
-                .display()
-                .to_string(),
-        ]);
-    }
-    let roles = vec![
-        RoleSpec::new("compiler", compiler),
-        RoleSpec::new("controller", controller),
-        RoleSpec::new("sim", sim),
-        RoleSpec::new("executive", executive),
-    ];
+    let controller = rover_controller::Args {
+        role: role.clone(),
+        ..RoleCommandLine::defaults()
+    };
+    let sim = rover_sim::Args {
+        role: role.clone(),
+        seed: args.seed,
+        speed: args.speed,
+        scenario: args.scenario.as_deref().map(absolute),
+    };
+    let executive = rover_executive::Args {
+        role,
+        runs: args.runs,
+        deadline_us: args.deadline_us,
+        order_table: partial.then(|| files.run_dir.join(rover_model::order_table::ORDER_TABLE)),
+        ..RoleCommandLine::defaults()
+    };
+    vec![
+        RoleSpec::new("compiler", compiler.to_args()),
+        RoleSpec::new("controller", controller.to_args()),
+        RoleSpec::new("sim", sim.to_args()),
+        RoleSpec::new("executive", executive.to_args()),
+    ]
+}
+
+/// `RUN_DIR/set.json`: how to reach the running set (`rover uplink`, fault tests)
+/// and every role's command line.
+fn write_set_json(
+    args: &Args,
+    files: &RunFiles,
+    ns: &str,
+    roles: &[RoleSpec],
+) -> anyhow::Result<()> {
     let set_json = serde_json::json!({
         "ns": ns,
-        "mission": mission_file,
+        "mission": files.mission,
         "runs": args.runs,
         "seed": args.seed,
         "policy": args.policy,
         "args": roles.iter().map(|r| (r.role.to_string(), serde_json::json!(r.args))).collect::<serde_json::Map<_, _>>(),
     });
     std::fs::write(
-        run_dir.join("set.json"),
+        files.run_dir.join("set.json"),
         serde_json::to_string_pretty(&set_json)?,
     )
-    .context("writing set.json")?;
-    let hash = rm.hash;
-    if resume.is_none() {
-        // What `--resume` reproduces (paths absolute, as the roles got them).
-        let mut recorded = args.clone();
-        recorded.scenario = args.scenario.as_ref().map(|p| abs(p).into());
-        recorded.store = args.store.as_ref().map(|p| abs(p).into());
-        RunOptions::of(&recorded, &m.name, hash).write(&run_dir)?;
+    .context("writing set.json")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// What `rover up` renders for each role is what that role parses: the command
+    /// lines built here go through the roles' own clap parsers and come back equal.
+    #[test]
+    fn role_command_lines_round_trip() {
+        let mut args = Args::default_embedded();
+        args.runs = 3;
+        args.seed = 42;
+        args.speed = 0.25;
+        args.spin_us = 9;
+        args.deadline_us = 777;
+        args.wait = rover_model::transport::WaitMode::Spin;
+        args.policy = "regions:4".into();
+        let files = RunFiles {
+            run_dir: "/tmp/a run".into(),
+            mission: "/tmp/a run/mission.toml".into(),
+            partial: "/tmp/a run/partial.toml".into(),
+        };
+        for partial in [false, true] {
+            let roles = role_specs(&args, &files, "up-1-2", partial);
+            let by = |name: &str| &roles.iter().find(|r| r.role == name).unwrap().args;
+            let c = rover_compiler::process::Args::from_args(by("compiler")).unwrap();
+            assert_eq!(c.to_args(), *by("compiler"));
+            assert_eq!(c.policy, "regions:4");
+            assert_eq!(c.partial_order.is_some(), partial);
+            let s = rover_sim::Args::from_args(by("sim")).unwrap();
+            assert_eq!(s.to_args(), *by("sim"));
+            assert_eq!((s.seed, s.speed, s.scenario.clone()), (42, 0.25, None));
+            let e = rover_executive::Args::from_args(by("executive")).unwrap();
+            assert_eq!(e.to_args(), *by("executive"));
+            assert_eq!((e.runs, e.deadline_us), (3, 777));
+            assert_eq!(e.order_table.is_some(), partial);
+            // The fields `up` does not set keep the role's own defaults.
+            let d = rover_executive::Args::defaults();
+            assert_eq!((e.resend_ms, e.startup_ms), (d.resend_ms, d.startup_ms));
+            let k = rover_controller::Args::from_args(by("controller")).unwrap();
+            assert_eq!(k.to_args(), *by("controller"));
+            for r in [&c.role, &s.role, &e.role, &k.role] {
+                assert_eq!(r.mission.as_deref(), Some(files.mission.as_path()));
+                assert_eq!((r.ns.as_str(), r.spin_us), ("up-1-2", 9));
+                assert_eq!(r.wait, rover_model::transport::WaitMode::Spin);
+                assert_eq!(r.run_dir, files.run_dir);
+            }
+        }
     }
-    Ok(Set {
-        mission: m,
-        rm,
-        hash,
-        run_dir,
-        ns,
-        roles,
-        resume,
-        order_fix,
-        partial,
-    })
+
+    /// Every role's parsed arguments render back to the same command line and parse
+    /// to equal arguments, for values other than the defaults.
+    #[test]
+    fn role_args_round_trip_non_defaults() {
+        let mut e = rover_executive::Args::defaults();
+        e.resend_ms = 3;
+        e.plan_sync_ms = 4;
+        e.region_sync_ms = 5;
+        e.startup_ms = 6;
+        e.repair_rule = rover_executive::repair::RepairRule::Density;
+        e.order_table = Some("t".into());
+        assert_eq!(rover_executive::Args::from_args(e.to_args()).unwrap(), e);
+        let mut k = rover_controller::Args::defaults();
+        k.library = Some("lib.bin".into());
+        assert_eq!(rover_controller::Args::from_args(k.to_args()).unwrap(), k);
+        let mut s = rover_sim::Args::defaults();
+        s.speed = 0.1 + 0.2;
+        s.scenario = Some("s.toml".into());
+        assert_eq!(rover_sim::Args::from_args(s.to_args()).unwrap(), s);
+        let mut c = rover_compiler::process::Args::defaults();
+        c.store = Some("r.store".into());
+        assert_eq!(
+            rover_compiler::process::Args::from_args(c.to_args()).unwrap(),
+            c
+        );
+    }
 }

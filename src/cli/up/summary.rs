@@ -6,7 +6,7 @@ use hdrhistogram::Histogram;
 use rover_compiler::process::{region_store_path, Policy};
 use rover_executive::journal::Journal;
 use rover_executive::record::{DecisionSource, Record, Step};
-use rover_model::Grid;
+use rover_model::{Grid, Mission};
 use serde::Serialize;
 
 use super::monitor::SetOutcome;
@@ -76,12 +76,12 @@ pub struct Summary {
     pub pids: serde_json::Value,
     /// Single run only: what each activity did.
     pub activities: Vec<ActivityLine>,
-    /// Extension missions only (issue 8): what renewals, aborts and retries did.
+    /// Missions with renewals, aborts or retries only: what they did.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub extensions: Option<super::ext::ExtSummary>,
-    /// Plan repairs by the executive (issue 8), with what was dropped and why.
+    /// Plan repairs by the executive, with what was dropped and why.
     pub repairs: Vec<super::ext::RepairLine>,
-    /// Partially ordered plans only (issue 8): the fixed order run and its values.
+    /// Partially ordered plans only: the fixed order run and its values.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub partial_order: Option<super::ext::OrderFix>,
 }
@@ -108,98 +108,131 @@ fn percentiles(h: &Histogram<u64>) -> Percentiles {
     }
 }
 
-pub fn build(args: &Args, set: &Set, out: &SetOutcome) -> anyhow::Result<Summary> {
-    let jpath = set.run_dir.join(rover_executive::JOURNAL);
-    let rec = Journal::<Record>::read(&jpath)
-        .with_context(|| format!("reading the journal {}", jpath.display()))?;
-    let m = &set.mission;
-    let mut rewards = Vec::new();
-    let mut decisions = 0u64;
-    let mut fallback = 0u64;
-    let mut skipped = 0u64;
-    let mut switches = 0u64;
-    let mut plan_updates = 0u64;
-    let mut last_epoch = 0u64;
-    let mut lat = Histogram::<u64>::new_with_bounds(1, 3_600_000_000_000, 3)?;
-    let mut step = Histogram::<u64>::new_with_bounds(1, 3_600_000_000_000, 3)?;
-    let mut activities: Vec<ActivityLine> = Vec::new();
-    let mut current: Vec<Step> = Vec::new();
-    let mut ext = super::ext::ExtSummary::new(&set.rm);
-    let mut repairs = Vec::new();
-    for r in &rec.records {
-        // An extension step counts as a step; it and a repair also feed the extra keys.
-        let r = match r {
+/// What the journal says, tallied record by record.
+struct Tally<'m> {
+    mission: &'m Mission,
+    rewards: Vec<f64>,
+    decisions: u64,
+    fallback: u64,
+    skipped: u64,
+    switches: u64,
+    plan_updates: u64,
+    last_epoch: u64,
+    /// Decision latency of the controller's decisions, ns.
+    latency: Histogram<u64>,
+    /// Executive step time, ns.
+    step: Histogram<u64>,
+    /// Episode 0, activity by activity (the summary shows them for a single run).
+    activities: Vec<ActivityLine>,
+    /// Episode 0's steps of the activity under way.
+    current: Vec<Step>,
+    ext: Option<super::ext::ExtSummary>,
+    repairs: Vec<super::ext::RepairLine>,
+}
+
+impl<'m> Tally<'m> {
+    fn new(set: &'m Set) -> anyhow::Result<Tally<'m>> {
+        let hist = || Histogram::<u64>::new_with_bounds(1, 3_600_000_000_000, 3);
+        Ok(Tally {
+            mission: &set.mission,
+            rewards: Vec::new(),
+            decisions: 0,
+            fallback: 0,
+            skipped: 0,
+            switches: 0,
+            plan_updates: 0,
+            last_epoch: 0,
+            latency: hist()?,
+            step: hist()?,
+            activities: Vec::new(),
+            current: Vec::new(),
+            ext: super::ext::ExtSummary::new(&set.rm),
+            repairs: Vec::new(),
+        })
+    }
+
+    fn record(&mut self, r: &Record) {
+        match r {
+            // An extension step counts as a step; it and a repair also feed the extra keys.
             Record::Ext(e) => match super::ext::step_of(e) {
                 Some(es) => {
-                    if let Some(x) = ext.as_mut() {
+                    if let Some(x) = self.ext.as_mut() {
                         x.absorb(es);
                     }
-                    std::borrow::Cow::Owned(Record::Step(es.step.clone()))
+                    self.step(&es.step);
                 }
                 None => {
                     if let rover_executive::ext::ExtRecord::Repair(rp) = e {
-                        plan_updates += 1;
-                        repairs.push(super::ext::repair_line(m, rp));
+                        self.plan_updates += 1;
+                        self.repairs.push(super::ext::repair_line(self.mission, rp));
                     }
-                    continue;
                 }
             },
-            other => std::borrow::Cow::Borrowed(other),
-        };
-        match r.as_ref() {
-            Record::Step(s) => {
-                decisions += 1;
-                if s.source != DecisionSource::Controller {
-                    fallback += 1;
-                } else if s.decision_ns > 0 {
-                    lat.saturating_record(s.decision_ns);
-                }
-                if s.module != s.proposed {
-                    skipped += 1;
-                }
-                if s.epoch != 0 && s.epoch != last_epoch {
-                    if last_epoch != 0 {
-                        switches += 1;
-                    }
-                    last_epoch = s.epoch;
-                }
-                step.saturating_record(s.step_ns.max(1));
-                if s.episode == 0 {
-                    current.push(s.clone());
-                }
-            }
+            Record::Step(s) => self.step(s),
             Record::ActivityDone {
                 episode: 0,
                 position,
                 activity,
                 quality,
                 reward,
-            } => {
-                let a = &m.activities[*activity as usize];
-                let steps: Vec<&Step> =
-                    current.iter().filter(|s| s.position == *position).collect();
-                activities.push(ActivityLine {
-                    position: *position,
-                    activity: a.name.clone(),
-                    modules: steps
-                        .iter()
-                        .map(|s| {
-                            a.levels[s.level as usize]
-                                .module_name(s.module as usize)
-                                .to_string()
-                        })
-                        .collect(),
-                    qualities: steps.iter().map(|s| s.quality_out).collect(),
-                    quality: *quality,
-                    reward: *reward,
-                });
-                current.retain(|s| s.position != *position);
-            }
-            Record::EpisodeEnd { reward, .. } => rewards.push(*reward),
-            Record::PlanChange { .. } => plan_updates += 1,
+            } => self.activity_done(*position, *activity, *quality, *reward),
+            Record::EpisodeEnd { reward, .. } => self.rewards.push(*reward),
+            Record::PlanChange { .. } => self.plan_updates += 1,
             _ => {}
         }
     }
+
+    fn step(&mut self, s: &Step) {
+        self.decisions += 1;
+        if s.source != DecisionSource::Controller {
+            self.fallback += 1;
+        } else if s.decision_ns > 0 {
+            self.latency.saturating_record(s.decision_ns);
+        }
+        if s.module != s.proposed {
+            self.skipped += 1;
+        }
+        if s.epoch != 0 && s.epoch != self.last_epoch {
+            if self.last_epoch != 0 {
+                self.switches += 1;
+            }
+            self.last_epoch = s.epoch;
+        }
+        self.step.saturating_record(s.step_ns.max(1));
+        if s.episode == 0 {
+            self.current.push(s.clone());
+        }
+    }
+
+    /// Episode 0's activity at `position` is done: its line, from its steps.
+    fn activity_done(&mut self, position: u32, activity: u32, quality: u32, reward: f64) {
+        let a = &self.mission.activities[activity as usize];
+        let steps: Vec<&Step> = self
+            .current
+            .iter()
+            .filter(|s| s.position == position)
+            .collect();
+        self.activities.push(ActivityLine {
+            position,
+            activity: a.name.clone(),
+            modules: steps
+                .iter()
+                .map(|s| {
+                    a.levels[s.level as usize]
+                        .module_name(s.module as usize)
+                        .to_string()
+                })
+                .collect(),
+            qualities: steps.iter().map(|s| s.quality_out).collect(),
+            quality,
+            reward,
+        });
+        self.current.retain(|s| s.position != position);
+    }
+}
+
+/// Mean and standard error of the episodes' rewards (0 when undefined).
+fn mean_and_stderr(rewards: &[f64]) -> (f64, f64) {
     let n = rewards.len() as f64;
     let mean = if n > 0.0 {
         rewards.iter().sum::<f64>() / n
@@ -212,28 +245,55 @@ pub fn build(args: &Args, set: &Set, out: &SetOutcome) -> anyhow::Result<Summary
     } else {
         0.0
     };
+    (mean, stderr)
+}
+
+/// Restart recovery times: count, median, 90th percentile and maximum, ms.
+fn recovery_ms(out: &SetOutcome) -> serde_json::Value {
+    let mut v = out.recovery_ms.clone();
+    v.sort_by(f64::total_cmp);
+    let q = |q: f64| {
+        v.get(((v.len().max(1) - 1) as f64 * q).round() as usize)
+            .copied()
+            .unwrap_or(0.0)
+    };
+    serde_json::json!({"count": v.len(), "p50": q(0.5), "p90": q(0.9), "max": q(1.0)})
+}
+
+/// A JSON object keyed by role.
+fn by_role<T: Serialize>(m: &[(&'static str, T)]) -> serde_json::Value {
+    m.iter()
+        .map(|(r, n)| (r.to_string(), serde_json::json!(n)))
+        .collect()
+}
+
+pub fn build(args: &Args, set: &Set, out: &SetOutcome) -> anyhow::Result<Summary> {
+    let jpath = set.run_dir.join(rover_executive::JOURNAL);
+    let rec = Journal::<Record>::read(&jpath)
+        .with_context(|| format!("reading the journal {}", jpath.display()))?;
+    let mut t = Tally::new(set)?;
+    for r in &rec.records {
+        t.record(r);
+    }
+    let (mean_reward, stderr) = mean_and_stderr(&t.rewards);
     let refreshes = std::fs::read_to_string(set.run_dir.join("refreshes.jsonl"))
         .map(|s| s.lines().count() as u64)
         .unwrap_or(0);
     Ok(Summary {
-        mission: m.name.clone(),
+        mission: set.mission.name.clone(),
         policy: args.policy.clone(),
-        runs: rewards.len() as u64,
-        mean_reward: mean,
+        runs: t.rewards.len() as u64,
+        mean_reward,
         stderr,
         expected_value: expected_value(args, set),
-        decisions,
-        fallback_decisions: fallback,
-        skipped_not_fitting: skipped,
+        decisions: t.decisions,
+        fallback_decisions: t.fallback,
+        skipped_not_fitting: t.skipped,
         library_refreshes: refreshes,
-        library_switches: switches,
-        plan_updates,
+        library_switches: t.switches,
+        plan_updates: t.plan_updates,
         restarts: out.restarts,
-        restarts_by_role: out
-            .restarts_by_role
-            .iter()
-            .map(|(r, n)| (r.to_string(), serde_json::json!(n)))
-            .collect(),
+        restarts_by_role: by_role(&out.restarts_by_role),
         kills: out.kills,
         hangs: out.hangs,
         crashes: out.crashes,
@@ -241,36 +301,23 @@ pub fn build(args: &Args, set: &Set, out: &SetOutcome) -> anyhow::Result<Summary
         not_restarted: out.not_restarted,
         killed_while_stopping: out.killed_while_stopping,
         refusals: refusals(set, out),
-        recovery_ms: {
-            let mut v = out.recovery_ms.clone();
-            v.sort_by(f64::total_cmp);
-            let q = |q: f64| {
-                v.get(((v.len().max(1) - 1) as f64 * q).round() as usize)
-                    .copied()
-                    .unwrap_or(0.0)
-            };
-            serde_json::json!({"count": v.len(), "p50": q(0.5), "p90": q(0.9), "max": q(1.0)})
-        },
+        recovery_ms: recovery_ms(out),
         resumed: set.resume.is_some(),
         journal_recovery: set.resume.as_ref().map(|r| r.scan.clone()),
-        decision_latency_us: percentiles(&lat),
-        step_us: percentiles(&step),
+        decision_latency_us: percentiles(&t.latency),
+        step_us: percentiles(&t.step),
         wall_seconds: out.wall_seconds,
         journal_records: rec.records.len(),
         journal_truncated_bytes: rec.truncated_bytes,
         run_dir: set.run_dir.display().to_string(),
-        pids: out
-            .pids
-            .iter()
-            .map(|(r, p)| (r.to_string(), serde_json::json!(p)))
-            .collect(),
+        pids: by_role(&out.pids),
         activities: if args.runs == 1 {
-            activities
+            t.activities
         } else {
             Vec::new()
         },
-        extensions: ext,
-        repairs,
+        extensions: t.ext,
+        repairs: t.repairs,
         partial_order: set.order_fix.clone().map(|mut f| {
             if let Some(p) = &set.partial {
                 super::ext::orders_run(&mut f, p, &rec.records);
