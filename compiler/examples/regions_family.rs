@@ -62,7 +62,11 @@ fn main() -> anyhow::Result<()> {
     };
     let cells: Vec<Cell> = Cell::all()
         .into_iter()
-        .filter(|c| a.cells.as_ref().is_none_or(|f| c.name().contains(f.as_str())))
+        .filter(|c| {
+            a.cells
+                .as_ref()
+                .is_none_or(|f| c.name().contains(f.as_str()))
+        })
         .collect();
     let t0 = std::time::Instant::now();
     // Per cell, per controller: fractions.
@@ -75,12 +79,32 @@ fn main() -> anyhow::Result<()> {
             if a.dump {
                 let m = rover_compiler::region::family::family_mission(seed, cell);
                 println!("{} resources {:?}", m.name, m.resources);
-                println!("  plan {:?}", m.plan.iter().map(|e| (e.activity, e.weight)).collect::<Vec<_>>());
+                println!(
+                    "  plan {:?}",
+                    m.plan
+                        .iter()
+                        .map(|e| (e.activity, e.weight))
+                        .collect::<Vec<_>>()
+                );
                 for t in &m.activities {
                     println!("  {} reward {:?}", t.name, t.reward);
                     for l in &t.levels {
                         for md in &l.modules {
-                            println!("    {} {}: {:?}", l.name, md.name, md.outcomes.iter().map(|o| (o.from.lo, o.from.hi, o.q, (o.p * 1000.0).round() / 1000.0, o.use_.as_slice().to_vec())).collect::<Vec<_>>());
+                            println!(
+                                "    {} {}: {:?}",
+                                l.name,
+                                md.name,
+                                md.outcomes
+                                    .iter()
+                                    .map(|o| (
+                                        o.from.lo,
+                                        o.from.hi,
+                                        o.q,
+                                        (o.p * 1000.0).round() / 1000.0,
+                                        o.use_.as_slice().to_vec()
+                                    ))
+                                    .collect::<Vec<_>>()
+                            );
                         }
                     }
                 }

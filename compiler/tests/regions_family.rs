@@ -22,7 +22,10 @@ fn family_missions_are_valid_models() {
             assert!((1..=6).contains(&m.activities.len()));
             assert!(m.resources.iter().all(|r| (1..=10).contains(&r.step)));
             let grid = Grid::new(&m);
-            assert!(grid.dims.iter().all(|&d| d <= cells_cap(cell.resources) + 1));
+            assert!(grid
+                .dims
+                .iter()
+                .all(|&d| d <= cells_cap(cell.resources) + 1));
             for a in &m.activities {
                 assert_eq!(a.reward.len(), m.quality_levels);
                 for l in &a.levels {
@@ -61,8 +64,16 @@ fn regions_16_keeps_98_percent_on_one_resource_family_cells() {
                 r.myopic
             );
             assert!(f <= 1.0 + 1e-9 && exact <= 1.0 + 1e-9, "beat the optimum");
-            assert!(exact >= 0.995, "{} seed {seed}: exact choice {exact:.4}", cell.name());
-            assert!(f >= 0.98, "{} seed {seed}: regions:16 kept {f:.4}", cell.name());
+            assert!(
+                exact >= 0.995,
+                "{} seed {seed}: exact choice {exact:.4}",
+                cell.name()
+            );
+            assert!(
+                f >= 0.98,
+                "{} seed {seed}: regions:16 kept {f:.4}",
+                cell.name()
+            );
             worst = worst.min(f);
         }
     }

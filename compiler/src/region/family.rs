@@ -206,7 +206,13 @@ fn raw_module(
         .collect();
     let cost = |rng: &mut ChaCha12Rng| -> Vec<f64> {
         base.iter()
-            .map(|&b| if b > 0.0 { b * rng.gen_range(0.4f64..1.8) } else { 0.0 })
+            .map(|&b| {
+                if b > 0.0 {
+                    b * rng.gen_range(0.4f64..1.8)
+                } else {
+                    0.0
+                }
+            })
             .collect()
     };
     let top = (q - 1) as f64;
@@ -218,7 +224,8 @@ fn raw_module(
             } else {
                 0.5
             };
-            let centre = top * (0.25 + 0.75 * tier) * if dependent { 0.6 + 0.6 * input } else { 1.0 };
+            let centre =
+                top * (0.25 + 0.75 * tier) * if dependent { 0.6 + 0.6 * input } else { 1.0 };
             let outcomes = if factored {
                 let nq = rng.gen_range(1..=3usize.min(q));
                 let nd = rng.gen_range(1..=3);
@@ -294,9 +301,7 @@ fn raw_heavy(t: &RawType, r: usize) -> f64 {
 
 /// The family's mission `seed` in `cell` (deterministic).
 pub fn family_mission(seed: u64, cell: Cell) -> Mission {
-    let cell_key = (cell.resources as u64) << 8
-        | (cell.tightness as u64) << 4
-        | cell.length as u64;
+    let cell_key = (cell.resources as u64) << 8 | (cell.tightness as u64) << 4 | cell.length as u64;
     let mut rng = ChaCha12Rng::seed_from_u64(seed.wrapping_mul(0xa076_1d64_78bd_642f) ^ cell_key);
     let k = cell.resources;
     let q = rng.gen_range(2..=8);
@@ -401,14 +406,17 @@ pub fn family_mission(seed: u64, cell: Cell) -> Mission {
                         .map(|l| {
                             l.modules
                                 .iter()
-                                .flat_map(|m| m.outcomes.iter().map(|o| o.use_[r].div_ceil(steps[r])))
+                                .flat_map(|m| {
+                                    m.outcomes.iter().map(|o| o.use_[r].div_ceil(steps[r]))
+                                })
                                 .max()
                                 .unwrap_or(0)
                         })
                         .sum::<u64>()
                 })
                 .sum();
-            let cells = ((demand_units as f64 * tight).round() as u64).clamp(2, cells_cap(k) as u64);
+            let cells =
+                ((demand_units as f64 * tight).round() as u64).clamp(2, cells_cap(k) as u64);
             let s = steps[r];
             Resource {
                 name: format!("res{r}"),
@@ -472,12 +480,12 @@ pub fn measure(
     for &kind in kinds {
         let store = training.store(&m, n, kind);
         if exact_choice {
-            let c = super::RegionController::with_continuation(
-                store.clone(),
-                &m,
-                &plan.v_star[1..],
-            );
-            fractions.push((format!("exact:{}", kind.name()), frac(evaluate_plan(&m, &grid, &c))));
+            let c =
+                super::RegionController::with_continuation(store.clone(), &m, &plan.v_star[1..]);
+            fractions.push((
+                format!("exact:{}", kind.name()),
+                frac(evaluate_plan(&m, &grid, &c)),
+            ));
         }
         let c = super::RegionController::new(store, &m);
         fractions.push((
