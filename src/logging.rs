@@ -10,7 +10,7 @@ pub fn init(role: &str) {
     let role = role.to_string();
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
-        .with_writer(std::io::stderr)
+        .with_writer(|| LineWriter(Vec::new()))
         .with_target(false)
         .with_ansi(false)
         .event_format(RoleFormat { role })
@@ -46,5 +46,31 @@ where
         )?;
         ctx.field_format().format_fields(writer.by_ref(), event)?;
         writeln!(writer)
+    }
+}
+
+/// One event's text, written to stderr in one piece when the event is done, with any
+/// progress bar taken off the screen meanwhile (`crate::progress`).
+struct LineWriter(Vec<u8>);
+
+impl std::io::Write for LineWriter {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.0.extend_from_slice(buf);
+        Ok(buf.len())
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+impl Drop for LineWriter {
+    fn drop(&mut self) {
+        if !self.0.is_empty() {
+            let bytes = std::mem::take(&mut self.0);
+            crate::progress::suspend(|| {
+                let _ = std::io::Write::write_all(&mut std::io::stderr().lock(), &bytes);
+            });
+        }
     }
 }

@@ -11,7 +11,10 @@ use clap::{Parser, Subcommand};
 mod bench;
 mod cli;
 mod logging;
+mod observe;
 mod oneshot;
+mod progress;
+mod report;
 mod supervisor;
 
 /// On-board reactive resource controller for planetary rovers.
@@ -44,6 +47,14 @@ enum Command {
     Up(cli::up::Args),
     /// Send a plan update to a running process set.
     Uplink(cli::uplink::Args),
+    /// A self-contained HTML page of a run (plots), from its run directory.
+    Report(cli::report::Args),
+    /// The run as an MCAP recording (Foxglove, PlotJuggler).
+    Export(cli::export::Args),
+    /// The per-role logs of a run merged in time order.
+    Logs(cli::logs::Args),
+    /// Live view of a running process set.
+    Top(cli::top::Args),
     /// Benchmarks: `rover bench compile`, `rover bench latency`, `rover bench regions`.
     #[command(subcommand)]
     Bench(cli::bench::Command),
@@ -149,6 +160,10 @@ fn main() -> ExitCode {
         Some(Command::Compile(a)) => cli::compile::run(a),
         Some(Command::Up(a)) => cli::up::run(a),
         Some(Command::Uplink(a)) => cli::uplink::run(a),
+        Some(Command::Report(a)) => cli::report::run(a),
+        Some(Command::Export(a)) => cli::export::run(a),
+        Some(Command::Logs(a)) => cli::logs::run(a),
+        Some(Command::Top(a)) => cli::top::run(a),
         Some(Command::Bench(c)) => cli::bench::run(c),
         Some(Command::Executive(a)) => cli::role("executive", || rover_executive::run(a)),
         Some(Command::Controller(a)) => cli::role("controller", || rover_controller::run(a)),

@@ -82,6 +82,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             .with_context(|| format!("writing {}", path.display()))?;
     }
     let peak = machine::peak();
+    let bar = crate::progress::Bar::spinner("Figure 2 sweep", args.json);
     let rows = figure2::sweep(args.repeats);
     let svg = args.out.join("figure2.svg");
     plot::figure2_svg(&rows, &svg).context("drawing the Figure 2 plot")?;
@@ -96,6 +97,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     } else {
         scaling::scaling(args.repeats.min(3))
     };
+    drop(bar);
     let rss = machine::peak_rss_bytes();
     if args.json {
         let out = serde_json::json!({

@@ -66,9 +66,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     let grid = Grid::new(&m);
     let quiet = args.json;
+    let bar = crate::progress::Bar::spinner("training", args.json);
     let mut progress = |msg: &str| {
         if !quiet {
-            eprintln!("rover compile: {msg}");
+            crate::progress::suspend(|| eprintln!("rover compile: {msg}"));
+            bar.message(msg);
         }
         tracing::info!("{msg}");
     };

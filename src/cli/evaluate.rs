@@ -109,7 +109,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     // same for every N); one controller alone has nothing to share.
     let _sharing = (names.len() > 1).then(rover_compiler::evaluate::share_estimates);
     let mut rows = Vec::new();
+    let bar = (names.len() > 1).then(|| crate::progress::Bar::new(names.len() as u64, "controllers", args.json));
     for name in &names {
+        if let Some(b) = &bar {
+            b.message(name);
+        }
         let cache = (!args.no_cache).then_some(args.cache.as_path());
         let c = build_controller(name, &m, &grid, &plan, cache)
             .with_context(|| format!("controller {name}"))?;
@@ -120,7 +124,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             bytes: c.library_bytes(),
             seconds: c.compile_seconds(),
         });
+        if let Some(b) = &bar {
+            b.inc();
+        }
     }
+    drop(bar);
     let fraction = |v: f64| if optimal != 0.0 { v / optimal } else { 1.0 };
     if args.json {
         let out = if args.controller == "all" {

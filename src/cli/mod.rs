@@ -9,7 +9,11 @@ pub mod bench_regions;
 pub mod check;
 pub mod compile;
 pub mod evaluate;
+pub mod export;
+pub mod logs;
+pub mod report;
 pub mod solve;
+pub mod top;
 pub mod up;
 pub mod uplink;
 

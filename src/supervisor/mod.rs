@@ -20,6 +20,7 @@ mod slot;
 mod sys;
 
 pub mod soak;
+pub mod status;
 pub mod test_roles;
 
 use std::path::{Path, PathBuf};

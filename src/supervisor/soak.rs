@@ -124,8 +124,13 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     let (mut hangs, mut crashes, mut stuck) = (0u64, 0u64, 0u64);
     let (mut at_run_end, mut not_restarted, mut killed_while_stopping) = (0u64, 0u64, 0u64);
     let mut i = 0;
+    let total_s = (a.minutes * 60.0).ceil() as u64;
+    let bar = crate::progress::Bar::new(total_s, "soak (seconds)", a.json);
+    let began = Instant::now();
     while Instant::now() < end {
         i += 1;
+        bar.set(began.elapsed().as_secs().min(total_s));
+        bar.message(&format!("soak: run {i}, {kills} kills, {restarts} restarts"));
         let run_dir = base.join(format!("run-{i}"));
         let mut up = Command::new(&exe)
             .args([
@@ -207,6 +212,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         }
     }
     recov_ms.sort_by(f64::total_cmp);
+    drop(bar);
     let report = serde_json::json!({
         "up_invocations": completed + failed,
         "runs_completed": completed,

@@ -49,6 +49,15 @@ pub fn run_set(args: &Args, set: &Set) -> anyhow::Result<SetOutcome> {
     let mut sup = Supervisor::start(&set.run_dir, set.roles.clone(), policy)
         .context("starting the process set")?;
     let pids = sup.pids();
+    // For `rover top` and the run's event log; reads only what the supervisor has.
+    let mut status = crate::supervisor::status::StatusPublisher::new(
+        &node,
+        &ns,
+        &set.ns,
+        &set.run_dir,
+        &sup,
+        set.mission.resources.iter().map(|r| r.name.clone()).collect(),
+    );
     info!(
         "process set started in {} ({})",
         set.run_dir.display(),
@@ -58,11 +67,14 @@ pub fn run_set(args: &Args, set: &Set) -> anyhow::Result<SetOutcome> {
             .join(", ")
     );
     let timeout = Duration::from_secs(args.timeout_s);
+    let bar = (args.runs > 1).then(|| crate::progress::Bar::new(args.runs, "runs", args.json));
     let (mut connected, mut done, mut interrupted) = (false, false, false);
     let mut last_done = 0;
     let mut progress_rejected = 0u64;
     while !done {
-        for ev in sup.poll() {
+        let events = sup.poll();
+        status.events(&events);
+        for ev in events {
             match &ev {
                 SupervisorEvent::GaveUp { .. } | SupervisorEvent::SpawnFailed { .. } => {
                     warn!("{ev:?}")
@@ -95,6 +107,7 @@ pub fn run_set(args: &Args, set: &Set) -> anyhow::Result<SetOutcome> {
                 warn!("rover up rejected a progress message: {e}");
                 continue;
             }
+            status.progress(&p);
             let state = p.run_state();
             if !connected && state != Some(RunState::Starting) {
                 connected = true;
@@ -102,6 +115,9 @@ pub fn run_set(args: &Args, set: &Set) -> anyhow::Result<SetOutcome> {
             }
             if p.episodes_done != last_done {
                 last_done = p.episodes_done;
+                if let Some(b) = &bar {
+                    b.set(last_done);
+                }
                 if last_done % 100 == 0 || last_done == p.runs {
                     info!("{last_done}/{} runs done", p.runs);
                 }
@@ -110,15 +126,18 @@ pub fn run_set(args: &Args, set: &Set) -> anyhow::Result<SetOutcome> {
                 done = true;
             }
         }
+        status.tick(&sup);
         waiter.wait_until(Duration::from_millis(20), || {
             progress.has_data().unwrap_or(true)
         })?;
     }
+    drop(bar);
     let wall_seconds = start.elapsed().as_secs_f64();
     let restarts_by_role = sup.restarts_by_role();
     let stats = sup
         .stop(Duration::from_secs(3))
         .context("stopping the process set")?;
+    status.stopped(&restarts_by_role, &stats);
     if stats.stuck_services_removed > 0 {
         info!(
             "{} iceoryx2 service(s) stuck in creation by a killed process were removed",

@@ -1,0 +1,10 @@
+//! Reading what a run leaves behind and what a running set publishes, for the
+//! operator's commands (`rover report`, `rover export`, `rover logs`, `rover top`).
+
+pub mod events;
+pub mod logs;
+pub mod run_dir;
+pub mod timeline;
+pub mod mcap_export;
+pub mod sets;
+pub mod tail;
