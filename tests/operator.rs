@@ -53,11 +53,20 @@ fn report_has_every_plot_drawn() {
     let doc = scraper::Html::parse_document(&html);
     let sel = |s: &str| scraper::Selector::parse(s).unwrap();
     let mission = rover_model::mission::default_mission();
-    let mut ids: Vec<String> = (0..mission.resources.len())
-        .map(|k| format!("resources-{k}"))
+    // Per plot: the data marks it must hold at least (plotters draws line series as
+    // <polyline>, filled bars as <rect>, points as <circle>, triangles as <polygon>;
+    // the grid and axes are <line>s and are not counted).
+    let episodes = 3;
+    let mut ids: Vec<(String, &str, usize)> = (0..mission.resources.len())
+        .map(|k| (format!("resources-{k}"), "polyline", episodes))
         .collect();
-    ids.extend(["modules", "rewards", "latency", "faults"].map(String::from));
-    for id in &ids {
+    ids.extend([
+        ("modules".to_string(), "rect", mission.plan.len()),
+        ("rewards".to_string(), "circle", episodes),
+        ("latency".to_string(), "rect", 3),
+        ("faults".to_string(), "polygon", 4),
+    ]);
+    for (id, mark, least) in &ids {
         let fig = doc
             .select(&sel(&format!("figure.plot#{id}")))
             .next()
@@ -66,17 +75,11 @@ fn report_has_every_plot_drawn() {
             .select(&sel("svg"))
             .next()
             .unwrap_or_else(|| panic!("plot {id} has no svg"));
-        let marks = svg
-            .select(&sel("polyline, rect, circle, path, polygon, line"))
-            .count();
-        // The background and the axes alone are a few elements; data add many.
-        assert!(marks > 20, "plot {id} looks empty: {marks} marks");
+        let marks = svg.select(&sel(mark)).count();
+        assert!(marks >= *least, "plot {id}: {marks} <{mark}>, expected at least {least}");
     }
     // Exact mode has no regions plot.
     assert!(doc.select(&sel("figure#regions")).next().is_none());
-    // The reward plot has one point per episode (plotters draws circles).
-    let rewards = doc.select(&sel("figure#rewards circle")).count();
-    assert!(rewards >= 3, "{rewards} reward points");
     // The page's facts agree with the summary.
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
@@ -172,7 +175,7 @@ fn logs_merge_in_time_order_and_filter() {
         assert!(all.iter().any(|l| l.contains(&format!("[{role} "))), "{role} missing");
     }
 
-    let o = run_rover(&["logs", d, "--role", "executive", "--grep", "done:"]);
+    let o = run_rover(&["logs", d, "--role", "executive", "--grep", "done: reward"]);
     let ex: Vec<String> = String::from_utf8(o.stdout).unwrap().lines().map(String::from).collect();
     assert_eq!(ex.len(), 3, "one `episode N done` per episode: {ex:?}");
     assert!(ex.iter().all(|l| l.contains("[executive ")));
@@ -313,9 +316,26 @@ fn top_once_json_sees_a_running_set() {
     let all: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert!(all["sets"].as_array().unwrap().iter().any(|x| x["ns"] == s["ns"]));
 
+    // Follow the live logs while the set stops.
+    let follow = rover()
+        .args(["logs", dir.to_str().unwrap(), "--follow", "--role", "executive"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawning rover logs --follow");
+    std::thread::sleep(Duration::from_millis(500));
     // Stop the set (SIGINT to the `rover up` this test started), then it is gone.
     sigint(child.id());
     let _ = child.wait();
+    // `--follow` ends by itself once the run's summary is written.
+    let out = follow.wait_with_output().expect("rover logs --follow");
+    assert!(out.status.success(), "{}", stderr(&out));
+    let lines = String::from_utf8(out.stdout).unwrap();
+    assert!(lines.lines().all(|l| l.contains("[executive ")), "{lines}");
+    assert!(
+        lines.contains("episode 0 done") && lines.lines().count() > 3,
+        "followed lines: {lines}"
+    );
     let o = run_rover(&["top", dir.to_str().unwrap(), "--once", "--json"]);
     assert_user_error(&o, "no running process set");
 }

@@ -34,23 +34,6 @@ pub const CHANNELS: &[&str] = &[
     "/restarts",
 ];
 
-/// The channel each journal record goes to (a level step goes to two).
-pub fn channels_of(r: &Record) -> &'static [&'static str] {
-    match r {
-        Record::Start { .. } | Record::EpisodeStart { .. } | Record::EpisodeEnd { .. } => {
-            &["/episodes"]
-        }
-        Record::Commanded { .. } => &["/commands"],
-        Record::Step(_) => &["/decisions", "/outcomes"],
-        Record::ActivityDone { .. } => &["/progress"],
-        Record::PlanChange { .. } => &["/plan"],
-        Record::Ext(e) => match e {
-            ExtRecord::Step(_) | ExtRecord::Graph(_) => &["/decisions", "/outcomes"],
-            ExtRecord::Repair(_) | ExtRecord::Order(_) => &["/plan"],
-        },
-    }
-}
-
 fn source(s: DecisionSource) -> &'static str {
     match s {
         DecisionSource::Controller => "controller",

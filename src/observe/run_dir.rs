@@ -163,6 +163,8 @@ impl RunDir {
             .count();
         let what = if self.live {
             "live (still running)"
+        } else if self.summary.is_some() && (done as u64) < self.options.runs {
+            "stopped before its last episode"
         } else if self.summary.is_some() {
             "finished"
         } else {

@@ -33,6 +33,8 @@ pub struct RegionPoint {
     pub t: f64,
     /// Activity starts before this one in the run (episode after episode).
     pub x: f64,
+    /// Library epoch of the activity's first decision.
+    pub epoch: u64,
     pub region: Option<u32>,
     /// Estimated value-to-go of the remaining plan from the budget at this boundary.
     pub oc: Option<f64>,
@@ -174,6 +176,7 @@ pub fn build(run: &RunDir, logs: &[LogLine]) -> anyhow::Result<ReportData> {
                 regions.push(RegionPoint {
                     t,
                     x: regions.len() as f64,
+                    epoch: s.epoch,
                     region: region_of.get(&s.epoch).copied(),
                     oc: None,
                 });
@@ -348,5 +351,15 @@ impl ReportData {
     /// a step before the first start at or after it.
     pub fn x_at(&self, t: f64) -> f64 {
         self.regions.iter().take_while(|p| p.t < t).count() as f64 - 0.5
+    }
+
+    /// Where a library published at `t` shows: just before the first activity that
+    /// ran on it (the executive waits for it at that boundary; the wall times of
+    /// journal records are estimates, the epochs are exact), else by its time.
+    pub fn refresh_x(&self, t: f64, epoch: u64) -> f64 {
+        self.regions
+            .iter()
+            .find(|p| p.epoch == epoch)
+            .map_or_else(|| self.x_at(t), |p| p.x - 0.3)
     }
 }

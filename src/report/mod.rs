@@ -1,8 +1,9 @@
 //! `rover report`: one self-contained HTML page of a run (inline SVG, inline CSS, no
 //! script, nothing fetched), from the run directory alone.
 //!
-//! Every plot is a `<figure class="plot" id="...">` holding one `<svg>`; the ids are
-//! [`PLOT_IDS`] (the regions plot only in regions mode), which the suite checks.
+//! Every plot is a `<figure class="plot" id="...">` holding one `<svg>`, in page order:
+//! `resources-<k>` (one per resource), `modules`, `rewards`, `regions` (regions mode
+//! only), `latency`, `faults`; the suite checks each is there and drawn.
 
 pub mod data;
 mod plots;
@@ -10,10 +11,6 @@ mod plots;
 use std::fmt::Write;
 
 use data::ReportData;
-
-/// The plots of a report, in page order (`regions` only in regions mode; one
-/// `resources-<k>` per resource).
-pub const PLOT_IDS: &[&str] = &["resources", "modules", "rewards", "regions", "latency", "faults"];
 
 fn esc(s: &str) -> String {
     s.replace('&', "&amp;")

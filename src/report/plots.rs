@@ -303,7 +303,7 @@ pub fn regions(d: &ReportData) -> R<String> {
         c.draw_series(
             d.refreshes
                 .iter()
-                .map(|(t, _, _)| TriangleMarker::new((d.x_at(*t), nreg + 0.2), 4, GREEN.filled())),
+                .map(|(t, e, _)| TriangleMarker::new((d.refresh_x(*t, *e), nreg + 0.2), 4, GREEN.filled())),
         )
         .map_err(err)?;
         let oc: Vec<(f64, f64)> = d.regions.iter().filter_map(|p| p.oc.map(|v| (p.x, v))).collect();
