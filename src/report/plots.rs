@@ -295,8 +295,12 @@ pub fn regions(d: &ReportData) -> R<String> {
                 .and_then(|p| p.region)
                 .unwrap_or(0) as f64
         };
-        c.draw_series(d.switches.iter().map(|(t, _)| {
-            let x = d.x_at(*t) + 0.5;
+        c.draw_series(d.switches.iter().map(|(t, e)| {
+            let x = d
+                .regions
+                .iter()
+                .find(|p| p.epoch == *e)
+                .map_or(d.x_at(*t) + 0.5, |p| p.x);
             Circle::new((x, region_at(x)), 3, RED.filled())
         }))
         .map_err(err)?;
