@@ -48,7 +48,10 @@ fn report_has_every_plot_drawn() {
     let o = run_rover(&["report", dir.to_str().unwrap(), "-o", out.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
     let html = std::fs::read_to_string(&out).unwrap();
-    assert!(!html.contains("src=\"http") && !html.contains("href=\"http"), "nothing fetched");
+    assert!(
+        !html.contains("src=\"http") && !html.contains("href=\"http"),
+        "nothing fetched"
+    );
     assert!(!html.contains("<script"), "no script");
     let doc = scraper::Html::parse_document(&html);
     let sel = |s: &str| scraper::Selector::parse(s).unwrap();
@@ -76,18 +79,29 @@ fn report_has_every_plot_drawn() {
             .next()
             .unwrap_or_else(|| panic!("plot {id} has no svg"));
         let marks = svg.select(&sel(mark)).count();
-        assert!(marks >= *least, "plot {id}: {marks} <{mark}>, expected at least {least}");
+        assert!(
+            marks >= *least,
+            "plot {id}: {marks} <{mark}>, expected at least {least}"
+        );
     }
     // Exact mode has no regions plot.
     assert!(doc.select(&sel("figure#regions")).next().is_none());
     // The page's facts agree with the summary.
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
-    let text: String = doc.select(&sel("table.facts")).next().unwrap().text().collect();
+    let text: String = doc
+        .select(&sel("table.facts"))
+        .next()
+        .unwrap()
+        .text()
+        .collect();
     let mean = format!("{:.4}", summary["mean_reward"].as_f64().unwrap());
     assert!(text.contains(&mean), "mean {mean} not in {text}");
     let decisions = summary["decisions"].as_u64().unwrap().to_string();
-    assert!(text.contains(&decisions), "decisions {decisions} not in {text}");
+    assert!(
+        text.contains(&decisions),
+        "decisions {decisions} not in {text}"
+    );
 }
 
 /// Per channel, what the journal says the export must hold (counted here from the
@@ -101,7 +115,9 @@ fn expected_counts(records: &[Record], dir: &Path) -> BTreeMap<String, u64> {
                 add("/episodes")
             }
             Record::Commanded { .. } => add("/commands"),
-            Record::Step(_) | Record::Ext(ExtRecord::Step(_)) | Record::Ext(ExtRecord::Graph(_)) => {
+            Record::Step(_)
+            | Record::Ext(ExtRecord::Step(_))
+            | Record::Ext(ExtRecord::Graph(_)) => {
                 add("/decisions");
                 add("/outcomes");
             }
@@ -126,7 +142,12 @@ fn expected_counts(records: &[Record], dir: &Path) -> BTreeMap<String, u64> {
 fn mcap_export_reads_back_with_the_journal_counts() {
     let dir = finished_run();
     let file = dir.join("run.mcap");
-    let o = run_rover(&["export", dir.to_str().unwrap(), "--mcap", file.to_str().unwrap()]);
+    let o = run_rover(&[
+        "export",
+        dir.to_str().unwrap(),
+        "--mcap",
+        file.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let bytes = std::fs::read(&file).unwrap();
     let mut counts: BTreeMap<String, u64> = BTreeMap::new();
@@ -150,7 +171,10 @@ fn mcap_export_reads_back_with_the_journal_counts() {
         .duration_since(std::time::UNIX_EPOCH)
         .unwrap()
         .as_nanos() as u64;
-    assert!(last <= now && now - last < 3_600_000_000_000, "log time {last}, now {now}");
+    assert!(
+        last <= now && now - last < 3_600_000_000_000,
+        "log time {last}, now {now}"
+    );
 }
 
 fn stamp(line: &str) -> f64 {
@@ -163,20 +187,36 @@ fn logs_merge_in_time_order_and_filter() {
     let d = dir.to_str().unwrap();
     let o = run_rover(&["logs", d]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let all: Vec<String> = String::from_utf8(o.stdout).unwrap().lines().map(String::from).collect();
+    let all: Vec<String> = String::from_utf8(o.stdout)
+        .unwrap()
+        .lines()
+        .map(String::from)
+        .collect();
     let in_files: usize = ["compiler", "controller", "executive", "sim"]
         .iter()
-        .map(|r| e2e_common::log(dir, r).lines().filter(|l| !l.is_empty()).count())
+        .map(|r| {
+            e2e_common::log(dir, r)
+                .lines()
+                .filter(|l| !l.is_empty())
+                .count()
+        })
         .sum();
     assert_eq!(all.len(), in_files, "every line once");
     let t: Vec<f64> = all.iter().map(|l| stamp(l)).collect();
     assert!(t.windows(2).all(|w| w[0] <= w[1]), "time order");
     for role in ["compiler", "controller", "executive", "sim"] {
-        assert!(all.iter().any(|l| l.contains(&format!("[{role} "))), "{role} missing");
+        assert!(
+            all.iter().any(|l| l.contains(&format!("[{role} "))),
+            "{role} missing"
+        );
     }
 
     let o = run_rover(&["logs", d, "--role", "executive", "--grep", "done: reward"]);
-    let ex: Vec<String> = String::from_utf8(o.stdout).unwrap().lines().map(String::from).collect();
+    let ex: Vec<String> = String::from_utf8(o.stdout)
+        .unwrap()
+        .lines()
+        .map(String::from)
+        .collect();
     assert_eq!(ex.len(), 3, "one `episode N done` per episode: {ex:?}");
     assert!(ex.iter().all(|l| l.contains("[executive ")));
 
@@ -186,7 +226,12 @@ fn logs_merge_in_time_order_and_filter() {
         assert!(matches!(v["level"].as_str(), Some("WARN" | "ERROR")), "{v}");
     }
     // --since after the last line: nothing.
-    let o = run_rover(&["logs", d, "--since", &format!("{}", t.last().unwrap() + 1.0)]);
+    let o = run_rover(&[
+        "logs",
+        d,
+        "--since",
+        &format!("{}", t.last().unwrap() + 1.0),
+    ]);
     assert!(o.stdout.is_empty());
     assert_user_error(&run_rover(&["logs", d, "--level", "loud"]), "--level");
     assert_user_error(&run_rover(&["logs", d, "--role", "pilot"]), "--role pilot");
@@ -211,11 +256,17 @@ fn bad_run_directories_are_one_line_errors() {
     for f in ["run.json", "mission.toml"] {
         std::fs::copy(src.join(f), half.join(f)).unwrap();
     }
-    assert_user_error(&run_rover(&["report", half.to_str().unwrap()]), "half-written");
+    assert_user_error(
+        &run_rover(&["report", half.to_str().unwrap()]),
+        "half-written",
+    );
     let garbled = base.join("run.json-garbled");
     std::fs::create_dir_all(&garbled).unwrap();
     std::fs::write(garbled.join("run.json"), "{\"format\": 1, \"missi").unwrap();
-    assert_user_error(&run_rover(&["report", garbled.to_str().unwrap()]), "half-written");
+    assert_user_error(
+        &run_rover(&["report", garbled.to_str().unwrap()]),
+        "half-written",
+    );
 
     // A journal of another mission.
     let foreign = base.join("foreign");
@@ -232,9 +283,15 @@ fn bad_run_directories_are_one_line_errors() {
         })
         .unwrap();
     }
-    assert_user_error(&run_rover(&["report", foreign.to_str().unwrap()]), "another mission");
+    assert_user_error(
+        &run_rover(&["report", foreign.to_str().unwrap()]),
+        "another mission",
+    );
     std::fs::write(foreign.join("journal"), b"NOTAJRNL-and-some-more-bytes").unwrap();
-    assert_user_error(&run_rover(&["export", foreign.to_str().unwrap(), "--mcap", "/dev/null"]), "foreign journal");
+    assert_user_error(
+        &run_rover(&["export", foreign.to_str().unwrap(), "--mcap", "/dev/null"]),
+        "foreign journal",
+    );
 
     // A live run: an executive holds the journal. The page is written, the status says so.
     let live = base.join("live");
@@ -250,11 +307,21 @@ fn bad_run_directories_are_one_line_errors() {
         .unwrap();
     held.lock().unwrap();
     let page = live.join("page.html");
-    let o = run_rover(&["report", live.to_str().unwrap(), "-o", page.to_str().unwrap()]);
+    let o = run_rover(&[
+        "report",
+        live.to_str().unwrap(),
+        "-o",
+        page.to_str().unwrap(),
+    ]);
     assert_user_error(&o, "live run");
     assert!(page.is_file(), "what is there is reported");
     drop(held);
-    let o = run_rover(&["report", live.to_str().unwrap(), "-o", page.to_str().unwrap()]);
+    let o = run_rover(&[
+        "report",
+        live.to_str().unwrap(),
+        "-o",
+        page.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
 }
 
@@ -271,7 +338,10 @@ fn top_once_json_sees_a_running_set() {
     // Wait until the executive has made decisions (its journal grows).
     let start = Instant::now();
     let snapshot = loop {
-        assert!(start.elapsed() < Duration::from_secs(60), "the set did not start");
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "the set did not start"
+        );
         std::thread::sleep(Duration::from_millis(200));
         if !dir.join("set.json").is_file() {
             continue;
@@ -292,7 +362,9 @@ fn top_once_json_sees_a_running_set() {
     let s = &sets[0];
     assert_eq!(s["ns"], set_json["ns"]);
     assert_eq!(
-        Path::new(s["run_dir"].as_str().unwrap()).canonicalize().unwrap(),
+        Path::new(s["run_dir"].as_str().unwrap())
+            .canonicalize()
+            .unwrap(),
         dir.canonicalize().unwrap()
     );
     assert_eq!(s["supervisor_pid"].as_u64(), Some(child.id() as u64));
@@ -303,7 +375,10 @@ fn top_once_json_sees_a_running_set() {
     }
     for r in roles {
         let pid = r["pid"].as_u64().unwrap();
-        assert!(Path::new(&format!("/proc/{pid}")).exists(), "role pid {pid} alive");
+        assert!(
+            Path::new(&format!("/proc/{pid}")).exists(),
+            "role pid {pid} alive"
+        );
         assert_eq!(r["restarts"], 0);
         assert!(r["heartbeat_age_ms"].as_u64().is_some(), "{r}");
     }
@@ -314,11 +389,21 @@ fn top_once_json_sees_a_running_set() {
     // The whole list (no RUN_DIR) holds this set too.
     let o = run_rover(&["top", "--once", "--json"]);
     let all: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    assert!(all["sets"].as_array().unwrap().iter().any(|x| x["ns"] == s["ns"]));
+    assert!(all["sets"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .any(|x| x["ns"] == s["ns"]));
 
     // Follow the live logs while the set stops.
     let follow = rover()
-        .args(["logs", dir.to_str().unwrap(), "--follow", "--role", "executive"])
+        .args([
+            "logs",
+            dir.to_str().unwrap(),
+            "--follow",
+            "--role",
+            "executive",
+        ])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -341,5 +426,7 @@ fn top_once_json_sees_a_running_set() {
 }
 
 fn sigint(pid: u32) {
-    let _ = Command::new("kill").args(["-INT", &pid.to_string()]).status();
+    let _ = Command::new("kill")
+        .args(["-INT", &pid.to_string()])
+        .status();
 }

@@ -109,7 +109,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     // same for every N); one controller alone has nothing to share.
     let _sharing = (names.len() > 1).then(rover_compiler::evaluate::share_estimates);
     let mut rows = Vec::new();
-    let bar = (names.len() > 1).then(|| crate::progress::Bar::new(names.len() as u64, "controllers", args.json));
+    let bar = (names.len() > 1)
+        .then(|| crate::progress::Bar::new(names.len() as u64, "controllers", args.json));
     for name in &names {
         if let Some(b) = &bar {
             b.message(name);

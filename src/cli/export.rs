@@ -19,8 +19,9 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let run = RunDir::open(&args.run_dir)?;
     let logs = crate::observe::logs::read_all(&run.dir);
-    let file = std::fs::File::create(&args.mcap)
-        .map_err(|e| crate::cli::user_error(format!("cannot create {}: {e}", args.mcap.display())))?;
+    let file = std::fs::File::create(&args.mcap).map_err(|e| {
+        crate::cli::user_error(format!("cannot create {}: {e}", args.mcap.display()))
+    })?;
     let counts = crate::observe::mcap_export::export(&run, &logs, std::io::BufWriter::new(file))
         .with_context(|| format!("writing {}", args.mcap.display()))?;
     let total: u64 = counts.values().sum();
@@ -32,7 +33,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             .map(|(c, n)| format!("{c} {n}"))
             .collect::<Vec<_>>()
             .join(", "),
-        if run.live { "; the run is live: this is what is there so far" } else { "" }
+        if run.live {
+            "; the run is live: this is what is there so far"
+        } else {
+            ""
+        }
     );
     Ok(ExitCode::SUCCESS)
 }

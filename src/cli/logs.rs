@@ -82,7 +82,10 @@ impl Filter {
         (self.roles.is_empty() || self.roles.iter().any(|r| *r == l.role))
             && l.level >= self.level
             && l.t_us >= self.since_us
-            && self.grep.as_ref().is_none_or(|g| l.message.contains(g.as_str()))
+            && self
+                .grep
+                .as_ref()
+                .is_none_or(|g| l.message.contains(g.as_str()))
     }
 }
 
@@ -179,7 +182,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         }
     }
     let first = logs::merge(tails.iter_mut().map(|t| t.poll()).collect());
-    let start = first.iter().filter(|l| l.stamped).map(|l| l.t_us).min().unwrap_or(0);
+    let start = first
+        .iter()
+        .filter(|l| l.stamped)
+        .map(|l| l.t_us)
+        .min()
+        .unwrap_or(0);
     let now_us = crate::observe::events::now_unix() as u64 * 1_000_000;
     let filter = Filter {
         roles: args.role.clone(),
@@ -229,7 +237,10 @@ mod tests {
 
     #[test]
     fn since_forms() {
-        assert_eq!(parse_since("1797847548.5"), Some(Since::At(1797847548500000)));
+        assert_eq!(
+            parse_since("1797847548.5"),
+            Some(Since::At(1797847548500000))
+        );
         assert_eq!(parse_since("30s"), Some(Since::Ago(30_000_000)));
         assert_eq!(parse_since("5m"), Some(Since::Ago(300_000_000)));
         assert_eq!(parse_since("250ms"), Some(Since::Ago(250_000)));

@@ -21,9 +21,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let logs = crate::observe::logs::read_all(&run.dir);
     let data = crate::report::data::build(&run, &logs)?;
     let html = crate::report::render(&data)?;
-    let out = args
-        .output
-        .unwrap_or_else(|| run.dir.join("report.html"));
+    let out = args.output.unwrap_or_else(|| run.dir.join("report.html"));
     std::fs::write(&out, html).with_context(|| format!("writing {}", out.display()))?;
     println!("{}", out.display());
     if run.live {

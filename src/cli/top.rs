@@ -43,11 +43,19 @@ fn pick(args: &Args) -> anyhow::Result<Option<String>> {
         return Ok(None);
     };
     if !dir.is_dir() {
-        return Err(user_error(format!("{} is not a run directory", dir.display())));
+        return Err(user_error(format!(
+            "{} is not a run directory",
+            dir.display()
+        )));
     }
     crate::observe::run_dir::set_namespace(dir)
         .map(Some)
-        .ok_or_else(|| user_error(format!("{}: no set.json: not a run directory of `rover up`", dir.display())))
+        .ok_or_else(|| {
+            user_error(format!(
+                "{}: no set.json: not a run directory of `rover up`",
+                dir.display()
+            ))
+        })
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
@@ -57,11 +65,15 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if let Some(ns) = &want {
         watches.retain(|w| &w.ns == ns);
         if watches.is_empty() {
-            return Err(user_error(format!("no running process set with namespace {ns}")));
+            return Err(user_error(format!(
+                "no running process set with namespace {ns}"
+            )));
         }
     }
     if watches.is_empty() {
-        return Err(user_error("no running process set (start one with `rover up`)"));
+        return Err(user_error(
+            "no running process set (start one with `rover up`)",
+        ));
     }
     if args.once || args.json || !std::io::stdout().is_terminal() {
         if args.json {
@@ -190,16 +202,23 @@ fn live(
                 let items: Vec<ListItem> = watches
                     .iter()
                     .map(|w| {
-                        let d = w.last.as_ref().map_or("waiting for status".to_string(), |s| {
-                            format!("{}  {}", SetState::name(s.state), get_str(&s.run_dir))
-                        });
+                        let d = w
+                            .last
+                            .as_ref()
+                            .map_or("waiting for status".to_string(), |s| {
+                                format!("{}  {}", SetState::name(s.state), get_str(&s.run_dir))
+                            });
                         ListItem::new(format!("{}  {d}", w.ns))
                     })
                     .collect();
                 let mut ls = ListState::default().with_selected(Some(selected));
                 f.render_stateful_widget(
                     List::new(items)
-                        .block(Block::default().borders(Borders::ALL).title(" process sets "))
+                        .block(
+                            Block::default()
+                                .borders(Borders::ALL)
+                                .title(" process sets "),
+                        )
                         .highlight_style(Style::default().add_modifier(Modifier::REVERSED)),
                     list_area,
                     &mut ls,
@@ -209,8 +228,13 @@ fn live(
                     return;
                 };
                 f.render_widget(
-                    Paragraph::new(header_lines(s).into_iter().map(Line::from).collect::<Vec<_>>())
-                        .block(Block::default().borders(Borders::ALL).title(" mission ")),
+                    Paragraph::new(
+                        header_lines(s)
+                            .into_iter()
+                            .map(Line::from)
+                            .collect::<Vec<_>>(),
+                    )
+                    .block(Block::default().borders(Borders::ALL).title(" mission ")),
                     head_area,
                 );
                 let ratio = if s.runs == 0 {

@@ -73,6 +73,10 @@ impl EventLog {
 /// Every complete line of `events.jsonl` (none when absent: runs before it).
 pub fn read(run_dir: &Path) -> Vec<Event> {
     std::fs::read_to_string(run_dir.join(EVENTS))
-        .map(|t| t.lines().filter_map(|l| serde_json::from_str(l).ok()).collect())
+        .map(|t| {
+            t.lines()
+                .filter_map(|l| serde_json::from_str(l).ok())
+                .collect()
+        })
         .unwrap_or_default()
 }

@@ -60,7 +60,10 @@ pub struct LogLine {
 impl LogLine {
     /// `1797847548.902077  WARN [compiler 11086] message`, as the roles write it.
     pub fn render(&self) -> String {
-        let pid = self.pid.map(|p| p.to_string()).unwrap_or_else(|| "-".into());
+        let pid = self
+            .pid
+            .map(|p| p.to_string())
+            .unwrap_or_else(|| "-".into());
         format!(
             "{}.{:06} {:>5} [{} {}] {}",
             self.t_us / 1_000_000,
@@ -85,7 +88,9 @@ pub fn parse_prefix(line: &str) -> Option<(u64, Level, &str, u32, &str)> {
     let (level, rest) = rest.split_once(' ')?;
     let level = Level::parse(level)?;
     let rest = rest.strip_prefix('[')?;
-    let (who, message) = rest.split_once("] ").or_else(|| Some((rest.strip_suffix(']')?, "")))?;
+    let (who, message) = rest
+        .split_once("] ")
+        .or_else(|| Some((rest.strip_suffix(']')?, "")))?;
     let (role, pid) = who.rsplit_once(' ')?;
     Some((t_us, level, role, pid.parse().ok()?, message))
 }
@@ -202,13 +207,19 @@ mod tests {
         assert_eq!(l[2].message, "sim ready on rover/x (seed 1)");
         assert_eq!(l[3].t_us, 1797847548924389);
         assert_eq!(l[3].level, Level::Error);
-        assert_eq!(l[2].render(), "1797847548.924389  INFO [sim 11090] sim ready on rover/x (seed 1)");
+        assert_eq!(
+            l[2].render(),
+            "1797847548.924389  INFO [sim 11090] sim ready on rover/x (seed 1)"
+        );
     }
 
     #[test]
     fn merge_orders_by_time() {
         let a = parse_log("a", "1.000002  INFO [a 1] two\n1.000004  INFO [a 1] four\n");
-        let b = parse_log("b", "1.000001  INFO [b 2] one\n1.000003  INFO [b 2] three\n");
+        let b = parse_log(
+            "b",
+            "1.000001  INFO [b 2] one\n1.000003  INFO [b 2] three\n",
+        );
         let m: Vec<String> = merge(vec![a, b]).into_iter().map(|l| l.message).collect();
         assert_eq!(m, ["one", "two", "three", "four"]);
     }

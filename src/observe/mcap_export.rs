@@ -233,7 +233,10 @@ impl Ctx<'_> {
         m.insert("episode".into(), json!(s.episode));
         m.insert("position".into(), json!(s.position));
         m.insert("activity".into(), json!(s.activity));
-        m.insert("activity_name".into(), json!(self.activity_name(s.activity)));
+        m.insert(
+            "activity_name".into(),
+            json!(self.activity_name(s.activity)),
+        );
         m.insert("level".into(), json!(s.level));
         m
     }
@@ -267,9 +270,12 @@ impl Ctx<'_> {
 
     /// The messages of one record, with their channel.
     fn messages(&self, r: &Record) -> Vec<(&'static str, Value)> {
-        let plan = |p: &[(u32, f64)]| json!(p.iter().map(|(a, w)| json!([a, w])).collect::<Vec<_>>());
+        let plan =
+            |p: &[(u32, f64)]| json!(p.iter().map(|(a, w)| json!([a, w])).collect::<Vec<_>>());
         match r {
-            Record::Start { runs, .. } => vec![("/episodes", json!({"event": "run_start", "runs": runs}))],
+            Record::Start { runs, .. } => {
+                vec![("/episodes", json!({"event": "run_start", "runs": runs}))]
+            }
             Record::EpisodeStart { episode } => {
                 vec![("/episodes", json!({"event": "start", "episode": episode}))]
             }
@@ -385,10 +391,20 @@ pub fn export<W: Write + Seek>(run: &RunDir, logs: &[LogLine], out: W) -> anyhow
         .collect();
     for r in &run.refreshes {
         let t = refresh_t.get(&r.epoch).copied().unwrap_or(start_us);
-        msgs.push((t * 1000, msgs.len(), "/library/refreshes", serde_json::to_value(r)?));
+        msgs.push((
+            t * 1000,
+            msgs.len(),
+            "/library/refreshes",
+            serde_json::to_value(r)?,
+        ));
     }
     for e in &run.events {
-        msgs.push(((e.t * 1e9) as u64, msgs.len(), "/restarts", serde_json::to_value(e)?));
+        msgs.push((
+            (e.t * 1e9) as u64,
+            msgs.len(),
+            "/restarts",
+            serde_json::to_value(e)?,
+        ));
     }
     msgs.sort_by_key(|(t, i, _, _)| (*t, *i));
 

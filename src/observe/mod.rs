@@ -3,8 +3,8 @@
 
 pub mod events;
 pub mod logs;
-pub mod run_dir;
-pub mod timeline;
 pub mod mcap_export;
+pub mod run_dir;
 pub mod sets;
 pub mod tail;
+pub mod timeline;

@@ -10,7 +10,9 @@ use iceoryx2::service::Service;
 use rover_model::transport::{IpcNode, IpcService, Namespace, Receiver};
 use serde_json::{json, Value};
 
-use crate::supervisor::status::{get_str, RoleState, SetState, SetStatus, NO_HEARTBEAT, NO_REGION, STATUS};
+use crate::supervisor::status::{
+    get_str, RoleState, SetState, SetStatus, NO_HEARTBEAT, NO_REGION, STATUS,
+};
 
 /// Namespaces that have a status service, sorted.
 pub fn list_namespaces() -> anyhow::Result<Vec<String>> {
@@ -67,9 +69,9 @@ impl SetWatch {
 
     /// Its supervisor still runs (a stopped set's last status says so too).
     pub fn alive(&self) -> bool {
-        self.last.as_ref().is_some_and(|s| {
-            pid_alive(s.supervisor_pid) && s.state != SetState::Stopped as u32
-        })
+        self.last
+            .as_ref()
+            .is_some_and(|s| pid_alive(s.supervisor_pid) && s.state != SetState::Stopped as u32)
     }
 }
 

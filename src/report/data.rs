@@ -90,7 +90,12 @@ fn source_name(s: DecisionSource) -> &'static str {
 
 pub fn build(run: &RunDir, logs: &[LogLine]) -> anyhow::Result<ReportData> {
     let m = run.mission();
-    let start_us = logs.iter().filter(|l| l.stamped).map(|l| l.t_us).min().unwrap_or(0);
+    let start_us = logs
+        .iter()
+        .filter(|l| l.stamped)
+        .map(|l| l.t_us)
+        .min()
+        .unwrap_or(0);
     let times = crate::observe::timeline::record_times(&run.records, logs, start_us);
     let secs = |t_us: u64| t_us.saturating_sub(start_us) as f64 / 1e6;
     let initial = m.initial();
@@ -187,7 +192,11 @@ pub fn build(run: &RunDir, logs: &[LogLine]) -> anyhow::Result<ReportData> {
         let a = m.activities.get(s.activity as usize);
         let counts = modules.entry((s.position, s.level)).or_insert_with(|| {
             a.and_then(|a| a.levels.get(s.level as usize))
-                .map(|l| (0..l.module_count()).map(|j| (l.module_name(j).to_string(), 0)).collect())
+                .map(|l| {
+                    (0..l.module_count())
+                        .map(|j| (l.module_name(j).to_string(), 0))
+                        .collect()
+                })
                 .unwrap_or_default()
         });
         if let Some(c) = counts.get_mut(s.module as usize) {
@@ -214,13 +223,27 @@ pub fn build(run: &RunDir, logs: &[LogLine]) -> anyhow::Result<ReportData> {
             h.saturating_record(v);
         }
         let us = |v: u64| v as f64 / 1e3;
-        (us(h.value_at_quantile(0.5)), us(h.value_at_quantile(0.99)), us(h.max()))
+        (
+            us(h.value_at_quantile(0.5)),
+            us(h.value_at_quantile(0.99)),
+            us(h.max()),
+        )
     });
     let refreshes = refresh_times(run, logs, start_us);
     let (faults, roles) = faults(run, logs, start_us);
-    let end_us = logs.iter().map(|l| l.t_us).chain(times.iter().copied()).max().unwrap_or(start_us);
+    let end_us = logs
+        .iter()
+        .map(|l| l.t_us)
+        .chain(times.iter().copied())
+        .max()
+        .unwrap_or(start_us);
     Ok(ReportData {
-        title: format!("{} — policy {} — {}", run.options.mission_name, run.options.policy, run.dir.display()),
+        title: format!(
+            "{} — policy {} — {}",
+            run.options.mission_name,
+            run.options.policy,
+            run.dir.display()
+        ),
         state: run.state_line(),
         live: run.live,
         regions_mode,
@@ -332,7 +355,10 @@ fn faults(run: &RunDir, logs: &[LogLine], start_us: u64) -> (Vec<Fault>, Vec<Str
             });
         }
     } else {
-        for l in logs.iter().filter(|l| !l.stamped && l.message.starts_with("=== rover supervisor")) {
+        for l in logs
+            .iter()
+            .filter(|l| !l.stamped && l.message.starts_with("=== rover supervisor"))
+        {
             let first = l.message.contains("(start #1)");
             out.push(Fault {
                 t: rel(l.t_us),

@@ -54,7 +54,9 @@ pub fn render(d: &ReportData) -> anyhow::Result<String> {
         rewards.len(),
         d.expected_value
             .map(|v| format!("{v:.4} (exact evaluation of the policy)"))
-            .unwrap_or_else(|| "not known yet (written with the summary at the end of the run)".into()),
+            .unwrap_or_else(
+                || "not known yet (written with the summary at the end of the run)".into()
+            ),
         d.decisions,
         d.latency
             .map(|(a, b, c)| format!("p50 {a:.1} us, p99 {b:.1} us, max {c:.1} us"))
@@ -80,7 +82,10 @@ pub fn render(d: &ReportData) -> anyhow::Result<String> {
             &mut body,
             &format!("resources-{k}"),
             &svg,
-            &format!("{}: what was left after each activity, one line per episode", d.resource_names[k]),
+            &format!(
+                "{}: what was left after each activity, one line per episode",
+                d.resource_names[k]
+            ),
         );
     }
 
@@ -106,7 +111,12 @@ pub fn render(d: &ReportData) -> anyhow::Result<String> {
     }
 
     body.push_str("<h2>Decisions</h2>\n");
-    figure(&mut body, "latency", &plots::latency(d)?, "Decision round trip of the controller's answers; green: p50, red: p99");
+    figure(
+        &mut body,
+        "latency",
+        &plots::latency(d)?,
+        "Decision round trip of the controller's answers; green: p50, red: p99",
+    );
     body.push_str("<table class=\"sources\"><tr><th>decided by</th><th>decisions</th></tr>");
     for (name, c) in &d.by_source {
         let _ = write!(body, "<tr><td>{}</td><td>{c}</td></tr>", esc(name));
@@ -114,7 +124,12 @@ pub fn render(d: &ReportData) -> anyhow::Result<String> {
     body.push_str("</table>\n");
 
     body.push_str("<h2>Faults</h2>\n");
-    figure(&mut body, "faults", &plots::faults(d)?, "Supervisor events per role over the run");
+    figure(
+        &mut body,
+        "faults",
+        &plots::faults(d)?,
+        "Supervisor events per role over the run",
+    );
     body.push_str(&faults_table(d));
 
     Ok(format!(
@@ -162,7 +177,9 @@ fn faults_table(d: &ReportData) -> String {
             esc(&f.role),
             esc(&f.kind),
             esc(&f.detail),
-            f.recovery_ms.map(|m| format!("{m:.1} ms")).unwrap_or_default()
+            f.recovery_ms
+                .map(|m| format!("{m:.1} ms"))
+                .unwrap_or_default()
         );
     }
     t.push_str("</table>\n");

@@ -155,7 +155,9 @@ pub fn rewards(d: &ReportData) -> R<String> {
     {
         let root = SVGBackend::with_string(&mut s, (W, H)).into_drawing_area();
         root.fill(&WHITE).map_err(err)?;
-        let (mut lo, mut hi) = r.iter().fold((f64::MAX, f64::MIN), |(a, b), &x| (a.min(x), b.max(x)));
+        let (mut lo, mut hi) = r
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(a, b), &x| (a.min(x), b.max(x)));
         if let Some(ev) = d.expected_value {
             lo = lo.min(ev);
             hi = hi.max(ev);
@@ -165,7 +167,10 @@ pub fn rewards(d: &ReportData) -> R<String> {
         }
         let pad = ((hi - lo) * 0.1).max(1.0);
         let mut chart = ChartBuilder::on(&root)
-            .caption("Reward per episode, running mean ± 2 SE, exact expected value", ("sans-serif", 16))
+            .caption(
+                "Reward per episode, running mean ± 2 SE, exact expected value",
+                ("sans-serif", 16),
+            )
             .margin(10)
             .x_label_area_size(36)
             .y_label_area_size(60)
@@ -185,7 +190,11 @@ pub fn rewards(d: &ReportData) -> R<String> {
             sq += x * x;
             let n = (i + 1) as f64;
             let m = sum / n;
-            let var = if i > 0 { ((sq - n * m * m) / (n - 1.0)).max(0.0) } else { 0.0 };
+            let var = if i > 0 {
+                ((sq - n * m * m) / (n - 1.0)).max(0.0)
+            } else {
+                0.0
+            };
             let se = (var / n).sqrt();
             mean.push((n - 0.5, m));
             band.push((n - 0.5, m - 2.0 * se, m + 2.0 * se));
@@ -200,7 +209,9 @@ pub fn rewards(d: &ReportData) -> R<String> {
                 .draw_series(std::iter::once(Polygon::new(poly, BLUE.mix(0.15).filled())))
                 .map_err(err)?
                 .label("±2 SE")
-                .legend(|(x, y)| Rectangle::new([(x, y - 5), (x + 16, y + 5)], BLUE.mix(0.15).filled()));
+                .legend(|(x, y)| {
+                    Rectangle::new([(x, y - 5), (x + 16, y + 5)], BLUE.mix(0.15).filled())
+                });
         }
         chart
             .draw_series(
@@ -304,17 +315,23 @@ pub fn regions(d: &ReportData) -> R<String> {
             Circle::new((x, region_at(x)), 3, RED.filled())
         }))
         .map_err(err)?;
-        c.draw_series(
-            d.refreshes
-                .iter()
-                .map(|(t, e, _)| TriangleMarker::new((d.refresh_x(*t, *e), nreg + 0.2), 4, GREEN.filled())),
-        )
+        c.draw_series(d.refreshes.iter().map(|(t, e, _)| {
+            TriangleMarker::new((d.refresh_x(*t, *e), nreg + 0.2), 4, GREEN.filled())
+        }))
         .map_err(err)?;
-        let oc: Vec<(f64, f64)> = d.regions.iter().filter_map(|p| p.oc.map(|v| (p.x, v))).collect();
+        let oc: Vec<(f64, f64)> = d
+            .regions
+            .iter()
+            .filter_map(|p| p.oc.map(|v| (p.x, v)))
+            .collect();
         let (lo, hi) = oc
             .iter()
             .fold((f64::MAX, f64::MIN), |(a, b), &(_, v)| (a.min(v), b.max(v)));
-        let (lo, hi) = if oc.is_empty() { (0.0, 1.0) } else { (lo.min(0.0), hi.max(lo + 1.0)) };
+        let (lo, hi) = if oc.is_empty() {
+            (0.0, 1.0)
+        } else {
+            (lo.min(0.0), hi.max(lo + 1.0))
+        };
         let mut c2 = ChartBuilder::on(&bottom)
             .caption(
                 "OC estimate: the estimator's value of the rest of the plan at each activity start",
@@ -330,17 +347,26 @@ pub fn regions(d: &ReportData) -> R<String> {
             .y_desc("V̂")
             .draw()
             .map_err(err)?;
-        c2.draw_series(LineSeries::new(oc.iter().copied(), BLUE.mix(0.5).stroke_width(1)))
-            .map_err(err)?;
-        c2.draw_series(oc.iter().map(|&(x, v)| Circle::new((x, v), 2, BLUE.filled())))
-            .map_err(err)?;
+        c2.draw_series(LineSeries::new(
+            oc.iter().copied(),
+            BLUE.mix(0.5).stroke_width(1),
+        ))
+        .map_err(err)?;
+        c2.draw_series(
+            oc.iter()
+                .map(|&(x, v)| Circle::new((x, v), 2, BLUE.filled())),
+        )
+        .map_err(err)?;
         if oc.is_empty() {
             let msg = d.oc_note.clone().unwrap_or_else(|| "no OC estimate".into());
             bottom
                 .draw(&Text::new(
                     msg,
                     ((W / 2) as i32, (H / 2 + 30) as i32),
-                    ("sans-serif", 14).into_font().color(&BLACK).pos(Pos::new(HPos::Center, VPos::Center)),
+                    ("sans-serif", 14)
+                        .into_font()
+                        .color(&BLACK)
+                        .pos(Pos::new(HPos::Center, VPos::Center)),
                 ))
                 .map_err(err)?;
         }
@@ -391,10 +417,15 @@ pub fn latency(d: &ReportData) -> R<String> {
             .draw()
             .map_err(err)?;
         chart
-            .draw_series(bins.iter().enumerate().filter(|(_, c)| **c > 0).map(|(i, &c)| {
-                let a = lo + w * i as f64;
-                Rectangle::new([(a, 0), (a + w, c)], BLUE.mix(0.7).filled())
-            }))
+            .draw_series(
+                bins.iter()
+                    .enumerate()
+                    .filter(|(_, c)| **c > 0)
+                    .map(|(i, &c)| {
+                        let a = lo + w * i as f64;
+                        Rectangle::new([(a, 0), (a + w, c)], BLUE.mix(0.7).filled())
+                    }),
+            )
             .map_err(err)?;
         if let Some((p50, p99, _)) = d.latency {
             for (x, c) in [(p50, GREEN), (p99.min(hi), RED)] {
@@ -482,7 +513,11 @@ pub fn faults(d: &ReportData) -> R<String> {
                     .map(|_| ()),
                 "hung" => chart
                     .draw_series(std::iter::once(
-                        EmptyElement::at(p) + Polygon::new(vec![(0, -6), (6, 0), (0, 6), (-6, 0)], MAGENTA.filled()),
+                        EmptyElement::at(p)
+                            + Polygon::new(
+                                vec![(0, -6), (6, 0), (0, 6), (-6, 0)],
+                                MAGENTA.filled(),
+                            ),
                     ))
                     .map(|_| ()),
                 "recovered" => {

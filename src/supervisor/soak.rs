@@ -130,7 +130,9 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     while Instant::now() < end {
         i += 1;
         bar.set(began.elapsed().as_secs().min(total_s));
-        bar.message(&format!("soak: run {i}, {kills} kills, {restarts} restarts"));
+        bar.message(&format!(
+            "soak: run {i}, {kills} kills, {restarts} restarts"
+        ));
         let run_dir = base.join(format!("run-{i}"));
         let mut up = Command::new(&exe)
             .args([

@@ -241,7 +241,10 @@ impl StatusPublisher {
     }
 
     fn watch(&mut self, role: &str) -> Option<&mut RoleWatch> {
-        self.roles.iter_mut().find(|(r, _)| *r == role).map(|(_, w)| w)
+        self.roles
+            .iter_mut()
+            .find(|(r, _)| *r == role)
+            .map(|(_, w)| w)
     }
 
     /// What the supervisor's poll reported: into the event log and the role states.
@@ -324,7 +327,10 @@ impl StatusPublisher {
     /// Publish if [`PUBLISH_EVERY`] has passed. Cheap otherwise.
     pub fn tick(&mut self, sup: &Supervisor) {
         let now = Instant::now();
-        if self.last.is_some_and(|l| now.duration_since(l) < PUBLISH_EVERY) {
+        if self
+            .last
+            .is_some_and(|l| now.duration_since(l) < PUBLISH_EVERY)
+        {
             return;
         }
         self.last = Some(now);
@@ -346,7 +352,10 @@ impl StatusPublisher {
         }
         let mut st = self.status_with(Instant::now(), &[], stats, Some(SetState::Stopped));
         for r in st.roles.iter_mut() {
-            if let Some((_, n)) = restarts_by_role.iter().find(|(x, _)| *x == get_str(&r.name)) {
+            if let Some((_, n)) = restarts_by_role
+                .iter()
+                .find(|(x, _)| *x == get_str(&r.name))
+            {
                 r.restarts = *n;
             }
         }
@@ -446,7 +455,12 @@ impl StatusPublisher {
     fn status(&self, sup: &Supervisor, now: Instant, state: Option<SetState>) -> SetStatus {
         let pids = sup.pids();
         let mut st = self.status_with(now, &pids, sup.stats(), state);
-        for (i, (role, n)) in sup.restarts_by_role().into_iter().enumerate().take(MAX_ROLES) {
+        for (i, (role, n)) in sup
+            .restarts_by_role()
+            .into_iter()
+            .enumerate()
+            .take(MAX_ROLES)
+        {
             if get_str(&st.roles[i].name) == role {
                 st.roles[i].restarts = n;
             }
@@ -475,9 +489,9 @@ impl StatusPublisher {
                 pid: pids.iter().find(|(r, _)| r == role).map_or(0, |(_, p)| *p),
                 state: w.state as u32,
                 restarts: 0,
-                heartbeat_age_ms: w
-                    .beat
-                    .map_or(NO_HEARTBEAT, |(_, t)| now.duration_since(t).as_millis() as u64),
+                heartbeat_age_ms: w.beat.map_or(NO_HEARTBEAT, |(_, t)| {
+                    now.duration_since(t).as_millis() as u64
+                }),
             };
         }
         let p = self.progress.as_ref();
@@ -512,8 +526,14 @@ impl StatusPublisher {
             runs: p.map_or(0, |p| p.runs),
             position: p.map_or(0, |p| p.plan_position),
             plan_len: p.map_or(0, |p| p.plan.len),
-            n_resources: p.map_or(self.names.len().min(MAX_RESOURCES) as u32, |p| p.n_resources),
-            region: self.region_of.get(&self.epoch).copied().unwrap_or(NO_REGION),
+            n_resources: p.map_or(self.names.len().min(MAX_RESOURCES) as u32, |p| {
+                p.n_resources
+            }),
+            region: self
+                .region_of
+                .get(&self.epoch)
+                .copied()
+                .unwrap_or(NO_REGION),
             resources: p.map_or([0; MAX_RESOURCES], |p| p.resources),
             resource_names: names,
             epoch: self.epoch,
@@ -521,7 +541,11 @@ impl StatusPublisher {
             fallbacks: self.fallbacks,
             latency_p50_ns: q(0.5),
             latency_p99_ns: q(0.99),
-            latency_max_ns: if self.latency.is_empty() { 0 } else { self.latency.max() },
+            latency_max_ns: if self.latency.is_empty() {
+                0
+            } else {
+                self.latency.max()
+            },
             kills: stats.kills,
             hangs: stats.hangs,
             restarts: stats.restarts,

@@ -56,7 +56,11 @@ pub fn run_set(args: &Args, set: &Set) -> anyhow::Result<SetOutcome> {
         &set.ns,
         &set.run_dir,
         &sup,
-        set.mission.resources.iter().map(|r| r.name.clone()).collect(),
+        set.mission
+            .resources
+            .iter()
+            .map(|r| r.name.clone())
+            .collect(),
     );
     info!(
         "process set started in {} ({})",
