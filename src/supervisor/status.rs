@@ -6,7 +6,9 @@
 //! the heartbeat files the supervisor watches anyway); where the executive is (its
 //! progress messages, which `rover up` receives anyway); decisions, fallbacks and
 //! decision latency, from the journal's new records (read incrementally). Nothing of
-//! it touches the decision path: the roles publish nothing more than before.
+//! it touches the decision path: the roles publish nothing more than before. The
+//! iceoryx2 side (node, publisher) lives on a thread of its own, so the supervisor's
+//! loop never waits on iceoryx2 for it: the loop hands it each status over a channel.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -18,7 +20,7 @@ use rover_executive::record::{DecisionSource, Record};
 use rover_model::heartbeat::Beat;
 use rover_model::mission::MAX_RESOURCES;
 use rover_model::msg::Progress;
-use rover_model::transport::{IpcNode, Namespace, Sender, Topic, TransportError};
+use rover_model::transport::{create_node, Namespace, Role, Sender, Topic};
 
 use super::{DeathCause, Supervisor, SupervisorEvent, SupervisorStats};
 use crate::observe::events::{now_unix, Event, EventLog};
@@ -158,7 +160,8 @@ struct RoleWatch {
 
 /// Publishes [`SetStatus`] and writes `events.jsonl`, for one set.
 pub struct StatusPublisher {
-    sender: Option<Sender<SetStatus>>,
+    /// To the publishing thread (`None` once it is gone).
+    sender: Option<std::sync::mpsc::SyncSender<SetStatus>>,
     events: EventLog,
     run_dir: PathBuf,
     ns: String,
@@ -177,23 +180,16 @@ pub struct StatusPublisher {
 }
 
 impl StatusPublisher {
-    /// A publisher on `node`. A status service that cannot be opened is logged and
-    /// left out (the set runs without `rover top`); the event log is still written.
+    /// The status of the set of namespace `ns_name`. A status service that cannot be
+    /// opened is logged and left out (the set runs without `rover top`); the event
+    /// log is still written.
     pub fn new(
-        node: &IpcNode,
-        ns: &Namespace,
         ns_name: &str,
         run_dir: &Path,
         sup: &Supervisor,
         resource_names: Vec<String>,
     ) -> StatusPublisher {
-        let sender = match Sender::<SetStatus>::open(node, ns, STATUS, &[]) {
-            Ok(s) => Some(s),
-            Err(e) => {
-                tracing::warn!("rover top will not see this set: status service: {e}");
-                None
-            }
-        };
+        let sender = spawn_publisher(ns_name);
         let mut events = EventLog::open(run_dir);
         let pids = sup.pids();
         let t = now_unix();
@@ -364,10 +360,10 @@ impl StatusPublisher {
 
     fn send(&mut self, st: &SetStatus) {
         let Some(s) = &self.sender else { return };
-        let r: Result<(), TransportError> = s.update_connections().and_then(|()| s.send(st));
-        if let Err(e) = r {
-            tracing::warn!("cannot publish the set's status (rover top): {e}");
-            self.sender = None;
+        match s.try_send(*st) {
+            // Full: the thread is behind; the next status replaces this one anyway.
+            Ok(()) | Err(std::sync::mpsc::TrySendError::Full(_)) => {}
+            Err(std::sync::mpsc::TrySendError::Disconnected(_)) => self.sender = None,
         }
     }
 
@@ -549,6 +545,43 @@ impl StatusPublisher {
             kills: stats.kills,
             hangs: stats.hangs,
             restarts: stats.restarts,
+        }
+    }
+}
+
+/// The thread that owns the status service's node and publisher: it publishes what the
+/// channel brings, and ends when the [`StatusPublisher`] is dropped.
+fn spawn_publisher(ns_name: &str) -> Option<std::sync::mpsc::SyncSender<SetStatus>> {
+    let (tx, rx) = std::sync::mpsc::sync_channel::<SetStatus>(2);
+    let ns_name = ns_name.to_string();
+    let spawned = std::thread::Builder::new()
+        .name("status".into())
+        .spawn(move || {
+            let open = || -> anyhow::Result<_> {
+                let ns = Namespace::new(&ns_name)?;
+                let node = create_node(Role::Monitor)?;
+                let sender = Sender::<SetStatus>::open(&node, &ns, STATUS, &[])?;
+                Ok((node, sender))
+            };
+            let (_node, sender) = match open() {
+                Ok(x) => x,
+                Err(e) => {
+                    tracing::warn!("rover top will not see this set: status service: {e:#}");
+                    return;
+                }
+            };
+            while let Ok(st) = rx.recv() {
+                if let Err(e) = sender.update_connections().and_then(|()| sender.send(&st)) {
+                    tracing::warn!("cannot publish the set's status (rover top): {e}");
+                    return;
+                }
+            }
+        });
+    match spawned {
+        Ok(_) => Some(tx),
+        Err(e) => {
+            tracing::warn!("rover top will not see this set: cannot start its thread: {e}");
+            None
         }
     }
 }

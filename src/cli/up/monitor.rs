@@ -51,8 +51,6 @@ pub fn run_set(args: &Args, set: &Set) -> anyhow::Result<SetOutcome> {
     let pids = sup.pids();
     // For `rover top` and the run's event log; reads only what the supervisor has.
     let mut status = crate::supervisor::status::StatusPublisher::new(
-        &node,
-        &ns,
         &set.ns,
         &set.run_dir,
         &sup,
