@@ -1,11 +1,13 @@
-//! Link the `rover` executable as a fixed-address (non-PIE) binary (issue 3).
-//!
-//! Outside programs time a whole `rover solve` process. As a PIE, the dynamic loader
-//! applies ~18,000 relative relocations at every start, which dirties (copy-on-write
-//! faults) every page of `.data.rel.ro` and the GOT: ~90 page faults and ~0.5 ms of a
-//! ~2 ms process on the Firecracker VM. Linked at a fixed address those pointers are
-//! final in the file, so the pages stay shared, clean and mostly untouched.
-//! Only the binary changes: the libraries and tests keep the target's defaults.
+//! The `rover` binary's test build: the fault tests' roles (`src/test_roles/`) are
+//! compiled only when `rover-model` is built with its `test-hooks` feature, which the
+//! root package's dev-dependencies turn on. With resolver 2, `cargo test` (and the
+//! `rover` it builds for `CARGO_BIN_EXE_rover`) enables it and `cargo build`, `cargo
+//! run` and `cargo install` do not. A feature of this package cannot be enabled that
+//! way, so the dependency's state is passed on as `cfg(test_hooks)` (`links` metadata).
 fn main() {
-    println!("cargo:rustc-link-arg-bin=rover=-no-pie");
+    println!("cargo::rustc-check-cfg=cfg(test_hooks)");
+    println!("cargo::rerun-if-env-changed=DEP_ROVER_TEST_HOOKS_ENABLED");
+    if std::env::var_os("DEP_ROVER_TEST_HOOKS_ENABLED").is_some() {
+        println!("cargo::rustc-cfg=test_hooks");
+    }
 }

@@ -13,6 +13,8 @@ mod cli;
 mod logging;
 mod oneshot;
 mod supervisor;
+#[cfg(test_hooks)]
+mod test_roles;
 
 /// On-board reactive resource controller for planetary rovers.
 ///
@@ -55,83 +57,15 @@ enum Command {
     Sim(rover_sim::Args),
     /// Role: the policy compiler process (spawned by `rover up`).
     Compiler(rover_compiler::process::Args),
-    /// Hidden fault-test roles and the soak command (src/supervisor/test_roles.rs).
+    /// Soak test: random SIGKILLs into repeated `rover up` runs for minutes.
+    Soak(supervisor::soak::Args),
+    /// The fault tests' roles (test build only: `src/test_roles/`).
+    #[cfg(test_hooks)]
     #[command(flatten)]
-    Fault(supervisor::test_roles::FaultCommand),
-}
-
-/// `rover solve ...` parsed on its own: the same `solve` arguments without building
-/// the other commands' parsers (issue 3: outside programs time the whole `rover solve`
-/// process, and building the full command tree was most of its start-up).
-#[derive(Parser)]
-#[command(name = "rover")]
-struct SolveCli {
-    #[command(subcommand)]
-    command: SolveOnly,
-}
-
-#[derive(Subcommand)]
-enum SolveOnly {
-    Solve(cli::solve::Args),
-}
-
-/// `rover solve MISSION [--json]` (in either order), the form outside programs time,
-/// read without clap: building even the solve-only parser was ~0.25 ms of a ~1.5 ms
-/// process (issue 3). `None` for anything else, which clap then parses: a value
-/// starting with `-` (a flag to clap), an empty one (refused by clap), any other flag.
-fn plain_solve_args(
-    mut args: impl Iterator<Item = std::ffi::OsString>,
-) -> Option<cli::solve::Args> {
-    if args.next()? != "solve" {
-        return None;
-    }
-    let (mut mission, mut json) = (None, false);
-    for a in args {
-        if a == "--json" && !json {
-            json = true;
-        } else if mission.is_none() && !a.is_empty() && !a.as_encoded_bytes().starts_with(b"-") {
-            mission = Some(a.into());
-        } else {
-            return None;
-        }
-    }
-    Some(cli::solve::Args {
-        mission: mission?,
-        json,
-        keep_all_values: false,
-        dense_policy: false,
-    })
-}
-
-/// Errors capture no backtrace unless `RUST_LIB_BACKTRACE` asks for one. With
-/// `RUST_BACKTRACE=1`, anyhow captured a backtrace with every error, and rover never
-/// prints one: errors print as their chain of causes (`cli::exit`, logs with `{e:#}`).
-/// In the statically linked executable the first capture also sorts the unwinder's
-/// table of every function's frame (crtbeginT registers it): an error exit took 6.7 ms
-/// instead of 0.9 ms. Panics still print theirs (`RUST_BACKTRACE`); set for this
-/// process, the variable also reaches the roles `rover up` spawns.
-fn quiet_error_backtraces() {
-    if std::env::var_os("RUST_LIB_BACKTRACE").is_none() {
-        // No other thread exists yet, so nothing reads the environment meanwhile.
-        std::env::set_var("RUST_LIB_BACKTRACE", "0");
-    }
+    Fault(test_roles::FaultCommand),
 }
 
 fn main() -> ExitCode {
-    quiet_error_backtraces();
-    if let Some(a) = plain_solve_args(std::env::args_os().skip(1)) {
-        return cli::exit(cli::solve::run(a));
-    }
-    // Only a successful parse takes this route; help, version and every argument
-    // error go through the full parser below, so their output does not change.
-    if std::env::args_os().nth(1).is_some_and(|a| a == "solve") {
-        if let Ok(SolveCli {
-            command: SolveOnly::Solve(a),
-        }) = SolveCli::try_parse()
-        {
-            return cli::exit(cli::solve::run(a));
-        }
-    }
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) => {
@@ -154,54 +88,9 @@ fn main() -> ExitCode {
         Some(Command::Controller(a)) => cli::role("controller", || rover_controller::run(a)),
         Some(Command::Sim(a)) => cli::role("sim", || rover_sim::run(a)),
         Some(Command::Compiler(a)) => cli::role("compiler", || rover_compiler::process::run(a)),
-        Some(Command::Fault(c)) => supervisor::test_roles::run(c),
+        Some(Command::Soak(a)) => supervisor::soak::run(a),
+        #[cfg(test_hooks)]
+        Some(Command::Fault(c)) => test_roles::run(c),
     };
     cli::exit(result)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// The clap-free route accepts only what clap parses to the same arguments.
-    #[test]
-    fn plain_solve_args_match_clap() {
-        let cases: &[&[&str]] = &[
-            &["solve", "m.toml", "--json"],
-            &["solve", "--json", "m.toml"],
-            &["solve", "m.toml"],
-            &["solve", "dir/with space.toml", "--json"],
-            &["solve"],
-            &["solve", "--json"],
-            &["solve", "m.toml", "--json", "--json"],
-            &["solve", "a.toml", "b.toml"],
-            &["solve", "-"],
-            &["solve", ""],
-            &["solve", "m.toml", "--dense-policy"],
-            &["solve", "m.toml", "--json=true"],
-            &["solve", "--", "m.toml"],
-            &["check", "m.toml"],
-            &[],
-        ];
-        for case in cases {
-            let plain = plain_solve_args(case.iter().map(|a| a.into()));
-            let clap =
-                SolveCli::try_parse_from(std::iter::once("rover").chain(case.iter().copied()));
-            if let Some(p) = plain {
-                let Ok(SolveCli {
-                    command: SolveOnly::Solve(c),
-                }) = clap
-                else {
-                    panic!("{case:?}: clap refuses what the plain route accepts");
-                };
-                assert_eq!(
-                    (&p.mission, p.json, p.keep_all_values, p.dense_policy),
-                    (&c.mission, c.json, c.keep_all_values, c.dense_policy),
-                    "{case:?}"
-                );
-            }
-        }
-        // The timed form does take the plain route.
-        assert!(plain_solve_args(["solve", "m.toml", "--json"].iter().map(|a| a.into())).is_some());
-    }
 }

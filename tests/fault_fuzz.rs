@@ -20,8 +20,8 @@ use rover_executive::journal::{encode_record, Journal, HEADER_LEN};
 use rover_executive::record::{DecisionSource, Record, Step};
 use rover_executive::state::State;
 use rover_model::msg::{
-    Command, DecisionRequest, Expect, LibraryHeaderMsg, Outcome, OutcomeStatus, PlanUpdate,
-    Progress, RunState, PROTOCOL_VERSION,
+    DecisionRequest, Expect, LibraryHeaderMsg, Outcome, OutcomeStatus, PlanUpdate, Progress,
+    RunState, PROTOCOL_VERSION,
 };
 use rover_model::{mission, Grid, Mission, MAX_RESOURCES};
 
@@ -294,20 +294,7 @@ fn fuzz_command_and_outcome_validation() {
     let hash = m.model_hash();
     let ex = Expect::new(&m, hash);
     let o = Oracle { m: &m, hash };
-    let base = Command {
-        version: PROTOCOL_VERSION,
-        n_resources: m.resources.len() as u32,
-        mission_hash: hash,
-        command_id: 5,
-        episode: 0,
-        plan_position: 0,
-        activity: 0,
-        level: 0,
-        module: 1,
-        quality_in: 0,
-        reserved: 0,
-        resources_before: rover_model::msg::to_wire(&m.initial()),
-    };
+    let base = rover_model::msg::forge::command(&m, hash, 5);
     assert!(base.validate(&ex).is_ok());
     let (n, ok) = (AtomicU64::new(0), AtomicU64::new(0));
     runner(CASES)

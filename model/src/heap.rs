@@ -1,10 +1,11 @@
-//! Heap tuning for one-shot processes that outside programs time as a whole (`rover
-//! solve`, issue 3), shared by the binary and the model's `load_bench` example.
+//! Heap tuning for one-shot processes that touch megabytes once (`rover solve`; why
+//! it keeps this: `src/oneshot.rs`), shared by the binary and the model's `load_bench`
+//! example.
 //!
-//! On the target VM (Firecracker) every first touch of a fresh 4 KiB anonymous page
-//! costs ~3.7 us, while a 2 MiB transparent huge page faults in for ~0.25 ms (0.5 us
-//! per 4 KiB). A one-shot process exits right after printing, so memory it frees is
-//! never worth giving back to the kernel.
+//! Every first touch of a fresh 4 KiB anonymous page is a page fault, while a 2 MiB
+//! transparent huge page faults in at once, for a fraction of the cost per byte. A
+//! one-shot process exits right after printing, so memory it frees is never worth
+//! giving back to the kernel.
 
 use std::sync::Once;
 
@@ -26,15 +27,10 @@ const HUGE_PAGE: usize = 2 << 20;
 /// Make glibc malloc keep what a one-shot process frees: no `munmap` of big blocks
 /// and no heap trimming (both only make the next big block fault its pages in
 /// again), and one arena for all threads, the main heap, which [`huge_page_heap`]
-/// backs with huge pages: a second thread's own arena is faulted in 4 KiB at a time
-/// (figure2-unit1: ~375 faults, ~1.4 ms, for the parse's second core). The arena's
-/// lock is no bottleneck since outcome rows hold their amounts inline (one malloc per
-/// module, not per row): with one allocation per row the two-core parse spent most of
-/// its time on that lock (load 21 ms with one arena, 6 ms with two, back then).
-/// Every malloc past the thread cache still takes it, so the code that runs on both
-/// cores keeps its allocations few (the compiler's discretisation and runs: a malloc
-/// per branch and growing Vecs had cost figure2-unit2 0.3 ms of its 0.84 ms
-/// discretisation in futex waits and allocator work).
+/// backs with huge pages: a second thread's own arena would be faulted in 4 KiB at a
+/// time. Every malloc past the thread cache takes that arena's lock, so the code that
+/// runs on several cores keeps its allocations few (outcome rows hold their amounts
+/// inline; the solver's discretisation and runs allocate per level, not per branch).
 pub fn keep_freed_memory() {
     let arenas = 1;
     // SAFETY: `mallopt` only changes malloc's tuning parameters; it takes malloc's

@@ -1,5 +1,10 @@
 //! Fault-test hook: lets a test pause a role at a named point of its work, so that
-//! the test can SIGKILL it exactly there (issue 6, kills aimed at phases).
+//! the test can SIGKILL it exactly there (kills aimed at the phases of a role).
+//!
+//! The hooks exist only with this crate's `test-hooks` feature, which only the root
+//! package's dev-dependencies turn on (so `cargo test` builds them in, `cargo build`
+//! and `cargo install` do not). Without it [`point`] is an empty inline function and
+//! nothing of the hook machinery, its variable's name included, is in the binary.
 //!
 //! `ROVER_TEST_PAUSE=role:point[:n][,role:point[:n]...]` in the environment of `rover up`
 //! (inherited by every role). When the process whose `ROVER_ROLE` is `role` reaches
@@ -9,31 +14,32 @@
 //! hang detection does). The marker is created exclusively and never removed, so a
 //! hook fires once per run directory: the restarted process goes on.
 //!
-//! Without the variable [`point`] is one relaxed atomic load.
+//! In a test build without the variable, [`point`] is one relaxed atomic load.
 
-use std::io::Write;
 use std::path::PathBuf;
+#[cfg(feature = "test-hooks")]
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::OnceLock;
-use std::time::Duration;
 
 /// The environment variable naming the pause points.
 pub const ENV: &str = "ROVER_TEST_PAUSE";
 
+#[cfg(feature = "test-hooks")]
 struct Hook {
     point: String,
     nth: u64,
     seen: AtomicU64,
 }
 
+#[cfg(feature = "test-hooks")]
 struct Hooks {
     role: String,
     run_dir: PathBuf,
     hooks: Vec<Hook>,
 }
 
+#[cfg(feature = "test-hooks")]
 fn hooks() -> Option<&'static Hooks> {
-    static HOOKS: OnceLock<Option<Hooks>> = OnceLock::new();
+    static HOOKS: std::sync::OnceLock<Option<Hooks>> = OnceLock::new();
     HOOKS
         .get_or_init(|| {
             let spec = std::env::var(ENV).ok()?;
@@ -67,6 +73,7 @@ pub fn marker(run_dir: &std::path::Path, role: &str, point: &str) -> PathBuf {
 }
 
 /// A named point of a role's work; pauses there if a test asked for it.
+#[cfg(feature = "test-hooks")]
 #[inline]
 pub fn point(name: &str) {
     if let Some(h) = hooks() {
@@ -74,6 +81,12 @@ pub fn point(name: &str) {
     }
 }
 
+/// A named point of a role's work (no hooks in this build).
+#[cfg(not(feature = "test-hooks"))]
+#[inline(always)]
+pub fn point(_name: &str) {}
+
+#[cfg(feature = "test-hooks")]
 #[cold]
 fn pause_if_due(h: &Hooks, name: &str) {
     let Some(hook) = h.hooks.iter().find(|k| k.point == name) else {
@@ -90,6 +103,7 @@ fn pause_if_due(h: &Hooks, name: &str) {
     else {
         return; // fired already (by a predecessor of this process)
     };
+    use std::io::Write;
     // (stderr: this crate does not log; the supervisor puts stderr in the role log)
     eprintln!(
         "rover test hook: {} paused at `{name}` (pid {})",
@@ -100,6 +114,6 @@ fn pause_if_due(h: &Hooks, name: &str) {
     let _ = f.sync_all();
     drop(f);
     loop {
-        std::thread::sleep(Duration::from_millis(10));
+        std::thread::sleep(std::time::Duration::from_millis(10));
     }
 }

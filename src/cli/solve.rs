@@ -101,8 +101,8 @@ pub fn load_extended_mission(path: &std::path::Path) -> anyhow::Result<(Mission,
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    // A one-shot process timed as a whole (issue 3): keep freed memory, and back a
-    // big file's parse and solve with huge pages (see `crate::oneshot`).
+    // Keep freed memory, and back a big file's parse and solve with huge pages
+    // (see `crate::oneshot`).
     oneshot::keep_freed_memory();
     let bytes = std::fs::metadata(&args.mission).map_or(0, |f| f.len());
     if bytes >= oneshot::HUGE_FILE_BYTES {
@@ -115,15 +115,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     // A file the base loader accepts means exactly its base model (the extended loader
     // gives it the neutral extensions), so a base file is solved without building them:
-    // one allocation per outcome row less (issue 3: big generated files). Anything else,
+    // one allocation per outcome row less on big generated files. Anything else,
     // extension files and every error report, goes through the extended loader.
     if let Ok(m) = mission::load(&args.mission) {
-        let result = run_base(&args, &m);
-        // The process exits right after this command: freeing a big mission's one
-        // allocation per outcome row is wasted work in a command that outside programs
-        // time as a whole process.
-        std::mem::forget(m);
-        return result;
+        return run_base(&args, &m);
     }
     let (m, extensions) = load_extended_mission(&args.mission)?;
     if extensions.is_none() {

@@ -13,14 +13,12 @@
 //! death signal follows the thread that forked a child).
 
 mod iceoryx;
-mod inject;
 mod parent_watch;
 mod policy;
 mod slot;
 mod sys;
 
 pub mod soak;
-pub mod test_roles;
 
 use std::path::{Path, PathBuf};
 use std::process::ExitStatus;
@@ -249,6 +247,7 @@ impl Supervisor {
     }
 
     /// All counters.
+    #[cfg_attr(not(test_hooks), allow(dead_code))] // read by the test roles' supervisor
     pub fn stats(&self) -> &SupervisorStats {
         &self.stats
     }

@@ -1,4 +1,4 @@
-//! Messages that cross process boundaries (DESIGN section 5).
+//! Messages that cross process boundaries between the roles of the process set.
 //!
 //! Every type here is a plain `#[repr(C)]` value with a stable iceoryx2 type name, so
 //! the four processes (and the latency harness) agree on the layout byte for byte. No
@@ -9,6 +9,8 @@
 mod command;
 mod decision;
 mod error;
+#[cfg(any(test, feature = "test-hooks"))]
+pub mod forge;
 mod library;
 mod plan;
 mod progress;

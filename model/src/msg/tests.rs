@@ -103,20 +103,8 @@ fn decision_response_module_must_exist_and_seq_match() {
 fn outcome_never_uses_more_than_was_left() {
     let m = mission();
     let ex = Expect::new(&m, HASH);
-    let cmd = Command {
-        version: PROTOCOL_VERSION,
-        n_resources: 2,
-        mission_hash: HASH,
-        command_id: 5,
-        episode: 0,
-        plan_position: 0,
-        activity: 0,
-        level: 0,
-        module: 1,
-        quality_in: 0,
-        reserved: 0,
-        resources_before: to_wire(&[4, 1]),
-    };
+    let mut cmd = forge::command(&m, HASH, 5);
+    cmd.resources_before = to_wire(&[4, 1]);
     assert_eq!(cmd.validate(&ex), Ok(()));
     let ok = Outcome::new(&cmd, OutcomeStatus::Ok, 2, &[3, 1], 0);
     assert_eq!(ok.validate(&ex, &cmd), Ok(OutcomeStatus::Ok));

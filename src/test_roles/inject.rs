@@ -1,5 +1,5 @@
-//! `rover fault-inject` (hidden): publishes bad input on the real services of a
-//! RUNNING process set, for the fault tests (issue 6, "bad input at every boundary").
+//! `rover fault-inject` (test build only): publishes bad input on the real services of
+//! a RUNNING process set, for the fault tests (bad input at every process boundary).
 //!
 //! It reads the set's namespace from `RUN_DIR/set.json` and the mission from
 //! `RUN_DIR/mission.toml`, then sends `--count` messages of the kind `--what`, every
@@ -26,15 +26,12 @@ use std::time::Duration;
 use anyhow::{bail, Context};
 use rover_model::library::checksum::blob_checksum;
 use rover_model::library::layout::{H_CHECKSUM, H_EPOCH, H_MISSION_HASH, H_MODE, H_VERSION};
-use rover_model::msg::{
-    Command, DecisionRequest, LibraryHeaderMsg, Outcome, OutcomeStatus, Progress, RunState,
-    MAX_PLAN, PROTOCOL_VERSION,
-};
+use rover_model::msg::forge::{bad_command, bad_outcome, bad_progress, bad_request};
+use rover_model::msg::{Command, LibraryHeaderMsg, Outcome, Progress};
 use rover_model::transport::{
     create_node, store, DecisionClient, LibraryPublisher, Namespace, Receiver, Role, Sender, Topic,
     WaitMode,
 };
-use rover_model::{Mission, MAX_RESOURCES};
 
 #[derive(clap::Args, Debug)]
 pub struct InjectArgs {
@@ -149,90 +146,6 @@ pub fn run(a: InjectArgs) -> anyhow::Result<ExitCode> {
     println!("{sent}");
     eprintln!("fault-inject: sent {sent} bad {} message(s)", a.what);
     Ok(ExitCode::SUCCESS)
-}
-
-fn bad_command(m: &Mission, hash: u64, i: u64) -> Command {
-    let n = m.resources.len();
-    let mut c = Command {
-        version: PROTOCOL_VERSION,
-        n_resources: n as u32,
-        mission_hash: hash,
-        // Far above any id the executive issues.
-        command_id: u64::MAX - i,
-        episode: 0,
-        plan_position: 0,
-        activity: 0,
-        level: 0,
-        module: 1,
-        quality_in: 0,
-        reserved: 0,
-        resources_before: rover_model::msg::to_wire(&m.initial()),
-    };
-    match i % 9 {
-        0 => c.version = PROTOCOL_VERSION + 6,
-        1 => c.mission_hash ^= 1,
-        2 => c.activity = 999,
-        3 => c.level = 999,
-        4 => c.module = 999,
-        5 => c.quality_in = 999,
-        6 => c.resources_before[0] = m.resources[0].initial + 1,
-        7 => c.n_resources = (n + 1) as u32,
-        _ => c.plan_position = MAX_PLAN as u32 + 5,
-    }
-    c
-}
-
-fn bad_outcome(cmd: &Command, i: u64) -> Outcome {
-    let n = cmd.n_resources as usize;
-    let mut o = Outcome::new(cmd, OutcomeStatus::Ok, 0, &vec![0; n.min(MAX_RESOURCES)], 0);
-    match i % 6 {
-        0 => o.quality_out = 999,
-        1 => o.status = 99,
-        2 => o.used[0] = cmd.resources_before[0] + 1,
-        3 => o.episode = o.episode.wrapping_add(1),
-        4 => o.version = PROTOCOL_VERSION + 6,
-        _ => o.mission_hash ^= 1,
-    }
-    o
-}
-
-fn bad_progress(m: &Mission, hash: u64, i: u64) -> anyhow::Result<Progress> {
-    let initial = m.initial();
-    let mut p = Progress::new(
-        hash,
-        RunState::Done,
-        1_000_000,
-        1_000_000,
-        1_000_000,
-        1,
-        0,
-        0,
-        &initial,
-        &vec![0; initial.len()],
-        &m.plan,
-    )?;
-    match i % 6 {
-        0 => p.version = PROTOCOL_VERSION + 6,
-        1 => p.mission_hash ^= 1,
-        2 => p.state = 99,
-        3 => p.n_resources += 1,
-        4 => p.resources[0] = m.resources[0].initial + 1,
-        _ => p.plan.entries[0].activity = 999,
-    }
-    Ok(p)
-}
-
-fn bad_request(m: &Mission, hash: u64, i: u64) -> DecisionRequest {
-    let mut r = DecisionRequest::new(hash, 1 << 40 | i, 1, 0, 0, 0, 0, &m.initial());
-    match i % 6 {
-        0 => r.version = PROTOCOL_VERSION + 6,
-        1 => r.mission_hash ^= 1,
-        2 => r.activity = 999,
-        3 => r.level = 999,
-        4 => r.quality = 999,
-        _ => r.resources[0] = m.resources[0].initial + 1,
-    }
-    r
 }
 
 fn put_u64(b: &mut [u8], at: usize, v: u64) {

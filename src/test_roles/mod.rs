@@ -1,6 +1,7 @@
 //! Tiny purpose-made programs for the fault tests (hidden subcommands of `rover`):
 //! integration tests can only spawn the rover binary, so the misbehaving processes
-//! are roles of it.
+//! are roles of it. They exist only in the test build (`cfg(test_hooks)`, see
+//! `build.rs`): the binary `cargo build` makes cannot crash, hang or forge on purpose.
 //!
 //! - `rover fault-crash`: beats, then exits with `--code` after `--after-ms`
 //!   (optionally only for the first `--times` starts, counted in `--count-file`).
@@ -19,7 +20,9 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use rover_model::heartbeat;
 
-use super::{RestartPolicy, RoleSpec, Supervisor, SupervisorEvent};
+use crate::supervisor::{RestartPolicy, RoleSpec, Supervisor, SupervisorEvent};
+
+mod inject;
 
 #[derive(clap::Subcommand, Debug)]
 pub enum FaultCommand {
@@ -32,9 +35,7 @@ pub enum FaultCommand {
     #[command(hide = true, name = "supervise-test")]
     SuperviseTest(SuperviseArgs),
     #[command(hide = true, name = "fault-inject")]
-    FaultInject(super::inject::InjectArgs),
-    /// Soak test: random SIGKILLs into repeated `rover up` runs for minutes.
-    Soak(super::soak::Args),
+    FaultInject(inject::InjectArgs),
 }
 
 #[derive(clap::Args, Debug)]
@@ -112,28 +113,23 @@ pub fn run(cmd: FaultCommand) -> anyhow::Result<ExitCode> {
         FaultCommand::FaultSleep(_) => "fault-sleep",
         FaultCommand::SuperviseTest(_) => "supervise-test",
         FaultCommand::FaultInject(_) => "fault-inject",
-        FaultCommand::Soak(_) => "soak",
     };
-    if let FaultCommand::Soak(a) = cmd {
-        return super::soak::run(a);
-    }
     crate::logging::init(name);
     match cmd {
         FaultCommand::FaultCrash(a) => {
-            super::watch_parent();
+            crate::supervisor::watch_parent();
             crash(a)
         }
         FaultCommand::FaultHang(a) => {
-            super::watch_parent();
+            crate::supervisor::watch_parent();
             hang(a)
         }
         FaultCommand::FaultSleep(a) => {
-            super::watch_parent();
+            crate::supervisor::watch_parent();
             sleep(a)
         }
         FaultCommand::SuperviseTest(a) => supervise(a),
-        FaultCommand::FaultInject(a) => super::inject::run(a),
-        FaultCommand::Soak(a) => super::soak::run(a),
+        FaultCommand::FaultInject(a) => inject::run(a),
     }
 }
 
@@ -276,7 +272,7 @@ fn event_json(e: &SupervisorEvent) -> serde_json::Value {
 
 fn supervise(a: SuperviseArgs) -> anyhow::Result<ExitCode> {
     use std::io::Write;
-    let stop = super::install_signal_handlers();
+    let stop = crate::supervisor::install_signal_handlers();
     let roles = a
         .roles
         .iter()
