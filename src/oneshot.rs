@@ -46,7 +46,7 @@ pub const THREADED_VALUES: usize = 1 << 17;
 /// Build the solver's pool, with the calling thread as worker 0 and `threads` threads
 /// in all (0: rayon's default count), and keep it for the life of the process. The
 /// calling thread stays registered as that pool's worker, so the parallel loops it
-/// runs (the parse, discretisation and levels) use the pool without `install`, and
+/// runs (the discretisation and the levels) use the pool without `install`, and
 /// with 1 no thread is started at all (parallel loops run inline). A no-op after the
 /// first call.
 pub fn solver_pool(threads: usize) {

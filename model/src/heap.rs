@@ -1,6 +1,5 @@
 //! Heap tuning for one-shot processes that touch megabytes once (`rover solve`; why
-//! it keeps this: `src/oneshot.rs`), shared by the binary and the model's `load_bench`
-//! example.
+//! it keeps this: `src/oneshot.rs`).
 //!
 //! Every first touch of a fresh 4 KiB anonymous page is a page fault, while a 2 MiB
 //! transparent huge page faults in at once, for a fraction of the cost per byte. A

@@ -39,7 +39,7 @@ struct Hooks {
 
 #[cfg(feature = "test-hooks")]
 fn hooks() -> Option<&'static Hooks> {
-    static HOOKS: std::sync::OnceLock<Option<Hooks>> = OnceLock::new();
+    static HOOKS: std::sync::OnceLock<Option<Hooks>> = std::sync::OnceLock::new();
     HOOKS
         .get_or_init(|| {
             let spec = std::env::var(ENV).ok()?;
