@@ -19,6 +19,7 @@ mod slot;
 mod sys;
 
 pub mod soak;
+pub mod status;
 
 use std::path::{Path, PathBuf};
 use std::process::ExitStatus;
