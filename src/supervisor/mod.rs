@@ -13,7 +13,6 @@
 //! death signal follows the thread that forked a child).
 
 mod iceoryx;
-mod inject;
 mod parent_watch;
 mod policy;
 mod slot;
@@ -21,7 +20,6 @@ mod sys;
 
 pub mod soak;
 pub mod status;
-pub mod test_roles;
 
 use std::path::{Path, PathBuf};
 use std::process::ExitStatus;
@@ -250,6 +248,7 @@ impl Supervisor {
     }
 
     /// All counters.
+    #[cfg_attr(not(test_hooks), allow(dead_code))] // read by the test roles' supervisor
     pub fn stats(&self) -> &SupervisorStats {
         &self.stats
     }
