@@ -373,49 +373,44 @@ pub fn parse(text: &str, origin: &str) -> Result<RoleMission, MissionError> {
 /// The text of a partially ordered mission with its plan fixed to `order` (file
 /// positions of the `[[plan]]` entries, a legal order): the entries in that order and
 /// without `after`, so every role reads an ordinary totally ordered plan. `rover up`
-/// uses it to run a partially ordered plan by one fixed order chosen at start (issue
-/// 8: the process set has no state for the set of done entries). Comments are lost;
-/// every other key is kept as written.
+/// uses it to run a partially ordered plan by one fixed order chosen at start (the
+/// process set has no state for the set of done entries). Everything else is kept as
+/// written, comments included.
 pub fn fixed_order_text(text: &str, origin: &str, order: &[usize]) -> Result<String, MissionError> {
-    let refuse = |message: String| {
-        MissionError::Invalid(vec![Problem {
-            origin: origin.to_string(),
-            line: None,
-            entry: "plan".to_string(),
-            message,
-        }])
-    };
-    let mut doc: toml::Table = text.parse().map_err(|e| refuse(format!("not TOML: {e}")))?;
-    let Some(toml::Value::Array(plan)) = doc.remove("plan") else {
-        return Err(refuse("no [[plan]] entries".to_string()));
-    };
-    let mut sorted = order.to_vec();
-    sorted.sort_unstable();
-    if sorted != (0..plan.len()).collect::<Vec<_>>() {
-        return Err(refuse(format!(
-            "order {order:?} is not a permutation of the {} plan entries",
-            plan.len()
-        )));
-    }
-    let fixed: Vec<toml::Value> = order
-        .iter()
-        .map(|&i| {
-            let mut e = plan[i].clone();
-            if let toml::Value::Table(t) = &mut e {
-                t.remove("after");
-            }
-            e
-        })
-        .collect();
-    doc.insert("plan".to_string(), toml::Value::Array(fixed));
-    toml::to_string(&doc).map_err(|e| refuse(format!("cannot write the fixed plan: {e}")))
+    rewrite_plan(text, origin, &["after"], |n| {
+        let mut sorted = order.to_vec();
+        sorted.sort_unstable();
+        if sorted != (0..n).collect::<Vec<_>>() {
+            return Err(format!(
+                "order {order:?} is not a permutation of the {n} plan entries"
+            ));
+        }
+        Ok(order.to_vec())
+    })
 }
 
-/// The text of the *pair plan* of a partially ordered mission (issue 8,
-/// `rover_model::order_table`): `[[plan]]` entry `entries[p]` at position `p`, without
+/// The text of the *pair plan* of a partially ordered mission
+/// (`rover_model::order_table`): `[[plan]]` entry `entries[p]` at position `p`, without
 /// `id` and `after`, so every role reads an ordinary totally ordered plan in which
 /// entries repeat (one position per (done set, entry) pair).
 pub fn pair_plan_text(text: &str, origin: &str, entries: &[usize]) -> Result<String, MissionError> {
+    rewrite_plan(text, origin, &["after", "id"], |n| {
+        match entries.iter().find(|&&i| i >= n) {
+            Some(i) => Err(format!("no plan entry {i}")),
+            None => Ok(entries.to_vec()),
+        }
+    })
+}
+
+/// `text` with its plan replaced by the entries `pick(number of entries)` names, in
+/// that order, each without the keys `drop`.
+fn rewrite_plan(
+    text: &str,
+    origin: &str,
+    drop: &[&str],
+    pick: impl FnOnce(usize) -> Result<Vec<usize>, String>,
+) -> Result<String, MissionError> {
+    use toml_edit::{ArrayOfTables, DocumentMut, Item, Value};
     let refuse = |message: String| {
         MissionError::Invalid(vec![Problem {
             origin: origin.to_string(),
@@ -424,24 +419,42 @@ pub fn pair_plan_text(text: &str, origin: &str, entries: &[usize]) -> Result<Str
             message,
         }])
     };
-    let mut doc: toml::Table = text.parse().map_err(|e| refuse(format!("not TOML: {e}")))?;
-    let Some(toml::Value::Array(plan)) = doc.remove("plan") else {
-        return Err(refuse("no [[plan]] entries".to_string()));
-    };
-    let mut out = Vec::with_capacity(entries.len());
-    for &i in entries {
-        let mut e = plan
-            .get(i)
-            .cloned()
-            .ok_or_else(|| refuse(format!("no plan entry {i}")))?;
-        if let toml::Value::Table(t) = &mut e {
-            t.remove("after");
-            t.remove("id");
+    let mut doc: DocumentMut = text.parse().map_err(|e| refuse(format!("not TOML: {e}")))?;
+    match doc.get_mut("plan") {
+        Some(Item::ArrayOfTables(plan)) => {
+            let picks = pick(plan.len()).map_err(refuse)?;
+            // A table is written at its position in the file, so the entries, copied
+            // from their old places, get new positions past every other table, in
+            // their new order (positions number the tables: fewer than the bytes).
+            let last = text.len() + 1;
+            let mut out = ArrayOfTables::new();
+            for (k, &i) in picks.iter().enumerate() {
+                let mut t = plan.get(i).expect("picked in range").clone();
+                for key in drop {
+                    t.remove(key);
+                }
+                t.set_position(last + k);
+                out.push(t);
+            }
+            *plan = out;
         }
-        out.push(e);
+        Some(Item::Value(Value::Array(plan))) => {
+            let picks = pick(plan.len()).map_err(refuse)?;
+            let mut out = toml_edit::Array::new();
+            for &i in &picks {
+                let mut v = plan.get(i).expect("picked in range").clone();
+                if let Value::InlineTable(t) = &mut v {
+                    for key in drop {
+                        t.remove(key);
+                    }
+                }
+                out.push_formatted(v);
+            }
+            *plan = out;
+        }
+        _ => return Err(refuse("no [[plan]] entries".to_string())),
     }
-    doc.insert("plan".to_string(), toml::Value::Array(out));
-    toml::to_string(&doc).map_err(|e| refuse(format!("cannot write the pair plan: {e}")))
+    Ok(doc.to_string())
 }
 
 #[cfg(test)]
@@ -491,6 +504,37 @@ mod tests {
         assert_eq!(m.plan[1].weight, 1.5);
         assert_eq!(m.activities, m0.activities);
         assert!(fixed_order_text(text, "p", &[0, 1, 2]).is_err());
+    }
+
+    #[test]
+    fn pair_plan_text_repeats_entries_in_either_spelling() {
+        let text = include_str!("../../missions/ext-partial.toml");
+        let (m0, _) = mission::parse_extended_str(text, "partial").unwrap();
+        let pairs = pair_plan_text(text, "partial", &[2, 2, 0]).unwrap();
+        let (m, ext) = mission::parse_extended_str(&pairs, "pairs").unwrap();
+        assert!(ext.order.is_none());
+        let acts: Vec<usize> = m.plan.iter().map(|e| e.activity).collect();
+        assert_eq!(
+            acts,
+            vec![
+                m0.plan[2].activity,
+                m0.plan[2].activity,
+                m0.plan[0].activity
+            ]
+        );
+        assert!(pair_plan_text(text, "p", &[0, 99]).is_err());
+        // The plan as an inline array of tables (before the tables it would otherwise
+        // belong to).
+        let inline = "plan = [{ activity = \"a\" }, { activity = \"b\", weight = 2.0 }]\n\
+            quality_levels = 2\n[[resource]]\nname = \"t\"\ninitial = 5\n\
+            [[activity]]\nname = \"a\"\nreward = [0, 1]\n[[activity.level]]\n\
+            [[activity.level.module]]\noutcomes = [{ q = 1, p = 1, use = [2] }]\n\
+            [[activity]]\nname = \"b\"\nreward = [0, 2]\n[[activity.level]]\n\
+            [[activity.level.module]]\noutcomes = [{ q = 1, p = 1, use = [1] }]\n";
+        let fixed = fixed_order_text(inline, "inline", &[1, 0]).unwrap();
+        let m = mission::parse_str(&fixed, "fixed").unwrap();
+        let plan: Vec<(usize, f64)> = m.plan.iter().map(|e| (e.activity, e.weight)).collect();
+        assert_eq!(plan, vec![(1, 2.0), (0, 1.0)]);
     }
 
     /// A task-graph activity has ceil(S / Q) wire rows, each listing every (level,

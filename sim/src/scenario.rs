@@ -113,10 +113,11 @@ impl Scenario {
     }
 
     pub fn parse(text: &str, origin: &str, mission: &Mission) -> Result<Scenario, ScenarioError> {
-        let file: ScenarioFile = toml::from_str(text).map_err(|e| ScenarioError::Parse {
-            path: origin.into(),
-            detail: e.to_string(),
-        })?;
+        let file: ScenarioFile =
+            toml_edit::de::from_str(text).map_err(|e| ScenarioError::Parse {
+                path: origin.into(),
+                detail: e.to_string(),
+            })?;
         let entry_err = |entry: String, detail: String| ScenarioError::Entry {
             path: origin.into(),
             entry,
