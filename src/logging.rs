@@ -1,7 +1,8 @@
 //! One tracing subscriber per process, with the process's role name in every line.
 //!
 //! Lines go to stderr; the supervisor redirects each child's stderr into the run
-//! directory (`logs/<role>.log`). `RUST_LOG` selects the level (default `info`).
+//! directory (`logs/<role>.log`). `RUST_LOG` selects the level (default `info`). A
+//! line that cannot be written is dropped.
 
 use tracing_subscriber::EnvFilter;
 
@@ -13,6 +14,10 @@ pub fn init(role: &str) {
         .with_writer(std::io::stderr)
         .with_target(false)
         .with_ansi(false)
+        // A log that cannot be written (its disk full) loses lines, nothing else: by
+        // default the subscriber reports the failed write with `eprintln!`, which
+        // panics on that same stderr, and a role would stop deciding over its log.
+        .log_internal_errors(false)
         .event_format(RoleFormat { role })
         .try_init();
 }

@@ -44,6 +44,9 @@ enum Command {
     Up(cli::up::Args),
     /// Send a plan update to a running process set.
     Uplink(cli::uplink::Args),
+    /// Inspect a run's journal: records by kind, episodes, steps, duplicates, the
+    /// last good offset.
+    Journal(cli::journal::Args),
     /// Benchmarks: `rover bench compile`, `rover bench latency`, `rover bench regions`.
     #[command(subcommand)]
     Bench(cli::bench::Command),
@@ -136,8 +139,15 @@ fn main() -> ExitCode {
         Ok(cli) => cli,
         Err(e) => {
             let code = if e.use_stderr() { 1 } else { 0 };
-            let _ = e.print();
-            return ExitCode::from(code);
+            // Help or an error that cannot be written: a runtime failure (exit 2).
+            let printed = e.print().and_then(|()| {
+                use std::io::Write;
+                std::io::stdout().flush()
+            });
+            return match printed {
+                Ok(()) => ExitCode::from(code),
+                Err(_) => ExitCode::from(2),
+            };
         }
     };
     let result = match cli.command {
@@ -149,6 +159,7 @@ fn main() -> ExitCode {
         Some(Command::Compile(a)) => cli::compile::run(a),
         Some(Command::Up(a)) => cli::up::run(a),
         Some(Command::Uplink(a)) => cli::uplink::run(a),
+        Some(Command::Journal(a)) => cli::journal::run(a),
         Some(Command::Bench(c)) => cli::bench::run(c),
         Some(Command::Executive(a)) => cli::role("executive", || rover_executive::run(a)),
         Some(Command::Controller(a)) => cli::role("controller", || rover_controller::run(a)),

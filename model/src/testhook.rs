@@ -91,7 +91,8 @@ fn pause_if_due(h: &Hooks, name: &str) {
         return; // fired already (by a predecessor of this process)
     };
     // (stderr: this crate does not log; the supervisor puts stderr in the role log)
-    eprintln!(
+    let _ = writeln!(
+        std::io::stderr(),
         "rover test hook: {} paused at `{name}` (pid {})",
         h.role,
         std::process::id()

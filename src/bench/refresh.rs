@@ -7,6 +7,7 @@
 //! copied and no pass over the whole blob is made, so the cost barely grows with
 //! the size.
 
+use crate::errln;
 use std::cell::Cell;
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -109,7 +110,7 @@ fn size(ns: &str, bytes: usize, reps: usize, spin: Duration, logs: &Path) -> Res
             let d = t0.elapsed();
             rec.record(d);
             if std::env::var_os("ROVER_BENCH_DEBUG").is_some() {
-                eprintln!(
+                errln!(
                     "refresh {bytes} B epoch {epoch}: {d:?} (send+wake {published:?}, {asked} decisions)"
                 );
             }

@@ -8,6 +8,7 @@
 //!
 //! `--export-mdp FILE --mission M` writes mission M flattened to an explicit MDP
 //! (format: rover_compiler::bench::mdp_export) and exits.
+use crate::{errln, outln};
 use std::{fs, io::BufWriter, path::PathBuf, process::ExitCode};
 
 use anyhow::Context;
@@ -50,13 +51,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             let shape = serde_json::json!({
                 "states": mdp.states, "actions": mdp.actions, "horizon": mdp.horizon,
             });
-            println!("{shape}");
+            outln!("{shape}")?;
             return Ok(ExitCode::SUCCESS);
         }
         let f = fs::File::create(file).with_context(|| format!("creating {}", file.display()))?;
         let nnz = mdp_export::write(&mdp, &mut BufWriter::new(f))
             .with_context(|| format!("writing {}", file.display()))?;
-        eprintln!(
+        errln!(
             "wrote {}: {} states, {} actions, horizon {}, {} transitions",
             file.display(),
             mdp.states,
@@ -112,11 +113,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             "repeats": args.repeats,
             "loadavg": load.trim(),
         });
-        println!("{}", serde_json::to_string(&out).context("serialising")?);
+        outln!("{}", serde_json::to_string(&out).context("serialising")?)?;
         return Ok(ExitCode::SUCCESS);
     }
-    println!("Figure 2 sweep: 1 PRU, 3 levels x (5 modules + skip), 10,000 time units, 101 qualities (median of {})", args.repeats);
-    println!(
+    outln!("Figure 2 sweep: 1 PRU, 3 levels x (5 modules + skip), 10,000 time units, 101 qualities (median of {})", args.repeats)?;
+    outln!(
         "{:>5} {:>11} {:>9} {:>9} {:>11} {:>13} {:>11} {:>11} {:>13} {:>12}",
         "unit",
         "ms",
@@ -128,9 +129,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         "value loss",
         "backups",
         "backups/s"
-    );
+    )?;
     for r in &rows {
-        println!(
+        outln!(
             "{:>5} {:>11.3} {:>9.3} {:>9.3} {:>11} {:>13} {:>11} {:>10.3}% {:>13} {:>12.3e}",
             r.unit,
             r.seconds * 1e3,
@@ -143,18 +144,18 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             r.value_loss * 100.0,
             r.backups,
             r.backups_per_s
-        );
+        )?;
     }
-    println!(
+    outln!(
         "machine: {} cores x {} FMA units x {} f64 lanes ({}) x {:.2} GHz = {:.3e} FMA/s peak\n\
          unit 1: {:.3e} outcome backups/s (levels held as runs: one sum per run of equal values, not per state);\n\
          unit 1, every level through the dense kernel: {:.3} ms, {:.3e} backups/s, executing {:.3e} FMA/s = {:.1}% of the peak",
         peak.cores, peak.fma_units, peak.lanes, peak.isa, peak.ghz, peak.fma_per_s, unit1.backups_per_s,
         unit1.dense_seconds * 1e3, unit1.dense_backups_per_s, unit1.fmas_per_s, fraction * 100.0
-    );
+    )?;
     if !scale.is_empty() {
-        println!("\nScaling (median of {}):", args.repeats.min(3));
-        println!(
+        outln!("\nScaling (median of {}):", args.repeats.min(3))?;
+        outln!(
             "{:<18} {:>10} {:>4} {:>11} {:>10} {:>10} {:>13} {:>12} {:>10}",
             "case",
             "activities",
@@ -165,9 +166,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             "backups",
             "backups/s",
             "peak MB"
-        );
+        )?;
         for r in &scale {
-            println!(
+            outln!(
                 "{:<18} {:>10} {:>4} {:>11} {:>10.4} {:>10.4} {:>13} {:>12.3e} {:>10.1}",
                 r.case,
                 r.activities,
@@ -178,15 +179,15 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 r.backups,
                 r.backups_per_s,
                 r.peak_rss_bytes as f64 / 1e6
-            );
+            )?;
         }
     }
-    println!("load average during the run: {}", load.trim());
-    println!(
+    outln!("load average during the run: {}", load.trim())?;
+    outln!(
         "\npeak RSS {:.1} MB; plot {}; instances {}/figure2-unit*.toml",
         rss as f64 / 1e6,
         svg.display(),
         args.out.display()
-    );
+    )?;
     Ok(ExitCode::SUCCESS)
 }

@@ -8,6 +8,7 @@
 //! Reports go to `--out` (default `target/bench-latency/`): report.json and one SVG
 //! histogram per path.
 
+use crate::{out, outln};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
@@ -97,10 +98,10 @@ pub fn run(a: Args) -> Result<ExitCode> {
         .with_context(|| format!("writing {}", out.join("report.json").display()))?;
     let table = suite::table(&report);
     if a.json {
-        eprint!("{table}");
-        println!("{json}");
+        crate::cli::write_err(format_args!("{table}"));
+        outln!("{json}")?;
     } else {
-        print!("{table}");
+        out!("{table}")?;
     }
     Ok(ExitCode::SUCCESS)
 }

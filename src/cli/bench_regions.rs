@@ -5,6 +5,7 @@
 //! shipped benchmark missions; region stores come from the same cache as
 //! `rover evaluate` (trained and cached on first use).
 
+use crate::{errln, out, outln};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -74,16 +75,16 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
             fast_batch: 64,
         },
     };
-    let report = regions::run(&missions, &opts, &mut |m| eprintln!("bench regions: {m}"))?;
+    let report = regions::run(&missions, &opts, &mut |m| errln!("bench regions: {m}"))?;
     let table = regions::table(&report);
     if a.json {
-        eprint!("{table}");
-        println!(
+        crate::cli::write_err(format_args!("{table}"));
+        outln!(
             "{}",
             serde_json::to_string_pretty(&report).context("serialising the report")?
-        );
+        )?;
     } else {
-        print!("{table}");
+        out!("{table}")?;
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -5,6 +5,7 @@
 //! status 1. `--json` prints exactly `{"ok": bool, "errors": [...]}` on stdout, plus
 //! `"extensions": [...]` when the file uses extension keys (issue 8: the file is read
 //! with `load_extended`, which means exactly the base model for a base file).
+use crate::outln;
 use std::{path::PathBuf, process::ExitCode};
 
 use rover_model::mission::{self, validate, Mission};
@@ -29,7 +30,12 @@ struct CheckJson {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let result = mission::load_extended(&args.mission);
+    // What the file says, then what `rover up` would refuse too: `check` passes only
+    // a mission the process set runs.
+    let result = mission::load_extended(&args.mission).and_then(|(m, ext)| {
+        mission::limits::check_runnable(&m, &args.mission.display().to_string())?;
+        Ok((m, ext))
+    });
     if args.json {
         let (errors, extensions) = match &result {
             Ok((_, ext)) => (Vec::new(), ext.keys_used()),
@@ -40,7 +46,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             errors,
             extensions,
         };
-        println!("{}", serde_json::to_string(&out)?);
+        outln!("{}", serde_json::to_string(&out)?)?;
         return match result {
             Ok(_) => Ok(ExitCode::SUCCESS),
             Err(_) => Err(super::user_error(format!(
@@ -51,13 +57,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     match result {
         Ok((m, ext)) => {
-            println!("OK {}", args.mission.display());
-            println!("{}", summary(&m));
+            outln!("OK {}", args.mission.display())?;
+            outln!("{}", summary(&m))?;
             if !ext.is_none() {
-                println!("{}", extension_summary(&ext));
+                outln!("{}", extension_summary(&ext))?;
             }
             for w in validate::warnings(&m) {
-                println!("warning: {w}");
+                outln!("warning: {w}")?;
             }
             Ok(ExitCode::SUCCESS)
         }

@@ -11,6 +11,7 @@
 //! exact OC and its timing, and the exact value of `regions:M:E` for M = 1..32 and each
 //! estimator as a fraction of the optimum (the plan's exact solution is used only
 //! here, to measure).
+use crate::{errln, outln};
 use std::{path::PathBuf, process::ExitCode, time::Instant};
 
 use anyhow::Context;
@@ -68,7 +69,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let quiet = args.json;
     let mut progress = |msg: &str| {
         if !quiet {
-            eprintln!("rover compile: {msg}");
+            errln!("rover compile: {msg}");
         }
         tracing::info!("{msg}");
     };
@@ -112,17 +113,17 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             &mut progress,
         );
         if !args.json {
-            print_report(&rep);
+            print_report(&rep)?;
         }
         out["report"] = serde_json::to_value(&rep).context("serialising the report")?;
     }
     if args.json {
-        println!(
+        outln!(
             "{}",
             serde_json::to_string(&out).context("serialising the result")?
-        );
+        )?;
     } else {
-        println!(
+        outln!(
             "{}: {} regions, estimator {}, {} table bytes ({} per published library), training value kept {:.4} (oracle choice), {:.4} (estimator choice)",
             m.name,
             store.region_count(),
@@ -131,20 +132,20 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             store.library_len(0),
             store.training_value_kept,
             store.training_choice_kept
-        );
+        )?;
     }
     Ok(ExitCode::SUCCESS)
 }
 
-fn print_report(rep: &rover_compiler::region::report::Report) {
-    println!(
+fn print_report(rep: &rover_compiler::region::report::Report) -> anyhow::Result<()> {
+    outln!(
         "mission {}: optimal {:.4}, myopic {:.4} ({:.2} %)",
         rep.mission,
         rep.optimal,
         rep.myopic,
         100.0 * rep.myopic / rep.optimal
-    );
-    println!(
+    )?;
+    outln!(
         "{:<22} {:>9} {:>12} {:>9} {:>12} {:>10} {:>9} {:>9}",
         "controller",
         "estimator",
@@ -154,9 +155,9 @@ fn print_report(rep: &rover_compiler::region::report::Report) {
         "compile s",
         "oracle %",
         "train %"
-    );
+    )?;
     for c in &rep.controllers {
-        println!(
+        outln!(
             "{:<22} {:>9} {:>12.4} {:>9.3} {:>12} {:>10.2} {:>9.3} {:>9.3}",
             c.controller,
             c.estimator,
@@ -166,14 +167,14 @@ fn print_report(rep: &rover_compiler::region::report::Report) {
             c.compile_seconds,
             100.0 * c.training_value_kept,
             100.0 * c.training_choice_kept
-        );
+        )?;
     }
-    println!(
+    outln!(
         "{:<10} {:>12} {:>12} {:>12} {:>14} {:>7}",
         "estimator", "OC rel err", "V rel err", "OC est us", "region pick us", "points"
-    );
+    )?;
     for e in &rep.estimators {
-        println!(
+        outln!(
             "{:<10} {:>12.4} {:>12.4} {:>12.3} {:>14.3} {:>7}",
             e.estimator,
             e.oc_relative_error,
@@ -181,10 +182,11 @@ fn print_report(rep: &rover_compiler::region::report::Report) {
             e.oc_estimate_us,
             e.region_choice_us,
             e.points
-        );
+        )?;
     }
-    println!(
+    outln!(
         "policy lookup (table_for_activity + decide in a library blob): {:.1} ns",
         rep.policy_lookup_ns
-    );
+    )?;
+    Ok(())
 }

@@ -6,6 +6,7 @@
 //! controllers (`rover_compiler::region::standard_names()`); with `--json`:
 //! `{"optimal": v, "controllers": [{"controller", "value", "fraction",
 //! "library_bytes", "compile_seconds"}, ...]}`.
+use crate::outln;
 use std::{
     path::{Path, PathBuf},
     process::ExitCode,
@@ -137,23 +138,23 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         } else {
             serde_json::json!({ "controller": rows[0].name, "value": rows[0].value, "optimal": optimal })
         };
-        println!(
+        outln!(
             "{}",
             serde_json::to_string(&out).context("serialising the result")?
-        );
+        )?;
         return Ok(ExitCode::SUCCESS);
     }
-    println!(
+    outln!(
         "mission {} ({}): optimal value {optimal:.6}",
         m.name,
         args.mission.display()
-    );
-    println!(
+    )?;
+    outln!(
         "{:<24} {:>14} {:>10} {:>14} {:>12}",
         "controller", "value", "fraction", "library bytes", "compile s"
-    );
+    )?;
     for r in &rows {
-        println!(
+        outln!(
             "{:<24} {:>14.6} {:>9.2}% {:>14} {:>12}",
             r.name,
             r.value,
@@ -162,7 +163,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             r.seconds
                 .map(|s| format!("{s:.4}"))
                 .unwrap_or_else(|| "-".into()),
-        );
+        )?;
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -9,6 +9,7 @@
 //! A file that uses extension keys (issue 8) is solved by `rover_compiler::ext`
 //! instead: the same three keys (`states` counts that solver's decision states),
 //! plus `extensions` and, for task graphs / partial orders, `method`.
+use crate::outln;
 use std::{path::PathBuf, process::ExitCode};
 
 use anyhow::Context;
@@ -158,19 +159,19 @@ fn run_base(args: &Args, m: &Mission) -> anyhow::Result<ExitCode> {
     if args.json {
         let out =
             serde_json::json!({ "value": value, "states": sol.states, "seconds": sol.seconds });
-        println!(
+        outln!(
             "{}",
             serde_json::to_string(&out).context("serialising the result")?
-        );
+        )?;
         return Ok(ExitCode::SUCCESS);
     }
-    println!("mission    {} ({})", m.name, args.mission.display());
-    println!(
+    outln!("mission    {} ({})", m.name, args.mission.display())?;
+    outln!(
         "plan       {} activities, {} activity types, {} quality levels",
         m.plan.len(),
         m.activities.len(),
         m.quality_levels
-    );
+    )?;
     let dims: Vec<String> = m
         .resources
         .iter()
@@ -182,22 +183,22 @@ fn run_base(args: &Args, m: &Mission) -> anyhow::Result<ExitCode> {
             )
         })
         .collect();
-    println!("resources  {}", dims.join(", "));
-    println!("value      {value:.6}  (optimal expected total reward from the initial allocation)");
-    println!(
+    outln!("resources  {}", dims.join(", "))?;
+    outln!("value      {value:.6}  (optimal expected total reward from the initial allocation)")?;
+    outln!(
         "states     {}  (decision states [activity, level, quality, resources] solved)",
         sol.states
-    );
-    println!("time       {:.3} ms", sol.seconds * 1e3);
+    )?;
+    outln!("time       {:.3} ms", sol.seconds * 1e3)?;
     match sol.runs {
-        Some((bytes, count)) => println!(
+        Some((bytes, count)) => outln!(
             "policy     {} bytes at one byte per state; held as {count} runs of equal decisions along r: {bytes} bytes",
             sol.dense_bytes
-        ),
-        None => println!(
+        )?,
+        None => outln!(
             "policy     {} bytes at one byte per state (held dense)",
             sol.dense_bytes
-        ),
+        )?,
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -226,21 +227,21 @@ fn run_extended(args: &Args, m: &Mission, e: &Extensions) -> anyhow::Result<Exit
         if let Some(method) = method {
             out["method"] = serde_json::json!(method);
         }
-        println!(
+        outln!(
             "{}",
             serde_json::to_string(&out).context("serialising the result")?
-        );
+        )?;
         return Ok(ExitCode::SUCCESS);
     }
-    println!("mission    {} ({})", m.name, args.mission.display());
-    println!("extensions {}", e.keys_used().join(", "));
-    println!("value      {value:.6}  (optimal expected total reward of the extended model)");
+    outln!("mission    {} ({})", m.name, args.mission.display())?;
+    outln!("extensions {}", e.keys_used().join(", "))?;
+    outln!("value      {value:.6}  (optimal expected total reward of the extended model)")?;
     if let Some(method) = method {
-        println!("method     {method}");
+        outln!("method     {method}")?;
     }
-    println!("states     {states}  (decision states of the extended solver)");
-    println!("policy     {bytes} bytes");
-    println!("time       {:.3} ms", seconds * 1e3);
+    outln!("states     {states}  (decision states of the extended solver)")?;
+    outln!("policy     {bytes} bytes")?;
+    outln!("time       {:.3} ms", seconds * 1e3)?;
     Ok(ExitCode::SUCCESS)
 }
 
@@ -305,21 +306,21 @@ pub fn evaluate_extended(
         } else {
             serde_json::json!({ "controller": chosen[0].0, "value": chosen[0].1, "optimal": optimal })
         };
-        println!(
+        outln!(
             "{}",
             serde_json::to_string(&out).context("serialising the result")?
-        );
+        )?;
         return Ok(Some(ExitCode::SUCCESS));
     }
-    println!(
+    outln!(
         "mission {} ({}; extensions: {}): optimal value {optimal:.6}",
         m.name,
         path.display(),
         report.extensions.join(", ")
-    );
-    println!("{:<24} {:>14} {:>10}", "controller", "value", "fraction");
+    )?;
+    outln!("{:<24} {:>14} {:>10}", "controller", "value", "fraction")?;
     for (n, v) in &chosen {
-        println!("{n:<24} {v:>14.6} {:>9.2}%", 100.0 * fraction(*v));
+        outln!("{n:<24} {v:>14.6} {:>9.2}%", 100.0 * fraction(*v))?;
     }
     Ok(Some(ExitCode::SUCCESS))
 }

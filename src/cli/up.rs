@@ -52,8 +52,9 @@ pub struct Args {
     /// Spin budget of `--wait spin`, microseconds.
     #[arg(long, default_value_t = 50)]
     pub spin_us: u64,
-    /// Decision deadline of the executive, microseconds.
-    #[arg(long, default_value_t = 1000)]
+    /// Decision deadline of the executive, microseconds (at least 1: with 0 every
+    /// decision would fall back).
+    #[arg(long, default_value_t = 1000, value_parser = clap::value_parser!(u64).range(1..))]
     pub deadline_us: u64,
     /// Region store built by `rover compile` (regions mode).
     #[arg(long)]
@@ -63,8 +64,9 @@ pub struct Args {
     /// best fixed order chosen at start.
     #[arg(long, default_value = "dynamic", value_parser = ["dynamic", "fixed"])]
     pub order: String,
-    /// Give up (exit 2) if the runs are not complete after this many seconds.
-    #[arg(long, default_value_t = 600)]
+    /// Give up (exit 2) if the runs are not complete after this many seconds (at
+    /// least 1).
+    #[arg(long, default_value_t = 600, value_parser = clap::value_parser!(u64).range(1..))]
     pub timeout_s: u64,
     /// Continue the mission of an interrupted run from its journal, with the run's
     /// original mission, seed and options (stored in RUN_DIR/run.json at its start).

@@ -2,6 +2,7 @@
 //! activities the executive has not started yet are replaced by the file's `[[plan]]`
 //! entries, between two activities. Waits until the executive acknowledges it.
 
+use crate::outln;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -60,6 +61,24 @@ fn read_set(run_dir: &Path) -> anyhow::Result<(String, PathBuf)> {
     Ok((ns, mission))
 }
 
+/// Whether the executive of the set `ns` is alive: a process `rover executive ...
+/// --ns NS` (the supervisor spawns each role with its namespace on the command line).
+fn executive_running(ns: &str) -> bool {
+    let Ok(procs) = std::fs::read_dir("/proc") else {
+        return true; // cannot tell: let the wait decide
+    };
+    procs.flatten().any(|e| {
+        let Ok(cmd) = std::fs::read(e.path().join("cmdline")) else {
+            return false;
+        };
+        let args: Vec<&[u8]> = cmd.split(|&b| b == 0).collect();
+        args.get(1) == Some(&&b"executive"[..])
+            && args
+                .windows(2)
+                .any(|w| w[0] == b"--ns" && w[1] == ns.as_bytes())
+    })
+}
+
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let run_dir = match &args.run_dir {
         Some(d) => d.clone(),
@@ -67,6 +86,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             .ok_or_else(|| user_error("no running set found under runs/; give --run-dir"))?,
     };
     let (ns, mission_path) = read_set(&run_dir)?;
+    // A finished or killed set leaves its set.json: without this, the update waited
+    // the whole --timeout-s for an executive that was not there.
+    if !executive_running(&ns) {
+        return Err(user_error(format!(
+            "no process set is running in {} (no executive of namespace {ns}); nothing to uplink to",
+            run_dir.display()
+        )));
+    }
     // Extension files too (issue 8): the set runs on their wire mission and hash.
     let rm =
         rover_model::ext_wire::load(Some(&mission_path)).map_err(|e| user_error(format!("{e}")))?;
@@ -124,26 +151,26 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             let rest = inforce.get(p.plan_position as usize..).unwrap_or_default();
             let repaired = rest != plan.as_slice();
             if args.json {
-                println!(
+                outln!(
                     "{}",
                     serde_json::json!({"applied": true, "update_id": update_id, "plan_version": p.plan_version,
                         "position": p.plan_position, "activities": plan.len(), "repaired": repaired,
                         "activities_in_force": rest.len()})
-                );
+                )?;
             } else {
                 if repaired {
-                    println!(
+                    outln!(
                         "the executive repaired the update (see its log and the summary's repairs): {} of {} activities in force",
                         rest.len(),
                         plan.len()
-                    );
+                    )?;
                 }
-                println!(
+                outln!(
                     "plan update {update_id} applied at plan position {} ({} activities, plan version {})",
                     p.plan_position,
                     plan.len(),
                     p.plan_version
-                );
+                )?;
             }
             Ok(ExitCode::SUCCESS)
         }

@@ -233,7 +233,7 @@ mod tests {
 
     #[test]
     fn only_old_unfinished_services_of_the_set_are_removed() {
-        let config = iceoryx2::config::Config::global_config().clone();
+        let config = rover_model::transport::ipc_config().unwrap().clone();
         let dir = std::path::PathBuf::from(config.global.service_dir().to_string());
         std::fs::create_dir_all(&dir).unwrap();
         let ns = format!("rover/stuck-test-{}/", std::process::id());

@@ -19,6 +19,7 @@
 //!   the store on disk) re-published with a newer epoch and a bad checksum, another
 //!   mission's hash (checksum fixed up) or a foreign format version (checksum fixed up).
 
+use crate::{errln, outln};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
@@ -146,8 +147,8 @@ pub fn run(a: InjectArgs) -> anyhow::Result<ExitCode> {
         }
         other => bail!("unknown --what {other}"),
     };
-    println!("{sent}");
-    eprintln!("fault-inject: sent {sent} bad {} message(s)", a.what);
+    outln!("{sent}")?;
+    errln!("fault-inject: sent {sent} bad {} message(s)", a.what);
     Ok(ExitCode::SUCCESS)
 }
 

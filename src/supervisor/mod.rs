@@ -347,6 +347,7 @@ impl Supervisor {
             .policy
             .iceoryx_config
             .clone()
+            .or_else(|| rover_model::transport::ipc_config().ok().cloned())
             .unwrap_or_else(|| iceoryx2::config::Config::global_config().clone());
         let min_age = config
             .global

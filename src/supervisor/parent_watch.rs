@@ -63,6 +63,6 @@ fn orphaned(parent: u32) -> bool {
 
 fn leave(parent: u32) -> ! {
     tracing::error!("supervisor (pid {parent}) is gone; this process exits");
-    eprintln!("rover: supervisor (pid {parent}) is gone; exiting");
+    crate::errln!("rover: supervisor (pid {parent}) is gone; exiting");
     std::process::exit(ORPHAN_EXIT)
 }

@@ -26,7 +26,7 @@ pub struct RestartPolicy {
     /// SIGKILLed and restarted. `None` disables hang detection.
     pub hang_deadline: Option<Duration>,
     /// The iceoryx2 configuration whose dead nodes are cleaned before each restart
-    /// (`None`: the global configuration).
+    /// (`None`: the process set's, `rover_model::transport::ipc_config`).
     pub iceoryx_config: Option<iceoryx2::config::Config>,
     /// Clean dead iceoryx2 nodes before (re)starting anything.
     pub clean_dead_nodes: bool,

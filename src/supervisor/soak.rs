@@ -6,6 +6,7 @@
 //! of the role's replacement process (its main loop running again). Prints kills,
 //! restarts, recovery percentiles, fallback decisions and runs completed (`--json`).
 
+use crate::outln;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitCode, Stdio};
 use std::time::{Duration, Instant};
@@ -238,14 +239,14 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         "runs_mean_reward_within_5_se": within_5se,
     });
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        outln!("{}", serde_json::to_string_pretty(&report)?)?;
     } else {
-        println!(
+        outln!(
             "soak: {} kills ({} at a run's end), {} restarts, {}/{} runs completed, recovery p50 {:.1} ms p90 {:.1} ms p99 {:.1} ms max {:.1} ms, {} of {} decisions by fallback",
             kills, at_run_end, restarts, completed, completed + failed,
             pct(&recov_ms, 0.5), pct(&recov_ms, 0.9), pct(&recov_ms, 0.99),
             recov_ms.last().copied().unwrap_or(0.0), fallback, decisions
-        );
+        )?;
     }
     Ok(if failed == 0 && unrecovered == 0 {
         ExitCode::SUCCESS

@@ -209,13 +209,7 @@ fn sleep(a: SleepArgs) -> anyhow::Result<ExitCode> {
     };
     let _node = match &a.node {
         Some(name) => {
-            use iceoryx2::prelude::*;
-            let name = NodeName::new(name).map_err(|e| anyhow::anyhow!("node name: {e:?}"))?;
-            let node = NodeBuilder::new()
-                .name(&name)
-                .signal_handling_mode(SignalHandlingMode::Disabled)
-                .create::<ipc::Service>()
-                .map_err(|e| anyhow::anyhow!("node create: {e:?}"))?;
+            let node = rover_model::transport::create_named_node(name)?;
             tracing::info!("holding iceoryx2 node {}", node.id());
             Some(node)
         }

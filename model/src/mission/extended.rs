@@ -16,22 +16,30 @@ pub fn load_extended(path: &Path) -> Result<(Mission, Extensions), MissionError>
     let origin = path.display().to_string();
     let source = Source::open(path, &origin)?;
     // As `parse_extended_str`, with the fast path on the file's bytes (mapped).
-    if let Some(m) = super::fast::parse_bytes(source.bytes(), &origin) {
-        let ext = Extensions::none(&m);
-        return Ok((m, ext));
-    }
-    parse_extended_str_full(&source.into_text(&origin)?, &origin)
+    let (m, ext) = match super::fast::parse_bytes(source.bytes(), &origin) {
+        Some(m) => {
+            let ext = Extensions::none(&m);
+            (m, ext)
+        }
+        None => parse_extended_str_full(&source.into_text(&origin)?, &origin)?,
+    };
+    super::limits::check_state_space(&m, &origin)?;
+    Ok((m, ext))
 }
 
 /// [`load_extended`] on text; `origin` names it in errors.
 pub fn parse_extended_str(text: &str, origin: &str) -> Result<(Mission, Extensions), MissionError> {
     // The fast path accepts only base files (it gives up on any extension key), whose
     // extensions are the neutral ones.
-    if let Some(m) = super::fast::parse(text, origin) {
-        let ext = Extensions::none(&m);
-        return Ok((m, ext));
-    }
-    parse_extended_str_full(text, origin)
+    let (m, ext) = match super::fast::parse(text, origin) {
+        Some(m) => {
+            let ext = Extensions::none(&m);
+            (m, ext)
+        }
+        None => parse_extended_str_full(text, origin)?,
+    };
+    super::limits::check_state_space(&m, origin)?;
+    Ok((m, ext))
 }
 
 /// [`parse_extended_str`] without the fast path (the reference it is tested against).

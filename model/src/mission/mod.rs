@@ -137,6 +137,7 @@ mod error;
 mod extended;
 mod fast;
 mod hash;
+pub mod limits;
 pub(crate) mod parse;
 mod plan;
 pub(crate) mod reader;

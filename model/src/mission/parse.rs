@@ -106,10 +106,12 @@ pub fn load(path: &Path) -> Result<Mission, MissionError> {
     let origin = path.display().to_string();
     let source = Source::open(path, &origin)?;
     // As `parse_str`, with the fast path on the file's bytes (mapped, not copied).
-    if let Some(m) = super::fast::parse_bytes(source.bytes(), &origin) {
-        return Ok(m);
-    }
-    parse_str_full(&source.into_text(&origin)?, &origin)
+    let m = match super::fast::parse_bytes(source.bytes(), &origin) {
+        Some(m) => m,
+        None => parse_str_full(&source.into_text(&origin)?, &origin)?,
+    };
+    super::limits::check_state_space(&m, &origin)?;
+    Ok(m)
 }
 
 /// Parse and validate mission text; `origin` names it in errors (usually the path).
@@ -117,10 +119,12 @@ pub fn load(path: &Path) -> Result<Mission, MissionError> {
 pub fn parse_str(text: &str, origin: &str) -> Result<Mission, MissionError> {
     // Plain valid files (the big generated ones) take the fast path; anything else,
     // and every error report, the full loader below.
-    if let Some(m) = super::fast::parse(text, origin) {
-        return Ok(m);
-    }
-    parse_str_full(text, origin)
+    let m = match super::fast::parse(text, origin) {
+        Some(m) => m,
+        None => parse_str_full(text, origin)?,
+    };
+    super::limits::check_state_space(&m, origin)?;
+    Ok(m)
 }
 
 /// [`parse_str`] without the fast path: `toml_edit` and the walker alone (the

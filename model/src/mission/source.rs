@@ -36,6 +36,9 @@ impl Source {
         };
         let mut file = File::open(path).map_err(io)?;
         let meta = file.metadata().map_err(io)?;
+        if meta.is_file() {
+            super::limits::check_file_size(meta.len(), origin)?;
+        }
         if meta.is_file() && meta.len() >= MAP_AT_LEAST {
             if let Some(map) = usize::try_from(meta.len())
                 .ok()
@@ -44,9 +47,14 @@ impl Source {
                 return Ok(Source::Mapped(map));
             }
         }
-        // Small files, pipes and anything that cannot be mapped: read it.
+        // Small files, pipes and anything that cannot be mapped: read it (a pipe no
+        // further than the size limit).
         let mut bytes = Vec::new();
-        file.read_to_end(&mut bytes).map_err(io)?;
+        (&mut file)
+            .take(super::limits::MAX_MISSION_BYTES + 1)
+            .read_to_end(&mut bytes)
+            .map_err(io)?;
+        super::limits::check_file_size(bytes.len() as u64, origin)?;
         Ok(Source::Read(bytes))
     }
 

@@ -8,6 +8,8 @@ pub enum TransportError {
     Name { name: String, detail: String },
     #[error("no answer within {0:?}")]
     Timeout(std::time::Duration),
+    #[error("the private directory of the process sets {path} is unsafe: {detail}")]
+    PrivateDir { path: String, detail: String },
     #[error("payload of {len} bytes exceeds the limit of {max}")]
     TooLarge { len: usize, max: usize },
 }

@@ -25,7 +25,7 @@ pub use decision::{DecisionClient, DecisionServer, PendingDecision};
 pub use error::TransportError;
 pub use library::{LibraryPublisher, LibrarySample, LibrarySubscriber};
 pub use names::{Namespace, Role};
-pub use node::{create_node, IpcNode};
+pub use node::{create_named_node, create_node, ipc_config, ipc_dir, IpcNode};
 pub use pubsub::{Receiver, Sender, Topic};
 pub use role::{RoleArgs, StopFlag};
 pub use service::IpcService;

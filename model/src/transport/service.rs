@@ -1,6 +1,9 @@
-//! The iceoryx2 service type of the process set: `ipc::Service` with one difference,
+//! The iceoryx2 service type of the process set: `ipc::Service` with two differences,
 //! its event concept ([`super::futex::FutexShmCountingBitSet`]: a futex in shared
-//! memory instead of a Unix datagram socket). See `futex.rs` for why.
+//! memory instead of a Unix datagram socket; see `futex.rs` for why) and its
+//! persistent storage (the global management segment, the node counter): a file in
+//! the set's private directory instead of a shared memory object in `/dev/shm`, which
+//! iceoryx2 creates writable by every user (see `node.rs`).
 
 use core::fmt::Debug;
 
@@ -17,8 +20,9 @@ pub struct IpcService {}
 impl iceoryx2::service::Service for IpcService {
     type StaticStorage = static_storage::recommended::Ipc;
     type ConfigSerializer = serialize::recommended::Recommended;
+    // A difference from ipc::Service: a file under the configured root path.
     type PersistentDynamicStorage<T: Debug + Send + Sync + ZeroCopySend + 'static> =
-        dynamic_storage::recommended::PersistentIpc<T>;
+        dynamic_storage::file::Storage<T>;
     type Bag = bag::recommended::Recommended;
     type DynamicStorage<T: Debug + Send + Sync + ZeroCopySend + 'static> =
         dynamic_storage::recommended::Ipc<T>;
@@ -26,7 +30,7 @@ impl iceoryx2::service::Service for IpcService {
     type SharedMemory = shared_memory::recommended::Ipc<PoolAllocator>;
     type ResizableSharedMemory = resizable_shared_memory::recommended::Ipc<PoolAllocator>;
     type Connection = zero_copy_connection::recommended::Ipc;
-    // The one difference from ipc::Service.
+    // The other difference from ipc::Service.
     type Event = super::futex::FutexShmCountingBitSet;
     type Monitoring = monitoring::recommended::Ipc;
     type Reactor = reactor::recommended::Ipc;

@@ -2,6 +2,7 @@
 //! check, the exact extended value, and the summary's extra keys (`extensions`,
 //! `repairs`), read from the executive's `Record::Ext` journal records.
 
+use crate::outln;
 use rover_compiler::process::Policy;
 use rover_executive::ext::{ExtRecord, ExtStep};
 use rover_executive::repair::Repair;
@@ -377,7 +378,11 @@ pub fn repair_line(m: &Mission, r: &Repair) -> RepairLine {
 }
 
 /// The human lines of the extra keys.
-pub fn print(ext: Option<&ExtSummary>, repairs: &[RepairLine], order: Option<&OrderFix>) {
+pub fn print(
+    ext: Option<&ExtSummary>,
+    repairs: &[RepairLine],
+    order: Option<&OrderFix>,
+) -> anyhow::Result<()> {
     if let Some(o) = order {
         let optimum = o.dynamic_optimum.map_or_else(
             || "not solved (too large)".to_string(),
@@ -385,7 +390,7 @@ pub fn print(ext: Option<&ExtSummary>, repairs: &[RepairLine], order: Option<&Or
         );
         match (o.dynamic_value, &o.dynamic_method) {
             (Some(v), Some(how)) => {
-                println!(
+                outln!(
                     "  partial order    next entry chosen on board ({how}; {} sets, {} pairs, {} runs): exact value {v:.4}; dynamic optimum {optimum}; best fixed order [{}] {:.4}; file order {:.4}",
                     o.sets.unwrap_or(0),
                     o.pairs.unwrap_or(0),
@@ -393,32 +398,32 @@ pub fn print(ext: Option<&ExtSummary>, repairs: &[RepairLine], order: Option<&Or
                     o.order.join(", "),
                     o.order_value,
                     o.file_order_value
-                );
+                )?;
                 if let (Some(p50), Some(max)) = (o.choice_us_p50, o.choice_us_max) {
-                    println!(
+                    outln!(
                         "                   {} choices on board, table lookup p50 {p50:.2} us, max {max:.2} us",
                         o.choices
-                    );
+                    )?;
                 }
                 for c in o.orders_run.iter().take(6) {
-                    println!(
+                    outln!(
                         "                   {:>6} episodes ran [{}]",
                         c.episodes,
                         c.order.join(", ")
-                    );
+                    )?;
                 }
             }
-            _ => println!(
+            _ => outln!(
                 "  partial order    run in one fixed order [{}] ({}): exact value {:.4}; dynamic optimum {optimum}; file order {:.4}",
                 o.order.join(", "),
                 o.method,
                 o.order_value,
                 o.file_order_value
-            ),
+            )?,
         }
     }
     if let Some(e) = ext {
-        println!(
+        outln!(
             "  extensions       {} — {} attempts, {} retries, {} aborted, {} renewals (renewed {:?})",
             e.keys.join(", "),
             e.attempts,
@@ -426,10 +431,10 @@ pub fn print(ext: Option<&ExtSummary>, repairs: &[RepairLine], order: Option<&Or
             e.aborted,
             e.renewals,
             e.renewed
-        );
+        )?;
     }
     for r in repairs {
-        println!(
+        outln!(
             "  plan repair      episode {} position {}: {}{}",
             r.episode,
             r.at_position,
@@ -439,21 +444,22 @@ pub fn print(ext: Option<&ExtSummary>, repairs: &[RepairLine], order: Option<&Or
             } else {
                 ""
             }
-        );
+        )?;
         for d in &r.dropped {
-            println!(
+            outln!(
                 "                   dropped {} (position {}): {}",
                 d.activity, d.position, d.why
-            );
+            )?;
         }
-        println!(
+        outln!(
             "                   [{}] -> [{}]; exact value of the rest {:.4} unrepaired, {:.4} repaired",
             r.before.join(", "),
             r.after.join(", "),
             r.value_unrepaired,
             r.value_repaired
-        );
+        )?;
     }
+    Ok(())
 }
 
 #[cfg(test)]

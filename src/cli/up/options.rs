@@ -36,6 +36,12 @@ pub struct RunOptions {
     /// `--order` (absent in files written before it: the default).
     #[serde(default = "dynamic")]
     pub order: String,
+    /// xxh3 of the options above (this struct serialised with `checksum: None`), in
+    /// hex: `--resume` refuses a file whose options changed since the run started (a
+    /// resumed run with another seed or policy would silently be another run). Absent
+    /// in files written before it, which are resumed unchecked.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub checksum: Option<String>,
 }
 
 fn dynamic() -> String {
@@ -59,13 +65,37 @@ impl RunOptions {
             spin_us: args.spin_us,
             deadline_us: args.deadline_us,
             order: args.order.clone(),
+            checksum: None,
         }
+    }
+
+    /// The checksum of the options (whatever `checksum` holds).
+    fn digest(&self) -> String {
+        let bare = RunOptions {
+            checksum: None,
+            ..self.clone()
+        };
+        // Serialising a plain struct of numbers and strings cannot fail.
+        let text = serde_json::to_string(&bare).unwrap_or_default();
+        format!("{:016x}", xxhash_rust::xxh3::xxh3_64(text.as_bytes()))
     }
 
     pub fn write(&self, run_dir: &Path) -> anyhow::Result<()> {
         let path = run_dir.join(RUN_OPTIONS);
-        std::fs::write(&path, serde_json::to_string_pretty(self)?)
+        let sealed = RunOptions {
+            checksum: Some(self.digest()),
+            ..self.clone()
+        };
+        std::fs::write(&path, serde_json::to_string_pretty(&sealed)?)
             .map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))
+    }
+
+    /// `Err(found checksum)` when the file's options are not those it was written with.
+    fn check(&self) -> Result<(), String> {
+        match &self.checksum {
+            Some(c) if *c != self.digest() => Err(c.clone()),
+            _ => Ok(()),
+        }
     }
 }
 
@@ -137,6 +167,12 @@ pub fn resolve(args: Args) -> anyhow::Result<(Args, Option<Resume>)> {
             opts.format
         )));
     }
+    if opts.check().is_err() {
+        return Err(user_error(format!(
+            "cannot resume {}: its {RUN_OPTIONS} changed since the run started (its checksum does not match its options); the run can only continue with the options it started with",
+            dir.display()
+        )));
+    }
     let mission_file = dir.join("mission.toml");
     // ext_wire: the hash a run records is its wire hash (the base model hash for a
     // base mission, mixed with the extension data otherwise).
@@ -164,7 +200,7 @@ pub fn resolve(args: Args) -> anyhow::Result<(Args, Option<Resume>)> {
             )));
         }
     }
-    let scan = scan_journal(&jpath, opts.mission_hash)?;
+    let scan = scan_journal(&jpath, opts.mission_hash, opts.runs)?;
     match &scan.reason {
         None => info!(
             "resuming {}: journal clean, {} records",
@@ -206,14 +242,20 @@ pub fn resolve(args: Args) -> anyhow::Result<(Args, Option<Resume>)> {
 }
 
 /// Read the journal (without touching it) and check it belongs to the mission.
-fn scan_journal(path: &Path, mission_hash: u64) -> anyhow::Result<JournalScan> {
+fn scan_journal(path: &Path, mission_hash: u64, runs: u64) -> anyhow::Result<JournalScan> {
     let rec =
         Journal::<Record>::read(path).map_err(|e| user_error(format!("cannot resume: {e}")))?;
     if let Some(Record::Start {
         mission_hash: found,
-        ..
+        runs: journaled,
     }) = rec.records.first()
     {
+        if *journaled != runs {
+            return Err(user_error(format!(
+                "cannot resume: the journal {} is of a run of {journaled} episode(s), {RUN_OPTIONS} says {runs}",
+                path.display()
+            )));
+        }
         if *found != mission_hash {
             return Err(user_error(format!(
                 "cannot resume: the journal {} belongs to another mission (hash {found:#x}, the run's is {mission_hash:#x})",

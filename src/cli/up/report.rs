@@ -1,5 +1,6 @@
 //! Printing the summary (human or JSON) and writing `summary.json`.
 
+use crate::outln;
 use anyhow::Context;
 
 use super::setup::Set;
@@ -11,15 +12,15 @@ pub fn write_and_print(args: &Args, set: &Set, s: &Summary) -> anyhow::Result<()
     let path = set.run_dir.join("summary.json");
     std::fs::write(&path, &json).with_context(|| format!("writing {}", path.display()))?;
     if args.json {
-        println!("{json}");
+        outln!("{json}")?;
         return Ok(());
     }
-    println!(
+    outln!(
         "mission {} — policy {} — {} run(s) in {:.2} s",
         s.mission, s.policy, s.runs, s.wall_seconds
-    );
+    )?;
     for a in &s.activities {
-        println!(
+        outln!(
             "  {:>3} {:<16} modules [{}] qualities {:?} -> quality {} reward {:.3}",
             a.position,
             a.activity,
@@ -27,7 +28,7 @@ pub fn write_and_print(args: &Args, set: &Set, s: &Summary) -> anyhow::Result<()
             a.qualities,
             a.quality,
             a.reward
-        );
+        )?;
     }
     let ev = s
         .expected_value
@@ -35,29 +36,29 @@ pub fn write_and_print(args: &Args, set: &Set, s: &Summary) -> anyhow::Result<()
         .unwrap_or_else(|| "n/a".into());
     // One run has no standard error; JSON keeps 0 there (a number), the text says so.
     if s.runs > 1 {
-        println!(
+        outln!(
             "  mean reward      {:.4} ± {:.4} (standard error)",
             s.mean_reward, s.stderr
-        );
+        )?;
     } else {
-        println!(
+        outln!(
             "  mean reward      {:.4} (one run: no standard error)",
             s.mean_reward
-        );
+        )?;
     }
-    println!("  expected value   {ev} (exact evaluation of the policy)");
-    println!(
+    outln!("  expected value   {ev} (exact evaluation of the policy)")?;
+    outln!(
         "  decisions        {} ({} by fallback, {} skipped as not fitting)",
         s.decisions, s.fallback_decisions, s.skipped_not_fitting
-    );
-    println!(
+    )?;
+    outln!(
         "  library          {} refreshes published, {} switches served, {} plan updates",
         s.library_refreshes, s.library_switches, s.plan_updates
-    );
-    println!(
+    )?;
+    outln!(
         "  restarts         {} ({} kills, {} hangs; {} not restarted and {} killed while stopping)",
         s.restarts, s.kills, s.hangs, s.not_restarted, s.killed_while_stopping
-    );
+    )?;
     let refused: Vec<String> = s
         .refusals
         .as_object()
@@ -69,28 +70,28 @@ pub fn write_and_print(args: &Args, set: &Set, s: &Summary) -> anyhow::Result<()
         })
         .unwrap_or_default();
     if !refused.is_empty() {
-        println!("  bad input        refused: {}", refused.join(", "));
+        outln!("  bad input        refused: {}", refused.join(", "))?;
     }
     if let Some(j) = &s.journal_recovery {
         match &j.reason {
-            None => println!("  resumed          from a clean journal of {} records", j.records),
-            Some(r) => println!(
+            None => outln!("  resumed          from a clean journal of {} records", j.records)?,
+            Some(r) => outln!(
                 "  resumed          journal damaged: recovered {} records, discarded {} bytes ({r})",
                 j.records, j.truncated_bytes
-            ),
+            )?,
         }
     }
     let l = &s.decision_latency_us;
-    println!(
+    outln!(
         "  decision latency p50 {:.1} us, p90 {:.1} us, p99 {:.1} us, max {:.1} us ({} answered by the controller)",
         l.p50, l.p90, l.p99, l.max, l.count
-    );
+    )?;
     let t = &s.step_us;
-    println!(
+    outln!(
         "  plan step        p50 {:.1} us, p99 {:.1} us, max {:.1} us",
         t.p50, t.p99, t.max
-    );
-    super::ext::print(s.extensions.as_ref(), &s.repairs, s.partial_order.as_ref());
-    println!("  run directory    {}", s.run_dir);
+    )?;
+    super::ext::print(s.extensions.as_ref(), &s.repairs, s.partial_order.as_ref())?;
+    outln!("  run directory    {}", s.run_dir)?;
     Ok(())
 }
