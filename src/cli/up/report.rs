@@ -81,6 +81,12 @@ pub fn write_and_print(args: &Args, set: &Set, s: &Summary) -> anyhow::Result<()
             )?,
         }
     }
+    if let Some(a) = s.sim_journal.as_ref().filter(|a| !a.agrees) {
+        outln!(
+            "  sim journal      disagrees with the executive's: {} of its {} commands are not in the executive's journal (steps the executive lost, executed in the sim again)",
+            a.re_executed, a.sim_commands
+        )?;
+    }
     let l = &s.decision_latency_us;
     outln!(
         "  decision latency p50 {:.1} us, p90 {:.1} us, p99 {:.1} us, max {:.1} us ({} answered by the controller)",
