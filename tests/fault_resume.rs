@@ -124,7 +124,10 @@ fn damaged_resume(tag: &str, damage: impl Fn(&mut Vec<u8>, &[u64]), expect_reaso
         .count() as u64;
     let agreement = &summary["sim_journal"];
     assert_eq!(agreement["re_executed"].as_u64(), Some(lost), "{summary}");
-    assert_eq!(agreement["sim_commands"].as_u64(), Some(sim.records.len() as u64));
+    assert_eq!(
+        agreement["sim_commands"].as_u64(),
+        Some(sim.records.len() as u64)
+    );
     assert_eq!(agreement["agrees"], lost == 0, "{summary}");
     lost
 }
@@ -170,7 +173,10 @@ fn a_corrupted_journal_is_resumed_from_the_record_before_the_damage() {
         },
         "checksum mismatch",
     );
-    assert!(re_executed > 0, "half the journal lost, yet no step executed again");
+    assert!(
+        re_executed > 0,
+        "half the journal lost, yet no step executed again"
+    );
 }
 
 #[test]

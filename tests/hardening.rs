@@ -24,7 +24,10 @@ fn mission() -> String {
 }
 
 fn run(args: &[&str]) -> Output {
-    Command::new(rover()).args(args).output().expect("run rover")
+    Command::new(rover())
+        .args(args)
+        .output()
+        .expect("run rover")
 }
 
 fn text(b: &[u8]) -> String {
@@ -97,7 +100,11 @@ echo probed"#;
         .output()
         .expect("run sh as nobody");
     let s = text(&out.stdout);
-    assert!(s.contains("probed"), "the probe did not run: {}", text(&out.stderr));
+    assert!(
+        s.contains("probed"),
+        "the probe did not run: {}",
+        text(&out.stderr)
+    );
     s.replace("probed", "").trim().to_string()
 }
 
@@ -263,16 +270,26 @@ fn roles_whose_log_disk_is_full_keep_deciding() {
         std::fs::write(run_dir.join("logs").join("probe"), b"x").is_err(),
         "the log disk is not full"
     );
-    let summary = finish(spawn_new(&run_dir, 3, 1, &[("RUST_LOG", "debug")]), &run_dir);
+    let summary = finish(
+        spawn_new(&run_dir, 3, 1, &[("RUST_LOG", "debug")]),
+        &run_dir,
+    );
     assert_eq!(summary["runs"], 3, "{summary}");
-    assert_eq!(summary["restarts"], 0, "a role died over its log: {summary}");
+    assert_eq!(
+        summary["restarts"], 0,
+        "a role died over its log: {summary}"
+    );
     let records = Journal::<Record>::read(&run_dir.join("journal")).unwrap();
     let steps = records
         .records
         .iter()
         .filter(|r| matches!(r, Record::Step(_)))
         .count();
-    assert_eq!(Some(steps as u64), summary["decisions"].as_u64(), "{summary}");
+    assert_eq!(
+        Some(steps as u64),
+        summary["decisions"].as_u64(),
+        "{summary}"
+    );
     assert!(steps > 0);
 }
 
@@ -361,7 +378,12 @@ fn rover_journal_reports_a_run_and_a_damaged_journal() {
     for bad in [junk, d.path().join("missing"), d.path().to_path_buf()] {
         let out = run(&["journal", &bad.display().to_string(), "--json"]);
         assert_eq!(out.status.code(), Some(1), "{}", bad.display());
-        assert_eq!(text(&out.stderr).lines().count(), 1, "{}", text(&out.stderr));
+        assert_eq!(
+            text(&out.stderr).lines().count(),
+            1,
+            "{}",
+            text(&out.stderr)
+        );
         assert!(out.stdout.is_empty());
     }
 }
@@ -389,7 +411,11 @@ fn resume_refuses_a_changed_run_json() {
     assert_eq!(out.status.code(), Some(1), "{}", text(&out.stderr));
     let err = text(&out.stderr);
     assert!(err.contains("run.json changed"), "{err}");
-    assert_eq!(err.lines().filter(|l| l.contains("error")).count(), 1, "{err}");
+    assert_eq!(
+        err.lines().filter(|l| l.contains("error")).count(),
+        1,
+        "{err}"
+    );
     // Put back, it resumes and finishes the run.
     std::fs::write(&opts, &original).unwrap();
     let summary = finish(
@@ -398,4 +424,125 @@ fn resume_refuses_a_changed_run_json() {
     );
     assert_eq!(summary["resumed"], true, "{summary}");
     assert_eq!(summary["runs"], 200, "{summary}");
+}
+
+/// `risky.toml` with `extra` more plan entries of its `drive` activity.
+fn longer_plan(dir: &Path, extra: usize) -> PathBuf {
+    let mut text = std::fs::read_to_string(mission()).unwrap();
+    for _ in 0..extra {
+        text.push_str("\n[[plan]]\nactivity = \"drive\"\n");
+    }
+    let p = dir.join(format!("plan-{extra}.toml"));
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// Input a role would refuse is refused by `rover check` and `rover up` alike, with
+/// one clear line and exit 1, before any role starts (no run directory written); the
+/// limits on input and state-space size are checked before anything is allocated.
+#[test]
+fn bad_input_is_refused_before_any_role_starts() {
+    let d = TempDir::new("refused");
+    let refused = |args: &[&str], needle: &str| {
+        let out = run(args);
+        let err = text(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+        assert_eq!(
+            err.lines().filter(|l| l.contains("error")).count(),
+            1,
+            "{args:?}: {err}"
+        );
+        err
+    };
+    let rd = d.path().join("run");
+    let rds = rd.display().to_string();
+    // A plan longer than the process set runs: `check` and `up` agree.
+    let long = longer_plan(d.path(), 1100).display().to_string();
+    refused(&["check", &long], "more than the 1024");
+    refused(&["up", &long, "--run-dir", &rds], "more than the 1024");
+    assert!(
+        !rd.exists(),
+        "rover up wrote a run directory for a refused plan"
+    );
+    // A week of ~100 activities a day passes.
+    let week = longer_plan(d.path(), 700 - 12).display().to_string();
+    assert!(run(&["check", &week]).status.success());
+    // A garbage region store: the compiler's own message, before any role starts.
+    let junk = d.path().join("junk.store");
+    std::fs::write(&junk, vec![7u8; 4096]).unwrap();
+    let m = mission();
+    let js = junk.display().to_string();
+    refused(
+        &[
+            "up",
+            &m,
+            "--policy",
+            "regions:4",
+            "--store",
+            &js,
+            "--run-dir",
+            &rds,
+        ],
+        "not a library store",
+    );
+    assert!(!rd.exists());
+    // Options that cannot work.
+    refused(
+        &["up", &m, "--deadline-us", "0", "--run-dir", &rds],
+        "deadline-us",
+    );
+    refused(
+        &["up", &m, "--timeout-s", "0", "--run-dir", &rds],
+        "timeout-s",
+    );
+    assert!(!rd.exists());
+    // A file past the size limit (sparse: nothing is written) is refused unread.
+    let big = d.path().join("big.toml");
+    std::fs::File::create(&big)
+        .unwrap()
+        .set_len(rover_model::mission::limits::MAX_MISSION_BYTES + 1)
+        .unwrap();
+    let bs = big.display().to_string();
+    refused(&["check", &bs], "bytes a mission file may have");
+    refused(
+        &["up", &bs, "--run-dir", &rds],
+        "bytes a mission file may have",
+    );
+    // A small file with a huge state space.
+    let huge = d.path().join("huge.toml");
+    let text = std::fs::read_to_string(mission()).unwrap().replacen(
+        "initial = 4800",
+        "initial = 4800000000000",
+        1,
+    );
+    std::fs::write(&huge, text).unwrap();
+    let hs = huge.display().to_string();
+    refused(&["check", &hs], "states per level");
+    refused(&["solve", &hs], "states per level");
+    refused(&["up", &hs, "--run-dir", &rds], "states per level");
+    assert!(!rd.exists());
+}
+
+/// `rover uplink` to a run directory whose set is not running says so at once (it
+/// waited the whole --timeout-s for an executive that was not there).
+#[test]
+fn uplink_without_a_running_set_is_refused_at_once() {
+    let d = TempDir::new("uplink-none");
+    let run_dir = d.path().join("run");
+    finish(spawn_new(&run_dir, 1, 1, &[]), &run_dir);
+    let plan = d.path().join("plan.toml");
+    std::fs::write(&plan, "[[plan]]\nactivity = \"drive\"\n").unwrap();
+    let out = run(&[
+        "uplink",
+        &plan.display().to_string(),
+        "--run-dir",
+        &run_dir.display().to_string(),
+        "--timeout-s",
+        "5",
+    ]);
+    let err = text(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("no process set is running"), "{err}");
 }

@@ -171,7 +171,12 @@ fn print_report(rep: &rover_compiler::region::report::Report) -> anyhow::Result<
     }
     outln!(
         "{:<10} {:>12} {:>12} {:>12} {:>14} {:>7}",
-        "estimator", "OC rel err", "V rel err", "OC est us", "region pick us", "points"
+        "estimator",
+        "OC rel err",
+        "V rel err",
+        "OC est us",
+        "region pick us",
+        "points"
     )?;
     for e in &rep.estimators {
         outln!(

@@ -151,7 +151,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     )?;
     outln!(
         "{:<24} {:>14} {:>10} {:>14} {:>12}",
-        "controller", "value", "fraction", "library bytes", "compile s"
+        "controller",
+        "value",
+        "fraction",
+        "library bytes",
+        "compile s"
     )?;
     for r in &rows {
         outln!(

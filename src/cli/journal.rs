@@ -67,13 +67,18 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             i.truncated_bytes
         ),
     };
-    outln!("journal           {} ({} bytes, {state})", i.journal, i.bytes)?;
+    outln!(
+        "journal           {} ({} bytes, {state})",
+        i.journal,
+        i.bytes
+    )?;
     let kinds: Vec<String> = i.records.iter().map(|(k, n)| format!("{k} {n}")).collect();
     let total: u64 = i.records.values().sum();
     outln!("records           {total}: {}", kinds.join(", "))?;
     outln!(
         "episodes          {} started, {} ended",
-        i.episodes, i.episodes_ended
+        i.episodes,
+        i.episodes_ended
     )?;
     let dup = match i.duplicates {
         0 => "no step or command twice".to_string(),

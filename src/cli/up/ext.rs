@@ -448,7 +448,9 @@ pub fn print(
         for d in &r.dropped {
             outln!(
                 "                   dropped {} (position {}): {}",
-                d.activity, d.position, d.why
+                d.activity,
+                d.position,
+                d.why
             )?;
         }
         outln!(

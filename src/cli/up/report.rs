@@ -17,7 +17,10 @@ pub fn write_and_print(args: &Args, set: &Set, s: &Summary) -> anyhow::Result<()
     }
     outln!(
         "mission {} — policy {} — {} run(s) in {:.2} s",
-        s.mission, s.policy, s.runs, s.wall_seconds
+        s.mission,
+        s.policy,
+        s.runs,
+        s.wall_seconds
     )?;
     for a in &s.activities {
         outln!(
@@ -38,7 +41,8 @@ pub fn write_and_print(args: &Args, set: &Set, s: &Summary) -> anyhow::Result<()
     if s.runs > 1 {
         outln!(
             "  mean reward      {:.4} ± {:.4} (standard error)",
-            s.mean_reward, s.stderr
+            s.mean_reward,
+            s.stderr
         )?;
     } else {
         outln!(
@@ -49,15 +53,23 @@ pub fn write_and_print(args: &Args, set: &Set, s: &Summary) -> anyhow::Result<()
     outln!("  expected value   {ev} (exact evaluation of the policy)")?;
     outln!(
         "  decisions        {} ({} by fallback, {} skipped as not fitting)",
-        s.decisions, s.fallback_decisions, s.skipped_not_fitting
+        s.decisions,
+        s.fallback_decisions,
+        s.skipped_not_fitting
     )?;
     outln!(
         "  library          {} refreshes published, {} switches served, {} plan updates",
-        s.library_refreshes, s.library_switches, s.plan_updates
+        s.library_refreshes,
+        s.library_switches,
+        s.plan_updates
     )?;
     outln!(
         "  restarts         {} ({} kills, {} hangs; {} not restarted and {} killed while stopping)",
-        s.restarts, s.kills, s.hangs, s.not_restarted, s.killed_while_stopping
+        s.restarts,
+        s.kills,
+        s.hangs,
+        s.not_restarted,
+        s.killed_while_stopping
     )?;
     let refused: Vec<String> = s
         .refusals
@@ -95,7 +107,9 @@ pub fn write_and_print(args: &Args, set: &Set, s: &Summary) -> anyhow::Result<()
     let t = &s.step_us;
     outln!(
         "  plan step        p50 {:.1} us, p99 {:.1} us, max {:.1} us",
-        t.p50, t.p99, t.max
+        t.p50,
+        t.p99,
+        t.max
     )?;
     super::ext::print(s.extensions.as_ref(), &s.repairs, s.partial_order.as_ref())?;
     outln!("  run directory    {}", s.run_dir)?;

@@ -96,9 +96,8 @@ fn mission_text(args: &Args, resuming: bool) -> anyhow::Result<(String, String)>
                 }
             }
             (
-                std::fs::read_to_string(p).map_err(|e| {
-                    user_error(format!("cannot read mission {}: {e}", p.display()))
-                })?,
+                std::fs::read_to_string(p)
+                    .map_err(|e| user_error(format!("cannot read mission {}: {e}", p.display())))?,
                 p.display().to_string(),
             )
         }
@@ -177,9 +176,8 @@ fn check_role_inputs(args: &Args, planned: &Planned, origin: &str) -> anyhow::Re
     if let (Some(p), rover_compiler::process::Policy::Regions { .. }) = (&args.store, policy) {
         // The compiler loads the store for the file's mission (regions mode runs base
         // missions only).
-        rover_compiler::library::RegionStore::load(p, &planned.rm.mission).map_err(|e| {
-            user_error(format!("loading the region store {}: {e}", p.display()))
-        })?;
+        rover_compiler::library::RegionStore::load(p, &planned.rm.mission)
+            .map_err(|e| user_error(format!("loading the region store {}: {e}", p.display())))?;
     }
     if let Some(p) = &args.scenario {
         rover_sim::scenario::Scenario::load(p, &planned.rm.wire)

@@ -49,8 +49,8 @@ pub struct SimAgreement {
 }
 
 fn sim_agreement(set: &Set, records: &[Record]) -> Option<SimAgreement> {
-    let sim = Journal::<rover_sim::Executed>::read(&set.run_dir.join(rover_sim::SIM_JOURNAL))
-        .ok()?;
+    let sim =
+        Journal::<rover_sim::Executed>::read(&set.run_dir.join(rover_sim::SIM_JOURNAL)).ok()?;
     let known: std::collections::HashSet<u64> = records
         .iter()
         .filter_map(|r| match r {
