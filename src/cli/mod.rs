@@ -11,7 +11,11 @@ pub mod check;
 pub mod compile;
 pub mod evaluate;
 pub mod journal;
+pub mod export;
+pub mod logs;
+pub mod report;
 pub mod solve;
+pub mod top;
 pub mod up;
 pub mod uplink;
 
