@@ -49,6 +49,9 @@ enum Command {
     Up(cli::up::Args),
     /// Send a plan update to a running process set.
     Uplink(cli::uplink::Args),
+    /// Inspect a run's journal: records by kind, episodes, steps, duplicates, the
+    /// last good offset.
+    Journal(cli::journal::Args),
     /// A self-contained HTML page of a run (plots), from its run directory.
     Report(cli::report::Args),
     /// The run as an MCAP recording (Foxglove, PlotJuggler).
@@ -81,8 +84,15 @@ fn main() -> ExitCode {
         Ok(cli) => cli,
         Err(e) => {
             let code = if e.use_stderr() { 1 } else { 0 };
-            let _ = e.print();
-            return ExitCode::from(code);
+            // Help or an error that cannot be written: a runtime failure (exit 2).
+            let printed = e.print().and_then(|()| {
+                use std::io::Write;
+                std::io::stdout().flush()
+            });
+            return match printed {
+                Ok(()) => ExitCode::from(code),
+                Err(_) => ExitCode::from(2),
+            };
         }
     };
     let result = match cli.command {
@@ -94,6 +104,7 @@ fn main() -> ExitCode {
         Some(Command::Compile(a)) => cli::compile::run(a),
         Some(Command::Up(a)) => cli::up::run(a),
         Some(Command::Uplink(a)) => cli::uplink::run(a),
+        Some(Command::Journal(a)) => cli::journal::run(a),
         Some(Command::Report(a)) => cli::report::run(a),
         Some(Command::Export(a)) => cli::export::run(a),
         Some(Command::Logs(a)) => cli::logs::run(a),

@@ -105,7 +105,8 @@ fn pause_if_due(h: &Hooks, name: &str) {
     };
     use std::io::Write;
     // (stderr: this crate does not log; the supervisor puts stderr in the role log)
-    eprintln!(
+    let _ = writeln!(
+        std::io::stderr(),
         "rover test hook: {} paused at `{name}` (pid {})",
         h.role,
         std::process::id()

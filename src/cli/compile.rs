@@ -14,6 +14,7 @@
 //! value of `regions:M:E` for M = 1..32 and each estimator as a fraction of the
 //! optimum. The plan's exact solution is used only here, to measure: the library never
 //! sees it.
+use crate::{errln, outln};
 use std::{path::PathBuf, process::ExitCode, time::Instant};
 
 use anyhow::Context;
@@ -74,7 +75,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let bar = crate::progress::Bar::spinner("training", args.json);
     let mut progress = |msg: &str| {
         if !quiet {
-            crate::progress::suspend(|| eprintln!("rover compile: {msg}"));
+            crate::progress::suspend(|| crate::errln!("rover compile: {msg}"));
             bar.message(msg);
         }
         tracing::info!("{msg}");
@@ -111,13 +112,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         out["library_value"] = serde_json::json!(value);
         out["library_fraction"] = serde_json::json!(fraction);
         if !args.json {
-            println!(
+            outln!(
                 "library regions:{}:{} on the mission's own plan: expected value {value:.4} of the optimum {optimal:.4} ({:.3} %, {:.3} % lost)",
                 store.region_count(),
                 store.estimator_kind().name(),
                 100.0 * fraction,
                 100.0 * (1.0 - fraction)
-            );
+            )?;
         }
         let mut kinds = vec![DEFAULT_ESTIMATOR];
         kinds.extend(
@@ -135,17 +136,17 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             &mut progress,
         );
         if !args.json {
-            print_report(&rep);
+            print_report(&rep)?;
         }
         out["report"] = serde_json::to_value(&rep).context("serialising the report")?;
     }
     if args.json {
-        println!(
+        outln!(
             "{}",
             serde_json::to_string(&out).context("serialising the result")?
-        );
+        )?;
     } else {
-        println!(
+        outln!(
             "{}: {} regions, estimator {}, {} table bytes ({} per published library), training value kept {:.4} (oracle choice), {:.4} (estimator choice)",
             m.name,
             store.region_count(),
@@ -154,20 +155,20 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             store.library_len(0),
             store.training_value_kept,
             store.training_choice_kept
-        );
+        )?;
     }
     Ok(ExitCode::SUCCESS)
 }
 
-fn print_report(rep: &rover_compiler::region::report::Report) {
-    println!(
+fn print_report(rep: &rover_compiler::region::report::Report) -> anyhow::Result<()> {
+    outln!(
         "mission {}: optimal {:.4}, myopic {:.4} ({:.2} %)",
         rep.mission,
         rep.optimal,
         rep.myopic,
         100.0 * rep.myopic / rep.optimal
-    );
-    println!(
+    )?;
+    outln!(
         "{:<22} {:>9} {:>12} {:>9} {:>12} {:>10} {:>9} {:>9}",
         "controller",
         "estimator",
@@ -177,9 +178,9 @@ fn print_report(rep: &rover_compiler::region::report::Report) {
         "compile s",
         "oracle %",
         "train %"
-    );
+    )?;
     for c in &rep.controllers {
-        println!(
+        outln!(
             "{:<22} {:>9} {:>12.4} {:>9.3} {:>12} {:>10.2} {:>9.3} {:>9.3}",
             c.controller,
             c.estimator,
@@ -189,14 +190,19 @@ fn print_report(rep: &rover_compiler::region::report::Report) {
             c.compile_seconds,
             100.0 * c.training_value_kept,
             100.0 * c.training_choice_kept
-        );
+        )?;
     }
-    println!(
+    outln!(
         "{:<10} {:>12} {:>12} {:>12} {:>14} {:>7}",
-        "estimator", "OC rel err", "V rel err", "OC est us", "region pick us", "points"
-    );
+        "estimator",
+        "OC rel err",
+        "V rel err",
+        "OC est us",
+        "region pick us",
+        "points"
+    )?;
     for e in &rep.estimators {
-        println!(
+        outln!(
             "{:<10} {:>12.4} {:>12.4} {:>12.3} {:>14.3} {:>7}",
             e.estimator,
             e.oc_relative_error,
@@ -204,10 +210,11 @@ fn print_report(rep: &rover_compiler::region::report::Report) {
             e.oc_estimate_us,
             e.region_choice_us,
             e.points
-        );
+        )?;
     }
-    println!(
+    outln!(
         "policy lookup (table_for_activity + decide in a library blob): {:.1} ns",
         rep.policy_lookup_ns
-    );
+    )?;
+    Ok(())
 }

@@ -137,6 +137,7 @@ mod error;
 mod extended;
 pub mod factored;
 mod hash;
+pub mod limits;
 pub(crate) mod parse;
 mod plan;
 pub(crate) mod reader;

@@ -113,10 +113,12 @@ pub fn load(path: &Path) -> Result<Mission, MissionError> {
 /// Parse and validate mission text; `origin` names it in errors (usually the path).
 /// Extension keys are refused (see [`crate::ext`]).
 pub fn parse_str(text: &str, origin: &str) -> Result<Mission, MissionError> {
+    super::limits::check_file_size(text.len() as u64, origin)?;
     let doc = document(text, origin)?;
     let mut rd = Reader::new(origin, text);
     let mission = parse_doc(&doc, &mut rd, origin);
     if rd.problems.is_empty() {
+        super::limits::check_state_space(&mission, origin)?;
         Ok(mission)
     } else {
         Err(MissionError::Invalid(rd.problems))

@@ -52,6 +52,7 @@ pub fn prepare(args: &Args, resume: Option<Resume>) -> anyhow::Result<Set> {
     let (text, origin) = mission_text(args, resume.is_some())?;
     let planned = plan(args, text, &origin)?;
     check_options(args)?;
+    check_role_inputs(args, &planned, &origin)?;
     let files = run_files(args)?;
     if resume.is_none() {
         write_mission(&files, &planned)?;
@@ -86,11 +87,20 @@ pub fn prepare(args: &Args, resume: Option<Resume>) -> anyhow::Result<Set> {
 /// is in the run directory, and is what the run is planned from again.
 fn mission_text(args: &Args, resuming: bool) -> anyhow::Result<(String, String)> {
     let (mut text, origin) = match &args.mission {
-        Some(p) => (
-            std::fs::read_to_string(p)
-                .map_err(|e| user_error(format!("cannot read mission {}: {e}", p.display())))?,
-            p.display().to_string(),
-        ),
+        Some(p) => {
+            // The size limit before the file is read (see `mission::limits`).
+            if let Ok(meta) = std::fs::metadata(p) {
+                if meta.is_file() {
+                    mission::limits::check_file_size(meta.len(), &p.display().to_string())
+                        .map_err(|e| user_error(format!("{e}")))?;
+                }
+            }
+            (
+                std::fs::read_to_string(p)
+                    .map_err(|e| user_error(format!("cannot read mission {}: {e}", p.display())))?,
+                p.display().to_string(),
+            )
+        }
         None => (
             mission::DEFAULT_MISSION.to_string(),
             mission::DEFAULT_MISSION_ORIGIN.to_string(),
@@ -149,6 +159,29 @@ fn check_options(args: &Args) -> anyhow::Result<()> {
                 )));
             }
         }
+    }
+    Ok(())
+}
+
+/// What a role would refuse at start, refused here with the role's own message
+/// before any role starts: a role that refuses its input exits, is restarted, refuses
+/// again, and the run ended only on the restart budget with a generic error (a
+/// garbage `--store`: 11 compiler failures).
+fn check_role_inputs(args: &Args, planned: &Planned, origin: &str) -> anyhow::Result<()> {
+    // The executive's plan travels in fixed-size messages.
+    mission::limits::check_runnable(&planned.rm.wire, origin)
+        .map_err(|e| user_error(format!("{e}")))?;
+    let policy = rover_compiler::process::Policy::parse(&args.policy)
+        .map_err(|e| user_error(format!("{e:#}")))?;
+    if let (Some(p), rover_compiler::process::Policy::Regions { .. }) = (&args.store, policy) {
+        // The compiler loads the store for the file's mission (regions mode runs base
+        // missions only).
+        rover_compiler::library::RegionStore::load(p, &planned.rm.mission)
+            .map_err(|e| user_error(format!("loading the region store {}: {e}", p.display())))?;
+    }
+    if let Some(p) = &args.scenario {
+        rover_sim::scenario::Scenario::load(p, &planned.rm.wire)
+            .map_err(|e| user_error(format!("{e}")))?;
     }
     Ok(())
 }

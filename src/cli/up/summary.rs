@@ -33,6 +33,45 @@ pub struct ActivityLine {
     pub reward: f64,
 }
 
+/// The sim's journal against the executive's. After damage to the executive's
+/// journal, the executive resumes from its last good record and runs the steps it
+/// lost again with fresh command ids, so the sim executes them a second time: its
+/// journal then holds commands the executive's does not. In a sound run it holds
+/// none (a command is journaled by the executive before it is sent).
+#[derive(Debug, Clone, Serialize)]
+pub struct SimAgreement {
+    pub agrees: bool,
+    /// Commands the sim executed.
+    pub sim_commands: u64,
+    /// Of them, commands the executive's journal does not hold: steps executed in the
+    /// sim again after the executive lost them.
+    pub re_executed: u64,
+}
+
+fn sim_agreement(set: &Set, records: &[Record]) -> Option<SimAgreement> {
+    let sim =
+        Journal::<rover_sim::Executed>::read(&set.run_dir.join(rover_sim::SIM_JOURNAL)).ok()?;
+    let known: std::collections::HashSet<u64> = records
+        .iter()
+        .filter_map(|r| match r {
+            Record::Commanded { command_id, .. } => Some(*command_id),
+            Record::Step(s) => Some(s.command_id),
+            Record::Ext(e) => e.step().map(|x| x.step.command_id),
+            _ => None,
+        })
+        .collect();
+    let re_executed = sim
+        .records
+        .iter()
+        .filter(|e| !known.contains(&e.command_id))
+        .count() as u64;
+    Some(SimAgreement {
+        agrees: re_executed == 0,
+        sim_commands: sim.records.len() as u64,
+        re_executed,
+    })
+}
+
 #[derive(Debug, Clone, Serialize)]
 pub struct Summary {
     pub mission: String,
@@ -67,6 +106,8 @@ pub struct Summary {
     /// `--resume`: what the journal scan found before the set started.
     pub resumed: bool,
     pub journal_recovery: Option<super::options::JournalScan>,
+    /// The sim's journal against the executive's (`None`: no sim journal).
+    pub sim_journal: Option<SimAgreement>,
     pub decision_latency_us: Percentiles,
     pub step_us: Percentiles,
     pub wall_seconds: f64,
@@ -304,6 +345,7 @@ pub fn build(args: &Args, set: &Set, out: &SetOutcome) -> anyhow::Result<Summary
         recovery_ms: recovery_ms(out),
         resumed: set.resume.is_some(),
         journal_recovery: set.resume.as_ref().map(|r| r.scan.clone()),
+        sim_journal: sim_agreement(set, &rec.records),
         decision_latency_us: percentiles(&t.latency),
         step_us: percentiles(&t.step),
         wall_seconds: out.wall_seconds,
