@@ -5,6 +5,7 @@
 //! publishes the exact OC-policies of the plan in force instead, again after each plan
 //! change. Every published library is also saved to the library store on disk.
 
+mod anytime;
 mod exact;
 pub mod ext;
 mod order;
@@ -14,7 +15,7 @@ mod regions;
 mod run;
 
 pub use order::REGIONS_REFUSED as ORDER_REGIONS_REFUSED;
-pub use policy::Policy;
+pub use policy::{Policy, ANYTIME_REGIONS};
 
 use std::path::PathBuf;
 
@@ -25,7 +26,7 @@ use rover_model::transport::RoleArgs;
 pub struct Args {
     #[command(flatten)]
     pub role: RoleArgs,
-    /// `exact` or `regions:N[:ESTIMATOR]`.
+    /// `exact`, `regions:N[:ESTIMATOR]` or `anytime[:N[:ESTIMATOR]]`.
     #[arg(long, default_value = "exact")]
     pub policy: String,
     /// Region store built by `rover compile` (regions mode); built and saved in the

@@ -218,6 +218,33 @@ impl HeldLibrary {
         self.header.epoch
     }
 
+    /// A copy of this library on the heap (its shared-memory sample can then be given
+    /// back). Already checked against the mission; the verified blocks stay verified.
+    pub fn to_heap(&self) -> Result<HeldLibrary, HoldError> {
+        let blob = self.backing.bytes()[..self.header.blob_len as usize].to_vec();
+        let backing = Backing::Heap(blob);
+        let bytes = backing.bytes();
+        // SAFETY: as in `hold`: the view borrows the heap buffer owned by the same
+        // struct, declared after it, never resized or written.
+        let bytes: &'static [u8] =
+            unsafe { std::slice::from_raw_parts(bytes.as_ptr(), bytes.len()) };
+        let view = LibraryView::parse_lazy(bytes)?;
+        Ok(HeldLibrary {
+            view,
+            backing,
+            header: self.header,
+            geometry: self.geometry,
+            block_base: self.block_base.clone(),
+            verified: self
+                .verified
+                .iter()
+                .map(|w| AtomicU64::new(w.load(Ordering::Relaxed)))
+                .collect(),
+            corrupt: AtomicBool::new(self.is_corrupt()),
+            source: self.source,
+        })
+    }
+
     pub fn region(&self) -> u32 {
         self.header.region
     }

@@ -4,6 +4,7 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
+use rover_model::library::LibraryMode;
 use rover_model::msg::{DecisionRequest, DecisionResponse, DecisionStatus, Expect};
 use rover_model::transport::{
     create_node, store, DecisionServer, LibrarySample, LibrarySubscriber, Role, StopFlag, Waiter,
@@ -24,6 +25,10 @@ const STARTUP_WAIT: Duration = Duration::from_millis(20);
 #[derive(Debug)]
 pub struct LibraryInForce {
     pub held: Option<HeldLibrary>,
+    /// Anytime mode: the region library in force before an exact one replaced it,
+    /// kept (on the heap) to answer when a plan change has made the exact policies
+    /// stale and the compiler has not yet published the new plan's library.
+    pub backup: Option<HeldLibrary>,
     pub switches: u64,
     pub refused: u64,
     role: &'static str,
@@ -33,6 +38,7 @@ impl LibraryInForce {
     pub fn new(role: &'static str) -> LibraryInForce {
         LibraryInForce {
             held: None,
+            backup: None,
             switches: 0,
             refused: 0,
             role,
@@ -57,7 +63,17 @@ impl LibraryInForce {
                     h.source,
                     self.epoch()
                 );
-                self.held = Some(h);
+                let exact = h.mode() == LibraryMode::ExactPerPosition;
+                match self.held.replace(h) {
+                    Some(old) if exact && old.mode() == LibraryMode::RegionPerActivity => {
+                        match old.to_heap() {
+                            Ok(b) => self.backup = Some(b),
+                            Err(e) => warn!("{} cannot keep the region library: {e}", self.role),
+                        }
+                    }
+                    _ if exact => {}
+                    _ => self.backup = None,
+                }
                 self.switches += 1;
                 true
             }
@@ -83,6 +99,19 @@ impl LibraryInForce {
                 false
             }
         }
+    }
+
+    /// The decision of the library in force; when a plan change made its exact
+    /// policies stale, the region library kept from before. `None`: no library.
+    #[inline]
+    pub fn decide(&self, req: &DecisionRequest) -> Option<DecisionResponse> {
+        let r = self.held.as_ref()?.decide(req);
+        if r.status == DecisionStatus::StalePlan as u32 {
+            if let Some(b) = &self.backup {
+                return Some(b.decide(req));
+            }
+        }
+        Some(r)
     }
 
     /// Drop the library in force if a table block failed its verification (see
@@ -231,9 +260,8 @@ fn answer(
         return DecisionResponse::new(req, DecisionStatus::Rejected, lib.epoch(), 0, 0);
     }
     rover_model::testhook::point("decision");
-    match &lib.held {
-        Some(h) => {
-            let r = h.decide(req);
+    match lib.decide(req) {
+        Some(r) => {
             if r.status != DecisionStatus::Ok as u32 {
                 debug!("controller: no decision for {req:?}: status {}", r.status);
             }

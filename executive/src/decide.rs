@@ -125,8 +125,7 @@ impl Decider {
 
     /// The same library, read-only, else the most conservative admissible module.
     pub fn fallback(&self, req: &DecisionRequest, conservative: impl FnOnce() -> u32) -> Decision {
-        if let Some(h) = &self.lib.held {
-            let r = h.decide(req);
+        if let Some(r) = self.lib.decide(req) {
             if r.status == DecisionStatus::Ok as u32 {
                 return Decision {
                     module: r.module,

@@ -692,6 +692,10 @@ impl Exec<'_> {
             self.state.position as u32,
         );
         let limit = Duration::from_millis(self.args.region_sync_ms);
+        if limit.is_zero() {
+            // Anytime mode: decisions never wait for the compiler.
+            return Ok(());
+        }
         let ex = Expect::new(&self.rm.wire, self.hash);
         let (acks, rejected) = (&self.acks, &mut self.rejected);
         let start = Instant::now();
@@ -743,6 +747,10 @@ impl Exec<'_> {
         let want = self.state.plan_version;
         let start = Instant::now();
         let limit = Duration::from_millis(self.args.plan_sync_ms);
+        if limit.is_zero() {
+            // Anytime mode: the region library kept beside the stale exact one answers.
+            return Ok(());
+        }
         while start.elapsed() < limit && !self.stop.stopped() {
             self.decider
                 .refresh_library(&self.rm.wire, self.hash, &self.grid)?;

@@ -31,7 +31,8 @@ pub struct Args {
     /// Seed of the simulator's truth model.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// `exact` or `regions:N[:ESTIMATOR]`.
+    /// `exact`, `regions:N[:ESTIMATOR]` or `anytime[:N[:ESTIMATOR]]` (regions first,
+    /// exact policies as soon as the compiler has solved them).
     #[arg(long, default_value = "exact")]
     pub policy: String,
     /// Print the summary as JSON.
@@ -63,6 +64,14 @@ pub struct Args {
     /// best fixed order chosen at start.
     #[arg(long, default_value = "dynamic", value_parser = ["dynamic", "fixed"])]
     pub order: String,
+    /// Kernel CPU limits, fractions of one core per role: `compiler=0.02,sim=0.5`
+    /// (cgroup v2 `cpu.max` where usable, else v1 CFS quota).
+    #[arg(long, value_name = "ROLE=FRACTION,...")]
+    pub cpu_budget: Option<String>,
+    /// Kernel memory limits in MB per role: `compiler=200` (cgroup v2 `memory.max`
+    /// where usable, else v1 `memory.limit_in_bytes`).
+    #[arg(long, value_name = "ROLE=MB,...")]
+    pub mem_budget: Option<String>,
     /// Give up (exit 2) if the runs are not complete after this many seconds.
     #[arg(long, default_value_t = 600)]
     pub timeout_s: u64,
@@ -72,7 +81,7 @@ pub struct Args {
     #[arg(
         long,
         value_name = "RUN_DIR",
-        conflicts_with_all = ["run_dir", "runs", "seed", "policy", "scenario", "speed", "wait", "spin_us", "deadline_us", "store", "order"]
+        conflicts_with_all = ["run_dir", "runs", "seed", "policy", "scenario", "speed", "wait", "spin_us", "deadline_us", "store", "order", "cpu_budget", "mem_budget"]
     )]
     pub resume: Option<PathBuf>,
 }
@@ -93,6 +102,8 @@ impl Args {
             deadline_us: 1000,
             store: None,
             order: "dynamic".into(),
+            cpu_budget: None,
+            mem_budget: None,
             timeout_s: 600,
             resume: None,
         }

@@ -12,6 +12,7 @@
 //! The supervisor must be driven from the thread that created it (the kernel's parent
 //! death signal follows the thread that forked a child).
 
+pub mod cgroup;
 mod iceoryx;
 mod inject;
 mod parent_watch;

@@ -121,6 +121,7 @@ impl Slot {
                 .env(ROLE_ENV, self.spec.role)
                 .env(RUN_DIR_ENV, run_dir)
                 .process_group(group as i32);
+            super::cgroup::confine(&mut cmd, run_dir, self.spec.role);
             if super::parent_watch::pdeathsig_wanted() {
                 // SAFETY: the closure runs between fork and exec; it only calls prctl
                 // and getppid (async-signal-safe) and allocates nothing.

@@ -52,6 +52,21 @@ pub fn library(
     plan: &[PlanEntry],
     sol: &PlanSolution,
 ) -> Result<Vec<u8>, LibraryError> {
+    library_from(mission, grid, hash, epoch, plan, 0, &sol.policies)
+}
+
+/// The exact library of the plan's positions `first..`: `policies[i]` is the policy
+/// of position `first + i` (the solution of the plan's suffix from `first`, which is
+/// the whole plan's from there on: backward induction never looks behind).
+pub fn library_from(
+    mission: &Mission,
+    grid: &Grid,
+    hash: u64,
+    epoch: u64,
+    plan: &[PlanEntry],
+    first: usize,
+    policies: &[crate::solve::PolicyTable],
+) -> Result<Vec<u8>, LibraryError> {
     let counts: Vec<Vec<usize>> = mission
         .activities
         .iter()
@@ -65,9 +80,9 @@ pub fn library(
         qualities: mission.quality_levels,
         dims: grid.dims.clone(),
     })?;
-    for (i, (e, p)) in plan.iter().zip(&sol.policies).enumerate() {
+    for (i, (e, p)) in plan.iter().skip(first).zip(policies).enumerate() {
         b.add_table(TableSpec {
-            key: i as u32,
+            key: (first + i) as u32,
             activity: e.activity as u32,
             levels: p.levels,
             table: &p.table,

@@ -12,6 +12,7 @@ use tracing::{info, warn};
 pub struct Published {
     pub region: u32,
     pub plan_version: u64,
+    pub mode: LibraryMode,
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -38,8 +39,16 @@ pub fn publish(
     if let Err(e) = store::save(run_dir, epoch, plan_version, blob) {
         warn!("compiler could not save library epoch {epoch} to the store: {e}");
     }
+    let kind = match mode {
+        LibraryMode::ExactPerPosition => "exact",
+        LibraryMode::RegionPerActivity => "regions",
+    };
+    let unix_ms = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs_f64() * 1e3)
+        .unwrap_or(0.0);
     let line = format!(
-        "{{\"epoch\":{epoch},\"region\":{region},\"plan_version\":{plan_version},\"position\":{position},\"bytes\":{},\"reason\":\"{reason}\"}}\n",
+        "{{\"epoch\":{epoch},\"unix_ms\":{unix_ms:.3},\"mode\":\"{kind}\",\"region\":{region},\"plan_version\":{plan_version},\"position\":{position},\"bytes\":{},\"reason\":\"{reason}\"}}\n",
         blob.len()
     );
     if let Err(e) = std::fs::OpenOptions::new()
@@ -53,5 +62,6 @@ pub fn publish(
     Ok(Published {
         region,
         plan_version,
+        mode,
     })
 }

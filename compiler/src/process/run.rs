@@ -37,6 +37,8 @@ enum Mode {
     /// A partially ordered plan run by its order table, see `super::order`.
     Order(Box<super::order::OrderMode>),
     Regions(Box<RegionStore>),
+    /// Regions first, exact when solved, see `super::anytime`.
+    Anytime(Box<super::anytime::Anytime>),
 }
 
 pub(crate) fn run(args: Args) -> anyhow::Result<()> {
@@ -57,10 +59,14 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
         (Some(path), Policy::Exact) => {
             Mode::Order(Box::new(super::order::OrderMode::new(path, &rm, &run_dir)?))
         }
-        (Some(_), Policy::Regions { .. }) => anyhow::bail!(super::order::REGIONS_REFUSED),
+        (Some(_), Policy::Regions { .. } | Policy::Anytime { .. }) => {
+            anyhow::bail!(super::order::REGIONS_REFUSED)
+        }
         (None, policy) => match policy {
             Policy::Exact if rm.extended() => Mode::Ext(Box::new(super::ext::ExtCache::new(rm))),
-            Policy::Regions { .. } if rm.extended() => anyhow::bail!(super::ext::REGIONS_REFUSED),
+            Policy::Regions { .. } | Policy::Anytime { .. } if rm.extended() => {
+                anyhow::bail!(super::ext::REGIONS_REFUSED)
+            }
             Policy::Exact => Mode::Exact(ExactCache::default()),
             Policy::Regions { n, estimator } => Mode::Regions(Box::new(regions::load_or_build(
                 &mission,
@@ -70,6 +76,17 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
                 args.store.as_deref(),
                 &run_dir,
             )?)),
+            Policy::Anytime { n, estimator } => {
+                let store = regions::load_or_build(
+                    &mission,
+                    &grid,
+                    n,
+                    estimator,
+                    args.store.as_deref(),
+                    &run_dir,
+                )?;
+                Mode::Anytime(Box::new(super::anytime::Anytime::new(store, &grid)?))
+            }
         },
     };
     let node = create_node(Role::Compiler).context("creating the iceoryx2 node")?;
@@ -170,6 +187,13 @@ fn wanted(
     last: Option<&Published>,
 ) -> Option<String> {
     let Some(last) = last else {
+        if let Mode::Anytime(a) = mode {
+            // From the first decision: the region library (a restarted compiler
+            // starts its exact solve again).
+            a.ask(mission, &seen.plan, seen.position);
+            let region = region_now(&a.store, mission, grid, seen).unwrap_or(0);
+            a.next = Some(super::anytime::Next::Region(region));
+        }
         return Some("start-up".into());
     };
     match mode {
@@ -180,6 +204,46 @@ fn wanted(
                     last.plan_version, seen.plan_version
                 )
             }),
+        Mode::Anytime(a) => {
+            a.collect();
+            let exact = a.exact_for(&seen.plan, seen.position);
+            if exact.is_none() {
+                a.ask(mission, &seen.plan, seen.position);
+            }
+            let last_exact_fresh =
+                last.mode == LibraryMode::ExactPerPosition && last.plan_version == seen.plan_version;
+            match exact {
+                Some((first, sol)) if !last_exact_fresh => {
+                    let reason = format!(
+                        "exact policies of positions {first}..{} solved ({:.3} s CPU), plan version {}",
+                        seen.plan.len(),
+                        sol.cpu_seconds,
+                        seen.plan_version
+                    );
+                    a.next = Some(super::anytime::Next::Exact { first, sol });
+                    Some(reason)
+                }
+                Some(_) => None,
+                None => {
+                    let region = region_now(&a.store, mission, grid, seen)?;
+                    let reason = if last.mode == LibraryMode::ExactPerPosition {
+                        format!(
+                            "plan version {} -> {}: the exact policies are stale, region {region} until they are solved again",
+                            last.plan_version, seen.plan_version
+                        )
+                    } else if region != last.region {
+                        format!(
+                            "OC estimate moved from region {} to region {region} at position {}",
+                            last.region, seen.position
+                        )
+                    } else {
+                        return None;
+                    };
+                    a.next = Some(super::anytime::Next::Region(region));
+                    Some(reason)
+                }
+            }
+        }
         Mode::Regions(store) => {
             let region = region_now(store, mission, grid, seen)?;
             debug!(
@@ -231,5 +295,28 @@ fn build(
             let blob = store.library(region, epoch)?;
             Ok((blob, region, LibraryMode::RegionPerActivity))
         }
+        Mode::Anytime(a) => match a.next.take() {
+            Some(super::anytime::Next::Exact { first, sol }) => {
+                let blob = exact::library_from(
+                    mission,
+                    grid,
+                    hash,
+                    epoch,
+                    &seen.plan,
+                    first,
+                    &sol.policies,
+                )?;
+                Ok((blob, 0, LibraryMode::ExactPerPosition))
+            }
+            Some(super::anytime::Next::Region(region)) => {
+                let blob = a.store.library(region, epoch)?;
+                Ok((blob, region, LibraryMode::RegionPerActivity))
+            }
+            None => {
+                let region = region_now(&a.store, mission, grid, seen).unwrap_or(0);
+                let blob = a.store.library(region, epoch)?;
+                Ok((blob, region, LibraryMode::RegionPerActivity))
+            }
+        },
     }
 }

@@ -16,7 +16,7 @@ use crate::cli::user_error;
 /// for the base model only).
 pub fn check_policy(rm: &RoleMission, policy: Policy) -> anyhow::Result<()> {
     match policy {
-        Policy::Regions { .. } if rm.extended() => {
+        Policy::Regions { .. } | Policy::Anytime { .. } if rm.extended() => {
             Err(user_error(rover_compiler::process::ext::REGIONS_REFUSED))
         }
         _ => Ok(()),

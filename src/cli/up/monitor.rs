@@ -32,6 +32,27 @@ pub struct SetOutcome {
     pub crashes: u64,
     /// iceoryx2 services of the set left stuck in creation by a killed process.
     pub stuck_services_removed: u64,
+    /// Peak resident set of each role's processes (VmHWM), kB.
+    pub peak_rss_kb: std::collections::BTreeMap<&'static str, u64>,
+}
+
+/// Fold each running role's peak resident set (VmHWM: the kernel's own high-water
+/// mark of the process, so sampling now and then misses nothing but the peak of a
+/// process that dies between two samples).
+fn sample_peaks(sup: &Supervisor, peaks: &mut std::collections::BTreeMap<&'static str, u64>) {
+    for (role, pid) in sup.pids() {
+        let kb = std::fs::read_to_string(format!("/proc/{pid}/status"))
+            .ok()
+            .and_then(|s| {
+                s.lines()
+                    .find_map(|l| l.strip_prefix("VmHWM:"))
+                    .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+            });
+        if let Some(kb) = kb {
+            let e = peaks.entry(role).or_insert(0);
+            *e = (*e).max(kb);
+        }
+    }
 }
 
 pub fn run_set(args: &Args, set: &Set) -> anyhow::Result<SetOutcome> {
@@ -61,7 +82,13 @@ pub fn run_set(args: &Args, set: &Set) -> anyhow::Result<SetOutcome> {
     let (mut connected, mut done, mut interrupted) = (false, false, false);
     let mut last_done = 0;
     let mut progress_rejected = 0u64;
+    let mut peaks = std::collections::BTreeMap::new();
+    let mut last_sample = Instant::now();
     while !done {
+        if last_sample.elapsed() >= Duration::from_millis(250) {
+            last_sample = Instant::now();
+            sample_peaks(&sup, &mut peaks);
+        }
         for ev in sup.poll() {
             match &ev {
                 SupervisorEvent::GaveUp { .. } | SupervisorEvent::SpawnFailed { .. } => {
@@ -115,6 +142,7 @@ pub fn run_set(args: &Args, set: &Set) -> anyhow::Result<SetOutcome> {
         })?;
     }
     let wall_seconds = start.elapsed().as_secs_f64();
+    sample_peaks(&sup, &mut peaks);
     let restarts_by_role = sup.restarts_by_role();
     let stats = sup
         .stop(Duration::from_secs(3))
@@ -155,5 +183,6 @@ pub fn run_set(args: &Args, set: &Set) -> anyhow::Result<SetOutcome> {
         progress_rejected,
         crashes: stats.crashes,
         stuck_services_removed: stats.stuck_services_removed,
+        peak_rss_kb: peaks,
     })
 }

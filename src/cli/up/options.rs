@@ -36,6 +36,11 @@ pub struct RunOptions {
     /// `--order` (absent in files written before it: the default).
     #[serde(default = "dynamic")]
     pub order: String,
+    /// `--cpu-budget` / `--mem-budget` (absent in files written before them: none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cpu_budget: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mem_budget: Option<String>,
 }
 
 fn dynamic() -> String {
@@ -59,6 +64,8 @@ impl RunOptions {
             spin_us: args.spin_us,
             deadline_us: args.deadline_us,
             order: args.order.clone(),
+            cpu_budget: args.cpu_budget.clone(),
+            mem_budget: args.mem_budget.clone(),
         }
     }
 
@@ -199,6 +206,8 @@ pub fn resolve(args: Args) -> anyhow::Result<(Args, Option<Resume>)> {
         deadline_us: opts.deadline_us,
         store: opts.store,
         order: opts.order,
+        cpu_budget: opts.cpu_budget,
+        mem_budget: opts.mem_budget,
         timeout_s: args.timeout_s,
         resume: args.resume,
     };

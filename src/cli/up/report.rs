@@ -50,6 +50,43 @@ pub fn write_and_print(args: &Args, set: &Set, s: &Summary) -> anyhow::Result<()
         "  decisions        {} ({} by fallback, {} skipped as not fitting)",
         s.decisions, s.fallback_decisions, s.skipped_not_fitting
     );
+    if s.policy.starts_with("anytime") || s.exact_share > 0.0 {
+        let first = s
+            .first_exact_after_s
+            .map(|t| format!(", first exact policies {t:.2} s after start-up"))
+            .unwrap_or_default();
+        println!(
+            "  exact share      {:.1} % of decisions from exact policies{first}",
+            s.exact_share * 100.0
+        );
+    }
+    if let Some(b) = &s.anytime_band {
+        println!(
+            "  anytime band     regions alone {:.4} .. optimum {:.4}",
+            b.regions, b.optimal
+        );
+    }
+    let budgets: Vec<String> = s
+        .cpu_budget
+        .iter()
+        .map(|(r, f)| format!("{r} {f} core"))
+        .chain(s.mem_budget.iter().map(|(r, m)| format!("{r} {m} MB")))
+        .collect();
+    if !budgets.is_empty() {
+        println!("  budgets          {}", budgets.join(", "));
+    }
+    let rss: Vec<String> = s
+        .peak_rss_mb
+        .iter()
+        .map(|(r, m)| format!("{r} {m:.0}"))
+        .collect();
+    if !rss.is_empty() {
+        println!(
+            "  peak RSS (MB)    {} (sum {:.0})",
+            rss.join(", "),
+            s.peak_rss_mb.values().sum::<f64>()
+        );
+    }
     println!(
         "  library          {} refreshes published, {} switches served, {} plan updates",
         s.library_refreshes, s.library_switches, s.plan_updates

@@ -9,6 +9,7 @@ use rover_model::Mission;
 use super::options::{Resume, RunOptions};
 use super::Args;
 use crate::cli::user_error;
+use crate::supervisor::cgroup::{Budgets, CgroupSet};
 use crate::supervisor::RoleSpec;
 
 pub struct Set {
@@ -28,6 +29,9 @@ pub struct Set {
     pub order_fix: Option<super::ext::OrderFix>,
     /// Dynamic order: the original partially ordered text (`PARTIAL_FILE`).
     pub partial: Option<String>,
+    /// The kernel limits of budgeted roles (`--cpu-budget`, `--mem-budget`); its
+    /// groups go when the set does (dropped after the supervisor).
+    pub cgroups: CgroupSet,
 }
 
 fn default_run_dir() -> PathBuf {
@@ -38,6 +42,8 @@ fn default_run_dir() -> PathBuf {
 }
 
 pub fn prepare(args: &Args, resume: Option<Resume>) -> anyhow::Result<Set> {
+    let budgets = Budgets::parse(args.cpu_budget.as_deref(), args.mem_budget.as_deref())
+        .map_err(|e| user_error(e.to_string()))?;
     let (mut text, origin) = match &args.mission {
         Some(p) => (
             std::fs::read_to_string(p)
@@ -95,6 +101,9 @@ pub fn prepare(args: &Args, resume: Option<Resume>) -> anyhow::Result<Set> {
     let run_dir = args.run_dir.clone().unwrap_or_else(default_run_dir);
     std::fs::create_dir_all(&run_dir).with_context(|| format!("creating {}", run_dir.display()))?;
     let run_dir = run_dir.canonicalize().unwrap_or(run_dir);
+    // Before anything starts: a budget that cannot be enforced stops the run here.
+    let cgroups =
+        CgroupSet::create(&run_dir, &budgets).map_err(|e| user_error(e.to_string()))?;
     let mission_file = run_dir.join("mission.toml");
     let partial_file = run_dir.join(super::ext::PARTIAL_FILE);
     if resume.is_none() {
@@ -164,6 +173,16 @@ pub fn prepare(args: &Args, resume: Option<Resume>) -> anyhow::Result<Set> {
         "--deadline-us".into(),
         args.deadline_us.to_string(),
     ]);
+    if matches!(policy, rover_compiler::process::Policy::Anytime { .. }) {
+        // Anytime: no decision waits for the compiler (its OC re-estimate and its
+        // libraries are taken when they arrive).
+        executive.extend([
+            "--region-sync-ms".into(),
+            "0".into(),
+            "--plan-sync-ms".into(),
+            "0".into(),
+        ]);
+    }
     if partial.is_some() {
         executive.extend([
             "--order-table".into(),
@@ -185,6 +204,8 @@ pub fn prepare(args: &Args, resume: Option<Resume>) -> anyhow::Result<Set> {
         "runs": args.runs,
         "seed": args.seed,
         "policy": args.policy,
+        "cpu_budget": budgets.cpu,
+        "mem_budget": budgets.mem,
         "args": roles.iter().map(|r| (r.role.to_string(), serde_json::json!(r.args))).collect::<serde_json::Map<_, _>>(),
     });
     std::fs::write(
@@ -210,5 +231,6 @@ pub fn prepare(args: &Args, resume: Option<Resume>) -> anyhow::Result<Set> {
         resume,
         order_fix,
         partial,
+        cgroups,
     })
 }

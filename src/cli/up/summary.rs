@@ -42,6 +42,25 @@ pub struct Summary {
     pub stderr: f64,
     pub expected_value: Option<f64>,
     pub decisions: u64,
+    /// Share of the decisions served from exact policies (the controller's or the
+    /// executive's fallback copy of an exact library).
+    pub exact_share: f64,
+    /// Kernel limits in force: fractions of a core / MB per role.
+    pub cpu_budget: std::collections::BTreeMap<String, f64>,
+    pub mem_budget: std::collections::BTreeMap<String, u64>,
+    /// Peak resident set per role (the largest VmHWM seen of its processes), MB.
+    pub peak_rss_mb: std::collections::BTreeMap<String, f64>,
+    /// Memory-budgeted roles: the peak use of their group (every process of the role,
+    /// page cache included, as the limit counts it), MB.
+    pub mem_group_peak_mb: std::collections::BTreeMap<String, f64>,
+    /// Anytime mode: seconds from the first library published to the first exact one
+    /// (`None`: never, or not anytime).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub first_exact_after_s: Option<f64>,
+    /// Anytime mode: the band its value lies in, from the exact value of the region
+    /// policy alone to the optimum.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub anytime_band: Option<AnytimeBand>,
     pub fallback_decisions: u64,
     pub skipped_not_fitting: u64,
     pub library_refreshes: u64,
@@ -86,6 +105,44 @@ pub struct Summary {
     pub partial_order: Option<super::ext::OrderFix>,
 }
 
+#[derive(Debug, Clone, Serialize)]
+pub struct AnytimeBand {
+    /// Exact expected value of the region controller alone.
+    pub regions: f64,
+    /// `V*(0, r0)`.
+    pub optimal: f64,
+}
+
+/// What `refreshes.jsonl` says of the libraries published: the epochs of exact ones,
+/// and seconds from the first publication to the first exact one.
+fn refresh_log(set: &Set, policy: Option<Policy>) -> (std::collections::HashSet<u64>, Option<f64>, u64) {
+    let text = std::fs::read_to_string(set.run_dir.join("refreshes.jsonl")).unwrap_or_default();
+    let mut exact = std::collections::HashSet::new();
+    let (mut first_ms, mut first_exact_ms, mut n) = (None, None, 0u64);
+    for line in text.lines() {
+        let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else {
+            continue;
+        };
+        n += 1;
+        let epoch = v["epoch"].as_u64().unwrap_or(0);
+        let ms = v["unix_ms"].as_f64();
+        first_ms = first_ms.or(ms);
+        let is_exact = match v["mode"].as_str() {
+            Some(m) => m == "exact",
+            None => matches!(policy, Some(Policy::Exact)),
+        };
+        if is_exact {
+            exact.insert(epoch);
+            first_exact_ms = first_exact_ms.or(ms);
+        }
+    }
+    let after = match (first_ms, first_exact_ms) {
+        (Some(a), Some(b)) => Some((b - a) / 1e3),
+        _ => None,
+    };
+    (exact, after, n)
+}
+
 fn percentiles(h: &Histogram<u64>) -> Percentiles {
     let us = |v: u64| v as f64 / 1000.0;
     if h.is_empty() {
@@ -114,7 +171,10 @@ pub fn build(args: &Args, set: &Set, out: &SetOutcome) -> anyhow::Result<Summary
         .with_context(|| format!("reading the journal {}", jpath.display()))?;
     let m = &set.mission;
     let mut rewards = Vec::new();
+    let policy = Policy::parse(&args.policy).ok();
+    let (exact_epochs, first_exact_after_s, refreshes) = refresh_log(set, policy);
     let mut decisions = 0u64;
+    let mut exact_decisions = 0u64;
     let mut fallback = 0u64;
     let mut skipped = 0u64;
     let mut switches = 0u64;
@@ -149,6 +209,11 @@ pub fn build(args: &Args, set: &Set, out: &SetOutcome) -> anyhow::Result<Summary
         match r.as_ref() {
             Record::Step(s) => {
                 decisions += 1;
+                if s.source != DecisionSource::FallbackConservative
+                    && exact_epochs.contains(&s.epoch)
+                {
+                    exact_decisions += 1;
+                }
                 if s.source != DecisionSource::Controller {
                     fallback += 1;
                 } else if s.decision_ns > 0 {
@@ -212,9 +277,6 @@ pub fn build(args: &Args, set: &Set, out: &SetOutcome) -> anyhow::Result<Summary
     } else {
         0.0
     };
-    let refreshes = std::fs::read_to_string(set.run_dir.join("refreshes.jsonl"))
-        .map(|s| s.lines().count() as u64)
-        .unwrap_or(0);
     Ok(Summary {
         mission: m.name.clone(),
         policy: args.policy.clone(),
@@ -223,6 +285,33 @@ pub fn build(args: &Args, set: &Set, out: &SetOutcome) -> anyhow::Result<Summary
         stderr,
         expected_value: expected_value(args, set),
         decisions,
+        exact_share: if decisions > 0 {
+            exact_decisions as f64 / decisions as f64
+        } else {
+            0.0
+        },
+        cpu_budget: set.cgroups.budgets.cpu.clone(),
+        mem_budget: set.cgroups.budgets.mem.clone(),
+        peak_rss_mb: out
+            .peak_rss_kb
+            .iter()
+            .map(|(r, kb)| (r.to_string(), *kb as f64 / 1024.0))
+            .collect(),
+        mem_group_peak_mb: set
+            .cgroups
+            .memory_peaks()
+            .into_iter()
+            .map(|(r, b)| (r, b as f64 / (1 << 20) as f64))
+            .collect(),
+        first_exact_after_s: if matches!(policy, Some(Policy::Anytime { .. })) {
+            first_exact_after_s
+        } else {
+            None
+        },
+        anytime_band: match policy {
+            Some(Policy::Anytime { .. }) if !set.rm.extended() => anytime_band(args, set),
+            _ => None,
+        },
         fallback_decisions: fallback,
         skipped_not_fitting: skipped,
         library_refreshes: refreshes,
@@ -321,14 +410,32 @@ fn expected_value(args: &Args, set: &Set) -> Option<f64> {
             let sol = rover_compiler::solve::solve_plan(m, &grid);
             sol.v_star.first().and_then(|v| v.get(r0)).copied()
         }
-        Policy::Regions { .. } => {
-            let path = args
-                .store
-                .clone()
-                .unwrap_or_else(|| region_store_path(&set.run_dir));
-            let store = rover_compiler::library::RegionStore::load(&path, m).ok()?;
-            let c = rover_compiler::region::RegionController::new(store, m);
-            Some(rover_compiler::evaluate::evaluate_plan(m, &grid, &c))
-        }
+        Policy::Regions { .. } => regions_value(args, set, &grid),
+        // Exact policies from the moment they are solved: no single policy's value.
+        Policy::Anytime { .. } => None,
     }
+}
+
+/// The exact expected value of the region controller of the store in force.
+fn regions_value(args: &Args, set: &Set, grid: &Grid) -> Option<f64> {
+    let m = &set.mission;
+    let path = args
+        .store
+        .clone()
+        .unwrap_or_else(|| region_store_path(&set.run_dir));
+    let store = rover_compiler::library::RegionStore::load(&path, m).ok()?;
+    let c = rover_compiler::region::RegionController::new(store, m);
+    Some(rover_compiler::evaluate::evaluate_plan(m, grid, &c))
+}
+
+fn anytime_band(args: &Args, set: &Set) -> Option<AnytimeBand> {
+    let m = &set.mission;
+    let grid = Grid::new(m);
+    let r0 = grid.flat(&grid.point(&m.initial()));
+    let regions = regions_value(args, set, &grid)?;
+    let sol = rover_compiler::solve::solve_plan_policy(m, &grid);
+    Some(AnytimeBand {
+        regions,
+        optimal: *sol.value0.get(r0)?,
+    })
 }

@@ -1,0 +1,258 @@
+//! Anytime mode (`--policy anytime[:N]`): the region library is served from the
+//! first decision, and the exact policies of the remaining plan replace it as soon as
+//! they are solved.
+//!
+//! The exact solve runs on a thread of its own (at the lowest priority of the
+//! process, so the publishing loop, which answers the executive and re-estimates the
+//! OC, preempts it within the process's CPU budget); each finished solve is handed to
+//! the publishing loop over a channel. The loop publishes the exact library when the
+//! solve matches the plan in force, goes back to the region library when a plan
+//! change makes the exact one stale, and asks for a new solve of the plan from the
+//! current position on. Nothing here ever blocks the loop.
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use crossbeam::channel::{unbounded, Receiver, Sender, TryRecvError};
+use rover_model::{Grid, Mission, PlanEntry};
+use tracing::{info, warn};
+
+use crate::library::RegionStore;
+use crate::solve::{solve_plan_policy, PolicyTable};
+
+/// Solutions kept (each holds one dense table per remaining position): the latest
+/// and the one before (a new episode goes back to the mission's plan).
+const KEEP: usize = 2;
+
+/// Plan content a solution is for (activity, weight bits per entry).
+type Key = Vec<(usize, u64)>;
+
+fn key(plan: &[PlanEntry]) -> Key {
+    plan.iter()
+        .map(|e| (e.activity, e.weight.to_bits()))
+        .collect()
+}
+
+/// A finished exact solve of a plan suffix.
+pub struct Solved {
+    key: Key,
+    /// `policies[i]`: the optimal policy of the suffix's position `i`.
+    pub policies: Vec<PolicyTable>,
+    pub wall_seconds: f64,
+    /// CPU time of the solve thread (what the budget limits).
+    pub cpu_seconds: f64,
+}
+
+struct Job {
+    key: Key,
+    mission: Mission,
+}
+
+/// What the publishing loop publishes next.
+pub enum Next {
+    /// The exact library of positions `first..` of the plan in force.
+    Exact { first: usize, sol: Arc<Solved> },
+    Region(u32),
+}
+
+pub struct Anytime {
+    pub store: RegionStore,
+    jobs: Option<Sender<Job>>,
+    done: Receiver<Solved>,
+    /// Newest first.
+    solved: Vec<Arc<Solved>>,
+    /// The suffix being solved, and since when.
+    pending: Option<(Key, Instant)>,
+    /// Set by the loop's `wanted`, taken by its `build`.
+    pub next: Option<Next>,
+    thread: Option<std::thread::JoinHandle<()>>,
+    /// Exact solves finished so far.
+    pub solves: u64,
+}
+
+impl Anytime {
+    pub fn new(store: RegionStore, grid: &Grid) -> anyhow::Result<Anytime> {
+        let (jobs, rx) = unbounded::<Job>();
+        let (tx, done) = unbounded::<Solved>();
+        let grid = grid.clone();
+        let thread = std::thread::Builder::new()
+            .name("exact-solve".into())
+            .spawn(move || solve_loop(rx, tx, grid))?;
+        Ok(Anytime {
+            store,
+            jobs: Some(jobs),
+            done,
+            solved: Vec::new(),
+            pending: None,
+            next: None,
+            thread: Some(thread),
+            solves: 0,
+        })
+    }
+
+    /// Take in finished solves (never waits).
+    pub fn collect(&mut self) {
+        loop {
+            match self.done.try_recv() {
+                Ok(s) => {
+                    self.solves += 1;
+                    let waited = self
+                        .pending
+                        .take_if(|(k, _)| *k == s.key)
+                        .map(|(_, t)| t.elapsed().as_secs_f64())
+                        .unwrap_or(s.wall_seconds);
+                    info!(
+                        "compiler: exact policies of a {}-position plan ready {waited:.3} s after they were asked for ({:.3} s CPU)",
+                        s.policies.len(),
+                        s.cpu_seconds
+                    );
+                    self.solved.retain(|o| o.key != s.key);
+                    self.solved.insert(0, Arc::new(s));
+                    self.solved.truncate(KEEP);
+                }
+                Err(TryRecvError::Empty) => return,
+                Err(TryRecvError::Disconnected) => {
+                    if self.pending.take().is_some() {
+                        warn!("compiler: the exact solve thread is gone; serving regions only");
+                    }
+                    return;
+                }
+            }
+        }
+    }
+
+    /// A solution covering `plan[position..]`: (its first position, it).
+    pub fn exact_for(&self, plan: &[PlanEntry], position: usize) -> Option<(usize, Arc<Solved>)> {
+        self.solved.iter().find_map(|s| {
+            let first = plan.len().checked_sub(s.key.len())?;
+            (first <= position && key(&plan[first..]) == s.key).then(|| (first, Arc::clone(s)))
+        })
+    }
+
+    /// Ask for the exact policies of `plan[position..]` unless they are known or being
+    /// solved (a solve for another plan is left to finish: it cannot be cut short).
+    pub fn ask(&mut self, mission: &Mission, plan: &[PlanEntry], position: usize) {
+        if position >= plan.len() || self.pending.is_some() {
+            return;
+        }
+        if self.exact_for(plan, position).is_some() {
+            return;
+        }
+        let Some(jobs) = &self.jobs else { return };
+        let suffix = &plan[position..];
+        let mut m = mission.clone();
+        m.plan = suffix.to_vec();
+        let k = key(suffix);
+        if jobs
+            .send(Job {
+                key: k.clone(),
+                mission: m,
+            })
+            .is_ok()
+        {
+            info!(
+                "compiler: exact solve of positions {position}..{} asked for",
+                plan.len()
+            );
+            self.pending = Some((k, Instant::now()));
+        }
+    }
+}
+
+impl Drop for Anytime {
+    fn drop(&mut self) {
+        // Closing the job channel ends the thread after its current solve; it is not
+        // waited for (a stopping compiler does not finish a solve nobody needs).
+        self.jobs = None;
+        drop(self.thread.take());
+    }
+}
+
+fn solve_loop(jobs: Receiver<Job>, done: Sender<Solved>, grid: Grid) {
+    lowest_priority();
+    // The solver's parallel loops run on one worker of our own, at our priority:
+    // the global pool's workers would run at the publishing loop's priority, and a
+    // budget below one core gains nothing from a second thread.
+    let pool = match rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .thread_name(|_| "exact-solve-worker".into())
+        .start_handler(|_| lowest_priority())
+        .build()
+    {
+        Ok(p) => p,
+        Err(e) => {
+            warn!("compiler: no thread for the exact solve ({e}); serving regions only");
+            return;
+        }
+    };
+    while let Ok(job) = jobs.recv() {
+        let start = Instant::now();
+        let (p, cpu_seconds) = pool.install(|| {
+            let cpu0 = thread_cpu_seconds();
+            let p = solve_plan_policy(&job.mission, &grid);
+            (p, thread_cpu_seconds() - cpu0)
+        });
+        let s = Solved {
+            key: job.key,
+            policies: p.policies,
+            wall_seconds: start.elapsed().as_secs_f64(),
+            cpu_seconds,
+        };
+        if done.send(s).is_err() {
+            return;
+        }
+    }
+}
+
+/// Nice 19 for the calling thread only (Linux nice values are per thread): within the
+/// process's CPU budget the publishing loop runs first.
+fn lowest_priority() {
+    // SAFETY: gettid(2) and setpriority(2) take integers and touch no memory of ours.
+    let rc = unsafe {
+        let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
+        libc::setpriority(libc::PRIO_PROCESS, tid, 19)
+    };
+    if rc != 0 {
+        warn!(
+            "compiler: cannot lower the solve thread's priority: {}",
+            std::io::Error::last_os_error()
+        );
+    }
+}
+
+/// CPU time of the calling thread, seconds.
+fn thread_cpu_seconds() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes one timespec into the live local `ts`.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    if rc != 0 {
+        return 0.0;
+    }
+    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rover_model::mission;
+
+    #[test]
+    fn a_suffix_solve_is_the_whole_plans_policy_from_there_on() {
+        // A small mission: the test profile solves slowly.
+        let text = include_str!("../../../missions/tight-long.toml");
+        let m = mission::parse_str(text, "tight-long").unwrap();
+        let grid = Grid::new(&m);
+        let whole = solve_plan_policy(&m, &grid);
+        let first = m.plan.len() - 3;
+        let mut tail = m.clone();
+        tail.plan = m.plan[first..].to_vec();
+        let part = solve_plan_policy(&tail, &grid);
+        assert_eq!(part.policies.len(), 3);
+        for (i, p) in part.policies.iter().enumerate() {
+            assert!(p.table == whole.policies[first + i].table, "position {}", first + i);
+        }
+    }
+}
