@@ -5,6 +5,8 @@ use std::process::ExitCode;
 pub enum Command {
     /// The paper's Figure 2 sweep and compiler scaling figures.
     Compile(super::bench_compile::Args),
+    /// The process set under a compiler CPU budget: exact, regions and anytime.
+    Budget(super::bench_budget::Args),
     /// The latency measurement harness.
     Latency(super::bench_latency::Args),
     /// On-board decision pieces of the region libraries: OC estimate, region choice,
@@ -20,6 +22,7 @@ pub enum Command {
 
 pub fn run(c: Command) -> anyhow::Result<ExitCode> {
     match c {
+        Command::Budget(a) => super::bench_budget::run(a),
         Command::Compile(a) => super::bench_compile::run(a),
         Command::Latency(a) => super::bench_latency::run(a),
         Command::Regions(a) => super::bench_regions::run(a),

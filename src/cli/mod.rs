@@ -3,6 +3,7 @@
 use std::process::ExitCode;
 
 pub mod bench;
+pub mod bench_budget;
 pub mod bench_compile;
 pub mod bench_latency;
 pub mod bench_regions;

@@ -64,6 +64,12 @@ pub struct Args {
     /// best fixed order chosen at start.
     #[arg(long, default_value = "dynamic", value_parser = ["dynamic", "fixed"])]
     pub order: String,
+    /// Regions and anytime modes without `--store`: let the compiler process train the
+    /// region store on board (seconds of CPU and about a gigabyte of memory on the
+    /// default mission) instead of building it here, on the ground, before the set
+    /// starts.
+    #[arg(long)]
+    pub train_on_board: bool,
     /// Kernel CPU limits, fractions of one core per role: `compiler=0.02,sim=0.5`
     /// (cgroup v2 `cpu.max` where usable, else v1 CFS quota).
     #[arg(long, value_name = "ROLE=FRACTION,...")]
@@ -104,6 +110,7 @@ impl Args {
             order: "dynamic".into(),
             cpu_budget: None,
             mem_budget: None,
+            train_on_board: false,
             timeout_s: 600,
             resume: None,
         }

@@ -43,14 +43,31 @@ pub fn load_or_build(
     }
     rover_model::heartbeat::quiet_for(std::time::Duration::from_secs(3600));
     let s = RegionStore::build(mission, grid, n, estimator)?;
+    // What training on board costs (build it on the ground with `rover compile` and
+    // load it with `--store` instead).
     info!(
-        "compiler built a region store: {} regions, estimator {}, {:.2} s",
+        "compiler trained a region store on board: {} regions, estimator {}, {:.2} s, peak RSS {} MB",
         s.region_count(),
         estimator.name(),
-        s.build_seconds
+        s.build_seconds,
+        peak_rss_mb().map(|m| m.to_string()).unwrap_or_else(|| "?".into())
     );
     if let Err(e) = s.save(&cached) {
         tracing::warn!("compiler could not save its region store: {e}");
     }
     Ok(s)
+}
+
+/// This process's peak resident set (VmHWM), MB.
+fn peak_rss_mb() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let kb: u64 = s
+        .lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))?
+        .trim()
+        .trim_end_matches("kB")
+        .trim()
+        .parse()
+        .ok()?;
+    Some(kb / 1024)
 }

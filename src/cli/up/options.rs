@@ -208,6 +208,7 @@ pub fn resolve(args: Args) -> anyhow::Result<(Args, Option<Resume>)> {
         order: opts.order,
         cpu_budget: opts.cpu_budget,
         mem_budget: opts.mem_budget,
+        train_on_board: args.train_on_board,
         timeout_s: args.timeout_s,
         resume: args.resume,
     };

@@ -34,6 +34,40 @@ pub struct Set {
     pub cgroups: CgroupSet,
 }
 
+/// The region store built here, before the set starts (on the ground, as `rover
+/// compile` would), so the compiler process only loads it: kept in the run directory
+/// where the compiler and the summary look for it, and reused when it fits.
+fn ground_store(
+    m: &Mission,
+    n: usize,
+    estimator: rover_compiler::estimator::EstimatorKind,
+    run_dir: &std::path::Path,
+) -> anyhow::Result<PathBuf> {
+    use rover_compiler::estimator::EstimatorKind;
+    use rover_compiler::library::RegionStore;
+    let path = rover_compiler::process::region_store_path(run_dir);
+    if let Ok(s) = RegionStore::load(&path, m) {
+        if s.region_count() == n
+            && (estimator == EstimatorKind::Auto || s.estimator_kind() == estimator)
+        {
+            return Ok(path);
+        }
+    }
+    let start = std::time::Instant::now();
+    tracing::info!("building the region store on the ground ({n} regions); the compiler will only load it");
+    let grid = rover_model::Grid::new(m);
+    let s = RegionStore::build(m, &grid, n, estimator)
+        .with_context(|| format!("building the region store of {}", m.name))?;
+    s.save(&path)
+        .with_context(|| format!("saving the region store {}", path.display()))?;
+    tracing::info!(
+        "region store built on the ground in {:.2} s: {}",
+        start.elapsed().as_secs_f64(),
+        path.display()
+    );
+    Ok(path)
+}
+
 fn default_run_dir() -> PathBuf {
     let now = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
@@ -148,7 +182,11 @@ pub fn prepare(args: &Args, resume: Option<Resume>) -> anyhow::Result<Set> {
     let mut compiler = Vec::new();
     common(&mut compiler);
     compiler.extend(["--policy".into(), args.policy.clone()]);
-    if let Some(s) = &args.store {
+    let ground = match (policy.regions(), &args.store, args.train_on_board) {
+        (Some((n, estimator)), None, false) => Some(ground_store(&m, n, estimator, &run_dir)?),
+        _ => None,
+    };
+    if let Some(s) = args.store.as_ref().or(ground.as_ref()) {
         compiler.extend(["--store".into(), abs(s)]);
     }
     if partial.is_some() {
