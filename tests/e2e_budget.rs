@@ -202,7 +202,11 @@ fn anytime_under_a_small_compiler_budget_switches_to_exact() {
         .arg(&store)
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let up_dir = dir.join("run");
     let s = up(
         &[
@@ -221,14 +225,21 @@ fn anytime_under_a_small_compiler_budget_switches_to_exact() {
         &up_dir,
     );
     let share = f(&s, "exact_share");
-    assert!(share > 0.0 && share < 1.0, "no switch from regions to exact: {s}");
+    assert!(
+        share > 0.0 && share < 1.0,
+        "no switch from regions to exact: {s}"
+    );
     assert!(f(&s, "first_exact_after_s") > 0.0, "{s}");
     let refreshes = std::fs::read_to_string(up_dir.join("refreshes.jsonl")).unwrap();
     let modes: Vec<String> = refreshes
         .lines()
         .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["mode"].to_string())
         .collect();
-    assert_eq!(modes.first().map(String::as_str), Some("\"regions\""), "{refreshes}");
+    assert_eq!(
+        modes.first().map(String::as_str),
+        Some("\"regions\""),
+        "{refreshes}"
+    );
     assert!(modes.iter().any(|m| m == "\"exact\""), "{refreshes}");
     let (lo, hi) = (
         f(&s["anytime_band"], "regions"),

@@ -30,7 +30,11 @@ pub struct Args {
     #[arg(long, value_delimiter = ',', default_value = "1,0.1,0.02,0.005")]
     pub budgets: Vec<f64>,
     /// Policies compared.
-    #[arg(long, value_delimiter = ',', default_value = "exact,regions:16,anytime:16")]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "exact,regions:16,anytime:16"
+    )]
     pub policies: Vec<String>,
     /// Episodes per run set.
     #[arg(long, default_value_t = 20)]
@@ -108,7 +112,10 @@ pub fn run(mut args: Args) -> Result<ExitCode> {
         args.budgets = vec![1.0, 0.02];
         args.runs = args.runs.min(6);
         if args.missions.is_empty() {
-            args.missions = vec!["missions/tight-long.toml".into(), "missions/sol-default.toml".into()];
+            args.missions = vec![
+                "missions/tight-long.toml".into(),
+                "missions/sol-default.toml".into(),
+            ];
         }
     }
     if args.missions.is_empty() {
@@ -119,15 +126,21 @@ pub fn run(mut args: Args) -> Result<ExitCode> {
     }
     for b in &args.budgets {
         if !(*b > 0.0 && *b <= 1.0) {
-            return Err(super::user_error(format!("--budgets: {b} is not a fraction in (0, 1]")));
+            return Err(super::user_error(format!(
+                "--budgets: {b} is not a fraction in (0, 1]"
+            )));
         }
     }
     for m in &args.missions {
         if !m.is_file() {
-            return Err(super::user_error(format!("no mission file {}", m.display())));
+            return Err(super::user_error(format!(
+                "no mission file {}",
+                m.display()
+            )));
         }
     }
-    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
     let started = Instant::now();
     let mut rows = Vec::new();
     for mission in &args.missions {
@@ -157,7 +170,9 @@ pub fn run(mut args: Args) -> Result<ExitCode> {
         let mut band: Option<(f64, f64)> = None;
         for &budget in &args.budgets {
             for policy in &args.policies {
-                let dir = args.out.join(format!("{name}-{policy}-{budget}").replace(':', "_"));
+                let dir = args
+                    .out
+                    .join(format!("{name}-{policy}-{budget}").replace(':', "_"));
                 let _ = std::fs::remove_dir_all(&dir);
                 let mut a: Vec<String> = vec![
                     "up".into(),
@@ -304,16 +319,22 @@ fn plot(path: &Path, mission: &str, rows: &[&Row]) -> Result<()> {
         anyhow::bail!("no rows");
     }
     let (lo, hi) = rows.iter().fold((f64::MAX, f64::MIN), |(a, b), r| {
-        (a.min(r.mean - r.stderr).min(r.regions_value), b.max(r.mean + r.stderr).max(r.optimum))
+        (
+            a.min(r.mean - r.stderr).min(r.regions_value),
+            b.max(r.mean + r.stderr).max(r.optimum),
+        )
     });
     let pad = ((hi - lo) * 0.1).max(1e-6);
-    let (bmin, bmax) = rows
-        .iter()
-        .fold((f64::MAX, f64::MIN), |(a, b), r| (a.min(r.budget), b.max(r.budget)));
+    let (bmin, bmax) = rows.iter().fold((f64::MAX, f64::MIN), |(a, b), r| {
+        (a.min(r.budget), b.max(r.budget))
+    });
     let root = SVGBackend::new(path, (800, 500)).into_drawing_area();
     root.fill(&WHITE)?;
     let mut chart = ChartBuilder::on(&root)
-        .caption(format!("{mission}: mean reward vs compiler budget"), ("sans-serif", 20))
+        .caption(
+            format!("{mission}: mean reward vs compiler budget"),
+            ("sans-serif", 20),
+        )
         .margin(10)
         .x_label_area_size(40)
         .y_label_area_size(60)
@@ -329,7 +350,11 @@ fn plot(path: &Path, mission: &str, rows: &[&Row]) -> Result<()> {
     let r0 = rows[0];
     for (v, name, color) in [
         (r0.optimum, "optimum", BLACK),
-        (r0.regions_value, "regions alone (exact value)", RGBColor(150, 150, 150)),
+        (
+            r0.regions_value,
+            "regions alone (exact value)",
+            RGBColor(150, 150, 150),
+        ),
     ] {
         chart
             .draw_series(LineSeries::new(
@@ -353,15 +378,21 @@ fn plot(path: &Path, mission: &str, rows: &[&Row]) -> Result<()> {
             .collect();
         pts.sort_by(|a, b| a.0.total_cmp(&b.0));
         chart
-            .draw_series(LineSeries::new(pts.iter().map(|&(b, m, _)| (b, m)), c.stroke_width(2)))?
+            .draw_series(LineSeries::new(
+                pts.iter().map(|&(b, m, _)| (b, m)),
+                c.stroke_width(2),
+            ))?
             .label(p.to_string())
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], c));
-        chart.draw_series(pts.iter().map(|&(b, m, _)| Circle::new((b, m), 3, c.filled())))?;
-        // ± one standard error.
         chart.draw_series(
             pts.iter()
-                .map(|&(b, m, se)| PathElement::new([(b, m - se), (b, m + se)], c.stroke_width(1))),
+                .map(|&(b, m, _)| Circle::new((b, m), 3, c.filled())),
         )?;
+        // ± one standard error.
+        chart
+            .draw_series(pts.iter().map(|&(b, m, se)| {
+                PathElement::new([(b, m - se), (b, m + se)], c.stroke_width(1))
+            }))?;
     }
     chart
         .configure_series_labels()

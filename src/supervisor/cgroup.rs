@@ -147,7 +147,8 @@ fn items(flag: &'static str, s: Option<&str>) -> Result<Vec<(String, String)>, B
 /// The CFS (quota, period) for a fraction of one core: the quota at least the
 /// kernel's minimum, the period as short as that allows.
 pub fn cfs(fraction: f64) -> (u64, u64) {
-    let period = ((MIN_QUOTA_US as f64 / fraction).ceil() as u64).clamp(MIN_PERIOD_US, MAX_PERIOD_US);
+    let period =
+        ((MIN_QUOTA_US as f64 / fraction).ceil() as u64).clamp(MIN_PERIOD_US, MAX_PERIOD_US);
     let quota = ((period as f64 * fraction).round() as u64).max(MIN_QUOTA_US);
     (quota, period)
 }
@@ -197,10 +198,7 @@ fn mounts() -> Vec<Mount> {
             let fstype = *post.first()?;
             let (v2, controllers) = match fstype {
                 "cgroup2" => (true, Vec::new()),
-                "cgroup" => (
-                    false,
-                    post.get(2)?.split(',').map(str::to_string).collect(),
-                ),
+                "cgroup" => (false, post.get(2)?.split(',').map(str::to_string).collect()),
                 _ => return None,
             };
             Some(Mount {
@@ -279,7 +277,10 @@ pub fn find(controller: &'static str) -> Result<Hierarchy, String> {
             if !base.join(file).exists() {
                 why.push(format!("v1 at {}: no {file}", base.display()));
             } else if !writable_dir(&base) {
-                why.push(format!("v1 at {}: cannot create groups there", base.display()));
+                why.push(format!(
+                    "v1 at {}: cannot create groups there",
+                    base.display()
+                ));
             } else {
                 return Ok(Hierarchy::V1 { base });
             }
@@ -635,7 +636,17 @@ mod tests {
         assert_eq!(b.cpu["compiler"], 0.02);
         assert_eq!(b.cpu["controller"], 1.0);
         assert_eq!(b.mem["compiler"], 200);
-        for bad in ["pilot=0.5", "compiler=0", "compiler=1.5", "compiler=-0.1", "compiler=x", "compiler", "compiler=0.1,compiler=0.2", "compiler=NaN", "compiler=0.0005"] {
+        for bad in [
+            "pilot=0.5",
+            "compiler=0",
+            "compiler=1.5",
+            "compiler=-0.1",
+            "compiler=x",
+            "compiler",
+            "compiler=0.1,compiler=0.2",
+            "compiler=NaN",
+            "compiler=0.0005",
+        ] {
             assert!(Budgets::parse(Some(bad), None).is_err(), "{bad}");
         }
         for bad in ["compiler=0", "compiler=1.5", "sim=-3", "nav=10"] {
@@ -663,12 +674,18 @@ mod tests {
             v2: false,
             controllers: vec!["memory".into()],
         };
-        assert_eq!(under(&m, "/a/b"), PathBuf::from("/sys/fs/cgroup/memory/a/b"));
+        assert_eq!(
+            under(&m, "/a/b"),
+            PathBuf::from("/sys/fs/cgroup/memory/a/b")
+        );
         assert_eq!(under(&m, "/"), PathBuf::from("/sys/fs/cgroup/memory"));
         let nested = Mount {
             root: "/a".into(),
             ..m
         };
-        assert_eq!(under(&nested, "/a/b"), PathBuf::from("/sys/fs/cgroup/memory/b"));
+        assert_eq!(
+            under(&nested, "/a/b"),
+            PathBuf::from("/sys/fs/cgroup/memory/b")
+        );
     }
 }

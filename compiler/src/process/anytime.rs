@@ -51,7 +51,10 @@ struct Job {
 /// What the publishing loop publishes next.
 pub enum Next {
     /// The exact library of positions `first..` of the plan in force.
-    Exact { first: usize, sol: Arc<Solved> },
+    Exact {
+        first: usize,
+        sol: Arc<Solved>,
+    },
     Region(u32),
 }
 
@@ -252,7 +255,11 @@ mod tests {
         let part = solve_plan_policy(&tail, &grid);
         assert_eq!(part.policies.len(), 3);
         for (i, p) in part.policies.iter().enumerate() {
-            assert!(p.table == whole.policies[first + i].table, "position {}", first + i);
+            assert!(
+                p.table == whole.policies[first + i].table,
+                "position {}",
+                first + i
+            );
         }
     }
 }

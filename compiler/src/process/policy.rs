@@ -73,7 +73,13 @@ mod tests {
     #[test]
     fn anytime_parses_with_and_without_regions() {
         let p = Policy::parse("anytime").unwrap();
-        assert!(matches!(p, Policy::Anytime { n: ANYTIME_REGIONS, .. }));
+        assert!(matches!(
+            p,
+            Policy::Anytime {
+                n: ANYTIME_REGIONS,
+                ..
+            }
+        ));
         let p = Policy::parse("anytime:8").unwrap();
         assert_eq!(p.regions().map(|r| r.0), Some(8));
         assert_eq!(Policy::parse(&p.to_string()).unwrap(), p);

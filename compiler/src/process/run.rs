@@ -210,8 +210,8 @@ fn wanted(
             if exact.is_none() {
                 a.ask(mission, &seen.plan, seen.position);
             }
-            let last_exact_fresh =
-                last.mode == LibraryMode::ExactPerPosition && last.plan_version == seen.plan_version;
+            let last_exact_fresh = last.mode == LibraryMode::ExactPerPosition
+                && last.plan_version == seen.plan_version;
             match exact {
                 Some((first, sol)) if !last_exact_fresh => {
                     let reason = format!(
