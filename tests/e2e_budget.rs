@@ -99,7 +99,7 @@ fn a_killed_budgeted_role_restarts_inside_its_limits_and_the_groups_go_with_the_
     let before_cpu = ours(&cpu);
     let dir = run_dir("budget-restart");
     let mission = root().join("missions/picture-demo.toml");
-    let mut child = rover()
+    let child = rover()
         .args([
             "up",
             mission.to_str().unwrap(),
@@ -119,13 +119,13 @@ fn a_killed_budgeted_role_restarts_inside_its_limits_and_the_groups_go_with_the_
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    let wait_pid = |not: Option<u32>| {
+    let wait_pid = |role: &str, not: Option<u32>| {
         let start = Instant::now();
         loop {
-            if let Some(p) = heartbeat_pid(&dir, "compiler").filter(|p| Some(*p) != not) {
+            if let Some(p) = heartbeat_pid(&dir, role).filter(|p| Some(*p) != not) {
                 return p;
             }
-            assert!(start.elapsed() < Duration::from_secs(60), "no compiler");
+            assert!(start.elapsed() < Duration::from_secs(60), "no {role}");
             std::thread::sleep(Duration::from_millis(20));
         }
     };
@@ -154,17 +154,17 @@ fn a_killed_budgeted_role_restarts_inside_its_limits_and_the_groups_go_with_the_
         assert_eq!(limit, 300 << 20);
         c
     };
-    let first = wait_pid(None);
+    let first = wait_pid("compiler", None);
     let group = check(first);
     assert!(group.to_string_lossy().contains("rover-"), "{group:?}");
     // The sim is budgeted too, the executive is not.
-    let sim = heartbeat_pid(&dir, "sim").expect("sim heartbeat");
+    let sim = wait_pid("sim", None);
     assert!(group_of(sim, &cpu, "cpu").is_some_and(|g| g.ends_with("sim")));
-    let exec = heartbeat_pid(&dir, "executive").expect("executive heartbeat");
+    let exec = wait_pid("executive", None);
     assert!(group_of(exec, &cpu, "cpu").is_none_or(|g| !g.to_string_lossy().contains("rover-")));
     // SAFETY: kill(2) with integers only.
     unsafe { libc::kill(first as i32, libc::SIGKILL) };
-    let second = wait_pid(Some(first));
+    let second = wait_pid("compiler", Some(first));
     assert_eq!(check(second), group, "restarted in another group");
     let out = child.wait_with_output().unwrap();
     let s = parse(&out);

@@ -42,7 +42,8 @@ pub struct Args {
     /// Sim speed (simulated seconds per real second).
     #[arg(long, default_value_t = 1000.0)]
     pub speed: f64,
-    /// A few minutes in all: tight-long and sol-default, budgets 1 and 0.02, 6 runs each.
+    /// A few minutes in all: tight-long and sol-default, budgets 1 and 0.02, 4 runs
+    /// each, at a speed of at least 5000.
     #[arg(long)]
     pub quick: bool,
     /// Where run directories, stores and plots go.
@@ -110,7 +111,8 @@ pub fn run(mut args: Args) -> Result<ExitCode> {
     crate::logging::init("bench");
     if args.quick {
         args.budgets = vec![1.0, 0.02];
-        args.runs = args.runs.min(6);
+        args.runs = args.runs.min(4);
+        args.speed = args.speed.max(5000.0);
         if args.missions.is_empty() {
             args.missions = vec![
                 "missions/tight-long.toml".into(),
