@@ -148,7 +148,7 @@ fn items(flag: &'static str, s: Option<&str>) -> Result<Vec<(String, String)>, B
 /// kernel's minimum, the period as short as that allows.
 pub fn cfs(fraction: f64) -> (u64, u64) {
     let period =
-        ((MIN_QUOTA_US as f64 / fraction).ceil() as u64).clamp(MIN_PERIOD_US, MAX_PERIOD_US);
+        ((MIN_QUOTA_US as f64 / fraction).round() as u64).clamp(MIN_PERIOD_US, MAX_PERIOD_US);
     let quota = ((period as f64 * fraction).round() as u64).max(MIN_QUOTA_US);
     (quota, period)
 }
