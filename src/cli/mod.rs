@@ -4,6 +4,7 @@ use std::io::Write;
 use std::process::ExitCode;
 
 pub mod bench;
+pub mod bench_budget;
 pub mod bench_compile;
 pub mod bench_latency;
 pub mod bench_regions;

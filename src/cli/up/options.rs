@@ -42,6 +42,11 @@ pub struct RunOptions {
     /// in files written before it, which are resumed unchecked.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub checksum: Option<String>,
+    /// `--cpu-budget` / `--mem-budget` (absent in files written before them: none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cpu_budget: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mem_budget: Option<String>,
 }
 
 fn dynamic() -> String {
@@ -66,6 +71,8 @@ impl RunOptions {
             deadline_us: args.deadline_us,
             order: args.order.clone(),
             checksum: None,
+            cpu_budget: args.cpu_budget.clone(),
+            mem_budget: args.mem_budget.clone(),
         }
     }
 
@@ -235,6 +242,9 @@ pub fn resolve(args: Args) -> anyhow::Result<(Args, Option<Resume>)> {
         deadline_us: opts.deadline_us,
         store: opts.store,
         order: opts.order,
+        cpu_budget: opts.cpu_budget,
+        mem_budget: opts.mem_budget,
+        train_on_board: args.train_on_board,
         timeout_s: args.timeout_s,
         resume: args.resume,
     };

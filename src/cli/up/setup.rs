@@ -10,6 +10,7 @@ use rover_model::Mission;
 use super::options::{Resume, RunOptions};
 use super::Args;
 use crate::cli::user_error;
+use crate::supervisor::cgroup::{Budgets, CgroupSet};
 use crate::supervisor::RoleSpec;
 
 pub struct Set {
@@ -30,6 +31,9 @@ pub struct Set {
     pub order_fix: Option<super::ext::OrderFix>,
     /// Dynamic order: the original partially ordered text (`PARTIAL_FILE`).
     pub partial: Option<String>,
+    /// The kernel limits of budgeted roles (`--cpu-budget`, `--mem-budget`); its
+    /// groups go when the set does (dropped after the supervisor).
+    pub cgroups: CgroupSet,
 }
 
 /// The mission a run executes, once its plan order is settled.
@@ -49,16 +53,22 @@ struct RunFiles {
 }
 
 pub fn prepare(args: &Args, resume: Option<Resume>) -> anyhow::Result<Set> {
+    let budgets = Budgets::parse(args.cpu_budget.as_deref(), args.mem_budget.as_deref())
+        .map_err(|e| user_error(e.to_string()))?;
     let (text, origin) = mission_text(args, resume.is_some())?;
     let planned = plan(args, text, &origin)?;
     check_options(args)?;
     check_role_inputs(args, &planned, &origin)?;
     let files = run_files(args)?;
+    // Before anything starts: a budget that cannot be enforced stops the run here.
+    let cgroups =
+        CgroupSet::create(&files.run_dir, &budgets).map_err(|e| user_error(e.to_string()))?;
     if resume.is_none() {
         write_mission(&files, &planned)?;
     }
     let ns = namespace();
-    let roles = role_specs(args, &files, &ns, planned.partial.is_some());
+    let ground = ground_store_if_needed(args, &planned.rm.mission, &files)?;
+    let roles = role_specs(args, &files, &ns, planned.partial.is_some(), ground);
     write_set_json(args, &files, &ns, &roles)?;
     let m = planned.rm.mission.clone();
     let hash = planned.rm.hash;
@@ -79,7 +89,52 @@ pub fn prepare(args: &Args, resume: Option<Resume>) -> anyhow::Result<Set> {
         resume,
         order_fix: planned.order_fix,
         partial: planned.partial,
+        cgroups,
     })
+}
+
+/// Regions and anytime modes without `--store` (and without `--train-on-board`):
+/// the region store built here, before the set starts (on the ground, as `rover
+/// compile` would), so the compiler process only loads it. Kept in the run directory,
+/// where the compiler and the summary look for it, and reused when it fits.
+fn ground_store_if_needed(
+    args: &Args,
+    m: &Mission,
+    files: &RunFiles,
+) -> anyhow::Result<Option<PathBuf>> {
+    use rover_compiler::estimator::EstimatorKind;
+    use rover_compiler::library::RegionStore;
+    let policy = rover_compiler::process::Policy::parse(&args.policy)
+        .map_err(|e| user_error(format!("{e:#}")))?;
+    let Some((n, estimator)) = policy.regions() else {
+        return Ok(None);
+    };
+    if args.store.is_some() || args.train_on_board {
+        return Ok(None);
+    }
+    let path = rover_compiler::process::region_store_path(&files.run_dir);
+    if let Ok(s) = RegionStore::load(&path, m) {
+        if s.region_count() == n
+            && (estimator == EstimatorKind::Auto || s.estimator_kind() == estimator)
+        {
+            return Ok(Some(path));
+        }
+    }
+    let start = std::time::Instant::now();
+    tracing::info!(
+        "building the region store on the ground ({n} regions); the compiler will only load it"
+    );
+    let grid = rover_model::Grid::new(m);
+    let s = RegionStore::build(m, &grid, n, estimator)
+        .with_context(|| format!("building the region store of {}", m.name))?;
+    s.save(&path)
+        .with_context(|| format!("saving the region store {}", path.display()))?;
+    tracing::info!(
+        "region store built on the ground in {:.2} s: {}",
+        start.elapsed().as_secs_f64(),
+        path.display()
+    );
+    Ok(Some(path))
 }
 
 /// The mission's text and where it came from (for error lines). A resumed
@@ -233,7 +288,13 @@ fn absolute(p: &Path) -> PathBuf {
 }
 
 /// The four roles' arguments, each rendered by its own `RoleCommandLine`.
-fn role_specs(args: &Args, files: &RunFiles, ns: &str, partial: bool) -> Vec<RoleSpec> {
+fn role_specs(
+    args: &Args,
+    files: &RunFiles,
+    ns: &str,
+    partial: bool,
+    ground_store: Option<PathBuf>,
+) -> Vec<RoleSpec> {
     let role = RoleArgs {
         mission: Some(files.mission.clone()),
         ns: ns.to_string(),
@@ -244,7 +305,7 @@ fn role_specs(args: &Args, files: &RunFiles, ns: &str, partial: bool) -> Vec<Rol
     let compiler = rover_compiler::process::Args {
         role: role.clone(),
         policy: args.policy.clone(),
-        store: args.store.as_deref().map(absolute),
+        store: args.store.as_deref().map(absolute).or(ground_store),
         partial_order: partial.then(|| files.partial.clone()),
     };
     let controller = rover_controller::Args {
@@ -263,6 +324,18 @@ fn role_specs(args: &Args, files: &RunFiles, ns: &str, partial: bool) -> Vec<Rol
         deadline_us: args.deadline_us,
         order_table: partial.then(|| files.run_dir.join(rover_model::order_table::ORDER_TABLE)),
         ..RoleCommandLine::defaults()
+    };
+    let executive = if args.policy.starts_with("anytime") {
+        // Anytime: no decision waits for the compiler (its OC re-estimates and its
+        // libraries are taken when they arrive; a stale exact library is answered
+        // for by the region library kept beside it).
+        rover_executive::Args {
+            region_sync_ms: 0,
+            plan_sync_ms: 0,
+            ..executive
+        }
+    } else {
+        executive
     };
     vec![
         RoleSpec::new("compiler", compiler.to_args()),
@@ -286,6 +359,8 @@ fn write_set_json(
         "runs": args.runs,
         "seed": args.seed,
         "policy": args.policy,
+        "cpu_budget": args.cpu_budget,
+        "mem_budget": args.mem_budget,
         "args": roles.iter().map(|r| (r.role.to_string(), serde_json::json!(r.args))).collect::<serde_json::Map<_, _>>(),
     });
     std::fs::write(
@@ -317,7 +392,7 @@ mod tests {
             partial: "/tmp/a run/partial.toml".into(),
         };
         for partial in [false, true] {
-            let roles = role_specs(&args, &files, "up-1-2", partial);
+            let roles = role_specs(&args, &files, "up-1-2", partial, None);
             let by = |name: &str| &roles.iter().find(|r| r.role == name).unwrap().args;
             let c = rover_compiler::process::Args::from_args(by("compiler")).unwrap();
             assert_eq!(c.to_args(), *by("compiler"));

@@ -81,6 +81,25 @@ pub struct Summary {
     pub stderr: f64,
     pub expected_value: Option<f64>,
     pub decisions: u64,
+    /// Share of the decisions served from exact policies (the controller's or the
+    /// executive's fallback copy of an exact library).
+    pub exact_share: f64,
+    /// Kernel limits in force: fractions of a core / MB per role.
+    pub cpu_budget: std::collections::BTreeMap<String, f64>,
+    pub mem_budget: std::collections::BTreeMap<String, u64>,
+    /// Peak resident set per role (the largest VmHWM seen of its processes), MB.
+    pub peak_rss_mb: std::collections::BTreeMap<String, f64>,
+    /// Memory-budgeted roles: the peak use of their group (every process of the role,
+    /// page cache included, as the limit counts it), MB.
+    pub mem_group_peak_mb: std::collections::BTreeMap<String, f64>,
+    /// Anytime mode: seconds from the first library published to the first exact one
+    /// (`None`: never, or not anytime).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub first_exact_after_s: Option<f64>,
+    /// Anytime mode: the band its value lies in, from the exact value of the region
+    /// policy alone to the optimum.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub anytime_band: Option<AnytimeBand>,
     pub fallback_decisions: u64,
     pub skipped_not_fitting: u64,
     pub library_refreshes: u64,
@@ -127,6 +146,54 @@ pub struct Summary {
     pub partial_order: Option<super::ext::OrderFix>,
 }
 
+#[derive(Debug, Clone, Serialize)]
+pub struct AnytimeBand {
+    /// Exact expected value of the region controller alone.
+    pub regions: f64,
+    /// `V*(0, r0)`.
+    pub optimal: f64,
+}
+
+/// What `refreshes.jsonl` says of the libraries published.
+struct Refreshes {
+    count: u64,
+    /// Epochs of the exact libraries.
+    exact: std::collections::HashSet<u64>,
+    /// Seconds from the first publication to the first exact one.
+    first_exact_after_s: Option<f64>,
+}
+
+fn refresh_log(set: &Set, policy: Option<Policy>) -> Refreshes {
+    let text = std::fs::read_to_string(set.run_dir.join("refreshes.jsonl")).unwrap_or_default();
+    let mut r = Refreshes {
+        count: 0,
+        exact: std::collections::HashSet::new(),
+        first_exact_after_s: None,
+    };
+    let (mut first_ms, mut first_exact_ms) = (None, None);
+    for line in text.lines() {
+        r.count += 1;
+        let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else {
+            continue;
+        };
+        let ms = v["unix_ms"].as_f64();
+        first_ms = first_ms.or(ms);
+        // Lines written before the mode was logged: the policy says.
+        let is_exact = match v["mode"].as_str() {
+            Some(m) => m == "exact",
+            None => matches!(policy, Some(Policy::Exact)),
+        };
+        if is_exact {
+            r.exact.insert(v["epoch"].as_u64().unwrap_or(0));
+            first_exact_ms = first_exact_ms.or(ms);
+        }
+    }
+    if let (Some(a), Some(b)) = (first_ms, first_exact_ms) {
+        r.first_exact_after_s = Some((b - a) / 1e3);
+    }
+    r
+}
+
 fn percentiles(h: &Histogram<u64>) -> Percentiles {
     let us = |v: u64| v as f64 / 1000.0;
     if h.is_empty() {
@@ -154,6 +221,9 @@ struct Tally<'m> {
     mission: &'m Mission,
     rewards: Vec<f64>,
     decisions: u64,
+    /// Decisions from exact libraries (epochs in `exact_epochs`).
+    exact: u64,
+    exact_epochs: std::collections::HashSet<u64>,
     fallback: u64,
     skipped: u64,
     switches: u64,
@@ -172,12 +242,17 @@ struct Tally<'m> {
 }
 
 impl<'m> Tally<'m> {
-    fn new(set: &'m Set) -> anyhow::Result<Tally<'m>> {
+    fn new(
+        set: &'m Set,
+        exact_epochs: std::collections::HashSet<u64>,
+    ) -> anyhow::Result<Tally<'m>> {
         let hist = || Histogram::<u64>::new_with_bounds(1, 3_600_000_000_000, 3);
         Ok(Tally {
             mission: &set.mission,
             rewards: Vec::new(),
             decisions: 0,
+            exact: 0,
+            exact_epochs,
             fallback: 0,
             skipped: 0,
             switches: 0,
@@ -225,6 +300,10 @@ impl<'m> Tally<'m> {
 
     fn step(&mut self, s: &Step) {
         self.decisions += 1;
+        if s.source != DecisionSource::FallbackConservative && self.exact_epochs.contains(&s.epoch)
+        {
+            self.exact += 1;
+        }
         if s.source != DecisionSource::Controller {
             self.fallback += 1;
         } else if s.decision_ns > 0 {
@@ -312,14 +391,14 @@ pub fn build(args: &Args, set: &Set, out: &SetOutcome) -> anyhow::Result<Summary
     let jpath = set.run_dir.join(rover_executive::JOURNAL);
     let rec = Journal::<Record>::read(&jpath)
         .with_context(|| format!("reading the journal {}", jpath.display()))?;
-    let mut t = Tally::new(set)?;
+    let policy = Policy::parse(&args.policy).ok();
+    let refreshes = refresh_log(set, policy);
+    let mut t = Tally::new(set, refreshes.exact.clone())?;
     for r in &rec.records {
         t.record(r);
     }
     let (mean_reward, stderr) = mean_and_stderr(&t.rewards);
-    let refreshes = std::fs::read_to_string(set.run_dir.join("refreshes.jsonl"))
-        .map(|s| s.lines().count() as u64)
-        .unwrap_or(0);
+    let anytime = matches!(policy, Some(Policy::Anytime { .. }));
     Ok(Summary {
         mission: set.mission.name.clone(),
         policy: args.policy.clone(),
@@ -328,9 +407,33 @@ pub fn build(args: &Args, set: &Set, out: &SetOutcome) -> anyhow::Result<Summary
         stderr,
         expected_value: expected_value(args, set),
         decisions: t.decisions,
+        exact_share: if t.decisions > 0 {
+            t.exact as f64 / t.decisions as f64
+        } else {
+            0.0
+        },
+        cpu_budget: set.cgroups.budgets.cpu.clone(),
+        mem_budget: set.cgroups.budgets.mem.clone(),
+        peak_rss_mb: out
+            .peak_rss_kb
+            .iter()
+            .map(|(r, kb)| (r.to_string(), *kb as f64 / 1024.0))
+            .collect(),
+        mem_group_peak_mb: set
+            .cgroups
+            .memory_peaks()
+            .into_iter()
+            .map(|(r, b)| (r, b as f64 / (1 << 20) as f64))
+            .collect(),
+        first_exact_after_s: refreshes.first_exact_after_s.filter(|_| anytime),
+        anytime_band: if anytime && !set.rm.extended() {
+            anytime_band(args, set)
+        } else {
+            None
+        },
         fallback_decisions: t.fallback,
         skipped_not_fitting: t.skipped,
-        library_refreshes: refreshes,
+        library_refreshes: refreshes.count,
         library_switches: t.switches,
         plan_updates: t.plan_updates,
         restarts: out.restarts,
@@ -410,14 +513,33 @@ fn expected_value(args: &Args, set: &Set) -> Option<f64> {
             let sol = rover_compiler::solve::solve_plan(m, &grid);
             sol.v_star.first().and_then(|v| v.get(r0)).copied()
         }
-        Policy::Regions { .. } => {
-            let path = args
-                .store
-                .clone()
-                .unwrap_or_else(|| region_store_path(&set.run_dir));
-            let store = rover_compiler::library::RegionStore::load(&path, m).ok()?;
-            let c = rover_compiler::region::RegionController::new(store, m);
-            Some(rover_compiler::evaluate::evaluate_plan(m, &grid, &c))
-        }
+        Policy::Regions { .. } => regions_value(args, set, &grid),
+        // Exact policies from the moment they are solved: no single policy's value
+        // (see `anytime_band`).
+        Policy::Anytime { .. } => None,
     }
+}
+
+/// The exact expected value of the region controller of the store in force.
+fn regions_value(args: &Args, set: &Set, grid: &Grid) -> Option<f64> {
+    let m = &set.mission;
+    let path = args
+        .store
+        .clone()
+        .unwrap_or_else(|| region_store_path(&set.run_dir));
+    let store = rover_compiler::library::RegionStore::load(&path, m).ok()?;
+    let c = rover_compiler::region::RegionController::new(store, m);
+    Some(rover_compiler::evaluate::evaluate_plan(m, grid, &c))
+}
+
+fn anytime_band(args: &Args, set: &Set) -> Option<AnytimeBand> {
+    let m = &set.mission;
+    let grid = Grid::new(m);
+    let r0 = grid.flat(&grid.point(&m.initial()));
+    let regions = regions_value(args, set, &grid)?;
+    let sol = rover_compiler::solve::solve_plan_policy(m, &grid);
+    Some(AnytimeBand {
+        regions,
+        optimal: *sol.value0.get(r0)?,
+    })
 }
