@@ -10,6 +10,7 @@
 //! from its journal, with the options recorded in `RUN_DIR/run.json` at its start.
 
 mod ext;
+mod lock;
 mod monitor;
 mod options;
 mod report;
@@ -101,9 +102,31 @@ impl Args {
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     crate::logging::init("up");
+    // A run still going is refused before anything reads or writes its directory.
+    let _lock = match args.resume.as_deref().or(args.run_dir.as_deref()) {
+        Some(d) if d.join(rover_executive::JOURNAL).is_file() => Some(lock::acquire(d)?),
+        _ => None,
+    };
     let (args, resume) = options::resolve(args)?;
     let set = setup::prepare(&args, resume)?;
+    let _lock = match _lock {
+        Some(l) => l,
+        None => lock::acquire(&set.run_dir)?,
+    };
     let outcome = monitor::run_set(&args, &set)?;
+    if let Some(f) = &outcome.failure {
+        // What was done before the end still goes into the summary, with the role
+        // that ended the run; the exit message names it too.
+        match summary::build(&args, &set, &outcome) {
+            Ok(s) => {
+                if let Err(e) = report::write_and_print(&args, &set, &s) {
+                    tracing::warn!("cannot write the summary: {e:#}");
+                }
+            }
+            Err(e) => tracing::warn!("cannot build the summary: {e:#}"),
+        }
+        anyhow::bail!("{}; see {}/logs", f.message(), set.run_dir.display());
+    }
     let summary = summary::build(&args, &set, &outcome)?;
     report::write_and_print(&args, &set, &summary)?;
     Ok(if outcome.interrupted {

@@ -2,22 +2,67 @@
 //! process died without releasing them (SIGKILL, a crash). iceoryx2 sees such a node as
 //! `NodeState::Dead` as soon as the process is gone.
 
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
 use iceoryx2::config::Config;
 use iceoryx2::node::{NodeCleanupFailure, NodeState, NodeView};
 use iceoryx2::prelude::{CallbackProgression, Node};
 use rover_model::transport::IpcService;
 
-/// What one cleanup pass did.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+/// What one cleanup of dead nodes did.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct NodeCleanup {
     /// Dead nodes whose resources were removed (by us or by a concurrent cleaner).
     pub removed: u64,
-    /// Dead nodes that could not be removed (permissions, internal errors).
-    pub failed: u64,
+    /// Dead nodes left half-removed by a cleaner that was itself killed (no details
+    /// left, only a directory and a monitor), whose removal was finished here.
+    pub finished: u64,
+    /// Dead nodes that could not be removed: (node id, why).
+    pub failed: Vec<(u128, String)>,
 }
 
 /// Remove the resources of every dead node under `config`.
+///
+/// A node that iceoryx2 cannot remove because a cleaner killed in the middle left
+/// it without its details (`InternalError`, once per later `rover up` and forever)
+/// is finished by hand when nothing of it is left but files that no service refers
+/// to (see [`finish_half_removed_node`]). What still cannot be removed is returned
+/// in `failed`, not logged: the caller says it once.
 pub fn cleanup_dead_nodes(config: &Config) -> NodeCleanup {
+    let mut out = NodeCleanup::default();
+    for view in dead_nodes(config) {
+        let id = view.id().value();
+        let name = view
+            .details()
+            .as_ref()
+            .map(|d| d.name().to_string())
+            .unwrap_or_else(|| "?".into());
+        let without_details = view.details().is_none();
+        match view.try_remove_stale_resources() {
+            Ok(()) | Err(NodeCleanupFailure::ResourcesAlreadyCleanedUp) => {
+                tracing::info!(node = %name, "removed the iceoryx2 resources of a dead node");
+                out.removed += 1;
+            }
+            // Its cleaner holds it; whether that one finishes is its business.
+            Err(NodeCleanupFailure::AnotherInstanceIsCleaningUpTheNode) => {}
+            Err(e) if without_details => match finish_half_removed_node(config, id) {
+                Ok(()) => {
+                    tracing::info!(
+                        node = id,
+                        "finished removing a dead iceoryx2 node left half-removed"
+                    );
+                    out.finished += 1;
+                }
+                Err(why) => out.failed.push((id, format!("{e:?}: {why}"))),
+            },
+            Err(e) => out.failed.push((id, format!("{e:?}"))),
+        }
+    }
+    out
+}
+
+fn dead_nodes(config: &Config) -> Vec<iceoryx2::node::DeadNodeView<IpcService>> {
     let mut dead = Vec::new();
     let listed = Node::<IpcService>::list(config, |state| {
         if let NodeState::Dead(view) = state {
@@ -28,27 +73,197 @@ pub fn cleanup_dead_nodes(config: &Config) -> NodeCleanup {
     if let Err(e) = listed {
         tracing::warn!("cannot list iceoryx2 nodes: {e:?}");
     }
-    let mut out = NodeCleanup::default();
-    for view in dead {
-        let name = view
-            .details()
-            .as_ref()
-            .map(|d| d.name().to_string())
-            .unwrap_or_else(|| "?".into());
-        match view.try_remove_stale_resources() {
-            Ok(())
-            | Err(NodeCleanupFailure::ResourcesAlreadyCleanedUp)
-            | Err(NodeCleanupFailure::AnotherInstanceIsCleaningUpTheNode) => {
-                tracing::info!(node = %name, "removed the iceoryx2 resources of a dead node");
-                out.removed += 1;
-            }
-            Err(e) => {
-                tracing::warn!(node = %name, "cannot remove the resources of a dead node: {e:?}");
-                out.failed += 1;
-            }
+    dead
+}
+
+/// The directory of node `id` (`<root>/nodes/<id>`).
+fn node_dir(config: &Config, id: u128) -> PathBuf {
+    PathBuf::from(config.global.node_dir().to_string()).join(id.to_string())
+}
+
+/// The service hashes tagged in a node directory (`<prefix><hash>.service_tag`): the
+/// services the node opened or was creating (iceoryx2 writes the tag before it
+/// creates a service). None at all when the directory is gone (the node was removed
+/// meanwhile); `None` when it cannot be read.
+fn service_tags(config: &Config, dir: &Path) -> Option<Vec<String>> {
+    let prefix = config.global.prefix.to_string();
+    let suffix = config.global.node.service_tag_suffix.to_string();
+    let entries = match std::fs::read_dir(dir) {
+        Ok(e) => e,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Some(Vec::new()),
+        Err(_) => return None,
+    };
+    Some(
+        entries
+            .flatten()
+            .filter_map(|e| {
+                let name = e.file_name().into_string().ok()?;
+                let hash = name.strip_prefix(&prefix)?.strip_suffix(&suffix)?;
+                Some(hash.to_string())
+            })
+            .collect(),
+    )
+}
+
+/// Finish what iceoryx2's cleanup of dead node `id` left: it removes a node's
+/// details only after every service and port of it, so a dead node without details
+/// has nothing left that a service refers to. Under its cleaner lock (no other
+/// process cleans it meanwhile), remove its directory; dropping the cleaner removes
+/// its monitor.
+fn finish_half_removed_node(config: &Config, id: u128) -> Result<(), String> {
+    use iceoryx2::prelude::FileName;
+    use iceoryx2::prelude::SemanticString;
+    use iceoryx2_cal::monitoring::{Monitoring, MonitoringBuilder};
+    use iceoryx2_cal::named_concept::{
+        NamedConceptBuilder, NamedConceptConfiguration, NamedConceptMgmt,
+    };
+    type Mon = iceoryx2_cal::monitoring::file_lock::FileLockMonitoring;
+    let dir = node_dir(config, id);
+    if service_tags(config, &dir).is_some_and(|t| !t.is_empty()) {
+        return Err("its directory still tags services".into());
+    }
+    let name = FileName::new(id.to_string().as_bytes()).map_err(|e| format!("{e:?}"))?;
+    let mon_config = <Mon as NamedConceptMgmt>::Configuration::default()
+        .prefix(&config.global.prefix)
+        .suffix(&config.global.node.monitor_suffix)
+        .path_hint(&config.global.node_dir());
+    let cleaner = <Mon as Monitoring>::Builder::new(&name)
+        .config(&mon_config)
+        .cleaner()
+        .map_err(|e| format!("its monitor: {e:?}"))?;
+    match std::fs::remove_dir_all(&dir) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+        Err(e) => return Err(format!("removing {}: {e}", dir.display())),
+    }
+    drop(cleaner);
+    Ok(())
+}
+
+/// Node directories no monitor refers to, with no service tag, unchanged for
+/// `min_age`: left by a process killed while creating its node (iceoryx2 writes the
+/// node's directory and details first, then the monitor that makes it a node; a
+/// live creator does that within microseconds). iceoryx2 never lists them, so
+/// nothing else removes them. Returns how many were removed.
+pub fn cleanup_unfinished_node_dirs(config: &Config, min_age: Duration) -> u64 {
+    let root = PathBuf::from(config.global.node_dir().to_string());
+    let prefix = config.global.prefix.to_string();
+    let suffix = config.global.node.monitor_suffix.to_string();
+    let Ok(entries) = std::fs::read_dir(&root) else {
+        return 0;
+    };
+    let mut removed = 0;
+    for e in entries.flatten() {
+        let Some(id) = e.file_name().to_str().and_then(|n| n.parse::<u128>().ok()) else {
+            continue;
+        };
+        let Ok(meta) = e.metadata() else { continue };
+        let old = meta
+            .modified()
+            .ok()
+            .and_then(|t| t.elapsed().ok())
+            .is_some_and(|age| age >= min_age);
+        if !meta.is_dir() || !old || root.join(format!("{prefix}{id}{suffix}")).exists() {
+            continue;
+        }
+        if service_tags(config, &e.path()).is_none_or(|t| !t.is_empty()) {
+            continue;
+        }
+        if std::fs::remove_dir_all(e.path()).is_ok() {
+            removed += 1;
         }
     }
-    out
+    if removed > 0 {
+        tracing::info!("removed {removed} iceoryx2 node directories left by processes killed while creating their node");
+    }
+    removed
+}
+
+/// Remove the static service files (`<prefix><hash>.service`) still in iceoryx2's
+/// initial state (owner read-write, not yet made read-only) whose creator is gone:
+/// a process SIGKILLed while it was creating a service leaves the file so (often
+/// empty), and every later open of the service fails with `HangsInCreation`,
+/// forever. The creator is known to be gone when a dead node tags the service
+/// (iceoryx2 writes a node's service tag before it creates the service) and no
+/// other node does, or when no node at all tags it and the file is at least
+/// `min_age` old (a live creator finishes within iceoryx2's creation timeout, which
+/// `min_age` is at least). Returns how many were removed.
+pub fn cleanup_services_of_dead_creators(config: &Config, min_age: Duration) -> u64 {
+    use std::collections::HashSet;
+    let started = std::time::SystemTime::now();
+    let root = PathBuf::from(config.global.node_dir().to_string());
+    let dead: HashSet<u128> = dead_nodes(config).iter().map(|v| v.id().value()).collect();
+    let (mut by_dead, mut by_other) = (HashSet::new(), HashSet::new());
+    let mut all_read = true;
+    if let Ok(entries) = std::fs::read_dir(&root) {
+        for e in entries.flatten() {
+            let Some(id) = e.file_name().to_str().and_then(|n| n.parse::<u128>().ok()) else {
+                continue;
+            };
+            if !e.file_type().is_ok_and(|t| t.is_dir()) {
+                continue;
+            }
+            match service_tags(config, &e.path()) {
+                Some(tags) if dead.contains(&id) => by_dead.extend(tags),
+                Some(tags) => by_other.extend(tags),
+                None => all_read = false,
+            }
+        }
+    } else {
+        all_read = false;
+    }
+    let dir = PathBuf::from(config.global.service_dir().to_string());
+    let prefix = config.global.prefix.to_string();
+    let suffix = config
+        .global
+        .service
+        .static_config_storage_suffix
+        .to_string();
+    let mut removed = 0;
+    // 0o600: iceoryx2's INIT_PERMISSIONS; a finished service file is 0o400.
+    let in_creation = left_in_creation(&dir, 0o600, Duration::ZERO, |name, _| {
+        name.starts_with(&prefix) && name.ends_with(&suffix)
+    });
+    for e in in_creation {
+        let name = e.file_name().to_string_lossy().to_string();
+        let hash = &name[prefix.len()..name.len() - suffix.len()];
+        if by_other.contains(hash) {
+            continue; // a live (or unknown) node tags it: maybe its creator
+        }
+        let orphan = if by_dead.contains(hash) {
+            true
+        } else {
+            // No node tags it. Created before the tags were read (its creator's tag,
+            // written first, would have been seen) and older than a live creation.
+            let created_before = e
+                .metadata()
+                .and_then(|m| m.modified())
+                .is_ok_and(|t| t + min_age <= started);
+            all_read && created_before
+        };
+        if !orphan {
+            continue;
+        }
+        let service = std::fs::read_to_string(e.path())
+            .ok()
+            .and_then(|t| {
+                t.lines()
+                    .find(|l| l.starts_with("service_name"))
+                    .map(String::from)
+            })
+            .unwrap_or_else(|| format!("{hash} (empty)"));
+        match std::fs::remove_file(e.path()) {
+            Ok(()) => {
+                tracing::warn!(
+                    "removed an iceoryx2 service left in creation by a dead process: {service}"
+                );
+                removed += 1;
+            }
+            Err(err) if err.kind() == std::io::ErrorKind::NotFound => {}
+            Err(err) => tracing::warn!("cannot remove the stuck service {service}: {err}"),
+        }
+    }
+    removed
 }
 
 /// Remove the static files of services of the namespace `service_prefix`

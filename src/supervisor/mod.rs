@@ -1,17 +1,22 @@
-//! The supervisor of the process set (DESIGN section 5, issue 6).
+//! The supervisor of the process set.
 //!
 //! [`Supervisor::start`] spawns this same executable once per role
 //! (`rover <role> <args..>`), all in one process group, each with its stdout and stderr
-//! appended to `run_dir/logs/<role>.log`. The caller's loop calls [`Supervisor::poll`]
-//! (every 10-50 ms): it reaps dead children, detects hung ones by their heartbeat
-//! (`rover_model::heartbeat`), cleans the iceoryx2 resources of dead nodes and restarts
-//! with exponential backoff within a restart budget. [`Supervisor::stop`] ends the set
-//! (SIGTERM, grace period, SIGKILL). Children never outlive the supervisor: each gets
-//! PR_SET_PDEATHSIG and `ROVER_PARENT_PID` (see [`watch_parent`]).
+//! appended to `run_dir/logs/<role>.log`. [`Supervisor::poll`] never blocks: it reaps
+//! dead children, detects hung ones by their heartbeat (`rover_model::heartbeat`) or
+//! by a start that never reaches the main loop, and restarts with exponential backoff
+//! within a restart budget, after a pass of the iceoryx2 cleanup of dead processes'
+//! leftovers (on a worker thread, waited for with a bound: see `cleaner`). The
+//! caller's event loop waits on [`Supervisor::wakeups`] (a child died, a cleanup
+//! finished) and until [`Supervisor::next_deadline`], then polls; so no wait of the
+//! supervisor is unbounded. [`Supervisor::stop`] ends the set (SIGTERM, grace period,
+//! SIGKILL). Children never outlive the supervisor: each gets PR_SET_PDEATHSIG and
+//! `ROVER_PARENT_PID` (see [`watch_parent`]).
 //!
 //! The supervisor must be driven from the thread that created it (the kernel's parent
 //! death signal follows the thread that forked a child).
 
+mod cleaner;
 mod iceoryx;
 mod inject;
 mod parent_watch;
@@ -27,16 +32,20 @@ use std::process::ExitStatus;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
+use crossbeam_channel::{Receiver, Sender};
 
 #[allow(unused_imports)]
+pub use cleaner::{cleanup_pass, CleanupJob, CleanupReport, CLEANUP_WAIT};
+#[allow(unused_imports)]
 pub use iceoryx::{
-    cleanup_dead_nodes, cleanup_stuck_services, cleanup_unsized_shared_memory, NodeCleanup,
+    cleanup_dead_nodes, cleanup_services_of_dead_creators, cleanup_stuck_services,
+    cleanup_unfinished_node_dirs, cleanup_unsized_shared_memory, NodeCleanup,
 };
 #[allow(unused_imports)]
 pub use parent_watch::{watch_parent, ORPHAN_EXIT, PARENT_ENV};
 #[allow(unused_imports)]
 pub use policy::{Budget, RestartPolicy};
-pub use signals::install_signal_handlers;
+pub use signals::{install_signal_handlers, signal_channel};
 
 mod signals;
 
@@ -141,8 +150,16 @@ pub struct SupervisorStats {
     pub spawn_failures: u64,
     /// Dead iceoryx2 nodes cleaned.
     pub nodes_cleaned: u64,
-    /// Services of the set left stuck in creation by a killed process, removed.
+    /// Services left stuck in creation by a killed process, removed.
     pub stuck_services_removed: u64,
+    /// Dead nodes left half-removed (or half-created) by a killed process, removed.
+    pub unfinished_nodes_removed: u64,
+    /// Cleanup passes finished, and restarts that went ahead without waiting
+    /// longer for a pass that was blocked.
+    pub cleanup_passes: u64,
+    pub cleanups_not_waited_for: u64,
+    /// Lives that died (not by an outside kill) before their first heartbeat.
+    pub failed_starts: u64,
     /// iceoryx2 shared memory objects left unsized by a killed creator, removed.
     pub unsized_shm_removed: u64,
     /// For each restart: from the death being seen to the new process's first
@@ -157,6 +174,43 @@ pub struct SupervisorStats {
     pub killed_while_stopping: u64,
 }
 
+/// Why the supervisor gave up on a role: what a user needs to see first.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RoleFailure {
+    pub role: &'static str,
+    /// What exhausted the budget, e.g. "11 failures within 10s".
+    pub reason: String,
+    /// How its last life ended (its exit status, the signal, or the spawn error).
+    pub last: String,
+    /// The last lines the role wrote to its log.
+    pub log_tail: Vec<String>,
+}
+
+impl RoleFailure {
+    /// One line: the role, why, how it last ended, and its last error line.
+    pub fn message(&self) -> String {
+        let mut m = format!(
+            "the {} process keeps failing ({}); its last life: {}",
+            self.role, self.reason, self.last
+        );
+        if let Some(l) = self.last_error() {
+            m.push_str(&format!("; its last error: {}", l.trim()));
+        }
+        m
+    }
+
+    /// The role's last error line in its log tail (`rover: error: ...` as its exit
+    /// prints it, else its last ERROR log line, else its last line).
+    pub fn last_error(&self) -> Option<&str> {
+        let t = &self.log_tail;
+        t.iter()
+            .rfind(|l| l.starts_with("rover: error:"))
+            .or_else(|| t.iter().rfind(|l| l.contains(" ERROR ")))
+            .or(t.last())
+            .map(String::as_str)
+    }
+}
+
 /// The running process set.
 pub struct Supervisor {
     run_dir: PathBuf,
@@ -168,6 +222,13 @@ pub struct Supervisor {
     stats: SupervisorStats,
     last_heartbeat_check: Instant,
     gave_up: bool,
+    failure: Option<RoleFailure>,
+    cleaner: Option<cleaner::Cleaner>,
+    /// When the cleanup pass the pending restarts wait for was asked for.
+    restart_cleanup: Option<Instant>,
+    wake_rx: Receiver<()>,
+    /// Forwards SIGCHLD to `wake_rx` (closed on drop).
+    sigchld: Option<signal_hook::iterator::Handle>,
 }
 
 /// How often `poll` reads the heartbeat files.
@@ -196,6 +257,11 @@ impl Supervisor {
             std::fs::create_dir_all(&d)
                 .with_context(|| format!("cannot create {}", d.display()))?;
         }
+        let (wake_tx, wake_rx) = crossbeam_channel::bounded(1);
+        let sigchld = forward_sigchld(wake_tx.clone());
+        let cleaner = policy
+            .clean_dead_nodes
+            .then(|| cleaner::Cleaner::new(cleanup_job(&policy), wake_tx));
         let mut sup = Supervisor {
             run_dir: run_dir.to_path_buf(),
             exe: exe.to_path_buf(),
@@ -208,9 +274,14 @@ impl Supervisor {
             stats: SupervisorStats::default(),
             last_heartbeat_check: Instant::now(),
             gave_up: false,
+            failure: None,
+            cleaner,
+            restart_cleanup: None,
+            wake_rx,
+            sigchld,
         };
         // Leftovers of a set that died before us (a killed supervisor, a crash).
-        sup.clean_nodes();
+        sup.clean_bounded();
         for i in 0..sup.slots.len() {
             let role = sup.slots[i].spec.role;
             if let Err(e) = sup.spawn_slot(i) {
@@ -221,7 +292,9 @@ impl Supervisor {
         Ok(sup)
     }
 
-    /// Reap, detect hangs, restart. Cheap; call it every 10-50 ms.
+    /// Reap, detect hangs, collect cleanups, restart. Never blocks; call it when
+    /// [`Supervisor::wakeups`] has a message or at [`Supervisor::next_deadline`]
+    /// (or simply every 10-50 ms).
     pub fn poll(&mut self) -> Vec<SupervisorEvent> {
         let mut events = Vec::new();
         let now = Instant::now();
@@ -230,8 +303,38 @@ impl Supervisor {
             self.last_heartbeat_check = now;
             self.check_heartbeats(now, &mut events);
         }
+        self.collect_cleanup(now);
         self.restart_due(&mut events);
         events
+    }
+
+    /// A message whenever something may need [`Supervisor::poll`] before
+    /// [`Supervisor::next_deadline`]: a child died (SIGCHLD), a cleanup finished.
+    pub fn wakeups(&self) -> &Receiver<()> {
+        &self.wake_rx
+    }
+
+    /// The latest time the next [`Supervisor::poll`] should run: the next heartbeat
+    /// check, restart or cleanup bound.
+    pub fn next_deadline(&self) -> Instant {
+        let mut next = self.last_heartbeat_check + HEARTBEAT_CHECK_EVERY;
+        for slot in &self.slots {
+            if let SlotState::Waiting { until, .. } = slot.state {
+                next = next.min(until);
+            }
+        }
+        if let Some(t) = self.restart_cleanup {
+            next = next.min(t + CLEANUP_WAIT);
+        }
+        if let Some(t) = self.cleaner.as_ref().and_then(|c| c.next_due()) {
+            next = next.min(t);
+        }
+        next
+    }
+
+    /// Why the supervisor gave up, once it did.
+    pub fn failure(&self) -> Option<&RoleFailure> {
+        self.failure.as_ref()
     }
 
     /// Total restarts so far.
@@ -296,6 +399,7 @@ impl Supervisor {
         }
         let running: Vec<u32> = self.pids().into_iter().map(|(_, p)| p).collect();
         if running.is_empty() {
+            self.clean_bounded();
             return Ok(self.stats.clone());
         }
         if let Some(g) = self.pgid {
@@ -335,30 +439,67 @@ impl Supervisor {
             );
         }
         self.kill_all();
-        self.clean_nodes();
+        self.clean_bounded();
         Ok(self.stats.clone())
     }
 
-    fn clean_nodes(&mut self) {
-        if !self.policy.clean_dead_nodes {
+    /// A cleanup pass, waited for at most [`CLEANUP_WAIT`] (start and stop).
+    fn clean_bounded(&mut self) {
+        let Some(c) = self.cleaner.as_mut() else {
             return;
+        };
+        match c.run_bounded(CLEANUP_WAIT) {
+            Some(r) => self.account(&r),
+            None => {
+                self.stats.cleanups_not_waited_for += 1;
+                tracing::warn!(
+                    "the iceoryx2 cleanup did not finish within {CLEANUP_WAIT:?}; going on without it"
+                );
+            }
         }
-        let config = self
-            .policy
-            .iceoryx_config
-            .clone()
-            .unwrap_or_else(|| iceoryx2::config::Config::global_config().clone());
-        let min_age = config
-            .global
-            .creation_timeout
-            .max(Duration::from_millis(500));
-        // First: the dead-node cleanup would hang opening one of them.
-        self.stats.unsized_shm_removed += cleanup_unsized_shared_memory(&config, min_age);
-        let c = cleanup_dead_nodes(&config);
-        self.stats.nodes_cleaned += c.removed;
-        if let Some(prefix) = &self.policy.service_prefix {
-            self.stats.stuck_services_removed += cleanup_stuck_services(&config, prefix, min_age);
+    }
+
+    fn account(&mut self, r: &CleanupReport) {
+        self.stats.cleanup_passes += 1;
+        self.stats.nodes_cleaned += r.nodes_removed;
+        self.stats.unfinished_nodes_removed += r.unfinished_nodes_removed;
+        self.stats.stuck_services_removed += r.stuck_services_removed;
+        self.stats.unsized_shm_removed += r.unsized_shm_removed;
+    }
+
+    fn collect_cleanup(&mut self, now: Instant) {
+        if let Some(r) = self.cleaner.as_mut().and_then(|c| c.poll(now)) {
+            self.account(&r);
         }
+    }
+
+    fn give_up(
+        &mut self,
+        i: usize,
+        reason: String,
+        last: String,
+        events: &mut Vec<SupervisorEvent>,
+    ) {
+        let slot = &mut self.slots[i];
+        let role = slot.spec.role;
+        let failures = slot.budget.used();
+        slot.state = SlotState::GaveUp;
+        let failure = RoleFailure {
+            role,
+            reason,
+            last,
+            log_tail: slot.log_tail(12),
+        };
+        tracing::error!(role, "giving up: {}", failure.message());
+        self.gave_up = true;
+        if self.failure.is_none() {
+            self.failure = Some(failure);
+        }
+        events.push(SupervisorEvent::GaveUp {
+            role,
+            failures,
+            window: self.policy.window,
+        });
     }
 
     fn spawn_slot(&mut self, i: usize) -> anyhow::Result<u32> {
@@ -403,23 +544,32 @@ impl Supervisor {
                 cause: death.cause,
                 uptime: death.uptime,
             });
-            if counted && !slot.budget.charge(now, &self.policy) {
-                let failures = slot.budget.used();
-                tracing::error!(
-                    role,
-                    "giving up: {failures} failures within {:?}",
-                    self.policy.window
-                );
-                slot.state = SlotState::GaveUp;
-                self.gave_up = true;
-                events.push(SupervisorEvent::GaveUp {
-                    role,
-                    failures,
-                    window: self.policy.window,
-                });
+            // A life that never reached its main loop made no progress, however long
+            // it lasted (an outside kill says nothing either way).
+            let failed_start = !death.ready && death.cause != DeathCause::Killed;
+            let in_window = !counted || slot.budget.charge(now, &self.policy);
+            let starts_ok = !failed_start || slot.budget.charge_failed_start(&self.policy);
+            if failed_start {
+                self.stats.failed_starts += 1;
+            }
+            if !in_window || !starts_ok {
+                let reason = if !starts_ok {
+                    format!(
+                        "{} starts in a row died before reaching its main loop",
+                        slot.budget.failed_starts()
+                    )
+                } else {
+                    format!(
+                        "{} failures within {:?}",
+                        slot.budget.used(),
+                        self.policy.window
+                    )
+                };
+                let last = describe(death.cause, death.uptime);
+                self.give_up(i, reason, last, events);
                 continue;
             }
-            slot.quick_deaths = if death.uptime < self.policy.stable_after {
+            slot.quick_deaths = if death.uptime < self.policy.stable_after || !death.ready {
                 slot.quick_deaths.saturating_add(1)
             } else {
                 1
@@ -435,18 +585,24 @@ impl Supervisor {
 
     fn check_heartbeats(&mut self, now: Instant, events: &mut Vec<SupervisorEvent>) {
         let deadline = self.policy.hang_deadline;
+        let start_deadline = self.policy.start_deadline;
         for slot in &mut self.slots {
-            if let Some(Some(died_at)) = slot.observe_heartbeat(now) {
-                self.stats
-                    .recovery_times
-                    .push(now.saturating_duration_since(died_at));
+            if let Some((first, since)) = slot.observe_heartbeat(now) {
+                if first {
+                    slot.budget.started();
+                }
+                if let Some(died_at) = since {
+                    self.stats
+                        .recovery_times
+                        .push(now.saturating_duration_since(died_at));
+                }
             }
             let Some(deadline) = deadline else { continue };
-            if let Some((pid, silent_for)) = slot.hung(now, deadline) {
+            if let Some((pid, silent_for)) = slot.hung(now, deadline, start_deadline) {
                 tracing::warn!(
                     role = slot.spec.role,
                     pid,
-                    "no heartbeat for {silent_for:?} (deadline {deadline:?}): killing the hung process"
+                    "no heartbeat for {silent_for:?} (deadline {deadline:?}, {start_deadline:?} after a start): killing the hung process"
                 );
                 slot.kill_hung();
                 events.push(SupervisorEvent::HangDetected {
@@ -466,7 +622,33 @@ impl Supervisor {
         if due.is_empty() {
             return;
         }
-        self.clean_nodes();
+        // The leftovers of the dead process go first: a service it was creating
+        // blocks every later open of it (`HangsInCreation`), its new incarnation's
+        // included. The pass runs on the cleaner's thread; the restart waits for it
+        // at most CLEANUP_WAIT.
+        if let Some(c) = self.cleaner.as_mut() {
+            match self.restart_cleanup {
+                None => {
+                    c.request();
+                    self.restart_cleanup = Some(now);
+                    if c.busy() {
+                        return;
+                    }
+                }
+                Some(asked) if c.busy() => {
+                    if now.saturating_duration_since(asked) < CLEANUP_WAIT {
+                        return;
+                    }
+                    self.stats.cleanups_not_waited_for += 1;
+                    tracing::warn!(
+                        "the iceoryx2 cleanup before a restart is taking over {CLEANUP_WAIT:?}; restarting without it"
+                    );
+                }
+                Some(_) => {}
+            }
+            self.restart_cleanup = None;
+        }
+        let now = Instant::now();
         for i in due {
             let SlotState::Waiting { after, died_at, .. } = self.slots[i].state else {
                 continue;
@@ -497,16 +679,18 @@ impl Supervisor {
                     self.stats.spawn_failures += 1;
                     let error = format!("{e:#}");
                     tracing::error!(role, "cannot restart: {error}");
-                    events.push(SupervisorEvent::SpawnFailed { role, error });
+                    events.push(SupervisorEvent::SpawnFailed {
+                        role,
+                        error: error.clone(),
+                    });
                     let slot = &mut self.slots[i];
                     if !slot.budget.charge(now, &self.policy) {
-                        slot.state = SlotState::GaveUp;
-                        self.gave_up = true;
-                        events.push(SupervisorEvent::GaveUp {
-                            role,
-                            failures: slot.budget.used(),
-                            window: self.policy.window,
-                        });
+                        let reason = format!(
+                            "{} failures within {:?}",
+                            slot.budget.used(),
+                            self.policy.window
+                        );
+                        self.give_up(i, reason, format!("cannot be started: {error}"), events);
                     } else {
                         slot.quick_deaths = slot.quick_deaths.saturating_add(1);
                         let after = self.policy.backoff(slot.quick_deaths);
@@ -537,5 +721,63 @@ impl Drop for Supervisor {
     /// A supervisor dropped without `stop` (an error path) takes its children along.
     fn drop(&mut self) {
         self.kill_all();
+        if let Some(h) = self.sigchld.take() {
+            h.close();
+        }
+    }
+}
+
+/// How a life ended, for a person: "exit status 1 after 1.02s".
+fn describe(cause: DeathCause, uptime: Duration) -> String {
+    let how = match cause {
+        DeathCause::Killed => "killed by SIGKILL from outside".to_string(),
+        DeathCause::Hung => "killed as hung (no heartbeat)".to_string(),
+        DeathCause::Signaled(sig) => format!("died of signal {sig}"),
+        DeathCause::Exited(code) => format!("exit status {code}"),
+    };
+    format!("{how} after {:.2}s", uptime.as_secs_f64())
+}
+
+/// The cleanup the policy asks for.
+fn cleanup_job(policy: &RestartPolicy) -> CleanupJob {
+    let config = policy
+        .iceoryx_config
+        .clone()
+        .unwrap_or_else(|| iceoryx2::config::Config::global_config().clone());
+    let min_age = config
+        .global
+        .creation_timeout
+        .max(Duration::from_millis(500));
+    CleanupJob {
+        config,
+        service_prefix: policy.service_prefix.clone(),
+        min_age,
+    }
+}
+
+/// A thread turning SIGCHLD into a message on `wake` (coalesced), so that a death is
+/// handled as soon as it happens rather than at the next deadline.
+fn forward_sigchld(wake: Sender<()>) -> Option<signal_hook::iterator::Handle> {
+    let mut signals = match signal_hook::iterator::Signals::new([libc::SIGCHLD]) {
+        Ok(s) => s,
+        Err(e) => {
+            tracing::warn!("cannot watch SIGCHLD ({e}); deaths are seen at the next deadline");
+            return None;
+        }
+    };
+    let handle = signals.handle();
+    let spawned = std::thread::Builder::new()
+        .name("sigchld".into())
+        .spawn(move || {
+            for _ in signals.forever() {
+                let _ = wake.try_send(());
+            }
+        });
+    match spawned {
+        Ok(_) => Some(handle),
+        Err(e) => {
+            tracing::warn!("cannot start the SIGCHLD thread ({e})");
+            None
+        }
     }
 }

@@ -25,6 +25,10 @@ pub struct RestartPolicy {
     /// A role whose heartbeat has not advanced for this long is taken as hung,
     /// SIGKILLed and restarted. `None` disables hang detection.
     pub hang_deadline: Option<Duration>,
+    /// A process that has not beaten once this long after its start is taken as hung
+    /// too (stuck before its main loop, e.g. opening a service). Only with
+    /// `hang_deadline` set.
+    pub start_deadline: Duration,
     /// The iceoryx2 configuration whose dead nodes are cleaned before each restart
     /// (`None`: the global configuration).
     pub iceoryx_config: Option<iceoryx2::config::Config>,
@@ -46,6 +50,7 @@ impl Default for RestartPolicy {
             window: Duration::from_secs(10),
             budget_counts_kills: false,
             hang_deadline: Some(Duration::from_secs(3)),
+            start_deadline: Duration::from_secs(10),
             iceoryx_config: None,
             clean_dead_nodes: true,
             service_prefix: None,
@@ -63,10 +68,19 @@ impl RestartPolicy {
     }
 }
 
-/// Failures of one role inside the sliding window.
+/// Failures of one role inside the sliding window, and its failed starts in a row.
+///
+/// A failed start is a life that ended by itself (or hung) before its first
+/// heartbeat: the role never reached its main loop. Such a life says the role cannot
+/// make progress however long it lasted, so these are also counted in a row, window
+/// or not: a role that dies ~1 s after each start (an iceoryx2 service it cannot
+/// open) never puts `budget + 1` failures into a 10 s window, but it does fail
+/// `budget + 1` starts in a row. A first heartbeat ends the streak; an outside SIGKILL
+/// neither counts nor ends it.
 #[derive(Debug, Default, Clone)]
 pub struct Budget {
     failures: VecDeque<Instant>,
+    failed_starts: u32,
 }
 
 impl Budget {
@@ -86,6 +100,22 @@ impl Budget {
     /// Failures currently inside the window.
     pub fn used(&self) -> usize {
         self.failures.len()
+    }
+
+    /// Record a failed start; `false` when more than `policy.budget` in a row.
+    pub fn charge_failed_start(&mut self, policy: &RestartPolicy) -> bool {
+        self.failed_starts = self.failed_starts.saturating_add(1);
+        self.failed_starts <= policy.budget
+    }
+
+    /// The role reached its main loop (first heartbeat): the streak ends.
+    pub fn started(&mut self) {
+        self.failed_starts = 0;
+    }
+
+    /// Failed starts in a row so far.
+    pub fn failed_starts(&self) -> u32 {
+        self.failed_starts
     }
 }
 
@@ -122,5 +152,22 @@ mod tests {
         }
         assert!(b.charge(t0 + Duration::from_secs(12), &p));
         assert_eq!(b.used(), 2);
+    }
+
+    #[test]
+    fn failed_starts_in_a_row_exhaust_the_budget_and_a_start_resets_them() {
+        let p = RestartPolicy {
+            budget: 2,
+            ..RestartPolicy::default()
+        };
+        let mut b = Budget::default();
+        assert!(b.charge_failed_start(&p));
+        assert!(b.charge_failed_start(&p));
+        b.started();
+        assert_eq!(b.failed_starts(), 0);
+        assert!(b.charge_failed_start(&p));
+        assert!(b.charge_failed_start(&p));
+        assert!(!b.charge_failed_start(&p));
+        assert_eq!(b.failed_starts(), 3);
     }
 }

@@ -40,6 +40,8 @@ pub(super) struct Death {
     pub status: ExitStatus,
     pub cause: DeathCause,
     pub uptime: Duration,
+    /// It beat at least once (reached its main loop).
+    pub ready: bool,
 }
 
 pub(super) struct Slot {
@@ -168,6 +170,7 @@ impl Slot {
             status,
             cause: DeathCause::of(status, r.hang_killed),
             uptime: r.started.elapsed(),
+            ready: r.last_beat.is_some(),
         };
         self.recovering_since = None;
         self.state = SlotState::Stopped;
@@ -202,10 +205,10 @@ impl Slot {
         }
     }
 
-    /// Read the heartbeat. `None` when nothing new; `Some(first)` when it advanced,
-    /// with `first = Some(death time of the predecessor)` on a restarted process's
-    /// first beat.
-    pub fn observe_heartbeat(&mut self, now: Instant) -> Option<Option<Instant>> {
+    /// Read the heartbeat. `None` when nothing new; `Some((first, since))` when it
+    /// advanced, `first` on the process's first beat, with `since = Some(death time
+    /// of the predecessor)` on a restarted process's first beat.
+    pub fn observe_heartbeat(&mut self, now: Instant) -> Option<(bool, Option<Instant>)> {
         let SlotState::Running(r) = &mut self.state else {
             return None;
         };
@@ -216,23 +219,34 @@ impl Slot {
         let first = r.last_beat.is_none();
         r.last_beat = Some(beat);
         r.last_change = now;
-        Some(if first {
-            self.recovering_since.take()
-        } else {
-            None
-        })
+        Some((
+            first,
+            if first {
+                self.recovering_since.take()
+            } else {
+                None
+            },
+        ))
     }
 
-    /// `Some((pid, silence))` when armed (it beat at least once) and silent past the
-    /// deadline plus any announced quiet time.
-    pub fn hung(&self, now: Instant, deadline: Duration) -> Option<(u32, Duration)> {
+    /// `Some((pid, silence))` when silent past the deadline plus any announced quiet
+    /// time, or, before its first beat, past `start_deadline` since its start.
+    pub fn hung(
+        &self,
+        now: Instant,
+        deadline: Duration,
+        start_deadline: Duration,
+    ) -> Option<(u32, Duration)> {
         let SlotState::Running(r) = &self.state else {
             return None;
         };
-        let beat = r.last_beat?;
         if r.hang_killed {
             return None;
         }
+        let Some(beat) = r.last_beat else {
+            let silent = now.saturating_duration_since(r.started);
+            return (silent > start_deadline).then_some((r.pid, silent));
+        };
         let silent = now.saturating_duration_since(r.last_change);
         let allowed = deadline + Duration::from_millis(beat.quiet_ms as u64);
         (silent > allowed).then_some((r.pid, silent))
@@ -244,6 +258,29 @@ impl Slot {
             // Child::kill sends SIGKILL (works on a stopped process too).
             let _ = r.child.kill();
         }
+    }
+
+    /// The last lines of the role's log that the role itself wrote (not the
+    /// supervisor's start banners), at most `n`, read from its last 8 KiB.
+    pub fn log_tail(&self, n: usize) -> Vec<String> {
+        use std::io::{Read, Seek, SeekFrom};
+        let Ok(mut f) = std::fs::File::open(&self.log) else {
+            return Vec::new();
+        };
+        let len = f.metadata().map(|m| m.len()).unwrap_or(0);
+        let _ = f.seek(SeekFrom::Start(len.saturating_sub(8192)));
+        let mut buf = Vec::new();
+        let _ = f.take(8192).read_to_end(&mut buf);
+        let text = String::from_utf8_lossy(&buf);
+        let mut lines: Vec<String> = text
+            .lines()
+            .skip(usize::from(len > 8192)) // a cut first line
+            .filter(|l| !l.trim().is_empty() && !l.starts_with("=== rover supervisor"))
+            .map(|l| l.chars().take(400).collect())
+            .collect();
+        let keep = lines.len().saturating_sub(n);
+        lines.drain(..keep);
+        lines
     }
 
     pub fn kill_and_reap(&mut self) {

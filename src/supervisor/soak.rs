@@ -1,16 +1,30 @@
-//! `rover soak`: hundreds of random SIGKILLs into `rover up` runs over minutes.
+//! `rover soak`: random SIGKILLs into repeated `rover up` runs.
 //!
-//! Runs `rover up --runs R --json` again and again in fresh run directories for
-//! `--minutes`, and every `--kill-every-ms` (jittered 0.5x-1.5x) SIGKILLs a random
-//! process of the set. Recovery time of a kill: from the kill to the first heartbeat
-//! of the role's replacement process (its main loop running again). Prints kills,
-//! restarts, recovery percentiles, fallback decisions and runs completed (`--json`).
+//! Two schedules:
+//!
+//! - the soak (default): `rover up --runs R --json` again and again in fresh run
+//!   directories for `--minutes`, and every `--kill-every-ms` (jittered 0.5x-1.5x) a
+//!   random process of the set is SIGKILLed once the set is complete again (each
+//!   kill waits for the role's recovery before the next);
+//! - the kill storm (`--storm`): `--storms` storms of `--storm-s` seconds each, in
+//!   which a random child of the current `rover up` is SIGKILLed every
+//!   `--kill-min-ms`..`--kill-max-ms` (uniform) whether the set has recovered or not,
+//!   against repeated `rover up --timeout-s T` runs; after a storm the run in
+//!   progress finishes undisturbed. Each run must complete within its `--timeout-s`.
+//!
+//! Recovery time of a kill: from the kill to the first heartbeat of the role's
+//! replacement process (its main loop running again); in a storm, from the first of
+//! the kills of a role that had not recovered yet. Percentiles by hdrhistogram.
+//! Prints kills, restarts, recovery percentiles, fallback decisions, runs completed,
+//! within 5 standard errors, and the longest run against its timeout (`--json`).
 
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitCode, Stdio};
+use std::process::{Child, Command, ExitCode, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
+use hdrhistogram::Histogram;
 use rand::{Rng, SeedableRng};
 use rover_model::heartbeat::Beat;
 
@@ -20,10 +34,10 @@ const ROLES: [&str; 4] = ["executive", "controller", "sim", "compiler"];
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// How long to soak.
+    /// How long to soak (not with --storm).
     #[arg(long, default_value_t = 2.0)]
     minutes: f64,
-    /// Mean interval between two kills.
+    /// Mean interval between two kills (not with --storm).
     #[arg(long, default_value_t = 300)]
     kill_every_ms: u64,
     /// Episodes per `rover up`.
@@ -32,6 +46,21 @@ pub struct Args {
     /// Seed of the kill schedule.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Kill storms instead: a random child every --kill-min-ms..--kill-max-ms,
+    /// recovered or not, for --storm-s, --storms times.
+    #[arg(long)]
+    storm: bool,
+    #[arg(long, default_value_t = 8)]
+    storms: u32,
+    #[arg(long, default_value_t = 20.0)]
+    storm_s: f64,
+    #[arg(long, default_value_t = 30)]
+    kill_min_ms: u64,
+    #[arg(long, default_value_t = 100)]
+    kill_max_ms: u64,
+    /// `--timeout-s` of each `rover up` (a run must complete within it).
+    #[arg(long, default_value_t = 70)]
+    timeout_s: u64,
     /// Directory of the run directories (default: a temporary one).
     #[arg(long)]
     dir: Option<PathBuf>,
@@ -69,6 +98,7 @@ fn children_of(parent: u32) -> Vec<(&'static str, u32)> {
             }
         }
     }
+    out.sort_unstable();
     out
 }
 
@@ -100,56 +130,151 @@ fn recovery(run_dir: &Path, role: &str, old: u32, killed: Instant, up: &mut Chil
     Recovery::TimedOut
 }
 
-fn pct(sorted: &[f64], q: f64) -> f64 {
-    if sorted.is_empty() {
-        return 0.0;
-    }
-    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
+/// Everything counted over the soak.
+struct Tally {
+    kills: u64,
+    at_run_end: u64,
+    unrecovered: u64,
+    recovery_us: Histogram<u64>,
+    completed: u64,
+    failed: u64,
+    over_timeout: u64,
+    max_run_s: f64,
+    run_s: Vec<f64>,
+    restarts: u64,
+    summary_kills: u64,
+    not_restarted: u64,
+    hangs: u64,
+    crashes: u64,
+    stuck: u64,
+    killed_while_stopping: u64,
+    fallback: u64,
+    decisions: u64,
+    within_5se: u64,
 }
 
-pub fn run(a: Args) -> anyhow::Result<ExitCode> {
-    let exe = std::env::current_exe().context("rover executable")?;
-    let base = a
-        .dir
-        .clone()
-        .unwrap_or_else(|| std::env::temp_dir().join(format!("rover-soak-{}", std::process::id())));
-    std::fs::create_dir_all(&base).with_context(|| format!("creating {}", base.display()))?;
+impl Tally {
+    fn new() -> Tally {
+        Tally {
+            kills: 0,
+            at_run_end: 0,
+            unrecovered: 0,
+            recovery_us: Histogram::new(3).expect("3 significant figures is valid"),
+            completed: 0,
+            failed: 0,
+            over_timeout: 0,
+            max_run_s: 0.0,
+            run_s: Vec::new(),
+            restarts: 0,
+            summary_kills: 0,
+            not_restarted: 0,
+            hangs: 0,
+            crashes: 0,
+            stuck: 0,
+            killed_while_stopping: 0,
+            fallback: 0,
+            decisions: 0,
+            within_5se: 0,
+        }
+    }
+
+    fn recovered(&mut self, d: Duration) {
+        self.recovery_us
+            .saturating_record((d.as_micros() as u64).max(1));
+    }
+
+    fn ms(&self, q: f64) -> f64 {
+        if self.recovery_us.is_empty() {
+            return 0.0;
+        }
+        self.recovery_us.value_at_quantile(q) as f64 / 1e3
+    }
+
+    /// Account one finished `rover up`.
+    fn finished(&mut self, i: u64, run_dir: &Path, status: ExitStatus, out: &str, took: Duration) {
+        let secs = took.as_secs_f64();
+        self.run_s.push(secs);
+        self.max_run_s = self.max_run_s.max(secs);
+        match serde_json::from_str::<serde_json::Value>(out) {
+            Ok(s) if status.success() => {
+                self.completed += 1;
+                self.restarts += s["restarts"].as_u64().unwrap_or(0);
+                self.summary_kills += s["kills"].as_u64().unwrap_or(0);
+                self.not_restarted += s["not_restarted"].as_u64().unwrap_or(0);
+                self.hangs += s["hangs"].as_u64().unwrap_or(0);
+                self.crashes += s["crashes"].as_u64().unwrap_or(0);
+                self.stuck += s["stuck_services_removed"].as_u64().unwrap_or(0);
+                self.killed_while_stopping += s["killed_while_stopping"].as_u64().unwrap_or(0);
+                self.fallback += s["fallback_decisions"].as_u64().unwrap_or(0);
+                self.decisions += s["decisions"].as_u64().unwrap_or(0);
+                let (mean, se) = (s["mean_reward"].as_f64(), s["stderr"].as_f64());
+                if let (Some(mean), Some(se), Some(ev)) = (mean, se, s["expected_value"].as_f64()) {
+                    if (mean - ev).abs() <= 5.0 * se + 1e-9 {
+                        self.within_5se += 1;
+                    } else {
+                        tracing::error!("run {i}: mean reward {mean} is more than 5 standard errors ({se}) from the expected value {ev}");
+                    }
+                }
+                let _ = std::fs::remove_dir_all(run_dir);
+            }
+            _ => {
+                self.failed += 1;
+                tracing::error!(
+                    "run {i} failed ({status}) after {secs:.1} s; kept {}",
+                    run_dir.display()
+                );
+            }
+        }
+    }
+}
+
+/// One `rover up` in `run_dir`, its stdout read on a thread (a large summary never
+/// blocks it).
+fn start_up(
+    exe: &Path,
+    run_dir: &Path,
+    runs: u64,
+    seed: u64,
+    timeout_s: Option<u64>,
+) -> anyhow::Result<(Child, std::thread::JoinHandle<String>)> {
+    let mut cmd = Command::new(exe);
+    cmd.args([
+        "up",
+        "--json",
+        "--runs",
+        &runs.to_string(),
+        "--seed",
+        &seed.to_string(),
+    ])
+    .arg("--run-dir")
+    .arg(run_dir);
+    if let Some(t) = timeout_s {
+        cmd.args(["--timeout-s", &t.to_string()]);
+    }
+    let mut up = cmd
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .context("spawning rover up")?;
+    let mut stdout = up.stdout.take().context("stdout")?;
+    let reader = std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = std::io::Read::read_to_string(&mut stdout, &mut s);
+        s
+    });
+    Ok((up, reader))
+}
+
+fn soak(a: &Args, exe: &Path, base: &Path, t: &mut Tally) -> anyhow::Result<()> {
     let mut rng = rand::rngs::StdRng::seed_from_u64(a.seed);
     let end = Instant::now() + Duration::from_secs_f64(a.minutes * 60.0);
-    let (mut kills, mut restarts, mut fallback, mut decisions) = (0u64, 0u64, 0u64, 0u64);
-    let (mut completed, mut failed, mut unrecovered) = (0u64, 0u64, 0u64);
-    let mut recov_ms: Vec<f64> = Vec::new();
-    let mut summary_kills = 0u64;
-    let mut within_5se = 0u64;
-    let (mut hangs, mut crashes, mut stuck) = (0u64, 0u64, 0u64);
-    let (mut at_run_end, mut not_restarted, mut killed_while_stopping) = (0u64, 0u64, 0u64);
     let mut i = 0;
     while Instant::now() < end {
         i += 1;
         let run_dir = base.join(format!("run-{i}"));
-        let mut up = Command::new(&exe)
-            .args([
-                "up",
-                "--json",
-                "--runs",
-                &a.runs.to_string(),
-                "--seed",
-                &i.to_string(),
-            ])
-            .arg("--run-dir")
-            .arg(&run_dir)
-            .stdout(Stdio::piped())
-            .stderr(Stdio::null())
-            .spawn()
-            .context("spawning rover up")?;
+        let t0 = Instant::now();
+        let (mut up, reader) = start_up(exe, &run_dir, a.runs, i, None)?;
         let up_pid = up.id();
-        // Read stdout on a thread so a large summary never blocks `up`.
-        let mut stdout = up.stdout.take().context("stdout")?;
-        let reader = std::thread::spawn(move || {
-            let mut s = String::new();
-            let _ = std::io::Read::read_to_string(&mut stdout, &mut s);
-            s
-        });
         let status = loop {
             if let Some(st) = up.try_wait()? {
                 break st;
@@ -165,91 +290,167 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
             }
             let (role, pid) = set[rng.gen_range(0..set.len())];
             if sys::kill(pid, libc::SIGKILL).unwrap_or(false) {
-                let t = Instant::now();
-                kills += 1;
-                match recovery(&run_dir, role, pid, t, &mut up) {
-                    Recovery::Recovered(d) => recov_ms.push(d.as_secs_f64() * 1e3),
-                    Recovery::RunEnded => at_run_end += 1,
+                let killed = Instant::now();
+                t.kills += 1;
+                match recovery(&run_dir, role, pid, killed, &mut up) {
+                    Recovery::Recovered(d) => t.recovered(d),
+                    Recovery::RunEnded => t.at_run_end += 1,
                     Recovery::TimedOut => {
-                        unrecovered += 1;
+                        t.unrecovered += 1;
                         tracing::error!("run {i}: {role} {pid} killed, no new {role} within 20 s");
                     }
                 }
             }
         };
         let out = reader.join().unwrap_or_default();
-        match serde_json::from_str::<serde_json::Value>(&out) {
-            Ok(s) if status.success() => {
-                completed += 1;
-                restarts += s["restarts"].as_u64().unwrap_or(0);
-                summary_kills += s["kills"].as_u64().unwrap_or(0);
-                not_restarted += s["not_restarted"].as_u64().unwrap_or(0);
-                hangs += s["hangs"].as_u64().unwrap_or(0);
-                crashes += s["crashes"].as_u64().unwrap_or(0);
-                stuck += s["stuck_services_removed"].as_u64().unwrap_or(0);
-                killed_while_stopping += s["killed_while_stopping"].as_u64().unwrap_or(0);
-                fallback += s["fallback_decisions"].as_u64().unwrap_or(0);
-                decisions += s["decisions"].as_u64().unwrap_or(0);
-                let (mean, se) = (s["mean_reward"].as_f64(), s["stderr"].as_f64());
-                if let (Some(mean), Some(se), Some(ev)) = (mean, se, s["expected_value"].as_f64()) {
-                    if (mean - ev).abs() <= 5.0 * se + 1e-9 {
-                        within_5se += 1;
-                    } else {
-                        tracing::error!("run {i}: mean reward {mean} is more than 5 standard errors ({se}) from the expected value {ev}");
+        t.finished(i, &run_dir, status, &out, t0.elapsed());
+    }
+    Ok(())
+}
+
+/// Kills of a role not yet followed by a new process's heartbeat: (first kill, pid
+/// of the last killed process).
+type Pending = HashMap<&'static str, (Instant, u32)>;
+
+fn check_recoveries(run_dir: &Path, pending: &mut Pending, t: &mut Tally) {
+    pending.retain(|role, (since, killed)| {
+        let beat = Beat::read(&run_dir.join("heartbeat").join(role));
+        match beat {
+            Some(b) if b.pid != *killed => {
+                t.recovered(since.elapsed());
+                false
+            }
+            _ => true,
+        }
+    });
+}
+
+fn storm(a: &Args, exe: &Path, base: &Path, t: &mut Tally) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        a.kill_min_ms > 0 && a.kill_min_ms <= a.kill_max_ms,
+        "--kill-min-ms must be at least 1 and at most --kill-max-ms"
+    );
+    let mut rng = rand::rngs::StdRng::seed_from_u64(a.seed);
+    let timeout = Duration::from_secs(a.timeout_s);
+    let mut i = 0;
+    for n in 0..a.storms {
+        let storm_end = Instant::now() + Duration::from_secs_f64(a.storm_s);
+        let kills_before = t.kills;
+        tracing::info!("storm {}/{} ({} s)", n + 1, a.storms, a.storm_s);
+        // Repeated runs until the storm is over; the last one finishes in calm.
+        while Instant::now() < storm_end {
+            i += 1;
+            let run_dir = base.join(format!("run-{i}"));
+            let t0 = Instant::now();
+            let (mut up, reader) = start_up(exe, &run_dir, a.runs, i, Some(a.timeout_s))?;
+            let up_pid = up.id();
+            let mut pending = Pending::new();
+            let mut next_kill = Instant::now()
+                + Duration::from_millis(rng.gen_range(a.kill_min_ms..=a.kill_max_ms));
+            let status = loop {
+                if let Some(st) = up.try_wait()? {
+                    break st;
+                }
+                check_recoveries(&run_dir, &mut pending, t);
+                let now = Instant::now();
+                if t0.elapsed() > timeout + Duration::from_secs(15) {
+                    // `rover up` overran its own limit: end it and count it.
+                    let _ = up.kill();
+                    break up.wait()?;
+                }
+                if now < storm_end && now >= next_kill {
+                    next_kill =
+                        now + Duration::from_millis(rng.gen_range(a.kill_min_ms..=a.kill_max_ms));
+                    let set = children_of(up_pid);
+                    if !set.is_empty() {
+                        let (role, pid) = set[rng.gen_range(0..set.len())];
+                        if sys::kill(pid, libc::SIGKILL).unwrap_or(false) {
+                            t.kills += 1;
+                            let first = pending.get(role).map(|p| p.0).unwrap_or(now);
+                            pending.insert(role, (first, pid));
+                        }
                     }
                 }
-                let _ = std::fs::remove_dir_all(&run_dir);
+                std::thread::sleep(Duration::from_millis(2));
+            };
+            t.at_run_end += pending.len() as u64;
+            let took = t0.elapsed();
+            if took > timeout {
+                t.over_timeout += 1;
             }
-            _ => {
-                failed += 1;
-                tracing::error!("run {} failed ({status}); kept {}", i, run_dir.display());
-            }
+            let out = reader.join().unwrap_or_default();
+            t.finished(i, &run_dir, status, &out, took);
         }
+        tracing::info!("storm {}: {} kills", n + 1, t.kills - kills_before);
     }
-    recov_ms.sort_by(f64::total_cmp);
+    Ok(())
+}
+
+pub fn run(a: Args) -> anyhow::Result<ExitCode> {
+    let exe = std::env::current_exe().context("rover executable")?;
+    let base = a
+        .dir
+        .clone()
+        .unwrap_or_else(|| std::env::temp_dir().join(format!("rover-soak-{}", std::process::id())));
+    std::fs::create_dir_all(&base).with_context(|| format!("creating {}", base.display()))?;
+    let mut t = Tally::new();
+    if a.storm {
+        storm(&a, &exe, &base, &mut t)?;
+    } else {
+        soak(&a, &exe, &base, &mut t)?;
+    }
+    let n = t.run_s.len().max(1) as f64;
+    let mean_run_s = t.run_s.iter().sum::<f64>() / n;
     let report = serde_json::json!({
-        "up_invocations": completed + failed,
-        "runs_completed": completed,
-        "runs_failed": failed,
+        "mode": if a.storm { "storm" } else { "soak" },
+        "storms": if a.storm { a.storms } else { 0 },
+        "up_invocations": t.completed + t.failed,
+        "runs_completed": t.completed,
+        "runs_failed": t.failed,
+        "runs_over_timeout": t.over_timeout,
+        "timeout_s": if a.storm { Some(a.timeout_s) } else { None },
+        "max_run_s": t.max_run_s,
+        "mean_run_s": mean_run_s,
         "episodes_per_run": a.runs,
-        "kills": kills,
-        "kills_seen_by_supervisor": summary_kills,
-        "restarts": restarts,
-        // Kills without a restart: the run was already ending. The supervisor saw
-        // them as deaths it did not restart (`not_restarted`, includes hangs and
+        "kills": t.kills,
+        "kills_seen_by_supervisor": t.summary_kills,
+        "restarts": t.restarts,
+        // Kills without a restart seen: the run was already ending. The supervisor
+        // saw them as deaths it did not restart (`not_restarted`, includes hangs and
         // crashes) or as SIGKILLs during its final stop (`killed_while_stopping`).
-        "kills_at_run_end": at_run_end,
+        "kills_at_run_end": t.at_run_end,
         // Other deaths the supervisor restarted: hangs, crashes (a role that died by
         // itself, e.g. on an iceoryx2 service left stuck in creation by a kill,
         // removed as `stuck_services_removed`).
-        "hangs": hangs,
-        "crashes": crashes,
-        "stuck_services_removed": stuck,
-        "not_restarted": not_restarted,
-        "killed_while_stopping": killed_while_stopping,
-        // kills - (kills seen by the supervisor + kills while stopping): kills that
-        // hit a process already exiting on the final SIGTERM (it died of that).
-        "kills_unaccounted": kills.saturating_sub(summary_kills + killed_while_stopping),
-        "unrecovered_kills": unrecovered,
-        "recovery_ms": {"count": recov_ms.len(), "p50": pct(&recov_ms, 0.5), "p90": pct(&recov_ms, 0.9),
-                        "p99": pct(&recov_ms, 0.99), "max": recov_ms.last().copied().unwrap_or(0.0)},
-        "decisions": decisions,
-        "fallback_decisions": fallback,
-        "runs_mean_reward_within_5_se": within_5se,
+        "hangs": t.hangs,
+        "crashes": t.crashes,
+        "stuck_services_removed": t.stuck,
+        "not_restarted": t.not_restarted,
+        "killed_while_stopping": t.killed_while_stopping,
+        "unrecovered_kills": t.unrecovered,
+        "recovery_ms": {"count": t.recovery_us.len(), "p50": t.ms(0.5), "p90": t.ms(0.9),
+                        "p99": t.ms(0.99), "max": t.ms(1.0)},
+        "decisions": t.decisions,
+        "fallback_decisions": t.fallback,
+        "runs_mean_reward_within_5_se": t.within_5se,
     });
     if a.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         println!(
-            "soak: {} kills ({} at a run's end), {} restarts, {}/{} runs completed, recovery p50 {:.1} ms p90 {:.1} ms p99 {:.1} ms max {:.1} ms, {} of {} decisions by fallback",
-            kills, at_run_end, restarts, completed, completed + failed,
-            pct(&recov_ms, 0.5), pct(&recov_ms, 0.9), pct(&recov_ms, 0.99),
-            recov_ms.last().copied().unwrap_or(0.0), fallback, decisions
+            "{}: {} kills ({} at a run's end), {} restarts, {}/{} runs completed, recovery p50 {:.1} ms p90 {:.1} ms p99 {:.1} ms max {:.1} ms, longest run {:.1} s{}, {} of {} decisions by fallback",
+            if a.storm { "storm" } else { "soak" },
+            t.kills, t.at_run_end, t.restarts, t.completed, t.completed + t.failed,
+            t.ms(0.5), t.ms(0.9), t.ms(0.99), t.ms(1.0), t.max_run_s,
+            if a.storm { format!(" (timeout {} s)", a.timeout_s) } else { String::new() },
+            t.fallback, t.decisions
         );
     }
-    Ok(if failed == 0 && unrecovered == 0 {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::from(2)
-    })
+    Ok(
+        if t.failed == 0 && t.unrecovered == 0 && t.over_timeout == 0 {
+            ExitCode::SUCCESS
+        } else {
+            ExitCode::from(2)
+        },
+    )
 }

@@ -52,6 +52,10 @@ pub struct CrashArgs {
     /// Die by SIGABRT instead of exiting.
     #[arg(long)]
     abort: bool,
+    /// Never beat: die before reaching a main loop (like a role that cannot open
+    /// its services).
+    #[arg(long)]
+    silent: bool,
 }
 
 #[derive(clap::Args, Debug)]
@@ -175,7 +179,11 @@ fn crash(a: CrashArgs) -> anyhow::Result<ExitCode> {
             });
         }
     }
-    beat_for(Duration::from_millis(a.after_ms));
+    if a.silent {
+        std::thread::sleep(Duration::from_millis(a.after_ms));
+    } else {
+        beat_for(Duration::from_millis(a.after_ms));
+    }
     tracing::info!("crashing now (code {})", a.code);
     if a.abort {
         std::process::abort();

@@ -1,17 +1,34 @@
 //! Running the set: start it under the supervisor, follow the executive's progress
 //! until every run is complete, stop it.
+//!
+//! One event loop (`crossbeam-channel` `select!`) over everything that can happen:
+//! a stop signal, a progress message (from a thread of its own), a child's death or
+//! a finished cleanup (the supervisor's wakeups), the supervisor's next deadline and
+//! the run's `--timeout-s`. No wait of the loop is unbounded, so `--timeout-s` is a
+//! hard limit on the run; a watchdog thread exits the process if, all the same, the
+//! set has not stopped shortly after it.
 
-use std::sync::atomic::Ordering;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
+use crossbeam_channel::{after, at, never, select, Receiver};
 use rover_model::msg::{Expect, Progress, RunState};
-use rover_model::transport::{create_node, Namespace, Receiver, Role, Topic, WaitMode, Waiter};
+use rover_model::transport::{
+    create_node, Namespace, Receiver as TReceiver, Role, Topic, WaitMode, Waiter,
+};
+use rover_model::Mission;
 use tracing::{info, warn};
 
 use super::setup::Set;
 use super::Args;
-use crate::supervisor::{install_signal_handlers, RestartPolicy, Supervisor, SupervisorEvent};
+use crate::supervisor::{signal_channel, RestartPolicy, RoleFailure, Supervisor, SupervisorEvent};
+
+/// Grace period of the set's final stop (SIGTERM, then SIGKILL).
+const STOP_GRACE: Duration = Duration::from_secs(3);
+/// How long past `--timeout-s` the watchdog lets the run go before it exits.
+const WATCHDOG_MARGIN: Duration = Duration::from_secs(10);
 
 pub struct SetOutcome {
     pub restarts: u64,
@@ -32,16 +49,96 @@ pub struct SetOutcome {
     pub crashes: u64,
     /// iceoryx2 services of the set left stuck in creation by a killed process.
     pub stuck_services_removed: u64,
+    /// The role the supervisor gave up on, and why: the run ended unfinished.
+    pub failure: Option<RoleFailure>,
+}
+
+/// What the progress thread passes to the event loop.
+enum FromProgress {
+    /// A progress message that passed validation.
+    Progress(Progress),
+    /// One that did not (counted, logged).
+    Rejected(String),
+    /// The thread could not follow the run (its iceoryx2 ports failed).
+    Failed(String),
+}
+
+/// Follow the executive's progress on a thread of its own: iceoryx2 calls (node
+/// creation runs iceoryx2's own cleanup of dead nodes, which can wait on a leftover
+/// without a bound) never run on the event loop's thread. The thread ends when the
+/// loop drops its receiver; nobody waits for it.
+fn follow_progress(ns: Namespace, wire: Mission, hash: u64) -> Receiver<FromProgress> {
+    let (tx, rx) = crossbeam_channel::unbounded();
+    let spawned = std::thread::Builder::new()
+        .name("progress".into())
+        .spawn(move || {
+            let run = || -> anyhow::Result<()> {
+                let node =
+                    create_node(Role::Monitor).context("creating the monitor's iceoryx2 node")?;
+                let progress = TReceiver::<Progress>::open(&node, &ns, Topic::PROGRESS)?;
+                let waiter =
+                    Waiter::open(&node, &ns, Role::Monitor, WaitMode::Block, Duration::ZERO)?;
+                let ex = Expect::new(&wire, hash);
+                loop {
+                    while let Some(p) = progress.try_recv()? {
+                        let msg = match p.validate(&ex) {
+                            Ok(_) => FromProgress::Progress(p),
+                            Err(e) => FromProgress::Rejected(e.to_string()),
+                        };
+                        if tx.send(msg).is_err() {
+                            return Ok(());
+                        }
+                    }
+                    waiter.wait_until(Duration::from_millis(20), || {
+                        progress.has_data().unwrap_or(true)
+                    })?;
+                }
+            };
+            if let Err(e) = run() {
+                let _ = tx.send(FromProgress::Failed(format!("{e:#}")));
+            }
+        });
+    if let Err(e) = spawned {
+        let (tx, rx) = crossbeam_channel::bounded(1);
+        let _ = tx.send(FromProgress::Failed(format!(
+            "cannot start the progress thread: {e}"
+        )));
+        return rx;
+    }
+    rx
+}
+
+/// Exit the process if the set has not stopped `limit` after the start: the last
+/// resort behind the event loop's own bounds (the children die with us: their
+/// parent-death signal and parent watch).
+fn arm_watchdog(limit: Duration) -> Arc<AtomicBool> {
+    let stopped = Arc::new(AtomicBool::new(false));
+    let flag = Arc::clone(&stopped);
+    let spawned = std::thread::Builder::new()
+        .name("watchdog".into())
+        .spawn(move || {
+            std::thread::sleep(limit);
+            if !flag.load(Ordering::SeqCst) {
+                tracing::error!("the set has not stopped {limit:?} after its start; exiting");
+                eprintln!(
+                    "rover: error: the run did not end within its --timeout-s (plus {WATCHDOG_MARGIN:?}); exiting"
+                );
+                std::process::exit(2);
+            }
+        });
+    if let Err(e) = spawned {
+        warn!("cannot start the watchdog thread: {e}");
+    }
+    stopped
 }
 
 pub fn run_set(args: &Args, set: &Set) -> anyhow::Result<SetOutcome> {
-    let stop = install_signal_handlers();
+    let signals = signal_channel();
     let ns = Namespace::new(&set.ns)?;
-    let node = create_node(Role::Monitor).context("creating the monitor's iceoryx2 node")?;
-    let progress = Receiver::<Progress>::open(&node, &ns, Topic::PROGRESS)?;
-    let waiter = Waiter::open(&node, &ns, Role::Monitor, WaitMode::Block, Duration::ZERO)?;
-    let ex = Expect::new(&set.rm.wire, set.hash);
     let start = Instant::now();
+    let timeout = Duration::from_secs(args.timeout_s);
+    let watchdog = arm_watchdog(timeout + WATCHDOG_MARGIN);
+    let progress = follow_progress(ns.clone(), set.rm.wire.clone(), set.hash);
     let policy = RestartPolicy {
         service_prefix: Some(format!("{}/", ns.as_str())),
         ..RestartPolicy::default()
@@ -57,11 +154,65 @@ pub fn run_set(args: &Args, set: &Set) -> anyhow::Result<SetOutcome> {
             .collect::<Vec<_>>()
             .join(", ")
     );
-    let timeout = Duration::from_secs(args.timeout_s);
+    let limit = after(timeout.saturating_sub(start.elapsed()));
     let (mut connected, mut done, mut interrupted) = (false, false, false);
     let mut last_done = 0;
     let mut progress_rejected = 0u64;
+    let mut signals = Some(signals);
+    let mut progress = Some(progress);
     while !done {
+        let wake = sup.wakeups().clone();
+        let deadline = at(sup.next_deadline());
+        let sig_rx = signals.clone().unwrap_or_else(never);
+        let prog_rx = progress.clone().unwrap_or_else(never);
+        select! {
+            recv(sig_rx) -> sig => match sig {
+                Ok(sig) => {
+                    warn!("signal {sig} received: stopping the set");
+                    interrupted = true;
+                    break;
+                }
+                Err(_) => signals = None,
+            },
+            recv(prog_rx) -> msg => match msg {
+                Ok(FromProgress::Progress(p)) => {
+                    let state = p.run_state();
+                    if !connected && state != Some(RunState::Starting) {
+                        connected = true;
+                        info!("process set connected after {:?}", start.elapsed());
+                    }
+                    if p.episodes_done != last_done {
+                        last_done = p.episodes_done;
+                        if last_done % 100 == 0 || last_done == p.runs {
+                            info!("{last_done}/{} runs done", p.runs);
+                        }
+                    }
+                    if state == Some(RunState::Done) && p.episodes_done >= args.runs {
+                        done = true;
+                    }
+                }
+                Ok(FromProgress::Rejected(e)) => {
+                    progress_rejected += 1;
+                    warn!("rover up rejected a progress message: {e}");
+                }
+                Ok(FromProgress::Failed(e)) => {
+                    let _ = sup.stop(Duration::from_secs(2));
+                    watchdog.store(true, Ordering::SeqCst);
+                    anyhow::bail!("cannot follow the run's progress: {e}");
+                }
+                Err(_) => progress = None,
+            },
+            recv(wake) -> _ => {},
+            recv(deadline) -> _ => {},
+            recv(limit) -> _ => {
+                let _ = sup.stop(Duration::from_secs(2));
+                watchdog.store(true, Ordering::SeqCst);
+                anyhow::bail!(
+                    "the runs did not complete within {timeout:?}; see {}/logs",
+                    set.run_dir.display()
+                );
+            },
+        }
         for ev in sup.poll() {
             match &ev {
                 SupervisorEvent::GaveUp { .. } | SupervisorEvent::SpawnFailed { .. } => {
@@ -71,54 +222,15 @@ pub fn run_set(args: &Args, set: &Set) -> anyhow::Result<SetOutcome> {
             }
         }
         if sup.gave_up() {
-            let _ = sup.stop(Duration::from_secs(2));
-            anyhow::bail!(
-                "a role exhausted its restart budget; see {}/logs",
-                set.run_dir.display()
-            );
-        }
-        if stop.load(Ordering::Relaxed) {
-            warn!("signal received: stopping the set");
-            interrupted = true;
             break;
         }
-        if start.elapsed() > timeout {
-            let _ = sup.stop(Duration::from_secs(2));
-            anyhow::bail!(
-                "the runs did not complete within {timeout:?}; see {}/logs",
-                set.run_dir.display()
-            );
-        }
-        while let Some(p) = progress.try_recv()? {
-            if let Err(e) = p.validate(&ex) {
-                progress_rejected += 1;
-                warn!("rover up rejected a progress message: {e}");
-                continue;
-            }
-            let state = p.run_state();
-            if !connected && state != Some(RunState::Starting) {
-                connected = true;
-                info!("process set connected after {:?}", start.elapsed());
-            }
-            if p.episodes_done != last_done {
-                last_done = p.episodes_done;
-                if last_done % 100 == 0 || last_done == p.runs {
-                    info!("{last_done}/{} runs done", p.runs);
-                }
-            }
-            if state == Some(RunState::Done) && p.episodes_done >= args.runs {
-                done = true;
-            }
-        }
-        waiter.wait_until(Duration::from_millis(20), || {
-            progress.has_data().unwrap_or(true)
-        })?;
     }
     let wall_seconds = start.elapsed().as_secs_f64();
     let restarts_by_role = sup.restarts_by_role();
-    let stats = sup
-        .stop(Duration::from_secs(3))
-        .context("stopping the process set")?;
+    let failure = sup.failure().cloned();
+    let stats = sup.stop(STOP_GRACE);
+    watchdog.store(true, Ordering::SeqCst);
+    let stats = stats.context("stopping the process set")?;
     if stats.stuck_services_removed > 0 {
         info!(
             "{} iceoryx2 service(s) stuck in creation by a killed process were removed",
@@ -155,5 +267,6 @@ pub fn run_set(args: &Args, set: &Set) -> anyhow::Result<SetOutcome> {
         progress_rejected,
         crashes: stats.crashes,
         stuck_services_removed: stats.stuck_services_removed,
+        failure,
     })
 }

@@ -18,6 +18,15 @@ pub fn write_and_print(args: &Args, set: &Set, s: &Summary) -> anyhow::Result<()
         "mission {} — policy {} — {} run(s) in {:.2} s",
         s.mission, s.policy, s.runs, s.wall_seconds
     );
+    if let Some(f) = &s.failure {
+        println!(
+            "  ENDED EARLY: the {} process keeps failing ({}); its last life: {}",
+            f.role, f.reason, f.last_exit
+        );
+        for l in &f.log_tail {
+            println!("    | {l}");
+        }
+    }
     for a in &s.activities {
         println!(
             "  {:>3} {:<16} modules [{}] qualities {:?} -> quality {} reward {:.3}",

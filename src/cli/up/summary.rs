@@ -84,6 +84,18 @@ pub struct Summary {
     /// Partially ordered plans only (issue 8): the fixed order run and its values.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub partial_order: Option<super::ext::OrderFix>,
+    /// A run ended early because a role kept failing: which, why, how it last
+    /// ended and the last lines of its log.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub failure: Option<FailureLine>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct FailureLine {
+    pub role: String,
+    pub reason: String,
+    pub last_exit: String,
+    pub log_tail: Vec<String>,
 }
 
 fn percentiles(h: &Histogram<u64>) -> Percentiles {
@@ -276,6 +288,12 @@ pub fn build(args: &Args, set: &Set, out: &SetOutcome) -> anyhow::Result<Summary
                 super::ext::orders_run(&mut f, p, &rec.records);
             }
             f
+        }),
+        failure: out.failure.as_ref().map(|f| FailureLine {
+            role: f.role.to_string(),
+            reason: f.reason.clone(),
+            last_exit: f.last.clone(),
+            log_tail: f.log_tail.clone(),
         }),
     })
 }
