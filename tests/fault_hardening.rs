@@ -135,16 +135,6 @@ fn a_service_left_in_creation_by_a_dead_creator_is_removed_before_the_restart() 
     let d = TempDir::new("stuck");
     let service = format!("rover/stuck-{}/probe", std::process::id());
     let file = service_file(&l, &service);
-    let hash = file
-        .file_name()
-        .unwrap()
-        .to_str()
-        .unwrap()
-        .strip_prefix(&l.prefix)
-        .unwrap()
-        .strip_suffix(&l.service_suffix)
-        .unwrap()
-        .to_string();
     // What a process SIGKILLed inside `open_or_create` leaves once its node is gone
     // (removed by a cleanup that could not tell the service was its): the service's
     // static file empty and still in iceoryx2's initial mode, tagged by no node, and
