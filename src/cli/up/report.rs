@@ -22,6 +22,15 @@ pub fn write_and_print(args: &Args, set: &Set, s: &Summary) -> anyhow::Result<()
         s.runs,
         s.wall_seconds
     )?;
+    if let Some(f) = &s.failure {
+        outln!(
+            "  ENDED EARLY: the {} process keeps failing ({}); its last life: {}",
+            f.role, f.reason, f.last_exit
+        )?;
+        for l in &f.log_tail {
+            outln!("    | {l}")?;
+        }
+    }
     for a in &s.activities {
         outln!(
             "  {:>3} {:<16} modules [{}] qualities {:?} -> quality {} reward {:.3}",
