@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Yardstick for `rover solve` (issue 3): mdptoolbox-hiive's finite-horizon backward
+"""Yardstick for `rover solve`: mdptoolbox-hiive's finite-horizon backward
 induction on the same mission flattened to an explicit MDP, side by side.
 
     python3 -m venv /tmp/mdptoolbox-venv && /tmp/mdptoolbox-venv/bin/pip install mdptoolbox-hiive

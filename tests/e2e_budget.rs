@@ -166,6 +166,7 @@ fn a_killed_budgeted_role_restarts_inside_its_limits_and_the_groups_go_with_the_
     unsafe { libc::kill(first as i32, libc::SIGKILL) };
     let second = wait_pid("compiler", Some(first));
     assert_eq!(check(second), group, "restarted in another group");
+    let up_pid = child.id();
     let out = child.wait_with_output().unwrap();
     let s = parse(&out);
     assert!(s["restarts"].as_u64().unwrap() >= 1, "{s}");
@@ -175,9 +176,16 @@ fn a_killed_budgeted_role_restarts_inside_its_limits_and_the_groups_go_with_the_
     assert!(!group.exists(), "{group:?} left behind");
     let parent = group.parent().unwrap();
     assert!(!parent.exists(), "{parent:?} left behind");
+    // Only this set's groups: other tests of this file run their own budgeted sets
+    // at the same time, each under its supervisor's pid.
+    let this_set = format!("rover-{up_pid}-");
     let after: Vec<PathBuf> = ours(&cpu)
         .into_iter()
         .filter(|p| !before_cpu.contains(p))
+        .filter(|p| {
+            p.file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with(&this_set))
+        })
         .collect();
     assert!(after.is_empty(), "groups left: {after:?}");
 }

@@ -1,4 +1,4 @@
-//! Extension missions through the real process set (issue 8): `rover up M --policy
+//! Extension missions through the real process set: `rover up M --policy
 //! exact` on the renewable, abort and retry missions, and on a partially ordered plan
 //! (run in the best fixed order, chosen at start). The Monte-Carlo mean of 400 runs
 //! lies within 4 standard errors of the extended solver's exact value; the journal's

@@ -1,4 +1,4 @@
-//! Task graphs inside a PRU (issue 8) through the real process set: `rover up
+//! Task graphs inside a PRU through the real process set: `rover up
 //! missions/ext-graph.toml`. The controller serves the exact graph policy (the frontier
 //! state is the decision row), the executive steps through the graph and the sim
 //! executes. The Monte-Carlo mean of 400 runs lies within 4 standard errors of

@@ -1,4 +1,4 @@
-//! A partially ordered plan run with the next entry chosen on board (issue 8):
+//! A partially ordered plan run with the next entry chosen on board:
 //! `rover up missions/ext-order.toml` (default `--order dynamic`) through the real
 //! process set. The exact value of the order table's policy equals the partial-order
 //! optimum (an independent DP, `structured::solve_partial`) and beats the best fixed

@@ -1,4 +1,4 @@
-//! Plan repair on board (issue 8) through the real process set: an uplink during the
+//! Plan repair on board through the real process set: an uplink during the
 //! first activity of `missions/repair-order.toml` makes the rest of the plan
 //! infeasible; the executive drops the activity that cannot start, reorders the rest
 //! (value-curve rule: every order valued exactly), journals and reports it, and completes with resources never

@@ -1,4 +1,4 @@
-//! Fuzzing (proptest) of two input boundaries of issue 6, with the input counts
+//! Fuzzing (proptest) of two input boundaries, with the input counts
 //! printed (`cargo test --release --test fault_fuzz -- --nocapture`):
 //!
 //! - the executive's journal reader on a real journal of `Record`s: random bytes,

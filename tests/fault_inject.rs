@@ -1,4 +1,4 @@
-//! Bad input injected into a RUNNING process set (issue 6, "bad input at every
+//! Bad input injected into a RUNNING process set ("bad input at every
 //! boundary"): `rover fault-inject` (tests/programs: a purpose-made role of the rover
 //! binary) publishes malformed and out-of-range messages on the real service names
 //! of the set, and libraries with a bad checksum, another mission's hash or a foreign

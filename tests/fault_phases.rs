@@ -1,4 +1,4 @@
-//! Kills aimed at phases (issue 6): each process kind SIGKILLed exactly before,
+//! Kills aimed at phases: each process kind SIGKILLed exactly before,
 //! during and after a decision, a command and a library refresh. The role is paused
 //! at a named point by the test hook (`ROVER_TEST_PAUSE=role:point:n`, see
 //! model/src/testhook.rs), which writes a marker file with its pid; the test then
@@ -144,7 +144,7 @@ fn compiler_killed_right_after_publishing_its_library() {
     kill_at("compiler", "published", 1);
 }
 
-// ---- the sim (issue 6 item 5: commands in flight re-sent, answered once) ----
+// ---- the sim (commands in flight re-sent, answered once) ----
 
 #[test]
 fn sim_killed_with_a_command_in_flight_executes_it_once_after_restart() {

@@ -1,4 +1,4 @@
-//! `rover up --resume RUN_DIR` (issue 6): a SIGKILLed `rover up` leaves no process
+//! `rover up --resume RUN_DIR`: a SIGKILLed `rover up` leaves no process
 //! behind and its mission is resumed from the journal with the run's own options;
 //! a corrupted or truncated journal is recovered up to its last good record (and the
 //! log and summary say so); a run directory that cannot be resumed is refused with

@@ -1,4 +1,4 @@
-//! The supervisor against purpose-made misbehaving roles (issue 6, item 1 and 6):
+//! The supervisor against purpose-made misbehaving roles (item 1 and 6):
 //! restart with backoff, budget exhaustion, hang detection (endless loop, SIGSTOP),
 //! announced quiet periods, external kills, iceoryx2 cleanup of dead nodes, stop, and
 //! no orphans after the supervisor itself is SIGKILLed.

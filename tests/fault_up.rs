@@ -1,4 +1,4 @@
-//! Fault injection into a real `rover up` (issue 6, "Must show"): each process kind
+//! Fault injection into a real `rover up` ("Must show"): each process kind
 //! SIGKILLed at random points of a mission, random kills of any process, a SIGSTOP
 //! hang, a SIGKILLed supervisor followed by a resume in the same run directory. Each
 //! asserts completion, the journal invariants (every plan step exactly once, resources

@@ -1,5 +1,5 @@
 //! Smoke test of `rover bench latency`: a tiny run through the real processes must
-//! produce the report shape of issue 7 with sane numbers. No wall-time thresholds:
+//! produce the report shape (docs/cli.md) with sane numbers. No wall-time thresholds:
 //! only counts, ordering of percentiles and the presence of every section.
 
 use std::path::PathBuf;

@@ -1,5 +1,5 @@
 //! Held-out check of the region controllers on random resource-tight missions
-//! (issue 4): keep the missions where myopic control loses 3-40 %, then print the
+//!: keep the missions where myopic control loses 3-40 %, then print the
 //! fraction of the optimum `regions:N:E` keeps on each.
 //!
 //! `cargo run --release -p rover-compiler --example regions_heldout -- [COUNT] [N]`

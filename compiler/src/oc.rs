@@ -1,4 +1,4 @@
-//! Opportunity cost of resources (paper, Definitions 8-9; DESIGN section 3).
+//! Opportunity cost of resources (paper, Definitions 8-9; docs/solver.md).
 //!
 //! `OC(r, dr) = V*(i+1, r) - V*(i+1, r - dr)`: what the rest of the plan loses when
 //! activity `i` leaves `r - dr` instead of `r`. The OC-policy of activity `i` started

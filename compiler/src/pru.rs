@@ -5,13 +5,13 @@
 //! [`discretise`] does that translation once per activity type so that solving,
 //! evaluating and the region compiler all read the same numbers:
 //!
-//! - module index 0 is the implicit skip (DESIGN section 2): one outcome, quality 0,
+//! - module index 0 is the implicit skip (docs/mission-format.md): one outcome, quality 0,
 //!   probability 1, no cost; it is stored explicitly so code needs no special case;
 //! - each row's cost is `ceil(use/step)` per resource ([`Grid::cost`]);
 //! - rows with the same (output quality, grid cost) are merged (probabilities added):
 //!   on a coarse grid many rows collapse, which is where coarse units save work;
 //! - rows with `p == 0` are dropped from the outcome list but still count for the
-//!   worst case, because admission is "every applicable row fits" (DESIGN section 2).
+//!   worst case, because admission is "every applicable row fits" (docs/mission-format.md).
 
 use std::cell::RefCell;
 
@@ -38,7 +38,7 @@ pub struct PruOutcome {
 
 /// A grid cost per resource, held inline rather than in a `Vec`: a big generated
 /// mission has tens of thousands of outcomes, and one heap allocation each was a
-/// measurable part of a fresh `rover solve` (issue 3: allocator work and fresh pages).
+/// measurable part of a fresh `rover solve` (allocator work and fresh pages).
 /// It dereferences to the `[usize]` of its resources, so it reads like the `Vec` it
 /// replaces (`&o.cost`, `o.cost[k]`, `o.cost.iter()`).
 #[derive(Clone, Copy, PartialEq, Eq, Hash)]
@@ -59,8 +59,7 @@ impl Cost {
     /// The cost `all[..len]`, where `all` is zero past `len` (`None` if `len >
     /// MAX_RESOURCES`), taken as a whole array: [`Cost::new`] copies (or a fill past
     /// `len` zeroes) a run-time length with a call to memcpy (memset), and reading the
-    /// cost right after it stalled on store forwarding (a quarter of discretisation,
-    /// issue 3).
+    /// cost right after it stalled on store forwarding (a quarter of discretisation).
     fn of_array(all: [usize; MAX_RESOURCES], len: usize) -> Option<Cost> {
         debug_assert!(all
             .get(len..)
@@ -173,7 +172,7 @@ pub fn discretise(mission: &Mission, grid: &Grid) -> Vec<Pru> {
 }
 
 /// Why a mission's grid fits a [`Cost`]: a mission has at most [`MAX_RESOURCES`]
-/// resources (DESIGN section 2) and its grid one dimension per resource.
+/// resources (docs/mission-format.md) and its grid one dimension per resource.
 const MISSION_GRID: &str = "a mission grid has at most MAX_RESOURCES dimensions";
 
 /// Below this many outcome rows in an activity type its modules are discretised on
@@ -187,7 +186,7 @@ fn discretise_activity(mission: &Mission, grid: &Grid, a: usize) -> Pru {
 /// Like [`discretise`], but only the branches of reachable input qualities are built:
 /// the others are left empty (no outcomes, `worst` all zero). What a backward solve
 /// needs, since it visits reachable rows only, at a fraction of the work (Figure 2:
-/// 105 of 303 `(level, quality)` rows are reachable; issue 3). Not for controllers or
+/// 105 of 303 `(level, quality)` rows are reachable). Not for controllers or
 /// evaluation, which may look a branch up by any quality.
 pub fn discretise_reachable(mission: &Mission, grid: &Grid) -> Vec<Pru> {
     (0..mission.activities.len())
@@ -261,7 +260,7 @@ fn discretise_activity_rows(mission: &Mission, grid: &Grid, a: usize, reachable_
         (levels, reachable)
     } else {
         // Modules are independent: discretise them all (over every level) in one
-        // batch, on both cores for the big generated files (issue 3), then deal them
+        // batch, on both cores for the big generated files, then deal them
         // back out.
         let all: Vec<&Module> = act.levels.iter().flat_map(|l| &l.modules).collect();
         let mut done = batch(&all, &vec![true; nq]).into_iter().map(|(m, _)| m);

@@ -1,6 +1,6 @@
 //! The example missions of the extensions: each loads, its extended optimum matches
 //! the brute force, and the extension adds value over the base model's optimal policy
-//! run in the same (extended) world. Prints the figures of issue 8
+//! run in the same (extended) world. Prints the extensions' figures
 //! (`cargo test --release -p rover-compiler --test ext_examples -- --nocapture`).
 
 mod ext_common;

@@ -1,4 +1,4 @@
-//! Held-out missions (issue 4): random resource-tight missions of 8-20 activities on
+//! Held-out missions: random resource-tight missions of 8-20 activities on
 //! which myopic control loses 3-40 %. regions:16 (default estimator), built only from
 //! the activity types and random plans, must keep at least 97 % of the optimum, as
 //! measured by exact evaluation. The exact solution is used only to measure.

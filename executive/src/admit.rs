@@ -1,4 +1,4 @@
-//! Admission (DESIGN section 2): a module is admissible only if every applicable
+//! Admission (docs/mission-format.md): a module is admissible only if every applicable
 //! outcome row fits, worst case, in what is left, both in base units and in the
 //! conservative grid budget.
 

@@ -1,4 +1,4 @@
-//! Extension missions (issue 8) in the executive: the journal records and the
+//! Extension missions in the executive: the journal records and the
 //! resource arithmetic of renewals, aborts and retries, kept out of the base loop.
 //!
 //! Semantics (`rover_model::ext`), applied so the executive follows the extended

@@ -1,4 +1,4 @@
-//! On-board choice of the next entry of a partially ordered plan (issue 8): the
+//! On-board choice of the next entry of a partially ordered plan: the
 //! journal record of a choice and its replay. The choice itself is a lookup in the
 //! compiler's order table (`rover_model::order_table`), done in `run/order.rs`.
 //!

@@ -64,7 +64,7 @@ pub enum Record {
         reward: f64,
         resources_left: Vec<u64>,
     },
-    /// Extension missions and plan repair (issue 8; see `crate::ext`). Appended last so
+    /// Extension missions and plan repair (see `crate::ext`). Appended last so
     /// journals written before it decode unchanged (postcard numbers variants in order).
     Ext(crate::ext::ExtRecord),
 }

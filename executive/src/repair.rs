@@ -1,4 +1,4 @@
-//! Plan repair on board (issue 8): when an uplinked plan change or a perturbation
+//! Plan repair on board: when an uplinked plan change or a perturbation
 //! leaves the rest of the plan infeasible, the executive drops the activities that
 //! cannot run at all and reorders the others by value per resource, and journals
 //! what it did and why ([`Repair`]).

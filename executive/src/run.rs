@@ -60,7 +60,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
         .load_role_mission()
         .context("loading the mission")?;
     let (mission, hash) = (rm.mission.clone(), rm.hash);
-    // The wire mission's grid: the extended grid up to the capacities (issue 8).
+    // The wire mission's grid: the extended grid up to the capacities.
     let grid = Grid::new(&rm.wire);
     let ns = args.role.namespace()?;
     rover_model::transport::set_process_wait_mode(args.role.wait);

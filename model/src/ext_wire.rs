@@ -1,4 +1,4 @@
-//! How the process set carries an extended mission (issue 8) over the unchanged wire
+//! How the process set carries an extended mission over the unchanged wire
 //! protocol and library format: every role derives the same **wire mission** from the
 //! file, a base-shaped [`Mission`] that the messages, the controller and the library
 //! are checked against, while the executive, the sim and the compiler also keep the

@@ -1,4 +1,4 @@
-//! The compiler's resource grid (DESIGN section 2).
+//! The compiler's resource grid (docs/mission-format.md).
 //!
 //! Resource `i` is discretised as `0..=floor(initial_i / step_i)`; a consumption `use`
 //! in base units costs `ceil(use / step)` grid units, and an actual amount `r` in base

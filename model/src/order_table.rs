@@ -1,4 +1,4 @@
-//! The on-board **order table** of a partially ordered plan (issue 8): which ready plan
+//! The on-board **order table** of a partially ordered plan: which ready plan
 //! entry runs next, as a function of the set of done entries and the resources left,
 //! and where the policy of each (done set, entry) pair sits in the library.
 //!

@@ -1,4 +1,4 @@
-//! Every shipped mission file loads; the DESIGN.md example round-trips to the expected
+//! Every shipped mission file loads; the format document's example round-trips to the expected
 //! structure; the embedded default is the file on disk; the model hash is stable.
 
 use std::path::{Path, PathBuf};

@@ -1,4 +1,4 @@
-//! Fuzzing the mission parser (issue 6 item 7): random mutations of valid mission files
+//! Fuzzing the mission parser: random mutations of valid mission files
 //! (byte flips, truncation, line deletion and duplication, random key insertion,
 //! number substitution) must never panic, whatever they break. Everything a loaded
 //! mission is then used for here (model hash, warnings, grid, plan files) must not

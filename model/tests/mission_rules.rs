@@ -1,4 +1,4 @@
-//! One test per mission-file rule (DESIGN section 2): a broken variant of a valid file
+//! One test per mission-file rule (docs/mission-format.md): a broken variant of a valid file
 //! must be rejected with a problem that names the entry and says what is wrong.
 
 use rover_model::mission::{parse_str, plan_from_str, MissionError};

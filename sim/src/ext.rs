@@ -1,4 +1,4 @@
-//! Extensions in the sim (issue 8): the renewal of the outcome row a command drew.
+//! Extensions in the sim: the renewal of the outcome row a command drew.
 //!
 //! The wire mission's levels are copies of the real ones (one per attempt, see
 //! `rover_model::ext_wire`), so [`crate::truth::sample`] draws from the right

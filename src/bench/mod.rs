@@ -1,6 +1,6 @@
-//! The latency harness of `rover bench latency` (issue 7): the measured paths, their
+//! The latency harness of `rover bench latency`: the measured paths, their
 //! baselines, the load generator, CPU accounting, percentiles, JSON and plots; and
-//! the region pieces of `rover bench regions` (issue 4, [`regions`]).
+//! the region pieces of `rover bench regions` ([`regions`]).
 
 pub mod child;
 pub mod cpu;

@@ -1,4 +1,4 @@
-//! The report's shape (issue 7): per waiting mode, one percentile summary per path;
+//! The report's shape: per waiting mode, one percentile summary per path;
 //! then refresh rows, the plan step, CPU per decision, the paced and loaded runs,
 //! and the ratios the outside checks hold the run to.
 

@@ -22,7 +22,7 @@ use super::report::Recorder;
 use super::suite::Options;
 use super::wait::WaitMode;
 
-/// Library sizes measured, bytes (issue 7: 10 kB to 10 MB).
+/// Library sizes measured, bytes (10 kB to 10 MB).
 pub const SIZES: [usize; 4] = [10_000, 100_000, 1_000_000, 10_000_000];
 
 pub fn run(ns: &str, opts: &Options, notes: &mut Vec<String>) -> Vec<RefreshRow> {

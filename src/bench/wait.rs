@@ -17,7 +17,7 @@ pub enum WaitMode {
 impl WaitMode {
     pub const ALL: [WaitMode; 3] = [WaitMode::Busy, WaitMode::Block, WaitMode::Spin];
 
-    /// The key of this mode in the JSON report (issue 7).
+    /// The key of this mode in the JSON report.
     pub fn json_key(self) -> &'static str {
         match self {
             WaitMode::Busy => "busy_poll",

@@ -1,5 +1,5 @@
 //! `rover bench compile [--json] [--out DIR]`: the paper's Figure 2 sweep on a generated
-//! instance (DESIGN section 7, issue 3) plus scaling figures, backups per second, the
+//! instance (docs/cli.md, `rover bench compile`) plus scaling figures, backups per second, the
 //! fraction of the machine's f64 FMA peak and peak memory. Each figure is the median of
 //! `--repeats` runs. The plot (`figure2.svg`) and the generated instances as mission
 //! files (`figure2-unit<U>.toml`, fed to `rover solve` and bench/mdptoolbox_compare.py)

@@ -1,4 +1,4 @@
-//! `rover bench latency`: the latency harness (issue 7, DESIGN section 7).
+//! `rover bench latency`: the latency harness (docs/cli.md, `rover bench latency`).
 //!
 //! One run measures, on the same machine state, the decision round trip through the
 //! real controller process, the raw iceoryx2 request/response floor and a

@@ -13,7 +13,7 @@ use anyhow::Context;
 
 use crate::bench::regions::{self, Effort, Options};
 
-/// The shipped benchmark missions (issue 4).
+/// The shipped benchmark missions.
 const DEFAULT_MISSIONS: [&str; 4] = [
     "missions/sol-default.toml",
     "missions/sol-100.toml",

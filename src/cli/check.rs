@@ -1,9 +1,9 @@
-//! `rover check MISSION [--json]`: validate a mission file (DESIGN sections 2 and 6).
+//! `rover check MISSION [--json]`: validate a mission file (docs/mission-format.md, docs/cli.md).
 //!
 //! Human output: `OK` and a one-paragraph summary on stdout (plus `warning:` lines for
 //! legal but suspicious features), or every problem, one per line, on stderr and exit
 //! status 1. `--json` prints exactly `{"ok": bool, "errors": [...]}` on stdout, plus
-//! `"extensions": [...]` when the file uses extension keys (issue 8: the file is read
+//! `"extensions": [...]` when the file uses extension keys (the file is read
 //! with `load_extended`, which means exactly the base model for a base file).
 use crate::outln;
 use std::{path::PathBuf, process::ExitCode};
@@ -150,7 +150,7 @@ pub fn extension_summary(ext: &rover_model::ext::Extensions) -> String {
         parts.push(format!("{} precedence edge(s) in the plan", o.edges()));
     }
     format!(
-        "Extensions (issue 8; solved by the extended solver, `rover solve`/`evaluate` dispatch to it): {}.",
+        "Extensions (solved by the extended solver, `rover solve`/`evaluate` dispatch to it): {}.",
         parts.join(", ")
     )
 }

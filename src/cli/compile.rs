@@ -1,5 +1,5 @@
 //! `rover compile MISSION --regions N [--estimator E] -o FILE [--json] [--report]`:
-//! build the region library store of a mission (issue 4) and write it atomically.
+//! build the region library store of a mission and write it atomically.
 //!
 //! The store (see `rover_compiler::library`) holds the N prototype value-to-go curves,
 //! one OC-policy per (region, activity type), the OC estimator and its probe offsets:
@@ -14,7 +14,7 @@
 //! value of `regions:M:E` for M = 1..32 and each estimator as a fraction of the
 //! optimum. The plan's exact solution is used only here, to measure: the library never
 //! sees it.
-use crate::{errln, outln};
+use crate::outln;
 use std::{path::PathBuf, process::ExitCode, time::Instant};
 
 use anyhow::Context;

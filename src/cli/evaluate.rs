@@ -1,5 +1,5 @@
 //! `rover evaluate MISSION --controller C [--json]`: the exact expected value of a
-//! controller (DESIGN sections 3, 4 and 6), by backward pass, never by sampling.
+//! controller (docs/solver.md, docs/regions.md, docs/cli.md), by backward pass, never by sampling.
 //!
 //! `--json` prints exactly `{"controller", "value", "optimal"}`. `--controller all`
 //! prints a comparison table of the base controllers followed by the region
@@ -92,7 +92,7 @@ struct Row {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    // Files with extension keys (issue 8) go to the extended solver.
+    // Files with extension keys go to the extended solver.
     if let Some(code) = super::solve::evaluate_extended(&args.mission, &args.controller, args.json)?
     {
         return Ok(code);

@@ -1,12 +1,12 @@
-//! `rover solve MISSION [--json]`: compile the optimal policy of a mission (DESIGN
-//! sections 3 and 6).
+//! `rover solve MISSION [--json]`: compile the optimal policy of a mission (docs/solver.md,
+//! docs/cli.md).
 //!
 //! `--json` prints exactly `{"value", "states", "seconds"}`: `value` is `V*(0, r0)` at
 //! the initial grid point, `states` the number of decision states `[i, l, q, r]`
 //! solved (reachable `(l, q)` rows only: see `PlanSolution::states`), `seconds` the
 //! solver's wall time (mission loading excluded).
 //!
-//! A file that uses extension keys (issue 8) is solved by `rover_compiler::ext`
+//! A file that uses extension keys is solved by `rover_compiler::ext`
 //! instead: the same three keys (`states` counts that solver's decision states),
 //! plus `extensions` and, for task graphs / partial orders, `method`.
 use crate::outln;
@@ -62,7 +62,7 @@ fn dense_solved(value0: Vec<f64>, policies: &[PolicyTable], states: usize, secon
 
 /// Backward induction keeping only the live value arrays (`V*(0, ·)` and the
 /// policies, not `V*(i, ·)` of every position) and, by default, each policy table as
-/// runs along r as soon as it is made (issue 3: memory).
+/// runs along r as soon as it is made (memory).
 fn solve(m: &Mission, grid: &Grid, args: &Args) -> Solved {
     if args.keep_all_values {
         let full = solve_plan(m, grid);

@@ -1,4 +1,4 @@
-//! `rover up`: the process set through a mission, N times (DESIGN sections 5 and 6).
+//! `rover up`: the process set through a mission, N times (docs/architecture.md, docs/cli.md).
 //!
 //! Starts the four roles under the supervisor (each `rover <role> ...`, its log in
 //! `RUN_DIR/logs/<role>.log`), waits until they are connected, lets the executive run

@@ -94,7 +94,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             run_dir.display()
         )));
     }
-    // Extension files too (issue 8): the set runs on their wire mission and hash.
+    // Extension files too: the set runs on their wire mission and hash.
     let rm =
         rover_model::ext_wire::load(Some(&mission_path)).map_err(|e| user_error(format!("{e}")))?;
     let m = rm.wire.clone();
@@ -146,7 +146,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     };
     match applied {
         Some((p, inforce)) => {
-            // The executive may have repaired an infeasible update (issue 8): the plan
+            // The executive may have repaired an infeasible update: the plan
             // in force then differs from what was sent.
             let rest = inforce.get(p.plan_position as usize..).unwrap_or_default();
             let repaired = rest != plan.as_slice();

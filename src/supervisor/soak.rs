@@ -277,7 +277,8 @@ fn soak(a: &Args, exe: &Path, base: &Path, t: &mut Tally) -> anyhow::Result<()> 
         i += 1;
         bar.set(began.elapsed().as_secs().min(total_s));
         bar.message(&format!(
-            "soak: run {i}, {kills} kills, {restarts} restarts"
+            "soak: run {i}, {} kills, {} restarts",
+            t.kills, t.restarts
         ));
         let run_dir = base.join(format!("run-{i}"));
         let t0 = Instant::now();

@@ -1,4 +1,4 @@
-//! The journal invariants of issue 6, checked on a finished run directory:
+//! The journal invariants (nothing lost, nothing run twice), checked on a finished run directory:
 //! every plan step exactly once, resources never below zero (every step's resources
 //! are the previous ones minus what it used, without underflow, within the
 //! allocation), each command id executed once, and the reward accounting (activity
@@ -78,7 +78,7 @@ pub fn check_run_dir(run_dir: &Path, runs: u64) -> JournalFacts {
                 plan = p.iter().map(|(a, _)| *a as usize).collect();
             }
             Record::Commanded { .. } => {}
-            // Extension steps and plan repairs (issue 8): a repair replaces the plan.
+            // Extension steps and plan repairs: a repair replaces the plan.
             Record::Ext(rover_executive::ext::ExtRecord::Repair(r)) => {
                 plan = r.plan.iter().map(|(a, _)| *a as usize).collect();
             }

@@ -1,4 +1,4 @@
-//! Compiler benchmarks behind `rover bench compile` (issue 3): the paper's Figure 2
+//! Compiler benchmarks behind `rover bench compile`: the paper's Figure 2
 //! sweep on a generated instance, scaling figures, the machine's FMA peak, peak memory,
 //! and the export of a mission flattened to an explicit MDP for third-party solvers.
 //! Benchmarks only: nothing here is a timed test.

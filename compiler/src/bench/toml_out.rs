@@ -1,4 +1,4 @@
-//! Write a [`Mission`] as a normative mission file (DESIGN section 2), so generated
+//! Write a [`Mission`] as a normative mission file (docs/mission-format.md), so generated
 //! benchmark instances can be fed to `rover solve` and to third-party solvers.
 
 use std::fmt::Write;

@@ -1,4 +1,4 @@
-//! The base controllers compared by exact evaluation (DESIGN section 4): each one is a
+//! The base controllers compared by exact evaluation (docs/regions.md): each one is a
 //! [`Controller`] that owns its policy tables (so it can be boxed and outlive the
 //! solution it was built from).
 //!

@@ -1,5 +1,5 @@
 //! Opportunity-cost estimators (paper section 5, "use a fast approximation scheme to
-//! estimate the opportunity cost"; DESIGN section 4).
+//! estimate the opportunity cost"; docs/regions.md).
 //!
 //! Every estimator answers the same question in microseconds: for the rest of the plan
 //! (`remaining`, the entries AFTER the activity about to start, summarised once) and a

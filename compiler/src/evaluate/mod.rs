@@ -1,4 +1,4 @@
-//! Exact evaluation of any controller (DESIGN section 3): the backward pass of the
+//! Exact evaluation of any controller (docs/solver.md): the backward pass of the
 //! solver with the `max` replaced by the controller's decision.
 //!
 //! **Run-time admission guard.** A decision that is not admissible in the state it is

@@ -1,4 +1,4 @@
-//! The **on-board order choice** of a partially ordered plan (issue 8): the subset DP's
+//! The **on-board order choice** of a partially ordered plan: the subset DP's
 //! argmax compiled into an order table (`rover_model::order_table`) the executive reads
 //! after every activity, with the policy of every (done set, entry) pair.
 //!

@@ -1,5 +1,5 @@
 //! `solve_file`: the extended optimum of a mission file next to the base model's, for
-//! `rover solve` on files that use extension keys and for the figures of issue 8.
+//! `rover solve` on files that use extension keys and for the extensions' figures.
 
 use std::fmt;
 use std::path::Path;

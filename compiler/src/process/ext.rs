@@ -1,4 +1,4 @@
-//! Extension missions (issue 8) in the compiler process: exact mode only. The plan in
+//! Extension missions in the compiler process: exact mode only. The plan in
 //! force is solved by the extended solver [`crate::ext::solve`] (renewable resources,
 //! abort, bounded retries) or, when the mission has task graphs, by the exact
 //! structured solver over the plan in its order ([`crate::ext::structured::solve_order`],

@@ -1,4 +1,4 @@
-//! A partially ordered plan in the compiler process (issue 8): the order choice is
+//! A partially ordered plan in the compiler process: the order choice is
 //! compiled once (`crate::ext::order::compile`, exact or banded), its order table is
 //! written to the run directory for the executive, and the library is the exact-mode
 //! library of the pair plan (one table per (done set, entry) pair).

@@ -1,5 +1,5 @@
 //! Random resource-tight missions for held-out checks of the region controllers
-//! (issue 4: "held-out resource-tight missions of 8 to 20 activities where myopic
+//! ("held-out resource-tight missions of 8 to 20 activities where myopic
 //! control loses 3 to 40 %"). The generator knows nothing about the region compiler;
 //! callers measure the myopic loss themselves and keep the missions in the band.
 

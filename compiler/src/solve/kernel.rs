@@ -174,7 +174,7 @@ const WIDE_AVX2: usize = 32;
 /// `a[t] = sum over taps of p * next[base + at + t]`, `t in 0..B`: the register block
 /// of the kernel. With `AVX2` the accumulators are explicit 4-lane registers: left to
 /// itself, LLVM compiled the `[f64; 32]` loop below for AVX2 to 2-lane (xmm) FMAs,
-/// half the machine's width (issue 3, measured on an AMD EPYC without AVX-512).
+/// half the machine's width (measured on an AMD EPYC without AVX-512).
 #[inline(always)]
 fn sum_taps<const FMA: bool, const AVX2: bool, const B: usize>(
     next: &[f64],
@@ -396,7 +396,7 @@ const FRESH_AVX2: usize = 16;
 /// 4 decisions (held as doubles, so that one compare mask selects both), the
 /// probability and the threshold. The generic block keeps 32 values and 32 byte
 /// decisions and spilled them at every module, narrowing each compare mask to bytes
-/// (issue 3: the last levels of Figure 2, 5 modules of 5 taps, ran at a fifth of the
+/// (the last levels of Figure 2, 5 modules of 5 taps, ran at a fifth of the
 /// FMA rate). Same sums in the same order and the same comparisons as [`block`], so
 /// the same values and decisions bit for bit.
 #[cfg(target_arch = "x86_64")]

@@ -1,4 +1,4 @@
-//! Backward induction (DESIGN section 3): one PRU with any terminal value
+//! Backward induction (docs/solver.md): one PRU with any terminal value
 //! ([`solve_pru`]) and the whole plan backward over activities ([`solve_plan`]).
 //!
 //! Ties between modules are broken towards the **lowest module index** (skip first):

@@ -1,4 +1,4 @@
-//! Policy tables with runs of equal decisions along `r` stored once (issue 3: "or
+//! Policy tables with runs of equal decisions along `r` stored once ("or
 //! less, if you compress runs of equal entries along r").
 //!
 //! An optimal policy is piecewise constant in the resources: along one row `(l, q)`

@@ -125,7 +125,7 @@ pub fn solve_pru_separable_in(
 
 /// [`solve_pru_separable_in`] with the policy made as runs along r row by row
 /// ([`RunPolicy`]): no one-byte-per-state table is ever built (`rover solve`'s
-/// default; issue 3). `None` if a count does not fit the runs' u32 indices.
+/// default). `None` if a count does not fit the runs' u32 indices.
 pub fn solve_pru_separable_runs_in(
     pru: &Pru,
     grid: &Grid,
@@ -222,7 +222,7 @@ pub fn solve_pru_levels(pru: &Pru, grid: &Grid, terminal: &[f64]) -> PruLevels {
 }
 
 /// The reachable rows `(l, q)` of one level, numbered densely in `q` order: a level
-/// array holds only these rows (issue 3: Figure 2's level arrays over all 101
+/// array holds only these rows (Figure 2's level arrays over all 101
 /// qualities are 8 MB each, of which 73 and 31 rows are reachable, and with huge
 /// pages a touched row faults in the whole 2 MiB around it).
 #[derive(Debug)]
@@ -468,7 +468,7 @@ enum Next<'a> {
 /// where `P_d` adds the probabilities of the outcomes with the same cost `d`. That is
 /// one tap per distinct cost instead of one per outcome (Figure 2: 5 instead of 30)
 /// reading one row instead of six, and `Q x states` doubles never written or faulted
-/// in (issue 3). The values equal the explicit terminal's up to rounding (the sums
+/// in. The values equal the explicit terminal's up to rounding (the sums
 /// are associated differently; `tests/solver_mdp_export.rs` bounds it at 1e-12
 /// relative, with the same policies).
 #[derive(Debug, Clone, Copy)]

@@ -1,5 +1,5 @@
 //! Value rows held as runs of equal values along r, and backward induction on them
-//! (one resource; issue 3).
+//! (one resource).
 //!
 //! A row `V_l(q, ·)` is piecewise constant in r wherever the rows it is summed from
 //! are: a module's value changes only where one of its shifted sources changes, and

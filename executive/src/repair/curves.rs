@@ -1,4 +1,4 @@
-//! Plan repair by value curves (issue 8): the value of each remaining activity as a
+//! Plan repair by value curves: the value of each remaining activity as a
 //! function of the resources given to it, `v_a(x)` = the optimal value of one run of
 //! type `a` alone with budget `x`, from the compiler's own exact per-PRU solve
 //! ([`rover_compiler::estimator::TypeModel`], the curves the estimators split

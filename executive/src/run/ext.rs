@@ -1,4 +1,4 @@
-//! One level attempt of an extension mission (issue 8; semantics in `crate::ext`).
+//! One level attempt of an extension mission (semantics in `crate::ext`).
 //! A child of `run` so it shares the executive's loop state; the base `step` hands
 //! over here when the mission uses extension keys.
 

@@ -1,4 +1,4 @@
-//! One level of a task-graph activity (extension `after` / `after_any`, issue 8).
+//! One level of a task-graph activity (extension `after` / `after_any`).
 //!
 //! The decision state is the activity's **frontier state** (`State::frontier`: which
 //! levels are finished and the output qualities still needed; its decision key is

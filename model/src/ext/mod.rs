@@ -1,11 +1,11 @@
-//! Extensions of the base model (issue 8), kept beside [`Mission`] rather than inside
+//! Extensions of the base model, kept beside [`Mission`] rather than inside
 //! it so that the base types (built as struct literals all over the tree) do not change
 //! and a base-model tool can never silently ignore an extension.
 //!
 //! The keys, all optional, are read from the same mission file by
 //! [`crate::mission::load_extended`]; the plain [`crate::mission::load`] refuses a file
 //! that uses any of them (one problem per key). A file without extension keys means
-//! exactly what DESIGN section 2 says; [`Extensions::none`] is its neutral extension.
+//! exactly what docs/mission-format.md says; [`Extensions::none`] is its neutral extension.
 //!
 //! - `[[resource]] capacity = N` (base units, `N >= initial`): the resource is
 //!   **renewable** up to `N`. Without `capacity` the resource is non-renewable and its
@@ -17,7 +17,7 @@
 //!   On the grid a renewal is worth `floor(renew/step)` (a use costs `ceil(use/step)`),
 //!   so a coarse policy never counts on more than it gets and never overdraws.
 //! - level `abort = true`: every declared module of the level may start whatever the
-//!   resources (the worst-case admission of DESIGN section 2 is waived for this level
+//!   resources (the worst-case admission of docs/mission-format.md is waived for this level
 //!   only). When the drawn row's `use` does not fit (some resource would go negative)
 //!   the module is **aborted**: every resource loses `min(use, what is left)` (so the
 //!   exhausted ones go to 0 and the others are consumed as the row says), its `renew`

@@ -3,7 +3,7 @@
 //! XXH3-64 per block of table bytes.
 //!
 //! Why blocks: the controller switches to a new library of up to 10 MB within a
-//! 1 ms budget (issue 7). Hashing the whole blob at switch time costs about that
+//! 1 ms budget. Hashing the whole blob at switch time costs about that
 //! much on its own, so a switch validates the metadata (O(header + directory)) and
 //! each table block is verified before its first use (see `LibraryView::verify_block`);
 //! a full parse (files on disk) still verifies every block, so every byte of a blob

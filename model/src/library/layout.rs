@@ -22,7 +22,7 @@ pub const MAX_BLOCK_LEN: u32 = 1 << 24;
 /// Alignment of every decision table (a cache line, so a table never shares its first
 /// line with metadata and the controller's reads start on a line).
 pub const TABLE_ALIGN: usize = 64;
-/// Most resources a grid can have (DESIGN section 2).
+/// Most resources a grid can have (docs/mission-format.md).
 pub const MAX_DIMS: usize = 4;
 /// Most levels a table may declare: far above any real PRU, low enough that a
 /// corrupted count cannot make the reader do unbounded work before the bounds check.

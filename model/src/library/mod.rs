@@ -1,4 +1,4 @@
-//! The policy library (DESIGN section 4): a versioned, checksummed blob holding the
+//! The policy library (docs/regions.md): a versioned, checksummed blob holding the
 //! decision tables in force, laid out so the controller reads them in place (shared
 //! memory, zero copy) after one validation pass.
 //!

@@ -467,8 +467,8 @@ fn file_round_trip_is_atomic_and_validated() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
-/// Runs `cases` generated inputs through `check` and prints how many ran (issue 6
-/// asks the fuzz count to be stated).
+/// Runs `cases` generated inputs through `check` and prints how many ran
+/// (the fuzz count is part of what the test states).
 fn fuzz<S: Strategy>(
     name: &str,
     cases: u32,

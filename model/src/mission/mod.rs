@@ -1,7 +1,7 @@
-//! The validated mission model (DESIGN section 2, normative).
+//! The validated mission model (docs/mission-format.md, normative).
 //!
 //! A [`Mission`] is only ever built by the mission-file loader after every rule of
-//! DESIGN section 2 has been checked, so code downstream (compiler, controller,
+//! docs/mission-format.md has been checked, so code downstream (compiler, controller,
 //! executive, sim) may index freely: every module index, quality index and activity
 //! reference in a `Mission` is in range, and every descriptor sums to 1.
 //!
@@ -13,9 +13,9 @@ use serde::{Deserialize, Serialize};
 
 /// Index of the implicit skip module in every level.
 pub const SKIP: u8 = 0;
-/// At most this many resources (DESIGN section 2).
+/// At most this many resources (docs/mission-format.md).
 pub const MAX_RESOURCES: usize = 4;
-/// At most this many quality levels (DESIGN section 2).
+/// At most this many quality levels (docs/mission-format.md).
 pub const MAX_QUALITY_LEVELS: usize = 256;
 /// Declared modules per level, so that skip + modules fit in a `u8`.
 pub const MAX_MODULES_PER_LEVEL: usize = 255;

@@ -1,10 +1,10 @@
-//! Mission file → validated [`Mission`] (DESIGN section 2, normative).
+//! Mission file → validated [`Mission`] (docs/mission-format.md, normative).
 //!
 //! The file is parsed with `toml_edit` (which keeps byte spans, hence line numbers) and
 //! walked by hand so that every problem can name its entry and all of them are
 //! reported, not only the first (one exception: a module's probability sums are
 //! checked only once every row's `from` and `p` are well formed, since otherwise the
-//! sums are meaningless). Decisions where DESIGN is silent:
+//! sums are meaningless). Decisions the format leaves open (docs/mission-format.md):
 //! - `name` (mission) is optional and defaults to the file stem;
 //! - resource `unit` is optional and defaults to `""`; `step` defaults to 1 and must be >= 1;
 //! - level and module `name`s are optional (default `level N` / `module N`, 1-based);

@@ -1,4 +1,4 @@
-//! An outcome row's resource use, held inline in the row (issue 3).
+//! An outcome row's resource use, held inline in the row.
 //!
 //! A mission has at most [`MAX_RESOURCES`] resources, so a row's amounts fit in a
 //! fixed array: a `Vec<u64>` per row cost a heap allocation for each of the ~45,000

@@ -1,4 +1,4 @@
-//! Cross-entry rules of DESIGN section 2 that need more than one value at a time:
+//! Cross-entry rules of docs/mission-format.md that need more than one value at a time:
 //! descriptor coverage and probability sums per input quality, and duplicate names.
 //! Also [`warnings`]: things that are legal but probably not what the author meant.
 

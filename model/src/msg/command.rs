@@ -71,7 +71,7 @@ pub struct Outcome {
     pub used: [u64; MAX_RESOURCES],
     /// The sim's hardware clock after the module (microseconds of simulated time).
     pub sim_time_us: u64,
-    /// Renewed amounts (extension `renew`, issue 8; base units, before the capacity
+    /// Renewed amounts (extension `renew`; base units, before the capacity
     /// clamp the executive applies); zero for base missions and aborted modules.
     pub renewed: [u64; MAX_RESOURCES],
 }

@@ -1,4 +1,4 @@
-//! The iceoryx2 plumbing shared by every process (DESIGN section 5): service names
+//! The iceoryx2 plumbing shared by every process (docs/architecture.md): service names
 //! under a per-run namespace, node creation, the waiting strategies, and small typed
 //! ports for each message of [`crate::msg`].
 //!

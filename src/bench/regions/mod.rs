@@ -1,5 +1,5 @@
 //! `rover bench regions`: how long the on-board decision pieces of the region
-//! libraries take (issue 4: OC estimate under 10 us, region and policy lookup under
+//! libraries take (OC estimate under 10 us, region and policy lookup under
 //! 100 ns), per mission and per estimator, against those bounds.
 
 pub mod pieces;

@@ -1,4 +1,4 @@
-//! `rover up` on extension missions and with plan repair (issue 8): the policy
+//! `rover up` on extension missions and with plan repair: the policy
 //! check, the exact extended value, and the summary's extra keys (`extensions`,
 //! `repairs`), read from the executive's `Record::Ext` journal records.
 
@@ -24,7 +24,7 @@ pub fn check_policy(rm: &RoleMission, policy: Policy) -> anyhow::Result<()> {
     }
 }
 
-/// How `rover up` runs a partially ordered plan (issue 8). `--order dynamic` (the
+/// How `rover up` runs a partially ordered plan. `--order dynamic` (the
 /// default): the executive chooses the next ready entry on board after every activity
 /// from the compiler's order table (`rover_compiler::ext::order`), over the *pair
 /// plan* the roles run (one position per (done set, entry) pair). `--order fixed`: one

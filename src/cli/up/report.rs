@@ -25,7 +25,9 @@ pub fn write_and_print(args: &Args, set: &Set, s: &Summary) -> anyhow::Result<()
     if let Some(f) = &s.failure {
         outln!(
             "  ENDED EARLY: the {} process keeps failing ({}); its last life: {}",
-            f.role, f.reason, f.last_exit
+            f.role,
+            f.reason,
+            f.last_exit
         )?;
         for l in &f.log_tail {
             outln!("    | {l}")?;
@@ -62,7 +64,9 @@ pub fn write_and_print(args: &Args, set: &Set, s: &Summary) -> anyhow::Result<()
     outln!("  expected value   {ev} (exact evaluation of the policy)")?;
     outln!(
         "  decisions        {} ({} by fallback, {} skipped as not fitting)",
-        s.decisions, s.fallback_decisions, s.skipped_not_fitting
+        s.decisions,
+        s.fallback_decisions,
+        s.skipped_not_fitting
     )?;
     if s.policy.starts_with("anytime") || s.exact_share > 0.0 {
         let first = s
@@ -77,7 +81,8 @@ pub fn write_and_print(args: &Args, set: &Set, s: &Summary) -> anyhow::Result<()
     if let Some(b) = &s.anytime_band {
         outln!(
             "  anytime band     regions alone {:.4} .. optimum {:.4}",
-            b.regions, b.optimal
+            b.regions,
+            b.optimal
         )?;
     }
     let budgets: Vec<String> = s
