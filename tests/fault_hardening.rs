@@ -63,8 +63,14 @@ struct Layout {
     monitor_suffix: String,
 }
 
+/// rover's own iceoryx2 configuration (its private directory), where the set's nodes
+/// and services live and where the supervisor cleans.
+fn rover_config() -> &'static Config {
+    rover_model::transport::ipc_config().expect("rover's iceoryx2 configuration")
+}
+
 fn layout() -> Layout {
-    let g = &Config::global_config().global;
+    let g = &rover_config().global;
     Layout {
         node_dir: PathBuf::from(g.node_dir().to_string()),
         service_dir: PathBuf::from(g.service_dir().to_string()),
@@ -87,7 +93,7 @@ fn node_holder(name: &str) -> (std::process::Child, u128) {
     let mut id = None;
     assert!(
         wait_until(LIVENESS, || {
-            Node::<ipc::Service>::list(Config::global_config(), |st| {
+            Node::<ipc::Service>::list(rover_config(), |st| {
                 if let NodeState::Alive(v) = &st {
                     if v.details()
                         .as_ref()
@@ -109,7 +115,10 @@ fn node_holder(name: &str) -> (std::process::Child, u128) {
 /// The static file of a service: created for real once to learn its name on disk
 /// (`<prefix><hash>.service`), then removed with the service.
 fn service_file(l: &Layout, service: &str) -> PathBuf {
-    let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
+    let node = NodeBuilder::new()
+        .config(rover_config())
+        .create::<ipc::Service>()
+        .unwrap();
     let name = ServiceName::new(service).unwrap();
     let port = node
         .service_builder(&name)
@@ -148,7 +157,10 @@ fn a_service_left_in_creation_by_a_dead_creator_is_removed_before_the_restart() 
         .unwrap();
     assert!(status.success());
     // It is stuck for real: every open fails, ours included.
-    let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
+    let node = NodeBuilder::new()
+        .config(rover_config())
+        .create::<ipc::Service>()
+        .unwrap();
     let name = ServiceName::new(&service).unwrap();
     // (Unless another set's cleaner, of this very build, removed it already.)
     if let Err(err) = node.service_builder(&name).event().open_or_create() {
@@ -353,7 +365,10 @@ fn a_cleanup_blocked_on_an_unsized_object_does_not_block_the_supervisor() {
     let d = TempDir::new("blocked");
     let mut s = Supervised::start(d.path(), &["fault-sleep"], &[]);
     let service = format!("rover/blocked-{}/probe", std::process::id());
-    let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
+    let node = NodeBuilder::new()
+        .config(rover_config())
+        .create::<ipc::Service>()
+        .unwrap();
     let name = ServiceName::new(&service).unwrap();
     let port = node
         .service_builder(&name)

@@ -17,7 +17,10 @@ use crate::supervisor::status::{
 /// Namespaces that have a status service, sorted.
 pub fn list_namespaces() -> anyhow::Result<Vec<String>> {
     let mut out = Vec::new();
-    let config = iceoryx2::config::Config::global_config();
+    // The sets' services live under rover's own iceoryx2 configuration (its private
+    // directory), not iceoryx2's default one.
+    let config = rover_model::transport::ipc_config()
+        .map_err(|e| anyhow::anyhow!("rover's iceoryx2 configuration: {e}"))?;
     IpcService::list(config, |details| {
         let name = details.static_details.name().to_string();
         if let Some(ns) = name
