@@ -4,6 +4,7 @@
 //! keeps deciding), `rover journal` reports what a journal holds, and `--resume`
 //! refuses a run whose `run.json` changed.
 
+mod e2e_common;
 mod programs;
 
 use std::io::Read;
@@ -12,6 +13,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::Duration;
 
+use e2e_common::role_pids;
 use programs::up::{finish, spawn_new, wait_journal};
 use programs::*;
 use rover_executive::journal::{Journal, HEADER_LEN};
@@ -147,28 +149,6 @@ fn no_other_user_can_touch_the_ipc_objects_of_a_set() {
     let again = d.path().join("again");
     let summary = finish(spawn_new(&again, 2, 1, &[]), &again);
     assert_eq!(summary["runs"], 2, "{summary}");
-}
-
-/// `role_pids` of the end-to-end helpers, over /proc.
-fn role_pids(dir: &Path, role: &str) -> Vec<u32> {
-    let want = dir.display().to_string();
-    let mut out = Vec::new();
-    for e in std::fs::read_dir("/proc").unwrap().flatten() {
-        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
-            continue;
-        };
-        let Ok(cmd) = std::fs::read(format!("/proc/{pid}/cmdline")) else {
-            continue;
-        };
-        let args: Vec<String> = cmd
-            .split(|&b| b == 0)
-            .map(|a| String::from_utf8_lossy(a).into_owned())
-            .collect();
-        if args.get(1).map(String::as_str) == Some(role) && args.iter().any(|a| a == &want) {
-            out.push(pid);
-        }
-    }
-    out
 }
 
 /// `rover ARGS` with stdout and/or stderr on /dev/full (a full disk).
