@@ -443,3 +443,153 @@ fn a_cleanup_blocked_on_an_unsized_object_does_not_block_the_supervisor() {
     drop(port);
     drop(node);
 }
+
+/// Every `Step` record of a run directory's journal, in order.
+fn steps_of(run_dir: &std::path::Path) -> Vec<rover_executive::record::Step> {
+    use rover_executive::journal::Journal;
+    use rover_executive::record::Record;
+    let rec = Journal::<Record>::read(&run_dir.join("journal")).expect("readable journal");
+    rec.records
+        .into_iter()
+        .filter_map(|r| match r {
+            Record::Step(s) => Some(s),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn a_resumed_run_waits_for_the_published_library_before_deciding() {
+    use rover_executive::record::DecisionSource;
+    let d = TempDir::new("resume-library");
+    let run_dir = d.path().join("run");
+    let up = up::spawn_new(&run_dir, 60, 11, &[]);
+    assert!(
+        up::wait_journal(&run_dir, 30_000),
+        "the run never journaled: {}",
+        up::stderr(&run_dir)
+    );
+    // The whole set goes at once (SIGKILL of `rover up`: its children follow).
+    signal(up.id(), "KILL");
+    let mut up = up;
+    let _ = up.wait();
+    assert!(
+        wait_until(LIVENESS, || set_members(&run_dir).is_empty()),
+        "the set outlived its supervisor"
+    );
+    let before = steps_of(&run_dir);
+    assert!(!before.is_empty());
+    let first_epoch = before.iter().map(|s| s.epoch).max().unwrap();
+    let d_arg = run_dir.display().to_string();
+    let resumed = up::spawn(&run_dir, &["--resume", &d_arg], &[]);
+    let summary = up::finish(resumed, &run_dir);
+    assert_eq!(summary["runs"], 60, "{summary}");
+    let after = steps_of(&run_dir);
+    assert_eq!(
+        &after[..before.len()],
+        &before[..],
+        "the journal's prefix changed"
+    );
+    // A command in flight at the kill keeps the decision journaled before it.
+    let in_flight = |s: &rover_executive::record::Step| {
+        let last = before.last().unwrap();
+        (s.episode, s.position) == (last.episode, last.position)
+    };
+    let resumed_steps: Vec<_> = after[before.len()..]
+        .iter()
+        .filter(|s| !in_flight(s))
+        .collect();
+    assert!(resumed_steps.len() > 100);
+    // Before the published library had arrived the resumed executive decided with
+    // no fallback copy of its own (the most conservative module) and the controller
+    // answered from the stored library, replaced ~100 ms later.
+    let conservative = resumed_steps
+        .iter()
+        .filter(|s| s.source == DecisionSource::FallbackConservative)
+        .count();
+    assert_eq!(
+        conservative, 0,
+        "decisions without a library after the resume"
+    );
+    let from_store: Vec<_> = resumed_steps
+        .iter()
+        .filter(|s| s.source != DecisionSource::FallbackConservative && s.epoch <= first_epoch)
+        .map(|s| (s.episode, s.position, s.level, s.epoch))
+        .collect();
+    assert!(
+        from_store.is_empty(),
+        "decisions after the resume from the stored library (epoch <= {first_epoch}) instead of the one published on resume: {:?}",
+        &from_store[..from_store.len().min(8)]
+    );
+}
+
+#[test]
+fn outside_kills_do_not_grow_the_restart_backoff() {
+    let d = TempDir::new("kill-backoff");
+    let mut s = Supervised::start(
+        d.path(),
+        &["fault-sleep"],
+        &["--initial-backoff-ms", "10", "--stable-after-ms", "60000"],
+    );
+    let mut pid = s.seen[0]["pids"][0][1].as_u64().unwrap() as u32;
+    let mut afters = Vec::new();
+    for n in 1..=5 {
+        // Killed young, before it is stable: a crash would double the backoff each
+        // time; an outside kill is not the role's doing.
+        signal(pid, "KILL");
+        let e = s
+            .wait_event(LIVENESS, |e| {
+                e["event"] == "restarted" && e["pid"].as_u64() != Some(pid as u64)
+            })
+            .unwrap_or_else(|| panic!("no restart #{n}"));
+        afters.push(e["after_ms"].as_u64().unwrap());
+        pid = e["pid"].as_u64().unwrap() as u32;
+    }
+    assert_eq!(afters, vec![10; 5]);
+    let summary = s.stop();
+    assert_eq!(summary["restarts"], 5, "{summary}");
+}
+
+/// After `rover up` is SIGKILLed, every child has exited within 1.5 s (a liveness
+/// bound, generous on a loaded machine: the kernel's death signal ends them at once,
+/// their parent watch within its 20 ms poll; measured 25-125 ms). Exited means a
+/// zombie or gone: a zombie holds no memory, file or lock, and its reaping is up to
+/// the init process it was handed to (seen taking ~1.9 s here).
+fn children_exit_soon_after_the_supervisor_is_killed(env: &[(&str, &str)]) {
+    let d = TempDir::new("kill-up");
+    let run_dir = d.path().join("run");
+    let mut up = up::spawn_new(&run_dir, 100_000, 3, env);
+    assert!(
+        up::wait_journal(&run_dir, 20_000),
+        "the run never journaled: {}",
+        up::stderr(&run_dir)
+    );
+    let children = set_members(&run_dir);
+    assert_eq!(children.len(), 4, "{children:?}");
+    let killed = Instant::now();
+    signal(up.id(), "KILL");
+    let gone = wait_until(Duration::from_millis(1500), || {
+        children.iter().all(|&p| !pid_alive(p))
+    });
+    let took = killed.elapsed();
+    let _ = up.wait();
+    let left: Vec<u32> = children.iter().copied().filter(|&p| pid_alive(p)).collect();
+    for &p in &left {
+        signal(p, "KILL");
+    }
+    assert!(
+        gone,
+        "children still running {took:?} after the kill: {left:?}"
+    );
+    eprintln!("every child had exited {took:?} after the supervisor's SIGKILL");
+}
+
+#[test]
+fn children_exit_soon_after_the_supervisor_is_killed_by_the_death_signal() {
+    children_exit_soon_after_the_supervisor_is_killed(&[]);
+}
+
+#[test]
+fn children_exit_soon_after_the_supervisor_is_killed_by_the_parent_watch_alone() {
+    children_exit_soon_after_the_supervisor_is_killed(&[("ROVER_TEST_NO_PDEATHSIG", "1")]);
+}

@@ -328,13 +328,15 @@ fn bad_run_directories_are_one_line_errors() {
 #[test]
 fn top_once_json_sees_a_running_set() {
     let dir = e2e_common::run_dir("operator-top");
-    let mut child = rover()
-        .args(["up", "--runs", "1000000", "--json", "--run-dir"])
-        .arg(&dir)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("spawning rover up");
+    let mut child = KillOnDrop(
+        rover()
+            .args(["up", "--runs", "1000000", "--json", "--run-dir"])
+            .arg(&dir)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("spawning rover up"),
+    );
     // Wait until the executive has made decisions (its journal grows).
     let start = Instant::now();
     let snapshot = loop {
@@ -423,6 +425,33 @@ fn top_once_json_sees_a_running_set() {
     );
     let o = run_rover(&["top", dir.to_str().unwrap(), "--once", "--json"]);
     assert_user_error(&o, "no running process set");
+}
+
+/// A `rover up` this test started: SIGKILLed and reaped when the test fails before
+/// stopping it (a million runs would go on for hours; its roles follow it by their
+/// parent-death signal).
+struct KillOnDrop(std::process::Child);
+
+impl std::ops::Deref for KillOnDrop {
+    type Target = std::process::Child;
+    fn deref(&self) -> &Self::Target {
+        &self.0
+    }
+}
+
+impl std::ops::DerefMut for KillOnDrop {
+    fn deref_mut(&mut self) -> &mut Self::Target {
+        &mut self.0
+    }
+}
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        if let Ok(None) = self.0.try_wait() {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
 }
 
 fn sigint(pid: u32) {

@@ -171,4 +171,56 @@ impl Decider {
         }
         Ok(false)
     }
+
+    /// Start-up, once the controller answers: wait (bounded by `timeout`) until this
+    /// executive holds a published library of its own (its fallback copy) and the
+    /// controller answers from that library or a newer one. A fresh start is there
+    /// with the controller's first answer (neither had a library before the
+    /// compiler's first publication). A resumed run's controller answers at once from
+    /// the library store on disk while the compiler's start-up publication is still
+    /// ~100 ms away; deciding then gave fallback decisions until both had switched
+    /// to it. Past `timeout` without a publication the fallback copy comes from the
+    /// store too. Returns whether the published library arrived.
+    #[allow(clippy::too_many_arguments)]
+    pub fn wait_for_published_library(
+        &mut self,
+        ex: &Expect<'_>,
+        q: &Query<'_>,
+        mission: &Mission,
+        grid: &Grid,
+        run_dir: &std::path::Path,
+        timeout: Duration,
+        stop: &dyn Fn() -> bool,
+    ) -> Result<bool, TransportError> {
+        let start = Instant::now();
+        while start.elapsed() < timeout && !stop() {
+            self.refresh_library(mission, ex.mission_hash, grid)?;
+            let own = self.lib.epoch();
+            if own != 0 {
+                let req = self.request(ex.mission_hash, q);
+                let pending = self.client.send(&req)?;
+                match self.client.wait(&pending, Duration::from_millis(50)) {
+                    Ok(resp)
+                        if resp.epoch >= own
+                            && resp
+                                .validate(ex, &req)
+                                .is_ok_and(|s| s != DecisionStatus::NoLibrary) =>
+                    {
+                        return Ok(true)
+                    }
+                    Ok(_) => std::thread::sleep(Duration::from_millis(5)),
+                    Err(TransportError::Timeout(_)) => {}
+                    Err(e) => return Err(e),
+                }
+            } else {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            rover_model::heartbeat::beat();
+        }
+        if self.lib.held.is_none() {
+            self.lib
+                .offer_store(run_dir, mission, ex.mission_hash, grid);
+        }
+        Ok(false)
+    }
 }

@@ -336,6 +336,23 @@ impl Exec<'_> {
                 self.args.startup_ms
             );
         }
+        if ok {
+            let arrived = self.decider.wait_for_published_library(
+                &ex,
+                &q,
+                &self.rm.wire,
+                &self.grid,
+                &self.args.role.run_dir,
+                Duration::from_millis(self.args.plan_sync_ms),
+                &|| stop.stopped(),
+            )?;
+            if !arrived && !self.stop.stopped() {
+                warn!(
+                    "executive: no published library after {} ms; deciding with the controller's",
+                    self.args.plan_sync_ms
+                );
+            }
+        }
         self.decider
             .refresh_library(&self.rm.wire, self.hash, &self.grid)?;
         if let Some(path) = self.args.order_table.clone() {

@@ -461,6 +461,12 @@ impl Supervisor {
     }
 
     fn account(&mut self, r: &CleanupReport) {
+        tracing::debug!(
+            took_ms = r.took.as_secs_f64() * 1e3,
+            nodes = r.nodes_removed,
+            stuck = r.stuck_services_removed,
+            "iceoryx2 cleanup pass done"
+        );
         self.stats.cleanup_passes += 1;
         self.stats.nodes_cleaned += r.nodes_removed;
         self.stats.unfinished_nodes_removed += r.unfinished_nodes_removed;
@@ -570,7 +576,13 @@ impl Supervisor {
                 self.give_up(i, reason, last, events);
                 continue;
             }
-            slot.quick_deaths = if death.uptime < self.policy.stable_after || !death.ready {
+            // An outside SIGKILL says nothing about the role, so it neither grows nor
+            // resets the backoff: under a kill storm (a kill every 30-100 ms) lives
+            // are short through no fault of the role's, and a backoff doubled by each
+            // kill reached 640 ms to 1 s per restart and tripled the storm's runs.
+            slot.quick_deaths = if death.cause == DeathCause::Killed {
+                slot.quick_deaths.max(1)
+            } else if death.uptime < self.policy.stable_after || !death.ready {
                 slot.quick_deaths.saturating_add(1)
             } else {
                 1

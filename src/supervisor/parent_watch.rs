@@ -14,8 +14,9 @@ use super::sys;
 
 /// Environment variable holding the supervisor's pid.
 pub const PARENT_ENV: &str = "ROVER_PARENT_PID";
-/// How often the watch thread looks at its parent.
-pub const WATCH_EVERY: Duration = Duration::from_millis(50);
+/// How often the watch thread looks at its parent (two cheap syscalls; the watch is
+/// what ends a child whose death signal was lost, so its poll is its exit delay).
+pub const WATCH_EVERY: Duration = Duration::from_millis(20);
 /// Test knob: when set (to anything) in the supervisor's environment, no death signal
 /// is set, so that a test can show the parent watch alone keeps children from
 /// outliving the supervisor.

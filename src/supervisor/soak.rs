@@ -44,7 +44,7 @@ pub struct Args {
     /// Episodes per `rover up`.
     #[arg(long, default_value_t = 30)]
     runs: u64,
-    /// Seed of the kill schedule.
+    /// Seed of the kill schedule; the n-th `rover up` runs with seed `--seed + n - 1`.
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Kill storms instead: a random child every --kill-min-ms..--kill-max-ms,
@@ -62,6 +62,11 @@ pub struct Args {
     /// `--timeout-s` of each `rover up` (a run must complete within it).
     #[arg(long, default_value_t = 70)]
     timeout_s: u64,
+    /// After the kills, run every completed `rover up` again without kills (same
+    /// seed, same runs) and compare the two Monte-Carlo means in standard errors of
+    /// the killed run's mean.
+    #[arg(long)]
+    baseline: bool,
     /// Directory of the run directories (default: a temporary one).
     #[arg(long)]
     dir: Option<PathBuf>,
@@ -152,6 +157,10 @@ struct Tally {
     fallback: u64,
     decisions: u64,
     within_5se: u64,
+    outside_5se: u64,
+    /// One line per `rover up`, for comparisons outside (an unstormed run of the
+    /// same seed).
+    per_run: Vec<serde_json::Value>,
 }
 
 impl Tally {
@@ -160,7 +169,11 @@ impl Tally {
             kills: 0,
             at_run_end: 0,
             unrecovered: 0,
-            recovery_us: Histogram::new(3).expect("3 significant figures is valid"),
+            // Fixed bounds (1 µs to 1 h): an auto-resizing histogram starts tracking
+            // values up to 2 only, and `saturating_record` clamps to that instead of
+            // growing, which made every recovery read as 2 µs.
+            recovery_us: Histogram::new_with_bounds(1, 3_600_000_000, 3)
+                .expect("static bounds are valid"),
             completed: 0,
             failed: 0,
             over_timeout: 0,
@@ -176,6 +189,8 @@ impl Tally {
             fallback: 0,
             decisions: 0,
             within_5se: 0,
+            outside_5se: 0,
+            per_run: Vec::new(),
         }
     }
 
@@ -192,7 +207,15 @@ impl Tally {
     }
 
     /// Account one finished `rover up`.
-    fn finished(&mut self, i: u64, run_dir: &Path, status: ExitStatus, out: &str, took: Duration) {
+    fn finished(
+        &mut self,
+        i: u64,
+        seed: u64,
+        run_dir: &Path,
+        status: ExitStatus,
+        out: &str,
+        took: Duration,
+    ) {
         let secs = took.as_secs_f64();
         self.run_s.push(secs);
         self.max_run_s = self.max_run_s.max(secs);
@@ -208,11 +231,22 @@ impl Tally {
                 self.killed_while_stopping += s["killed_while_stopping"].as_u64().unwrap_or(0);
                 self.fallback += s["fallback_decisions"].as_u64().unwrap_or(0);
                 self.decisions += s["decisions"].as_u64().unwrap_or(0);
+                self.per_run.push(serde_json::json!({
+                    "seed": seed,
+                    "run_s": secs,
+                    "runs": s["runs"],
+                    "mean_reward": s["mean_reward"],
+                    "stderr": s["stderr"],
+                    "expected_value": s["expected_value"],
+                    "restarts": s["restarts"],
+                    "fallback_decisions": s["fallback_decisions"],
+                }));
                 let (mean, se) = (s["mean_reward"].as_f64(), s["stderr"].as_f64());
                 if let (Some(mean), Some(se), Some(ev)) = (mean, se, s["expected_value"].as_f64()) {
                     if (mean - ev).abs() <= 5.0 * se + 1e-9 {
                         self.within_5se += 1;
                     } else {
+                        self.outside_5se += 1;
                         tracing::error!("run {i}: mean reward {mean} is more than 5 standard errors ({se}) from the expected value {ev}");
                     }
                 }
@@ -220,6 +254,9 @@ impl Tally {
             }
             _ => {
                 self.failed += 1;
+                self.per_run.push(serde_json::json!({
+                    "seed": seed, "run_s": secs, "failed": status.to_string(),
+                }));
                 tracing::error!(
                     "run {i} failed ({status}) after {secs:.1} s; kept {}",
                     run_dir.display()
@@ -282,7 +319,8 @@ fn soak(a: &Args, exe: &Path, base: &Path, t: &mut Tally) -> anyhow::Result<()> 
         ));
         let run_dir = base.join(format!("run-{i}"));
         let t0 = Instant::now();
-        let (mut up, reader) = start_up(exe, &run_dir, a.runs, i, None)?;
+        let seed = a.seed + i - 1;
+        let (mut up, reader) = start_up(exe, &run_dir, a.runs, seed, None)?;
         let up_pid = up.id();
         let status = loop {
             if let Some(st) = up.try_wait()? {
@@ -312,20 +350,21 @@ fn soak(a: &Args, exe: &Path, base: &Path, t: &mut Tally) -> anyhow::Result<()> 
             }
         };
         let out = reader.join().unwrap_or_default();
-        t.finished(i, &run_dir, status, &out, t0.elapsed());
+        t.finished(i, seed, &run_dir, status, &out, t0.elapsed());
     }
     Ok(())
 }
 
-/// Kills of a role not yet followed by a new process's heartbeat: (first kill, pid
-/// of the last killed process).
-type Pending = HashMap<&'static str, (Instant, u32)>;
+/// Kills of a role not yet followed by a heartbeat of a process that was not killed:
+/// (first kill, every pid of the role killed since). A beat of any of those pids is
+/// stale (written before its process died), never a recovery.
+type Pending = HashMap<&'static str, (Instant, Vec<u32>)>;
 
 fn check_recoveries(run_dir: &Path, pending: &mut Pending, t: &mut Tally) {
     pending.retain(|role, (since, killed)| {
         let beat = Beat::read(&run_dir.join("heartbeat").join(role));
         match beat {
-            Some(b) if b.pid != *killed => {
+            Some(b) if !killed.contains(&b.pid) => {
                 t.recovered(since.elapsed());
                 false
             }
@@ -351,7 +390,8 @@ fn storm(a: &Args, exe: &Path, base: &Path, t: &mut Tally) -> anyhow::Result<()>
             i += 1;
             let run_dir = base.join(format!("run-{i}"));
             let t0 = Instant::now();
-            let (mut up, reader) = start_up(exe, &run_dir, a.runs, i, Some(a.timeout_s))?;
+            let seed = a.seed + i - 1;
+            let (mut up, reader) = start_up(exe, &run_dir, a.runs, seed, Some(a.timeout_s))?;
             let up_pid = up.id();
             let mut pending = Pending::new();
             let mut next_kill = Instant::now()
@@ -375,8 +415,11 @@ fn storm(a: &Args, exe: &Path, base: &Path, t: &mut Tally) -> anyhow::Result<()>
                         let (role, pid) = set[rng.gen_range(0..set.len())];
                         if sys::kill(pid, libc::SIGKILL).unwrap_or(false) {
                             t.kills += 1;
-                            let first = pending.get(role).map(|p| p.0).unwrap_or(now);
-                            pending.insert(role, (first, pid));
+                            pending
+                                .entry(role)
+                                .or_insert_with(|| (now, Vec::new()))
+                                .1
+                                .push(pid);
                         }
                     }
                 }
@@ -388,7 +431,7 @@ fn storm(a: &Args, exe: &Path, base: &Path, t: &mut Tally) -> anyhow::Result<()>
                 t.over_timeout += 1;
             }
             let out = reader.join().unwrap_or_default();
-            t.finished(i, &run_dir, status, &out, took);
+            t.finished(i, seed, &run_dir, status, &out, took);
         }
         tracing::info!("storm {}: {} kills", n + 1, t.kills - kills_before);
     }
@@ -407,6 +450,45 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         storm(&a, &exe, &base, &mut t)?;
     } else {
         soak(&a, &exe, &base, &mut t)?;
+    }
+    let mut baseline_outside_5se = 0u64;
+    let mut baseline_runs = 0u64;
+    if a.baseline {
+        for r in t.per_run.iter_mut() {
+            let (Some(seed), Some(mean), Some(se)) = (
+                r["seed"].as_u64(),
+                r["mean_reward"].as_f64(),
+                r["stderr"].as_f64(),
+            ) else {
+                continue;
+            };
+            let run_dir = base.join(format!("baseline-{seed}"));
+            let (mut up, reader) = start_up(&exe, &run_dir, a.runs, seed, None)?;
+            let status = up.wait().context("waiting for the baseline rover up")?;
+            let out = reader.join().unwrap_or_default();
+            let s: serde_json::Value = serde_json::from_str(&out).unwrap_or_default();
+            let Some(base_mean) = s["mean_reward"].as_f64().filter(|_| status.success()) else {
+                anyhow::bail!(
+                    "the baseline run of seed {seed} failed ({status}); kept {}",
+                    run_dir.display()
+                );
+            };
+            let _ = std::fs::remove_dir_all(&run_dir);
+            let z = if se > 0.0 {
+                (mean - base_mean).abs() / se
+            } else if mean == base_mean {
+                0.0
+            } else {
+                f64::INFINITY
+            };
+            baseline_runs += 1;
+            if z > 5.0 {
+                baseline_outside_5se += 1;
+                tracing::error!("seed {seed}: mean reward {mean} is {z:.2} standard errors from the unkilled run's {base_mean}");
+            }
+            r["baseline_mean_reward"] = serde_json::json!(base_mean);
+            r["se_from_baseline"] = serde_json::json!(z);
+        }
     }
     let n = t.run_s.len().max(1) as f64;
     let mean_run_s = t.run_s.iter().sum::<f64>() / n;
@@ -442,6 +524,9 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         "decisions": t.decisions,
         "fallback_decisions": t.fallback,
         "runs_mean_reward_within_5_se": t.within_5se,
+        "baseline_runs": baseline_runs,
+        "runs_outside_5_se_of_baseline": baseline_outside_5se,
+        "per_run": t.per_run,
     });
     if a.json {
         outln!("{}", serde_json::to_string_pretty(&report)?)?;
@@ -456,7 +541,12 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         );
     }
     Ok(
-        if t.failed == 0 && t.unrecovered == 0 && t.over_timeout == 0 {
+        if t.failed == 0
+            && t.unrecovered == 0
+            && t.over_timeout == 0
+            && t.outside_5se == 0
+            && baseline_outside_5se == 0
+        {
             ExitCode::SUCCESS
         } else {
             ExitCode::from(2)
