@@ -25,7 +25,7 @@ pub const HUGE_VALUE_BYTES: usize = 128 << 10;
 /// `grid points x quality levels` from which the solver may run a level on several
 /// threads (a level's reachable rows x states): below it the pool would never be
 /// used, so it is not started.
-pub use rover_compiler::solve::PARALLEL_STATES;
+pub use rover_solver::solve::PARALLEL_STATES;
 
 /// `grid points x quality levels` from which the solver's parallel levels get more
 /// than the calling thread. Below it a level is ~0.1 ms of work, and starting a worker

@@ -89,7 +89,7 @@ fn check_choices(records: &[Record], dir: &Path) -> usize {
 /// 5,040 legal orders, the approximate order's value, which the band never falls
 /// below).
 fn exact_values(path: &Path) -> (f64, f64) {
-    use rover_compiler::ext::structured::{self, Activities, Method};
+    use rover_solver::ext::structured::{self, Activities, Method};
     let (m, ext) = rover_model::mission::load_extended(path).unwrap();
     let po = ext.order.clone().unwrap();
     let acts = Activities::new(&m, &ext).unwrap();

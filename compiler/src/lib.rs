@@ -1,14 +1,7 @@
-//! The policy compiler: solver, exact evaluation, controllers, opportunity-cost
-//! estimators, region libraries, and the compiler process.
+//! The compiler process: follows the executive's progress and publishes the policy
+//! libraries the controller serves. The algorithms are `rover-solver`'s.
 
-pub mod bench;
-pub mod controllers;
-pub mod estimator;
-pub mod evaluate;
-pub mod ext;
-pub mod library;
-pub mod oc;
+// The process's modules name the solver's modules from the crate root.
+use rover_solver::{estimator, ext, library, region, solve};
+
 pub mod process;
-pub mod pru;
-pub mod region;
-pub mod solve;

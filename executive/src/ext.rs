@@ -3,7 +3,7 @@
 //!
 //! Semantics (`rover_model::ext`), applied so the executive follows the extended
 //! solver's grid model step for step (which is what makes the Monte-Carlo mean of
-//! `rover up --policy exact` agree with `rover_compiler::ext::solve`'s value):
+//! `rover up --policy exact` agree with `rover_solver::ext::solve`'s value):
 //! - **allotment**: a module is given `min(left, budget * step)` per resource, and the
 //!   hardware cuts it short when it would spend more (the sim's abort). So "the row
 //!   does not fit" is exactly the grid's `ceil(use/step) > budget`.

@@ -88,7 +88,7 @@ fn value(m: &Mission, rest: &[PlanEntry], left: &[u64]) -> f64 {
     }
     let grid = Grid::new(&sub);
     let r0 = grid.flat(&grid.point(&sub.initial()));
-    rover_compiler::solve::solve_plan(&sub, &grid).v_star[0][r0]
+    rover_solver::solve::solve_plan(&sub, &grid).v_star[0][r0]
 }
 
 #[derive(Default)]

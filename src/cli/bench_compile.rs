@@ -7,11 +7,12 @@
 //! (`bench-plan-<n>.toml`, `bench-resources-<k>.toml`) for runs outside this process.
 //!
 //! `--export-mdp FILE --mission M` writes mission M flattened to an explicit MDP
-//! (format: rover_compiler::bench::mdp_export) and exits.
+//! (format: rover_solver::mdp_export) and exits.
 use std::{fs, io::BufWriter, path::PathBuf, process::ExitCode};
 
 use anyhow::Context;
-use rover_compiler::bench::{figure2, machine, mdp_export, plot, scaling, toml_out};
+use rover_bench::{figure2, machine, plot, scaling, toml_out};
+use rover_solver::mdp_export;
 use rover_model::Grid;
 
 /// The Figure 2 sweep (unit sizes 1, 10, 20, 40, 80) and compiler scaling figures.

@@ -1,7 +1,7 @@
 //! `rover compile MISSION --regions N [--estimator E] -o FILE [--json] [--report]`:
 //! build the region library store of a mission (issue 4) and write it atomically.
 //!
-//! The store (see `rover_compiler::library`) holds the N prototype value-to-go curves,
+//! The store (see `rover_solver::library`) holds the N prototype value-to-go curves,
 //! one OC-policy per (region, activity type), the OC estimator and its probe offsets:
 //! everything the compiler process needs to publish a region's library blob at run
 //! time. It is built from the mission's activity types and random plans drawn from
@@ -14,10 +14,10 @@
 use std::{path::PathBuf, process::ExitCode, time::Instant};
 
 use anyhow::Context;
-use rover_compiler::estimator::EstimatorKind;
-use rover_compiler::library::{Training, TrainingConfig};
-use rover_compiler::region::{report::report, DEFAULT_ESTIMATOR, STANDARD_REGIONS};
-use rover_compiler::solve::solve_plan;
+use rover_solver::estimator::EstimatorKind;
+use rover_solver::library::{Training, TrainingConfig};
+use rover_solver::region::{report::report, DEFAULT_ESTIMATOR, STANDARD_REGIONS};
+use rover_solver::solve::solve_plan;
 use rover_model::{mission, Grid};
 
 #[derive(clap::Args)]
@@ -136,7 +136,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-fn print_report(rep: &rover_compiler::region::report::Report) {
+fn print_report(rep: &rover_solver::region::report::Report) {
     println!(
         "mission {}: optimal {:.4}, myopic {:.4} ({:.2} %)",
         rep.mission,

@@ -3,7 +3,7 @@
 //!
 //! `--json` prints exactly `{"controller", "value", "optimal"}`. `--controller all`
 //! prints a comparison table of the base controllers followed by the region
-//! controllers (`rover_compiler::region::standard_names()`); with `--json`:
+//! controllers (`rover_solver::region::standard_names()`); with `--json`:
 //! `{"optimal": v, "controllers": [{"controller", "value", "fraction",
 //! "library_bytes", "compile_seconds"}, ...]}`.
 use std::{
@@ -12,9 +12,9 @@ use std::{
 };
 
 use anyhow::Context;
-use rover_compiler::controllers::{base_controller, Controller, BASE_NAMES};
-use rover_compiler::evaluate::evaluate_plan;
-use rover_compiler::solve::{solve_plan, PlanSolution};
+use rover_solver::controllers::{base_controller, Controller, BASE_NAMES};
+use rover_solver::evaluate::evaluate_plan;
+use rover_solver::solve::{solve_plan, PlanSolution};
 use rover_model::{Grid, Mission};
 
 /// Exact expected value of a controller on a mission.
@@ -67,12 +67,12 @@ fn region_controller(
     plan: &PlanSolution,
     cache: Option<&Path>,
 ) -> anyhow::Result<Option<Box<dyn Controller>>> {
-    rover_compiler::region::controller_by_name_cached(name, mission, grid, plan, cache)
+    rover_solver::region::controller_by_name_cached(name, mission, grid, plan, cache)
         .map_err(|e| super::user_error(format!("{e:#}")))
 }
 
 fn region_names() -> Vec<String> {
-    rover_compiler::region::standard_names()
+    rover_solver::region::standard_names()
 }
 
 fn known_names() -> Vec<String> {
@@ -107,7 +107,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     };
     // The regions:N:E of one table share their estimator's grids of estimates (the
     // same for every N); one controller alone has nothing to share.
-    let _sharing = (names.len() > 1).then(rover_compiler::evaluate::share_estimates);
+    let _sharing = (names.len() > 1).then(rover_solver::evaluate::share_estimates);
     let mut rows = Vec::new();
     for name in &names {
         let cache = (!args.no_cache).then_some(args.cache.as_path());

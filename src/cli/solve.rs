@@ -6,14 +6,14 @@
 //! solved (reachable `(l, q)` rows only: see `PlanSolution::states`), `seconds` the
 //! solver's wall time (mission loading excluded).
 //!
-//! A file that uses extension keys (issue 8) is solved by `rover_compiler::ext`
+//! A file that uses extension keys (issue 8) is solved by `rover_solver::ext`
 //! instead: the same three keys (`states` counts that solver's decision states),
 //! plus `extensions` and, for task graphs / partial orders, `method`.
 use std::{path::PathBuf, process::ExitCode};
 
 use anyhow::Context;
-use rover_compiler::ext;
-use rover_compiler::solve::{solve_plan, solve_plan_policy, solve_plan_runs, PolicyTable};
+use rover_solver::ext;
+use rover_solver::solve::{solve_plan, solve_plan_policy, solve_plan_runs, PolicyTable};
 use rover_model::ext::Extensions;
 use rover_model::{mission, Grid, Mission};
 

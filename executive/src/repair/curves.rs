@@ -1,7 +1,7 @@
 //! Plan repair by value curves (issue 8): the value of each remaining activity as a
 //! function of the resources given to it, `v_a(x)` = the optimal value of one run of
 //! type `a` alone with budget `x`, from the compiler's own exact per-PRU solve
-//! ([`rover_compiler::estimator::TypeModel`], the curves the estimators split
+//! ([`rover_solver::estimator::TypeModel`], the curves the estimators split
 //! resources with), on the grid of what is left.
 //!
 //! Why computed here and not shipped in the library: the curves depend on what is
@@ -40,7 +40,7 @@
 
 use std::collections::HashSet;
 
-use rover_compiler::estimator::TypeModel;
+use rover_solver::estimator::TypeModel;
 use rover_model::{Grid, Mission, PlanEntry};
 
 /// Most distinct orders valued exactly (5! = 120 plan solves of at most 5 entries on
@@ -60,7 +60,7 @@ pub fn exact_value(mission: &Mission, rest: &[PlanEntry], left: &[u64]) -> f64 {
     }
     let grid = Grid::new(&sub);
     let r0 = grid.flat(&grid.point(&sub.initial()));
-    rover_compiler::solve::solve_plan(&sub, &grid)
+    rover_solver::solve::solve_plan(&sub, &grid)
         .v_star
         .first()
         .and_then(|v| v.get(r0))

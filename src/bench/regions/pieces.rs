@@ -14,9 +14,9 @@
 use std::hint::black_box;
 
 use anyhow::{Context, Result};
-use rover_compiler::estimator::PlanSummary;
-use rover_compiler::library::RegionStore;
-use rover_compiler::pru::Pru;
+use rover_solver::estimator::PlanSummary;
+use rover_solver::library::RegionStore;
+use rover_solver::pru::Pru;
 use rover_controller::HeldLibrary;
 use rover_model::library::LibraryView;
 use rover_model::msg::DecisionRequest;

@@ -3,9 +3,9 @@
 //! optimal policy (forward occupancy from the initial resources). The exact solution
 //! only chooses the inputs here; it never enters what is measured.
 
-use rover_compiler::pru::Pru;
-use rover_compiler::region::occupancy::forward;
-use rover_compiler::solve::PlanSolution;
+use rover_solver::pru::Pru;
+use rover_solver::region::occupancy::forward;
+use rover_solver::solve::PlanSolution;
 use rover_model::{Grid, Mission};
 
 /// One activity start: plan position and flat resources left.

@@ -25,7 +25,7 @@ pub fn check_policy(rm: &RoleMission, policy: Policy) -> anyhow::Result<()> {
 
 /// How `rover up` runs a partially ordered plan (issue 8). `--order dynamic` (the
 /// default): the executive chooses the next ready entry on board after every activity
-/// from the compiler's order table (`rover_compiler::ext::order`), over the *pair
+/// from the compiler's order table (`rover_solver::ext::order`), over the *pair
 /// plan* the roles run (one position per (done set, entry) pair). `--order fixed`: one
 /// fixed order chosen here at start. Every value reported is exact.
 #[derive(Debug, Clone, Serialize)]
@@ -94,7 +94,7 @@ fn entry_name(m: &Mission, ids: &[Option<String>], i: usize) -> String {
 /// `None` when `text` has no partial order (or also uses task graphs, which the
 /// process set refuses later with its own words).
 pub fn plan_order(text: &str, origin: &str, dynamic: bool) -> anyhow::Result<Option<OrderRun>> {
-    use rover_compiler::ext::structured::{self, Activities, Method};
+    use rover_solver::ext::structured::{self, Activities, Method};
     let Ok((m, ext)) = rover_model::mission::parse_extended_str(text, origin) else {
         return Ok(None);
     };
@@ -104,7 +104,7 @@ pub fn plan_order(text: &str, origin: &str, dynamic: bool) -> anyhow::Result<Opt
     if ext.graphs.iter().any(Option::is_some) {
         return Ok(None);
     }
-    let err = |e: rover_compiler::ext::ExtError| user_error(format!("{origin}: {e}"));
+    let err = |e: rover_solver::ext::ExtError| user_error(format!("{origin}: {e}"));
     let acts = Activities::new(&m, &ext).map_err(err)?;
     let n = m.plan.len();
     let value = |o: &[usize]| -> anyhow::Result<f64> {
@@ -134,7 +134,7 @@ pub fn plan_order(text: &str, origin: &str, dynamic: bool) -> anyhow::Result<Opt
     };
     let dynamic_optimum = match structured::solve_partial(&m, &acts, po) {
         Ok(s) => Some(s.value),
-        Err(rover_compiler::ext::ExtError::TooManyStates(_)) => None,
+        Err(rover_solver::ext::ExtError::TooManyStates(_)) => None,
         Err(e) => return Err(err(e)),
     };
     let file: Vec<usize> = (0..n).collect();
@@ -161,7 +161,7 @@ pub fn plan_order(text: &str, origin: &str, dynamic: bool) -> anyhow::Result<Opt
         choice_us_max: None,
     };
     let (run_text, partial) = if dynamic {
-        let op = rover_compiler::ext::order::compile(&m, &ext, rover_model::msg::MAX_PLAN)
+        let op = rover_solver::ext::order::compile(&m, &ext, rover_model::msg::MAX_PLAN)
             .map_err(err)?;
         let entries: Vec<usize> = op.pairs.iter().map(|&(_, i)| i).collect();
         let pairs = rover_model::ext_wire::pair_plan_text(text, origin, &entries)
@@ -169,7 +169,7 @@ pub fn plan_order(text: &str, origin: &str, dynamic: bool) -> anyhow::Result<Opt
         let prm =
             rover_model::ext_wire::parse(&pairs, origin).map_err(|e| user_error(format!("{e}")))?;
         let table = op.table(&m, prm.hash);
-        let v = rover_compiler::ext::order::evaluate_table(&m, &acts, &table, &op.policies)
+        let v = rover_solver::ext::order::evaluate_table(&m, &acts, &table, &op.policies)
             .map_err(err)?;
         fix.dynamic_method = Some(op.method.name());
         fix.dynamic_value = Some(v);
@@ -337,7 +337,7 @@ fn rest_value(m: &Mission, rest: &[PlanEntry], left: &[u64]) -> f64 {
     }
     let grid = Grid::new(&sub);
     let r0 = grid.flat(&grid.point(&sub.initial()));
-    let sol = rover_compiler::solve::solve_plan(&sub, &grid);
+    let sol = rover_solver::solve::solve_plan(&sub, &grid);
     sol.v_star
         .first()
         .and_then(|v| v.get(r0))
@@ -485,7 +485,7 @@ mod tests {
         let dynamic = plan_order(PARTIAL, "partial", true).unwrap().unwrap();
         assert_eq!(dynamic.partial.as_deref(), Some(PARTIAL));
         let pairs = rover_model::ext_wire::parse(&dynamic.text, "pairs").unwrap();
-        let op = rover_compiler::ext::order::compile(&m0, &ext0, 1024).unwrap();
+        let op = rover_solver::ext::order::compile(&m0, &ext0, 1024).unwrap();
         assert_eq!(pairs.mission.plan, op.pair_plan(&m0));
         let v = dynamic.fix.dynamic_value.unwrap();
         assert!((v - dynamic.fix.dynamic_optimum.unwrap()).abs() < 1e-9);

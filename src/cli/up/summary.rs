@@ -318,7 +318,7 @@ fn expected_value(args: &Args, set: &Set) -> Option<f64> {
     let r0 = grid.flat(&grid.point(&m.initial()));
     match Policy::parse(&args.policy).ok()? {
         Policy::Exact => {
-            let sol = rover_compiler::solve::solve_plan(m, &grid);
+            let sol = rover_solver::solve::solve_plan(m, &grid);
             sol.v_star.first().and_then(|v| v.get(r0)).copied()
         }
         Policy::Regions { .. } => {
@@ -326,9 +326,9 @@ fn expected_value(args: &Args, set: &Set) -> Option<f64> {
                 .store
                 .clone()
                 .unwrap_or_else(|| region_store_path(&set.run_dir));
-            let store = rover_compiler::library::RegionStore::load(&path, m).ok()?;
-            let c = rover_compiler::region::RegionController::new(store, m);
-            Some(rover_compiler::evaluate::evaluate_plan(m, &grid, &c))
+            let store = rover_solver::library::RegionStore::load(&path, m).ok()?;
+            let c = rover_solver::region::RegionController::new(store, m);
+            Some(rover_solver::evaluate::evaluate_plan(m, &grid, &c))
         }
     }
 }
