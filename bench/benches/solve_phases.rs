@@ -9,11 +9,11 @@
 use std::time::Instant;
 
 use rover_bench::figure2::{coarse_mission, fine_mission};
+use rover_model::Grid;
 use rover_solver::pru::{discretise, discretise_reachable};
 use rover_solver::solve::{
     plan_backups, plan_fmas, solve_pru_separable_runs_in, tie_tolerance, Separable, Workspace,
 };
-use rover_model::Grid;
 
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);

@@ -4,6 +4,7 @@
 //!
 //! `cargo run --release -p rover-solver --example regions_heldout -- [COUNT] [N]`
 
+use rover_model::Grid;
 use rover_solver::controllers::Myopic;
 use rover_solver::estimator::EstimatorKind;
 use rover_solver::evaluate::evaluate_plan;
@@ -11,7 +12,6 @@ use rover_solver::library::{Training, TrainingConfig};
 use rover_solver::region::heldout::random_tight_mission;
 use rover_solver::region::RegionController;
 use rover_solver::solve::solve_plan;
-use rover_model::Grid;
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();

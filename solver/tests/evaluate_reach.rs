@@ -5,13 +5,13 @@
 
 mod solver_common;
 
+use rover_model::{Grid, Mission};
 use rover_solver::controllers::{base_controller, Controller, BASE_NAMES};
 use rover_solver::evaluate::{evaluate_plan, evaluate_plan_values, reachable_starts};
 use rover_solver::pru::discretise;
 use rover_solver::region::heldout::random_tight_mission;
 use rover_solver::region::{training_for, RegionController, DEFAULT_ESTIMATOR};
 use rover_solver::solve::solve_plan;
-use rover_model::{Grid, Mission};
 use solver_common::random_mission_shaped;
 
 /// Compares both evaluations; returns (reachable, all) start states over the plan.

@@ -2,11 +2,11 @@
 //! comparison table (`rover_solver::evaluate::share_estimates`) must not change a
 //! single bit: the same keys at every position and start state, the same exact values.
 
+use rover_model::Grid;
 use rover_solver::estimator::EstimatorKind;
 use rover_solver::evaluate::{evaluate_plan, share_estimates};
 use rover_solver::region::heldout::random_tight_mission;
 use rover_solver::region::{training_for, RegionController};
-use rover_model::Grid;
 
 #[test]
 fn shared_grids_give_the_same_keys_and_bit_identical_values() {

@@ -5,10 +5,10 @@
 mod ext_common;
 
 use ext_common::{close, random_mission, rng};
-use rover_solver::ext::{evaluate, solve, BaseInExt};
-use rover_solver::solve::solve_plan;
 use rover_model::ext::Extensions;
 use rover_model::Grid;
+use rover_solver::ext::{evaluate, solve, BaseInExt};
+use rover_solver::solve::solve_plan;
 
 #[test]
 fn no_extension_gives_the_base_solver_values() {

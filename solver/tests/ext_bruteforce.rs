@@ -5,9 +5,9 @@
 mod ext_common;
 
 use ext_common::{close, random_ext, random_mission, rng, Brute, Features, ALL};
+use rover_model::Grid;
 use rover_solver::ext::{evaluate_values, solve, BaseInExt, ExtController};
 use rover_solver::solve::solve_plan;
-use rover_model::Grid;
 
 const MISSIONS: u64 = 400;
 

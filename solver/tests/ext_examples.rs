@@ -8,8 +8,8 @@ mod ext_common;
 use std::path::Path;
 
 use ext_common::{close, Brute};
-use rover_solver::ext::solve_file;
 use rover_model::mission::load_extended;
+use rover_solver::ext::solve_file;
 
 fn example(name: &str, extension: &str) {
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -144,10 +144,10 @@ fn partial_order_example() {
 #[test]
 #[ignore = "measurement, prints figures"]
 fn partial_scaling() {
+    use rover_model::ext::PlanOrder;
     use rover_solver::ext::structured::{
         approximate_order, greedy_order, solve_order, solve_partial, Activities, Method,
     };
-    use rover_model::ext::PlanOrder;
     use std::time::Instant;
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../missions/ext-partial.toml");
     let (base, _) = load_extended(&path).expect("loads");
@@ -227,11 +227,11 @@ fn partial_scaling() {
 #[test]
 #[ignore = "measurement, prints figures"]
 fn graph_scaling() {
-    use rover_solver::ext::{solve, solve_structured};
     use rover_model::ext::{Extensions, Join, TaskGraph};
     use rover_model::{
         ActivityType, Level, Mission, Module, Outcome, PlanEntry, QualityRange, Resource,
     };
+    use rover_solver::ext::{solve, solve_structured};
     println!("alternatives  graph_states_per_entry  ext_states  ext_s  ext_bytes  value  seq_states  seq_s  seq_bytes  seq_value");
     for k in 1..=8usize {
         let all = QualityRange { lo: 0, hi: 2 };

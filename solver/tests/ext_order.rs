@@ -14,13 +14,13 @@ mod ext_common;
 use ext_common::close;
 use ext_common::structured::{random_structured, BruteS};
 use rand::Rng;
+use rover_model::ext::PlanOrder;
+use rover_model::order_table::OrderTable;
+use rover_model::PlanEntry;
 use rover_solver::ext::order::{compile, evaluate_table, solve_banded, solve_exact, OrderMethod};
 use rover_solver::ext::structured::{
     approximate_order, solve_order, solve_partial, Activities, Method,
 };
-use rover_model::ext::PlanOrder;
-use rover_model::order_table::OrderTable;
-use rover_model::PlanEntry;
 
 #[test]
 fn order_table_is_worth_the_brute_force_optimum() {
@@ -52,12 +52,11 @@ fn order_table_is_worth_the_brute_force_optimum() {
             assert!(s & (1 << i) == 0 && s & order.pred_mask(i) == order.pred_mask(i));
             assert_eq!(op.pair_plan(&m)[p], m.plan[i]);
         }
-        let best_fixed =
-            rover_solver::ext::structured::linear_extensions(order, m.plan.len(), 200)
-                .unwrap()
-                .iter()
-                .map(|o| solve_order(&m, &acts, o, Method::Exact).unwrap().value)
-                .fold(f64::NEG_INFINITY, f64::max);
+        let best_fixed = rover_solver::ext::structured::linear_extensions(order, m.plan.len(), 200)
+            .unwrap()
+            .iter()
+            .map(|o| solve_order(&m, &acts, o, Method::Exact).unwrap().value)
+            .fold(f64::NEG_INFINITY, f64::max);
         beats_fixed += usize::from(run > best_fixed + 1e-9);
         checked += 1;
     }

@@ -9,6 +9,7 @@
 //! SWEEP="8:0.25:mean 8:0.25:robust0.5" SWEEP_MISSIONS=missions/tight-long.toml ...
 //! ```
 
+use rover_model::{Grid, Mission};
 use rover_solver::controllers::Myopic;
 use rover_solver::estimator::{CurvesSettings, Estimator, EstimatorKind};
 use rover_solver::evaluate::evaluate_plan;
@@ -17,7 +18,6 @@ use rover_solver::region::heldout::{random_fine_tight_mission, random_tight_miss
 use rover_solver::region::report::estimator_report;
 use rover_solver::region::{training_for, RegionController};
 use rover_solver::solve::solve_plan;
-use rover_model::{Grid, Mission};
 
 fn parse_setting(s: &str) -> (CurvesSettings, ChoiceRule) {
     let mut p = s.split(':');

@@ -2,10 +2,10 @@
 //! estimator as the mean of one member per draw, its store round trip, and the shared
 //! curve budget that keeps the store the size of a one-draw store.
 
+use rover_model::{Grid, Mission};
 use rover_solver::estimator::{Estimator, EstimatorKind, PlanSummary};
 use rover_solver::library::{RegionStore, Training, TrainingConfig};
 use rover_solver::region::heldout::random_tight_mission;
-use rover_model::{Grid, Mission};
 
 fn training(m: &Mission, grid: &Grid, ensemble: usize, shared: bool) -> Training {
     let mut cfg = TrainingConfig::for_mission(m);

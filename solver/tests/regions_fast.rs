@@ -2,10 +2,10 @@
 //! table are evaluated once) picks exactly the regions of the reference construction
 //! that evaluates every region at every plan position, so exact values do not change.
 
+use rover_model::Grid;
 use rover_solver::evaluate::evaluate_plan;
 use rover_solver::region::heldout::random_tight_mission;
 use rover_solver::region::{training_for, RegionController, DEFAULT_ESTIMATOR};
-use rover_model::Grid;
 
 #[test]
 fn folded_region_controller_matches_the_reference_keys_and_values() {

@@ -3,12 +3,12 @@
 //! the activity types and random plans, must keep at least 97 % of the optimum, as
 //! measured by exact evaluation. The exact solution is used only to measure.
 
+use rover_model::Grid;
 use rover_solver::controllers::Myopic;
 use rover_solver::evaluate::evaluate_plan;
 use rover_solver::region::controller_by_name;
 use rover_solver::region::heldout::random_tight_mission;
 use rover_solver::solve::solve_plan;
-use rover_model::Grid;
 
 #[test]
 fn regions_16_keeps_97_percent_on_tight_held_out_missions() {

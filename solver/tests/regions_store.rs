@@ -2,13 +2,13 @@
 //! corrupted or foreign files and blobs, and consistency between the store's run-time
 //! region choice and the evaluation controller.
 
+use rover_model::library::{LibraryError, LibraryView};
+use rover_model::{Grid, Mission};
 use rover_solver::estimator::EstimatorKind;
 use rover_solver::evaluate::Controller;
 use rover_solver::library::{RegionStore, StoreError, Training, TrainingConfig};
 use rover_solver::region::heldout::random_tight_mission;
 use rover_solver::region::RegionController;
-use rover_model::library::{LibraryError, LibraryView};
-use rover_model::{Grid, Mission};
 
 fn small() -> (Mission, Grid, RegionStore) {
     let m = random_tight_mission(1004, 10);

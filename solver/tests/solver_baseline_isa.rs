@@ -4,8 +4,8 @@
 
 mod solver_common;
 
-use rover_solver::solve::{isa_name, solve_plan};
 use rover_model::Grid;
+use rover_solver::solve::{isa_name, solve_plan};
 use solver_common::{close, random_mission_shaped, Brute};
 
 #[test]

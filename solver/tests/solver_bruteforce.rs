@@ -4,10 +4,10 @@
 
 mod solver_common;
 
+use rover_model::Grid;
 use rover_solver::controllers::{base_controller, Controller, BASE_NAMES};
 use rover_solver::evaluate::{evaluate_plan, evaluate_plan_values};
 use rover_solver::solve::solve_plan;
-use rover_model::Grid;
 use solver_common::{assert_v0_is_brute_force, close, random_mission, Brute, BruteEval};
 
 const MISSIONS: u64 = 300;

@@ -2,13 +2,13 @@
 
 mod solver_common;
 
+use rover_model::Grid;
 use rover_solver::controllers::{
     base_controller, Controller, Greedy, OcExact, OpenLoop, BASE_NAMES,
 };
 use rover_solver::evaluate::evaluate_plan;
 use rover_solver::pru::discretise;
 use rover_solver::solve::solve_plan;
-use rover_model::Grid;
 use solver_common::{close, random_mission, Plain};
 
 #[test]

@@ -8,11 +8,11 @@ mod solver_common;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rover_solver::pru::discretise;
-use rover_solver::solve::solve_plan;
 use rover_model::{
     ActivityType, Grid, Level, Mission, Module, Outcome, PlanEntry, QualityRange, Resource, Use,
 };
+use rover_solver::pru::discretise;
+use rover_solver::solve::solve_plan;
 use solver_common::assert_v0_is_brute_force;
 
 /// A random mission whose modules draw, for each input quality, 2-4 output qualities

@@ -7,13 +7,13 @@
 
 mod solver_common;
 
+use rover_model::Grid;
 use rover_solver::mdp_export;
 use rover_solver::pru::discretise;
 use rover_solver::solve::{
     solve_plan, solve_plan_policy, solve_plan_runs, solve_plan_terminal, solve_position, solve_pru,
     solve_pru_separable_in, tie_tolerance, Separable, Workspace,
 };
-use rover_model::Grid;
 use solver_common::{close, random_mission, random_mission_shaped};
 
 struct Csr {

@@ -9,11 +9,11 @@ mod solver_common;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rover_solver::pru::discretise;
-use rover_solver::solve::{solve_plan, solve_position_in, Workspace};
 use rover_model::{
     ActivityType, Grid, Level, Mission, Module, Outcome, PlanEntry, QualityRange, Resource, Use,
 };
+use rover_solver::pru::discretise;
+use rover_solver::solve::{solve_plan, solve_position_in, Workspace};
 use solver_common::{assert_v0_is_brute_force, random_mission_shaped};
 
 /// One resource of 60-1500 grid points (runs are tried from `steps::MIN_STATES`, 512,

@@ -7,10 +7,10 @@
 mod solver_common;
 
 use proptest::prelude::*;
+use rover_model::Grid;
 use rover_solver::oc::oc_terminal;
 use rover_solver::pru::discretise;
 use rover_solver::solve::{solve_plan, solve_plan_terminal, solve_pru_levels};
-use rover_model::Grid;
 use solver_common::{close, random_mission, Brute};
 
 fn theorem3(seed: u64) -> Result<usize, TestCaseError> {

@@ -12,8 +12,8 @@ use std::{fs, io::BufWriter, path::PathBuf, process::ExitCode};
 
 use anyhow::Context;
 use rover_bench::{figure2, machine, plot, scaling, toml_out};
-use rover_solver::mdp_export;
 use rover_model::Grid;
+use rover_solver::mdp_export;
 
 /// The Figure 2 sweep (unit sizes 1, 10, 20, 40, 80) and compiler scaling figures.
 #[derive(clap::Args)]

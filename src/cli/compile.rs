@@ -14,11 +14,11 @@
 use std::{path::PathBuf, process::ExitCode, time::Instant};
 
 use anyhow::Context;
+use rover_model::{mission, Grid};
 use rover_solver::estimator::EstimatorKind;
 use rover_solver::library::{Training, TrainingConfig};
 use rover_solver::region::{report::report, DEFAULT_ESTIMATOR, STANDARD_REGIONS};
 use rover_solver::solve::solve_plan;
-use rover_model::{mission, Grid};
 
 #[derive(clap::Args)]
 pub struct Args {

@@ -12,10 +12,10 @@ use std::{
 };
 
 use anyhow::Context;
+use rover_model::{Grid, Mission};
 use rover_solver::controllers::{base_controller, Controller, BASE_NAMES};
 use rover_solver::evaluate::evaluate_plan;
 use rover_solver::solve::{solve_plan, PlanSolution};
-use rover_model::{Grid, Mission};
 
 /// Exact expected value of a controller on a mission.
 #[derive(clap::Args)]

@@ -12,10 +12,10 @@
 use std::{path::PathBuf, process::ExitCode};
 
 use anyhow::Context;
-use rover_solver::ext;
-use rover_solver::solve::{solve_plan, solve_plan_policy, solve_plan_runs, PolicyTable};
 use rover_model::ext::Extensions;
 use rover_model::{mission, Grid, Mission};
+use rover_solver::ext;
+use rover_solver::solve::{solve_plan, solve_plan_policy, solve_plan_runs, PolicyTable};
 
 use crate::oneshot;
 

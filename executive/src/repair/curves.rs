@@ -40,8 +40,8 @@
 
 use std::collections::HashSet;
 
-use rover_solver::estimator::TypeModel;
 use rover_model::{Grid, Mission, PlanEntry};
+use rover_solver::estimator::TypeModel;
 
 /// Most distinct orders valued exactly (5! = 120 plan solves of at most 5 entries on
 /// the grid of what is left); beyond, the greedy order on the curves.

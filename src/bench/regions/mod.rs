@@ -9,11 +9,11 @@ pub mod timing;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
+use rover_model::{Grid, Mission};
 use rover_solver::estimator::EstimatorKind;
 use rover_solver::pru::discretise;
 use rover_solver::region::store_cached;
 use rover_solver::solve::solve_plan;
-use rover_model::{Grid, Mission};
 use serde::Serialize;
 
 pub use pieces::{Effort, Pieces};

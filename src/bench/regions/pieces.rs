@@ -14,13 +14,13 @@
 use std::hint::black_box;
 
 use anyhow::{Context, Result};
-use rover_solver::estimator::PlanSummary;
-use rover_solver::library::RegionStore;
-use rover_solver::pru::Pru;
 use rover_controller::HeldLibrary;
 use rover_model::library::LibraryView;
 use rover_model::msg::DecisionRequest;
 use rover_model::{Grid, Mission};
+use rover_solver::estimator::PlanSummary;
+use rover_solver::library::RegionStore;
+use rover_solver::pru::Pru;
 use serde::Serialize;
 
 use super::queries::Query;

@@ -3,10 +3,10 @@
 //! optimal policy (forward occupancy from the initial resources). The exact solution
 //! only chooses the inputs here; it never enters what is measured.
 
+use rover_model::{Grid, Mission};
 use rover_solver::pru::Pru;
 use rover_solver::region::occupancy::forward;
 use rover_solver::solve::PlanSolution;
-use rover_model::{Grid, Mission};
 
 /// One activity start: plan position and flat resources left.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -161,8 +161,8 @@ pub fn plan_order(text: &str, origin: &str, dynamic: bool) -> anyhow::Result<Opt
         choice_us_max: None,
     };
     let (run_text, partial) = if dynamic {
-        let op = rover_solver::ext::order::compile(&m, &ext, rover_model::msg::MAX_PLAN)
-            .map_err(err)?;
+        let op =
+            rover_solver::ext::order::compile(&m, &ext, rover_model::msg::MAX_PLAN).map_err(err)?;
         let entries: Vec<usize> = op.pairs.iter().map(|&(_, i)| i).collect();
         let pairs = rover_model::ext_wire::pair_plan_text(text, origin, &entries)
             .map_err(|e| user_error(format!("{e}")))?;
