@@ -8,9 +8,9 @@
 use std::fmt::Write;
 
 use proptest::prelude::*;
-use rover_solver::solve::solve_plan;
 use rover_model::mission::parse_str;
 use rover_model::Grid;
+use rover_solver::solve::solve_plan;
 
 /// One list's row: `from` (None: every input quality), output quality (quality rows)
 /// or use (consumption rows), probability.
