@@ -23,7 +23,7 @@ pub fn mission_toml(m: &Mission) -> String {
 /// `m` with module `j` (0-based, skip not counted) of level `l` of activity `a` written
 /// in the factored form `factored(a, l, j)` where that gives one; it must be the
 /// module's descriptor (its product is the module's outcome rows), which the loader
-/// reads back as exactly `m` (`bench/tests` and `compiler/tests/bench_mission_files.rs`).
+/// reads back as exactly `m` (`bench/tests/mission_files.rs`).
 pub fn mission_toml_with<'f>(
     m: &Mission,
     factored: impl Fn(usize, usize, usize) -> Option<&'f Factored>,

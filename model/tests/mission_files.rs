@@ -16,7 +16,7 @@ fn mission_files() -> Vec<PathBuf> {
         .map(|e| e.expect("readable dir entry").path())
         .filter(|p| p.extension().is_some_and(|e| e == "toml"))
         // ext-*.toml use extension keys: the base loader refuses them by design; they
-        // are checked by model/tests/ext_parse.rs and compiler/tests/ext_examples.rs.
+        // are checked by model/tests/ext_parse.rs and solver/tests/ext_examples.rs.
         .filter(|p| {
             !p.file_name()
                 .is_some_and(|n| n.to_string_lossy().starts_with("ext-"))

@@ -3,7 +3,7 @@
 //! 8), separate from the fast base solver in
 //! [`crate::solve`] and written plainly: it is the reference for the extensions, and
 //! with [`rover_model::ext::Extensions::none`] it gives the base solver's values
-//! (checked by `compiler/tests/ext_base.rs`).
+//! (checked by `solver/tests/ext_base.rs`).
 //!
 //! - [`solve`]: optimal values `V*(i, r)` and policies per (level, attempt, quality, r);
 //! - [`evaluate`]: the exact value of any [`ExtController`] in the extended world, e.g.

@@ -13,7 +13,7 @@
 //!   chooses by the resources left among the ready entries that keep it in the band.
 //!   The band is the widest `d` ≤ [`MAX_BAND`] whose pairs fit the limits; its loss
 //!   against the exact DP is measured on plans small enough for both
-//!   (`compiler/tests/ext_order.rs`).
+//!   (`solver/tests/ext_order.rs`).
 //!
 //! The pairs are numbered in the order the sets are discovered (breadth first from the
 //! empty set, so by size) and by entry within a set: pair `p` is position `p` of the

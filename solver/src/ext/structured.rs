@@ -20,7 +20,7 @@
 //!   legal swap of two neighbours is solved exactly as a fixed plan; the best strict
 //!   improvement is kept; until none improves, at most `n` passes): `O(n)` fixed-plan
 //!   solves per pass. The losses of both are measured against the exact solver where
-//!   the exact one is feasible (`compiler/tests/ext_structured.rs`,
+//!   the exact one is feasible (`solver/tests/ext_structured.rs`,
 //!   `ext_examples::partial_scaling`).
 
 use std::collections::HashMap;
