@@ -1,4 +1,4 @@
-//! `rover up --resume RUN_DIR` (issue 6): a SIGKILLed `rover up` leaves no process
+//! `rover up --resume RUN_DIR`: a SIGKILLed `rover up` leaves no process
 //! behind and its mission is resumed from the journal with the run's own options;
 //! a corrupted or truncated journal is recovered up to its last good record (and the
 //! log and summary say so); a run directory that cannot be resumed is refused with
@@ -60,7 +60,9 @@ fn a_killed_rover_up_is_resumed_with_its_own_options() {
 }
 
 /// Damage the journal of a killed run at `at(len, ends)` and resume.
-fn damaged_resume(tag: &str, damage: impl Fn(&mut Vec<u8>, &[u64]), expect_reason: &str) {
+/// Returns the steps the sim executed again (commands in its journal that the
+/// executive's does not hold), as the summary reported them.
+fn damaged_resume(tag: &str, damage: impl Fn(&mut Vec<u8>, &[u64]), expect_reason: &str) -> u64 {
     let d = TempDir::new(tag);
     let run_dir = d.path().join("run");
     start_and_kill_up(&run_dir, 4000);
@@ -102,6 +104,32 @@ fn damaged_resume(tag: &str, damage: impl Fn(&mut Vec<u8>, &[u64]), expect_reaso
     let facts = check_run_dir(&run_dir, RUNS);
     check_summary(&summary, &facts);
     check_sim_journal(&run_dir);
+    // The summary says whether the sim's journal and the executive's disagree, and by
+    // how many commands: counted here from the two files.
+    let sim = Journal::<rover_sim::Executed>::read(&run_dir.join(rover_sim::SIM_JOURNAL)).unwrap();
+    let exec = Journal::<Record>::read(&jpath).unwrap();
+    let known: std::collections::HashSet<u64> = exec
+        .records
+        .iter()
+        .filter_map(|r| match r {
+            Record::Commanded { command_id, .. } => Some(*command_id),
+            Record::Step(s) => Some(s.command_id),
+            _ => None,
+        })
+        .collect();
+    let lost = sim
+        .records
+        .iter()
+        .filter(|e| !known.contains(&e.command_id))
+        .count() as u64;
+    let agreement = &summary["sim_journal"];
+    assert_eq!(agreement["re_executed"].as_u64(), Some(lost), "{summary}");
+    assert_eq!(
+        agreement["sim_commands"].as_u64(),
+        Some(sim.records.len() as u64)
+    );
+    assert_eq!(agreement["agrees"], lost == 0, "{summary}");
+    lost
 }
 
 /// End offsets of the records of journal bytes (header excluded).
@@ -121,7 +149,7 @@ fn record_ends(bytes: &[u8]) -> Vec<u64> {
 
 #[test]
 fn a_truncated_journal_is_resumed_from_its_last_good_record() {
-    damaged_resume(
+    let _ = damaged_resume(
         "resume-torn",
         |b, ends| {
             // Cut in the middle of the last record: a torn write.
@@ -134,7 +162,7 @@ fn a_truncated_journal_is_resumed_from_its_last_good_record() {
 
 #[test]
 fn a_corrupted_journal_is_resumed_from_the_record_before_the_damage() {
-    damaged_resume(
+    let re_executed = damaged_resume(
         "resume-flip",
         |b, ends| {
             // Flip a bit in a record in the middle: everything from it on is lost,
@@ -144,6 +172,10 @@ fn a_corrupted_journal_is_resumed_from_the_record_before_the_damage() {
             b[at] ^= 0x10;
         },
         "checksum mismatch",
+    );
+    assert!(
+        re_executed > 0,
+        "half the journal lost, yet no step executed again"
     );
 }
 

@@ -7,6 +7,7 @@
 //! copied and no pass over the whole blob is made, so the cost barely grows with
 //! the size.
 
+use crate::errln;
 use std::cell::Cell;
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -21,7 +22,7 @@ use super::report::Recorder;
 use super::suite::Options;
 use super::wait::WaitMode;
 
-/// Library sizes measured, bytes (issue 7: 10 kB to 10 MB).
+/// Library sizes measured, bytes (10 kB to 10 MB).
 pub const SIZES: [usize; 4] = [10_000, 100_000, 1_000_000, 10_000_000];
 
 pub fn run(ns: &str, opts: &Options, notes: &mut Vec<String>) -> Vec<RefreshRow> {
@@ -109,7 +110,7 @@ fn size(ns: &str, bytes: usize, reps: usize, spin: Duration, logs: &Path) -> Res
             let d = t0.elapsed();
             rec.record(d);
             if std::env::var_os("ROVER_BENCH_DEBUG").is_some() {
-                eprintln!(
+                errln!(
                     "refresh {bytes} B epoch {epoch}: {d:?} (send+wake {published:?}, {asked} decisions)"
                 );
             }

@@ -1,11 +1,12 @@
 //! `rover evaluate MISSION --controller C [--json]`: the exact expected value of a
-//! controller (DESIGN sections 3, 4 and 6), by backward pass, never by sampling.
+//! controller (docs/solver.md, docs/regions.md, docs/cli.md), by backward pass, never by sampling.
 //!
 //! `--json` prints exactly `{"controller", "value", "optimal"}`. `--controller all`
 //! prints a comparison table of the base controllers followed by the region
 //! controllers (`rover_solver::region::standard_names()`); with `--json`:
 //! `{"optimal": v, "controllers": [{"controller", "value", "fraction",
 //! "library_bytes", "compile_seconds"}, ...]}`.
+use crate::outln;
 use std::{
     path::{Path, PathBuf},
     process::ExitCode,
@@ -91,7 +92,7 @@ struct Row {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    // Files with extension keys (issue 8) go to the extended solver.
+    // Files with extension keys go to the extended solver.
     if let Some(code) = super::solve::evaluate_extended(&args.mission, &args.controller, args.json)?
     {
         return Ok(code);
@@ -146,23 +147,27 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         } else {
             serde_json::json!({ "controller": rows[0].name, "value": rows[0].value, "optimal": optimal })
         };
-        println!(
+        outln!(
             "{}",
             serde_json::to_string(&out).context("serialising the result")?
-        );
+        )?;
         return Ok(ExitCode::SUCCESS);
     }
-    println!(
+    outln!(
         "mission {} ({}): optimal value {optimal:.6}",
         m.name,
         args.mission.display()
-    );
-    println!(
+    )?;
+    outln!(
         "{:<24} {:>14} {:>10} {:>14} {:>12}",
-        "controller", "value", "fraction", "library bytes", "compile s"
-    );
+        "controller",
+        "value",
+        "fraction",
+        "library bytes",
+        "compile s"
+    )?;
     for r in &rows {
-        println!(
+        outln!(
             "{:<24} {:>14.6} {:>9.2}% {:>14} {:>12}",
             r.name,
             r.value,
@@ -171,7 +176,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             r.seconds
                 .map(|s| format!("{s:.4}"))
                 .unwrap_or_else(|| "-".into()),
-        );
+        )?;
     }
     Ok(ExitCode::SUCCESS)
 }

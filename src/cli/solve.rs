@@ -1,14 +1,15 @@
-//! `rover solve MISSION [--json]`: compile the optimal policy of a mission (DESIGN
-//! sections 3 and 6).
+//! `rover solve MISSION [--json]`: compile the optimal policy of a mission (docs/solver.md,
+//! docs/cli.md).
 //!
 //! `--json` prints exactly `{"value", "states", "seconds"}`: `value` is `V*(0, r0)` at
 //! the initial grid point, `states` the number of decision states `[i, l, q, r]`
 //! solved (reachable `(l, q)` rows only: see `PlanSolution::states`), `seconds` the
 //! solver's wall time (mission loading excluded).
 //!
-//! A file that uses extension keys (issue 8) is solved by `rover_solver::ext`
+//! A file that uses extension keys is solved by `rover_solver::ext`
 //! instead: the same three keys (`states` counts that solver's decision states),
 //! plus `extensions` and, for task graphs / partial orders, `method`.
+use crate::outln;
 use std::{path::PathBuf, process::ExitCode};
 
 use anyhow::Context;
@@ -61,7 +62,7 @@ fn dense_solved(value0: Vec<f64>, policies: &[PolicyTable], states: usize, secon
 
 /// Backward induction keeping only the live value arrays (`V*(0, ·)` and the
 /// policies, not `V*(i, ·)` of every position) and, by default, each policy table as
-/// runs along r as soon as it is made (issue 3: memory).
+/// runs along r as soon as it is made (memory).
 fn solve(m: &Mission, grid: &Grid, args: &Args) -> Solved {
     if args.keep_all_values {
         let full = solve_plan(m, grid);
@@ -101,8 +102,8 @@ pub fn load_extended_mission(path: &std::path::Path) -> anyhow::Result<(Mission,
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    // A one-shot process timed as a whole (issue 3): keep freed memory, and back a
-    // big file's parse and solve with huge pages (see `crate::oneshot`).
+    // Keep freed memory, and back a big file's parse and solve with huge pages
+    // (see `crate::oneshot`).
     oneshot::keep_freed_memory();
     let bytes = std::fs::metadata(&args.mission).map_or(0, |f| f.len());
     if bytes >= oneshot::HUGE_FILE_BYTES {
@@ -110,15 +111,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     // A file the base loader accepts means exactly its base model (the extended loader
     // gives it the neutral extensions), so a base file is solved without building them:
-    // one allocation per outcome row less (issue 3: big generated files). Anything else,
+    // one allocation per outcome row less on big generated files. Anything else,
     // extension files and every error report, goes through the extended loader.
     if let Ok(m) = mission::load(&args.mission) {
-        let result = run_base(&args, &m);
-        // The process exits right after this command: freeing a big mission's one
-        // allocation per outcome row is wasted work in a command that outside programs
-        // time as a whole process.
-        std::mem::forget(m);
-        return result;
+        return run_base(&args, &m);
     }
     let (m, extensions) = load_extended_mission(&args.mission)?;
     if extensions.is_none() {
@@ -153,19 +149,19 @@ fn run_base(args: &Args, m: &Mission) -> anyhow::Result<ExitCode> {
     if args.json {
         let out =
             serde_json::json!({ "value": value, "states": sol.states, "seconds": sol.seconds });
-        println!(
+        outln!(
             "{}",
             serde_json::to_string(&out).context("serialising the result")?
-        );
+        )?;
         return Ok(ExitCode::SUCCESS);
     }
-    println!("mission    {} ({})", m.name, args.mission.display());
-    println!(
+    outln!("mission    {} ({})", m.name, args.mission.display())?;
+    outln!(
         "plan       {} activities, {} activity types, {} quality levels",
         m.plan.len(),
         m.activities.len(),
         m.quality_levels
-    );
+    )?;
     let dims: Vec<String> = m
         .resources
         .iter()
@@ -177,22 +173,22 @@ fn run_base(args: &Args, m: &Mission) -> anyhow::Result<ExitCode> {
             )
         })
         .collect();
-    println!("resources  {}", dims.join(", "));
-    println!("value      {value:.6}  (optimal expected total reward from the initial allocation)");
-    println!(
+    outln!("resources  {}", dims.join(", "))?;
+    outln!("value      {value:.6}  (optimal expected total reward from the initial allocation)")?;
+    outln!(
         "states     {}  (decision states [activity, level, quality, resources] solved)",
         sol.states
-    );
-    println!("time       {:.3} ms", sol.seconds * 1e3);
+    )?;
+    outln!("time       {:.3} ms", sol.seconds * 1e3)?;
     match sol.runs {
-        Some((bytes, count)) => println!(
+        Some((bytes, count)) => outln!(
             "policy     {} bytes at one byte per state; held as {count} runs of equal decisions along r: {bytes} bytes",
             sol.dense_bytes
-        ),
-        None => println!(
+        )?,
+        None => outln!(
             "policy     {} bytes at one byte per state (held dense)",
             sol.dense_bytes
-        ),
+        )?,
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -221,21 +217,21 @@ fn run_extended(args: &Args, m: &Mission, e: &Extensions) -> anyhow::Result<Exit
         if let Some(method) = method {
             out["method"] = serde_json::json!(method);
         }
-        println!(
+        outln!(
             "{}",
             serde_json::to_string(&out).context("serialising the result")?
-        );
+        )?;
         return Ok(ExitCode::SUCCESS);
     }
-    println!("mission    {} ({})", m.name, args.mission.display());
-    println!("extensions {}", e.keys_used().join(", "));
-    println!("value      {value:.6}  (optimal expected total reward of the extended model)");
+    outln!("mission    {} ({})", m.name, args.mission.display())?;
+    outln!("extensions {}", e.keys_used().join(", "))?;
+    outln!("value      {value:.6}  (optimal expected total reward of the extended model)")?;
     if let Some(method) = method {
-        println!("method     {method}");
+        outln!("method     {method}")?;
     }
-    println!("states     {states}  (decision states of the extended solver)");
-    println!("policy     {bytes} bytes");
-    println!("time       {:.3} ms", seconds * 1e3);
+    outln!("states     {states}  (decision states of the extended solver)")?;
+    outln!("policy     {bytes} bytes")?;
+    outln!("time       {:.3} ms", seconds * 1e3)?;
     Ok(ExitCode::SUCCESS)
 }
 
@@ -300,21 +296,21 @@ pub fn evaluate_extended(
         } else {
             serde_json::json!({ "controller": chosen[0].0, "value": chosen[0].1, "optimal": optimal })
         };
-        println!(
+        outln!(
             "{}",
             serde_json::to_string(&out).context("serialising the result")?
-        );
+        )?;
         return Ok(Some(ExitCode::SUCCESS));
     }
-    println!(
+    outln!(
         "mission {} ({}; extensions: {}): optimal value {optimal:.6}",
         m.name,
         path.display(),
         report.extensions.join(", ")
-    );
-    println!("{:<24} {:>14} {:>10}", "controller", "value", "fraction");
+    )?;
+    outln!("{:<24} {:>14} {:>10}", "controller", "value", "fraction")?;
     for (n, v) in &chosen {
-        println!("{n:<24} {v:>14.6} {:>9.2}%", 100.0 * fraction(*v));
+        outln!("{n:<24} {v:>14.6} {:>9.2}%", 100.0 * fraction(*v))?;
     }
     Ok(Some(ExitCode::SUCCESS))
 }

@@ -1,4 +1,4 @@
-//! `rover up`: the process set through a mission, N times (DESIGN sections 5 and 6).
+//! `rover up`: the process set through a mission, N times (docs/architecture.md, docs/cli.md).
 //!
 //! Starts the four roles under the supervisor (each `rover <role> ...`, its log in
 //! `RUN_DIR/logs/<role>.log`), waits until they are connected, lets the executive run
@@ -10,6 +10,7 @@
 //! from its journal, with the options recorded in `RUN_DIR/run.json` at its start.
 
 mod ext;
+mod lock;
 mod monitor;
 mod options;
 mod report;
@@ -31,7 +32,8 @@ pub struct Args {
     /// Seed of the simulator's truth model.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// `exact` or `regions:N[:ESTIMATOR]`.
+    /// `exact`, `regions:N[:ESTIMATOR]` or `anytime[:N[:ESTIMATOR]]` (regions first,
+    /// exact policies as soon as the compiler has solved them).
     #[arg(long, default_value = "exact")]
     pub policy: String,
     /// Print the summary as JSON.
@@ -52,8 +54,9 @@ pub struct Args {
     /// Spin budget of `--wait spin`, microseconds.
     #[arg(long, default_value_t = 50)]
     pub spin_us: u64,
-    /// Decision deadline of the executive, microseconds.
-    #[arg(long, default_value_t = 1000)]
+    /// Decision deadline of the executive, microseconds (at least 1: with 0 every
+    /// decision would fall back).
+    #[arg(long, default_value_t = 1000, value_parser = clap::value_parser!(u64).range(1..))]
     pub deadline_us: u64,
     /// Region store built by `rover compile` (regions mode).
     #[arg(long)]
@@ -63,8 +66,23 @@ pub struct Args {
     /// best fixed order chosen at start.
     #[arg(long, default_value = "dynamic", value_parser = ["dynamic", "fixed"])]
     pub order: String,
-    /// Give up (exit 2) if the runs are not complete after this many seconds.
-    #[arg(long, default_value_t = 600)]
+    /// Regions and anytime modes without `--store`: let the compiler process train the
+    /// region store on board (seconds of CPU and about a gigabyte of memory on the
+    /// default mission) instead of building it here, on the ground, before the set
+    /// starts.
+    #[arg(long)]
+    pub train_on_board: bool,
+    /// Kernel CPU limits, fractions of one core per role: `compiler=0.02,sim=0.5`
+    /// (cgroup v2 `cpu.max` where usable, else v1 CFS quota).
+    #[arg(long, value_name = "ROLE=FRACTION,...")]
+    pub cpu_budget: Option<String>,
+    /// Kernel memory limits in MB per role: `compiler=200` (cgroup v2 `memory.max`
+    /// where usable, else v1 `memory.limit_in_bytes`).
+    #[arg(long, value_name = "ROLE=MB,...")]
+    pub mem_budget: Option<String>,
+    /// Give up (exit 2) if the runs are not complete after this many seconds (at
+    /// least 1).
+    #[arg(long, default_value_t = 600, value_parser = clap::value_parser!(u64).range(1..))]
     pub timeout_s: u64,
     /// Continue the mission of an interrupted run from its journal, with the run's
     /// original mission, seed and options (stored in RUN_DIR/run.json at its start).
@@ -72,7 +90,7 @@ pub struct Args {
     #[arg(
         long,
         value_name = "RUN_DIR",
-        conflicts_with_all = ["run_dir", "runs", "seed", "policy", "scenario", "speed", "wait", "spin_us", "deadline_us", "store", "order"]
+        conflicts_with_all = ["run_dir", "runs", "seed", "policy", "scenario", "speed", "wait", "spin_us", "deadline_us", "store", "order", "cpu_budget", "mem_budget"]
     )]
     pub resume: Option<PathBuf>,
 }
@@ -93,6 +111,9 @@ impl Args {
             deadline_us: 1000,
             store: None,
             order: "dynamic".into(),
+            cpu_budget: None,
+            mem_budget: None,
+            train_on_board: false,
             timeout_s: 600,
             resume: None,
         }
@@ -101,9 +122,31 @@ impl Args {
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     crate::logging::init("up");
+    // A run still going is refused before anything reads or writes its directory.
+    let _lock = match args.resume.as_deref().or(args.run_dir.as_deref()) {
+        Some(d) if d.join(rover_executive::JOURNAL).is_file() => Some(lock::acquire(d)?),
+        _ => None,
+    };
     let (args, resume) = options::resolve(args)?;
     let set = setup::prepare(&args, resume)?;
+    let _lock = match _lock {
+        Some(l) => l,
+        None => lock::acquire(&set.run_dir)?,
+    };
     let outcome = monitor::run_set(&args, &set)?;
+    if let Some(f) = &outcome.failure {
+        // What was done before the end still goes into the summary, with the role
+        // that ended the run; the exit message names it too.
+        match summary::build(&args, &set, &outcome) {
+            Ok(s) => {
+                if let Err(e) = report::write_and_print(&args, &set, &s) {
+                    tracing::warn!("cannot write the summary: {e:#}");
+                }
+            }
+            Err(e) => tracing::warn!("cannot build the summary: {e:#}"),
+        }
+        anyhow::bail!("{}; see {}/logs", f.message(), set.run_dir.display());
+    }
     let summary = summary::build(&args, &set, &outcome)?;
     report::write_and_print(&args, &set, &summary)?;
     Ok(if outcome.interrupted {

@@ -19,6 +19,7 @@ pub fn load_extended(path: &Path) -> Result<(Mission, Extensions), MissionError>
 
 /// [`load_extended`] on text; `origin` names it in errors.
 pub fn parse_extended_str(text: &str, origin: &str) -> Result<(Mission, Extensions), MissionError> {
+    super::limits::check_file_size(text.len() as u64, origin)?;
     let doc = document(text, origin)?;
     let mut rd = Reader::new(origin, text);
     rd.extended = true;
@@ -26,6 +27,7 @@ pub fn parse_extended_str(text: &str, origin: &str) -> Result<(Mission, Extensio
     if !rd.problems.is_empty() {
         return Err(MissionError::Invalid(rd.problems));
     }
+    super::limits::check_state_space(&mission, origin)?;
     let ext = read(&doc, &mut rd, &mission);
     if rd.problems.is_empty() {
         Ok((mission, ext))

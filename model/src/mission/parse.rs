@@ -1,10 +1,10 @@
-//! Mission file → validated [`Mission`] (DESIGN section 2, normative).
+//! Mission file → validated [`Mission`] (docs/mission-format.md, normative).
 //!
 //! The file is parsed with `toml_edit` (which keeps byte spans, hence line numbers) and
 //! walked by hand so that every problem can name its entry and all of them are
 //! reported, not only the first (one exception: a module's probability sums are
 //! checked only once every row's `from` and `p` are well formed, since otherwise the
-//! sums are meaningless). Decisions where DESIGN is silent:
+//! sums are meaningless). Decisions the format leaves open (docs/mission-format.md):
 //! - `name` (mission) is optional and defaults to the file stem;
 //! - resource `unit` is optional and defaults to `""`; `step` defaults to 1 and must be >= 1;
 //! - level and module `name`s are optional (default `level N` / `module N`, 1-based);
@@ -113,10 +113,12 @@ pub fn load(path: &Path) -> Result<Mission, MissionError> {
 /// Parse and validate mission text; `origin` names it in errors (usually the path).
 /// Extension keys are refused (see [`crate::ext`]).
 pub fn parse_str(text: &str, origin: &str) -> Result<Mission, MissionError> {
+    super::limits::check_file_size(text.len() as u64, origin)?;
     let doc = document(text, origin)?;
     let mut rd = Reader::new(origin, text);
     let mission = parse_doc(&doc, &mut rd, origin);
     if rd.problems.is_empty() {
+        super::limits::check_state_space(&mission, origin)?;
         Ok(mission)
     } else {
         Err(MissionError::Invalid(rd.problems))

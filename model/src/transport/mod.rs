@@ -1,4 +1,4 @@
-//! The iceoryx2 plumbing shared by every process (DESIGN section 5): service names
+//! The iceoryx2 plumbing shared by every process (docs/architecture.md): service names
 //! under a per-run namespace, node creation, the waiting strategies, and small typed
 //! ports for each message of [`crate::msg`].
 //!
@@ -25,7 +25,7 @@ pub use decision::{DecisionClient, DecisionServer, PendingDecision};
 pub use error::TransportError;
 pub use library::{LibraryPublisher, LibrarySample, LibrarySubscriber};
 pub use names::{Namespace, Role};
-pub use node::{create_node, IpcNode};
+pub use node::{create_named_node, create_node, ipc_config, ipc_dir, IpcNode};
 pub use pubsub::{Receiver, Sender, Topic};
 pub use role::{push_flag, push_path, RoleArgs, RoleCommandLine, StopFlag};
 pub use service::IpcService;

@@ -33,6 +33,45 @@ pub struct ActivityLine {
     pub reward: f64,
 }
 
+/// The sim's journal against the executive's. After damage to the executive's
+/// journal, the executive resumes from its last good record and runs the steps it
+/// lost again with fresh command ids, so the sim executes them a second time: its
+/// journal then holds commands the executive's does not. In a sound run it holds
+/// none (a command is journaled by the executive before it is sent).
+#[derive(Debug, Clone, Serialize)]
+pub struct SimAgreement {
+    pub agrees: bool,
+    /// Commands the sim executed.
+    pub sim_commands: u64,
+    /// Of them, commands the executive's journal does not hold: steps executed in the
+    /// sim again after the executive lost them.
+    pub re_executed: u64,
+}
+
+fn sim_agreement(set: &Set, records: &[Record]) -> Option<SimAgreement> {
+    let sim =
+        Journal::<rover_sim::Executed>::read(&set.run_dir.join(rover_sim::SIM_JOURNAL)).ok()?;
+    let known: std::collections::HashSet<u64> = records
+        .iter()
+        .filter_map(|r| match r {
+            Record::Commanded { command_id, .. } => Some(*command_id),
+            Record::Step(s) => Some(s.command_id),
+            Record::Ext(e) => e.step().map(|x| x.step.command_id),
+            _ => None,
+        })
+        .collect();
+    let re_executed = sim
+        .records
+        .iter()
+        .filter(|e| !known.contains(&e.command_id))
+        .count() as u64;
+    Some(SimAgreement {
+        agrees: re_executed == 0,
+        sim_commands: sim.records.len() as u64,
+        re_executed,
+    })
+}
+
 #[derive(Debug, Clone, Serialize)]
 pub struct Summary {
     pub mission: String,
@@ -42,6 +81,25 @@ pub struct Summary {
     pub stderr: f64,
     pub expected_value: Option<f64>,
     pub decisions: u64,
+    /// Share of the decisions served from exact policies (the controller's or the
+    /// executive's fallback copy of an exact library).
+    pub exact_share: f64,
+    /// Kernel limits in force: fractions of a core / MB per role.
+    pub cpu_budget: std::collections::BTreeMap<String, f64>,
+    pub mem_budget: std::collections::BTreeMap<String, u64>,
+    /// Peak resident set per role (the largest VmHWM seen of its processes), MB.
+    pub peak_rss_mb: std::collections::BTreeMap<String, f64>,
+    /// Memory-budgeted roles: the peak use of their group (every process of the role,
+    /// page cache included, as the limit counts it), MB.
+    pub mem_group_peak_mb: std::collections::BTreeMap<String, f64>,
+    /// Anytime mode: seconds from the first library published to the first exact one
+    /// (`None`: never, or not anytime).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub first_exact_after_s: Option<f64>,
+    /// Anytime mode: the band its value lies in, from the exact value of the region
+    /// policy alone to the optimum.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub anytime_band: Option<AnytimeBand>,
     pub fallback_decisions: u64,
     pub skipped_not_fitting: u64,
     pub library_refreshes: u64,
@@ -67,6 +125,8 @@ pub struct Summary {
     /// `--resume`: what the journal scan found before the set started.
     pub resumed: bool,
     pub journal_recovery: Option<super::options::JournalScan>,
+    /// The sim's journal against the executive's (`None`: no sim journal).
+    pub sim_journal: Option<SimAgreement>,
     pub decision_latency_us: Percentiles,
     pub step_us: Percentiles,
     pub wall_seconds: f64,
@@ -84,6 +144,66 @@ pub struct Summary {
     /// Partially ordered plans only: the fixed order run and its values.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub partial_order: Option<super::ext::OrderFix>,
+    /// A run ended early because a role kept failing: which, why, how it last
+    /// ended and the last lines of its log.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub failure: Option<FailureLine>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct FailureLine {
+    pub role: String,
+    pub reason: String,
+    pub last_exit: String,
+    pub log_tail: Vec<String>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct AnytimeBand {
+    /// Exact expected value of the region controller alone.
+    pub regions: f64,
+    /// `V*(0, r0)`.
+    pub optimal: f64,
+}
+
+/// What `refreshes.jsonl` says of the libraries published.
+struct Refreshes {
+    count: u64,
+    /// Epochs of the exact libraries.
+    exact: std::collections::HashSet<u64>,
+    /// Seconds from the first publication to the first exact one.
+    first_exact_after_s: Option<f64>,
+}
+
+fn refresh_log(set: &Set, policy: Option<Policy>) -> Refreshes {
+    let text = std::fs::read_to_string(set.run_dir.join("refreshes.jsonl")).unwrap_or_default();
+    let mut r = Refreshes {
+        count: 0,
+        exact: std::collections::HashSet::new(),
+        first_exact_after_s: None,
+    };
+    let (mut first_ms, mut first_exact_ms) = (None, None);
+    for line in text.lines() {
+        r.count += 1;
+        let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else {
+            continue;
+        };
+        let ms = v["unix_ms"].as_f64();
+        first_ms = first_ms.or(ms);
+        // Lines written before the mode was logged: the policy says.
+        let is_exact = match v["mode"].as_str() {
+            Some(m) => m == "exact",
+            None => matches!(policy, Some(Policy::Exact)),
+        };
+        if is_exact {
+            r.exact.insert(v["epoch"].as_u64().unwrap_or(0));
+            first_exact_ms = first_exact_ms.or(ms);
+        }
+    }
+    if let (Some(a), Some(b)) = (first_ms, first_exact_ms) {
+        r.first_exact_after_s = Some((b - a) / 1e3);
+    }
+    r
 }
 
 fn percentiles(h: &Histogram<u64>) -> Percentiles {
@@ -113,6 +233,9 @@ struct Tally<'m> {
     mission: &'m Mission,
     rewards: Vec<f64>,
     decisions: u64,
+    /// Decisions from exact libraries (epochs in `exact_epochs`).
+    exact: u64,
+    exact_epochs: std::collections::HashSet<u64>,
     fallback: u64,
     skipped: u64,
     switches: u64,
@@ -131,12 +254,17 @@ struct Tally<'m> {
 }
 
 impl<'m> Tally<'m> {
-    fn new(set: &'m Set) -> anyhow::Result<Tally<'m>> {
+    fn new(
+        set: &'m Set,
+        exact_epochs: std::collections::HashSet<u64>,
+    ) -> anyhow::Result<Tally<'m>> {
         let hist = || Histogram::<u64>::new_with_bounds(1, 3_600_000_000_000, 3);
         Ok(Tally {
             mission: &set.mission,
             rewards: Vec::new(),
             decisions: 0,
+            exact: 0,
+            exact_epochs,
             fallback: 0,
             skipped: 0,
             switches: 0,
@@ -184,6 +312,10 @@ impl<'m> Tally<'m> {
 
     fn step(&mut self, s: &Step) {
         self.decisions += 1;
+        if s.source != DecisionSource::FallbackConservative && self.exact_epochs.contains(&s.epoch)
+        {
+            self.exact += 1;
+        }
         if s.source != DecisionSource::Controller {
             self.fallback += 1;
         } else if s.decision_ns > 0 {
@@ -271,14 +403,14 @@ pub fn build(args: &Args, set: &Set, out: &SetOutcome) -> anyhow::Result<Summary
     let jpath = set.run_dir.join(rover_executive::JOURNAL);
     let rec = Journal::<Record>::read(&jpath)
         .with_context(|| format!("reading the journal {}", jpath.display()))?;
-    let mut t = Tally::new(set)?;
+    let policy = Policy::parse(&args.policy).ok();
+    let refreshes = refresh_log(set, policy);
+    let mut t = Tally::new(set, refreshes.exact.clone())?;
     for r in &rec.records {
         t.record(r);
     }
     let (mean_reward, stderr) = mean_and_stderr(&t.rewards);
-    let refreshes = std::fs::read_to_string(set.run_dir.join("refreshes.jsonl"))
-        .map(|s| s.lines().count() as u64)
-        .unwrap_or(0);
+    let anytime = matches!(policy, Some(Policy::Anytime { .. }));
     Ok(Summary {
         mission: set.mission.name.clone(),
         policy: args.policy.clone(),
@@ -287,9 +419,33 @@ pub fn build(args: &Args, set: &Set, out: &SetOutcome) -> anyhow::Result<Summary
         stderr,
         expected_value: expected_value(args, set),
         decisions: t.decisions,
+        exact_share: if t.decisions > 0 {
+            t.exact as f64 / t.decisions as f64
+        } else {
+            0.0
+        },
+        cpu_budget: set.cgroups.budgets.cpu.clone(),
+        mem_budget: set.cgroups.budgets.mem.clone(),
+        peak_rss_mb: out
+            .peak_rss_kb
+            .iter()
+            .map(|(r, kb)| (r.to_string(), *kb as f64 / 1024.0))
+            .collect(),
+        mem_group_peak_mb: set
+            .cgroups
+            .memory_peaks()
+            .into_iter()
+            .map(|(r, b)| (r, b as f64 / (1 << 20) as f64))
+            .collect(),
+        first_exact_after_s: refreshes.first_exact_after_s.filter(|_| anytime),
+        anytime_band: if anytime && !set.rm.extended() {
+            anytime_band(args, set)
+        } else {
+            None
+        },
         fallback_decisions: t.fallback,
         skipped_not_fitting: t.skipped,
-        library_refreshes: refreshes,
+        library_refreshes: refreshes.count,
         library_switches: t.switches,
         plan_updates: t.plan_updates,
         restarts: out.restarts,
@@ -304,6 +460,7 @@ pub fn build(args: &Args, set: &Set, out: &SetOutcome) -> anyhow::Result<Summary
         recovery_ms: recovery_ms(out),
         resumed: set.resume.is_some(),
         journal_recovery: set.resume.as_ref().map(|r| r.scan.clone()),
+        sim_journal: sim_agreement(set, &rec.records),
         decision_latency_us: percentiles(&t.latency),
         step_us: percentiles(&t.step),
         wall_seconds: out.wall_seconds,
@@ -323,6 +480,12 @@ pub fn build(args: &Args, set: &Set, out: &SetOutcome) -> anyhow::Result<Summary
                 super::ext::orders_run(&mut f, p, &rec.records);
             }
             f
+        }),
+        failure: out.failure.as_ref().map(|f| FailureLine {
+            role: f.role.to_string(),
+            reason: f.reason.clone(),
+            last_exit: f.last.clone(),
+            log_tail: f.log_tail.clone(),
         }),
     })
 }
@@ -368,14 +531,33 @@ fn expected_value(args: &Args, set: &Set) -> Option<f64> {
             let sol = rover_solver::solve::solve_plan(m, &grid);
             sol.v_star.first().and_then(|v| v.get(r0)).copied()
         }
-        Policy::Regions { .. } => {
-            let path = args
-                .store
-                .clone()
-                .unwrap_or_else(|| region_store_path(&set.run_dir));
-            let store = rover_solver::library::RegionStore::load(&path, m).ok()?;
-            let c = rover_solver::region::RegionController::new(store, m);
-            Some(rover_solver::evaluate::evaluate_plan(m, &grid, &c))
-        }
+        Policy::Regions { .. } => regions_value(args, set, &grid),
+        // Exact policies from the moment they are solved: no single policy's value
+        // (see `anytime_band`).
+        Policy::Anytime { .. } => None,
     }
+}
+
+/// The exact expected value of the region controller of the store in force.
+fn regions_value(args: &Args, set: &Set, grid: &Grid) -> Option<f64> {
+    let m = &set.mission;
+    let path = args
+        .store
+        .clone()
+        .unwrap_or_else(|| region_store_path(&set.run_dir));
+    let store = rover_solver::library::RegionStore::load(&path, m).ok()?;
+    let c = rover_solver::region::RegionController::new(store, m);
+    Some(rover_solver::evaluate::evaluate_plan(m, grid, &c))
+}
+
+fn anytime_band(args: &Args, set: &Set) -> Option<AnytimeBand> {
+    let m = &set.mission;
+    let grid = Grid::new(m);
+    let r0 = grid.flat(&grid.point(&m.initial()));
+    let regions = regions_value(args, set, &grid)?;
+    let sol = rover_solver::solve::solve_plan_policy(m, &grid);
+    Some(AnytimeBand {
+        regions,
+        optimal: *sol.value0.get(r0)?,
+    })
 }

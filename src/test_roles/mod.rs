@@ -1,6 +1,7 @@
 //! Tiny purpose-made programs for the fault tests (hidden subcommands of `rover`):
 //! integration tests can only spawn the rover binary, so the misbehaving processes
-//! are roles of it.
+//! are roles of it. They exist only in the test build (`cfg(test_hooks)`, see
+//! `build.rs`): the binary `cargo build` makes cannot crash, hang or forge on purpose.
 //!
 //! - `rover fault-crash`: beats, then exits with `--code` after `--after-ms`
 //!   (optionally only for the first `--times` starts, counted in `--count-file`).
@@ -19,7 +20,9 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use rover_model::heartbeat;
 
-use super::{RestartPolicy, RoleSpec, Supervisor, SupervisorEvent};
+use crate::supervisor::{RestartPolicy, RoleSpec, Supervisor, SupervisorEvent};
+
+mod inject;
 
 #[derive(clap::Subcommand, Debug)]
 pub enum FaultCommand {
@@ -32,9 +35,7 @@ pub enum FaultCommand {
     #[command(hide = true, name = "supervise-test")]
     SuperviseTest(SuperviseArgs),
     #[command(hide = true, name = "fault-inject")]
-    FaultInject(super::inject::InjectArgs),
-    /// Soak test: random SIGKILLs into repeated `rover up` runs for minutes.
-    Soak(super::soak::Args),
+    FaultInject(inject::InjectArgs),
 }
 
 #[derive(clap::Args, Debug)]
@@ -52,6 +53,10 @@ pub struct CrashArgs {
     /// Die by SIGABRT instead of exiting.
     #[arg(long)]
     abort: bool,
+    /// Never beat: die before reaching a main loop (like a role that cannot open
+    /// its services).
+    #[arg(long)]
+    silent: bool,
 }
 
 #[derive(clap::Args, Debug)]
@@ -112,28 +117,23 @@ pub fn run(cmd: FaultCommand) -> anyhow::Result<ExitCode> {
         FaultCommand::FaultSleep(_) => "fault-sleep",
         FaultCommand::SuperviseTest(_) => "supervise-test",
         FaultCommand::FaultInject(_) => "fault-inject",
-        FaultCommand::Soak(_) => "soak",
     };
-    if let FaultCommand::Soak(a) = cmd {
-        return super::soak::run(a);
-    }
     crate::logging::init(name);
     match cmd {
         FaultCommand::FaultCrash(a) => {
-            super::watch_parent();
+            crate::supervisor::watch_parent();
             crash(a)
         }
         FaultCommand::FaultHang(a) => {
-            super::watch_parent();
+            crate::supervisor::watch_parent();
             hang(a)
         }
         FaultCommand::FaultSleep(a) => {
-            super::watch_parent();
+            crate::supervisor::watch_parent();
             sleep(a)
         }
         FaultCommand::SuperviseTest(a) => supervise(a),
-        FaultCommand::FaultInject(a) => super::inject::run(a),
-        FaultCommand::Soak(a) => super::soak::run(a),
+        FaultCommand::FaultInject(a) => inject::run(a),
     }
 }
 
@@ -175,7 +175,11 @@ fn crash(a: CrashArgs) -> anyhow::Result<ExitCode> {
             });
         }
     }
-    beat_for(Duration::from_millis(a.after_ms));
+    if a.silent {
+        std::thread::sleep(Duration::from_millis(a.after_ms));
+    } else {
+        beat_for(Duration::from_millis(a.after_ms));
+    }
     tracing::info!("crashing now (code {})", a.code);
     if a.abort {
         std::process::abort();
@@ -209,13 +213,7 @@ fn sleep(a: SleepArgs) -> anyhow::Result<ExitCode> {
     };
     let _node = match &a.node {
         Some(name) => {
-            use iceoryx2::prelude::*;
-            let name = NodeName::new(name).map_err(|e| anyhow::anyhow!("node name: {e:?}"))?;
-            let node = NodeBuilder::new()
-                .name(&name)
-                .signal_handling_mode(SignalHandlingMode::Disabled)
-                .create::<ipc::Service>()
-                .map_err(|e| anyhow::anyhow!("node create: {e:?}"))?;
+            let node = rover_model::transport::create_named_node(name)?;
             tracing::info!("holding iceoryx2 node {}", node.id());
             Some(node)
         }
@@ -276,7 +274,7 @@ fn event_json(e: &SupervisorEvent) -> serde_json::Value {
 
 fn supervise(a: SuperviseArgs) -> anyhow::Result<ExitCode> {
     use std::io::Write;
-    let stop = super::install_signal_handlers();
+    let stop = crate::supervisor::install_signal_handlers();
     let roles = a
         .roles
         .iter()
