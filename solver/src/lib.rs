@@ -7,7 +7,6 @@ pub mod controllers;
 pub mod estimator;
 pub mod evaluate;
 pub mod ext;
-pub mod library;
 pub mod mdp_export;
 pub mod oc;
 pub mod pru;

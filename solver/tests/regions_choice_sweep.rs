@@ -13,7 +13,7 @@ use rover_model::{Grid, Mission};
 use rover_solver::controllers::Myopic;
 use rover_solver::estimator::{CurvesSettings, Estimator, EstimatorKind};
 use rover_solver::evaluate::evaluate_plan;
-use rover_solver::library::{ChoiceRule, CurveOrder, Training, TrainingConfig};
+use rover_solver::region::store::{ChoiceRule, CurveOrder, Training, TrainingConfig};
 use rover_solver::region::heldout::{random_fine_tight_mission, random_tight_mission};
 use rover_solver::region::report::estimator_report;
 use rover_solver::region::{training_for, RegionController};
@@ -230,7 +230,7 @@ fn sweep_region_choice_settings() {
 /// Microseconds per call, best of 7 batches (the machine is shared: the best batch is
 /// the one least disturbed), of: the neighbour search, the OC estimate (search + every
 /// probe), the region choice with the search done, and the whole run-time choice.
-fn timing(m: &Mission, grid: &Grid, store: &rover_solver::library::RegionStore) -> String {
+fn timing(m: &Mission, grid: &Grid, store: &rover_solver::region::store::RegionStore) -> String {
     use rover_solver::estimator::PlanSummary;
     use std::hint::black_box;
     use std::time::Instant;

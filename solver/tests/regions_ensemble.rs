@@ -4,7 +4,7 @@
 
 use rover_model::{Grid, Mission};
 use rover_solver::estimator::{Estimator, EstimatorKind, PlanSummary};
-use rover_solver::library::{RegionStore, Training, TrainingConfig};
+use rover_solver::region::store::{RegionStore, Training, TrainingConfig};
 use rover_solver::region::heldout::random_tight_mission;
 
 fn training(m: &Mission, grid: &Grid, ensemble: usize, shared: bool) -> Training {

@@ -6,7 +6,7 @@ use rover_model::library::{LibraryError, LibraryView};
 use rover_model::{Grid, Mission};
 use rover_solver::estimator::EstimatorKind;
 use rover_solver::evaluate::Controller;
-use rover_solver::library::{RegionStore, StoreError, Training, TrainingConfig};
+use rover_solver::region::store::{RegionStore, StoreError, Training, TrainingConfig};
 use rover_solver::region::heldout::random_tight_mission;
 use rover_solver::region::RegionController;
 
@@ -171,7 +171,7 @@ fn cached_curves_store_is_reused_and_a_corrupted_one_is_rebuilt() {
 /// measures what flies.
 #[test]
 fn robust_run_time_choice_matches_the_evaluation_controller() {
-    use rover_solver::library::ChoiceRule;
+    use rover_solver::region::store::ChoiceRule;
     let m = random_tight_mission(1004, 10);
     let grid = Grid::new(&m);
     let t = Training::build(&m, &grid, TrainingConfig::for_mission(&m), &mut |_| {});
@@ -199,7 +199,7 @@ fn robust_run_time_choice_matches_the_evaluation_controller() {
 /// per-neighbour machinery must reproduce the mean rule (up to rounding ties).
 #[test]
 fn robust_rule_without_penalty_is_the_mean_rule() {
-    use rover_solver::library::ChoiceRule;
+    use rover_solver::region::store::ChoiceRule;
     let m = random_tight_mission(1007, 12);
     let grid = Grid::new(&m);
     let t = Training::build(&m, &grid, TrainingConfig::for_mission(&m), &mut |_| {});

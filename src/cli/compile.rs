@@ -1,7 +1,7 @@
 //! `rover compile MISSION --regions N [--estimator E] -o FILE [--json] [--report]`:
 //! build the region library store of a mission and write it atomically.
 //!
-//! The store (see `rover_solver::library`) holds the N prototype value-to-go curves,
+//! The store (see `rover_solver::region::store`) holds the N prototype value-to-go curves,
 //! one OC-policy per (region, activity type), the OC estimator and its probe offsets:
 //! everything the compiler process needs to publish a region's library blob at run
 //! time. It is built from the mission's activity types and random plans drawn from
@@ -21,7 +21,7 @@ use anyhow::Context;
 use rover_model::{mission, Grid};
 use rover_solver::estimator::EstimatorKind;
 use rover_solver::evaluate::evaluate_plan;
-use rover_solver::library::{Training, TrainingConfig};
+use rover_solver::region::store::{Training, TrainingConfig};
 use rover_solver::region::RegionController;
 use rover_solver::region::{report::report, DEFAULT_ESTIMATOR, STANDARD_REGIONS};
 use rover_solver::solve::solve_plan;

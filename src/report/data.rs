@@ -299,7 +299,7 @@ fn oc_estimates(
         .store
         .clone()
         .unwrap_or_else(|| rover_compiler::process::region_store_path(&run.dir));
-    let store = rover_solver::library::RegionStore::load(&path, run.mission())
+    let store = rover_solver::region::store::RegionStore::load(&path, run.mission())
         .map_err(|e| anyhow::anyhow!("cannot load the region store {}: {e}", path.display()))?;
     Ok(boundaries
         .iter()

@@ -17,7 +17,7 @@ use crossbeam::channel::{unbounded, Receiver, Sender, TryRecvError};
 use rover_model::{Grid, Mission, PlanEntry};
 use tracing::{info, warn};
 
-use crate::library::RegionStore;
+use crate::region::store::RegionStore;
 use crate::solve::{solve_plan_policy, PolicyTable};
 
 /// Solutions kept (each holds one dense table per remaining position): the latest

@@ -8,7 +8,7 @@ use rover_model::{Grid, Mission};
 use tracing::info;
 
 use crate::estimator::EstimatorKind;
-use crate::library::RegionStore;
+use crate::region::store::RegionStore;
 
 pub fn load_or_build(
     mission: &Mission,

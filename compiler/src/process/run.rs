@@ -14,7 +14,7 @@ use tracing::{debug, info, warn};
 use super::exact::{self, ExactCache};
 use super::publish::{publish, Published};
 use super::{regions, Args, Policy};
-use crate::library::RegionStore;
+use crate::region::store::RegionStore;
 
 /// Idle period: heartbeat and `update_connections` (late subscribers get the
 /// history sample within this).

@@ -8,7 +8,7 @@ use rover_model::Mission;
 
 use crate::estimator::PlanSummary;
 use crate::evaluate::{evaluate_pru, Controller};
-use crate::library::{ChoiceRule, RegionStore};
+use crate::region::store::{ChoiceRule, RegionStore};
 use crate::solve::{solve_plan_terminal, PolicyTable};
 
 pub struct RegionController {

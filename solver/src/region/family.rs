@@ -466,7 +466,7 @@ pub fn measure(
 ) -> Measured {
     use crate::controllers::Myopic;
     use crate::evaluate::evaluate_plan;
-    use crate::library::{Training, TrainingConfig};
+    use crate::region::store::{Training, TrainingConfig};
     use crate::solve::solve_plan;
 
     let m = family_mission(seed, cell);
@@ -518,7 +518,7 @@ pub fn position_gains(
 ) -> (f64, Vec<(usize, usize, usize, f64)>) {
     use crate::estimator::PlanSummary;
     use crate::evaluate::{evaluate_plan, GridEstimates};
-    use crate::library::{Training, TrainingConfig};
+    use crate::region::store::{Training, TrainingConfig};
     use crate::solve::solve_plan;
 
     let m = family_mission(seed, cell);

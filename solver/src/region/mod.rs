@@ -11,6 +11,7 @@ pub mod heldout;
 pub mod occupancy;
 pub mod report;
 pub mod samples;
+pub mod store;
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -20,7 +21,7 @@ use rover_model::{Grid, Mission};
 
 use crate::estimator::EstimatorKind;
 use crate::evaluate::Controller;
-use crate::library::{RegionStore, StoreError, Training, TrainingConfig};
+use crate::region::store::{RegionStore, StoreError, Training, TrainingConfig};
 use crate::solve::PlanSolution;
 pub use controller::RegionController;
 
@@ -109,7 +110,7 @@ pub fn cache_path(dir: &Path, mission: &Mission, n: usize, kind: EstimatorKind) 
     weights.dedup();
     let key = format!(
         "v{} len{} w{:?} cfg{:?} n{n} {}",
-        crate::library::STORE_FORMAT_VERSION,
+        crate::region::store::STORE_FORMAT_VERSION,
         mission.plan.len(),
         weights,
         TrainingConfig::for_mission(mission),

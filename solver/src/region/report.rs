@@ -15,7 +15,7 @@ use super::occupancy::forward;
 use crate::controllers::Myopic;
 use crate::estimator::{EstimatorKind, PlanSummary};
 use crate::evaluate::evaluate_plan;
-use crate::library::{RegionStore, Training};
+use crate::region::store::{RegionStore, Training};
 use crate::solve::PlanSolution;
 
 #[derive(Debug, Clone, Serialize)]

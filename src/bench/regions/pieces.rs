@@ -19,7 +19,7 @@ use rover_model::library::LibraryView;
 use rover_model::msg::DecisionRequest;
 use rover_model::{Grid, Mission};
 use rover_solver::estimator::PlanSummary;
-use rover_solver::library::RegionStore;
+use rover_solver::region::store::RegionStore;
 use rover_solver::pru::Pru;
 use serde::Serialize;
 

@@ -103,7 +103,7 @@ fn ground_store_if_needed(
     files: &RunFiles,
 ) -> anyhow::Result<Option<PathBuf>> {
     use rover_solver::estimator::EstimatorKind;
-    use rover_solver::library::RegionStore;
+    use rover_solver::region::store::RegionStore;
     let policy = rover_compiler::process::Policy::parse(&args.policy)
         .map_err(|e| user_error(format!("{e:#}")))?;
     let Some((n, estimator)) = policy.regions() else {
@@ -231,7 +231,7 @@ fn check_role_inputs(args: &Args, planned: &Planned, origin: &str) -> anyhow::Re
     if let (Some(p), rover_compiler::process::Policy::Regions { .. }) = (&args.store, policy) {
         // The compiler loads the store for the file's mission (regions mode runs base
         // missions only).
-        rover_solver::library::RegionStore::load(p, &planned.rm.mission)
+        rover_solver::region::store::RegionStore::load(p, &planned.rm.mission)
             .map_err(|e| user_error(format!("loading the region store {}: {e}", p.display())))?;
     }
     if let Some(p) = &args.scenario {

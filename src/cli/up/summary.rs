@@ -545,7 +545,7 @@ fn regions_value(args: &Args, set: &Set, grid: &Grid) -> Option<f64> {
         .store
         .clone()
         .unwrap_or_else(|| region_store_path(&set.run_dir));
-    let store = rover_solver::library::RegionStore::load(&path, m).ok()?;
+    let store = rover_solver::region::store::RegionStore::load(&path, m).ok()?;
     let c = rover_solver::region::RegionController::new(store, m);
     Some(rover_solver::evaluate::evaluate_plan(m, grid, &c))
 }
