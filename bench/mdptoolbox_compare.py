@@ -10,7 +10,7 @@ For each mission, in one run:
 1. `rover bench compile --export-mdp FILE --mission M` writes the flattened MDP
    (the mission read by rover's one loader, so a module in the factored form, `quality`
    and `consumption` lists, is flattened as its product, which is what it means)
-   (format and flattening in compiler/src/bench/mdp_export.rs: reachable decision
+   (format and flattening in solver/src/mdp_export.rs: reachable decision
    states [i, l, q, r], completion rewards folded into the last level's actions, an end
    and a dead state). It is loaded into one scipy CSR matrix per action (int32
    indices: scipy's own choice for this size) and an (S, A) reward array. Not timed.

@@ -8,8 +8,8 @@ use rover_model::Grid;
 use rover_solver::controllers::Myopic;
 use rover_solver::estimator::EstimatorKind;
 use rover_solver::evaluate::evaluate_plan;
-use rover_solver::region::store::{Training, TrainingConfig};
 use rover_solver::region::heldout::random_tight_mission;
+use rover_solver::region::store::{Training, TrainingConfig};
 use rover_solver::region::RegionController;
 use rover_solver::solve::solve_plan;
 

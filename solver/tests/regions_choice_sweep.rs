@@ -13,9 +13,9 @@ use rover_model::{Grid, Mission};
 use rover_solver::controllers::Myopic;
 use rover_solver::estimator::{CurvesSettings, Estimator, EstimatorKind};
 use rover_solver::evaluate::evaluate_plan;
-use rover_solver::region::store::{ChoiceRule, CurveOrder, Training, TrainingConfig};
 use rover_solver::region::heldout::{random_fine_tight_mission, random_tight_mission};
 use rover_solver::region::report::estimator_report;
+use rover_solver::region::store::{ChoiceRule, CurveOrder, Training, TrainingConfig};
 use rover_solver::region::{training_for, RegionController};
 use rover_solver::solve::solve_plan;
 

@@ -4,8 +4,8 @@
 
 use rover_model::{Grid, Mission};
 use rover_solver::estimator::{Estimator, EstimatorKind, PlanSummary};
-use rover_solver::region::store::{RegionStore, Training, TrainingConfig};
 use rover_solver::region::heldout::random_tight_mission;
+use rover_solver::region::store::{RegionStore, Training, TrainingConfig};
 
 fn training(m: &Mission, grid: &Grid, ensemble: usize, shared: bool) -> Training {
     let mut cfg = TrainingConfig::for_mission(m);

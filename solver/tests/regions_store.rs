@@ -6,8 +6,8 @@ use rover_model::library::{LibraryError, LibraryView};
 use rover_model::{Grid, Mission};
 use rover_solver::estimator::EstimatorKind;
 use rover_solver::evaluate::Controller;
-use rover_solver::region::store::{RegionStore, StoreError, Training, TrainingConfig};
 use rover_solver::region::heldout::random_tight_mission;
+use rover_solver::region::store::{RegionStore, StoreError, Training, TrainingConfig};
 use rover_solver::region::RegionController;
 
 fn small() -> (Mission, Grid, RegionStore) {

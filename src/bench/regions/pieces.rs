@@ -19,8 +19,8 @@ use rover_model::library::LibraryView;
 use rover_model::msg::DecisionRequest;
 use rover_model::{Grid, Mission};
 use rover_solver::estimator::PlanSummary;
-use rover_solver::region::store::RegionStore;
 use rover_solver::pru::Pru;
+use rover_solver::region::store::RegionStore;
 use serde::Serialize;
 
 use super::queries::Query;
