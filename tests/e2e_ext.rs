@@ -45,7 +45,7 @@ fn check_ext_journal(records: &[Record], mission: &Path) -> (u64, u64) {
                     assert_eq!(s.resources_after[k], want, "accounting of {e:?}");
                     assert!(s.resources_after[k] <= cap[k]);
                 }
-                if s.status == rover_model::msg::OutcomeStatus::Aborted as u32 {
+                if s.status == rover_transport::msg::OutcomeStatus::Aborted as u32 {
                     aborted += 1;
                     assert_eq!(s.quality_out, 0);
                     assert!(e.renewed.iter().all(|&x| x == 0));

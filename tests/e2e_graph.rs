@@ -16,7 +16,7 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use rover_executive::ext::{ExtRecord, GraphStep};
-use rover_executive::journal::Journal;
+use rover_journal::Journal;
 use rover_executive::record::Record;
 use rover_model::ext_wire::RoleMission;
 

@@ -196,7 +196,7 @@ fn banded_order_table_runs_big_plans() {
         v >= fixed - 1e-9 && v <= optimum + 1e-9,
         "{fixed} <= {v} <= {optimum}"
     );
-    assert!(po["pairs"].as_u64().unwrap() <= rover_model::msg::MAX_PLAN as u64);
+    assert!(po["pairs"].as_u64().unwrap() <= rover_transport::msg::MAX_PLAN as u64);
     let (mean, se) = (f(&s, "mean_reward"), f(&s, "stderr"));
     eprintln!("ext-order-big: mean {mean:.4} ± {se:.4}; banded {v:.4}, optimum {optimum:.4}, best fixed {fixed:.4}");
     assert!((mean - v).abs() <= 4.0 * se, "mean {mean} vs {v} ± {se}");

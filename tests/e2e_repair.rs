@@ -11,7 +11,7 @@ use e2e_common::*;
 use std::time::{Duration, Instant};
 
 use rover_executive::ext::ExtRecord;
-use rover_executive::journal::Journal;
+use rover_journal::Journal;
 use rover_executive::record::Record;
 
 #[test]

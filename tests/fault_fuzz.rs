@@ -16,10 +16,10 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use proptest::prelude::*;
 use proptest::test_runner::{Config, TestRunner};
-use rover_executive::journal::{encode_record, Journal, HEADER_LEN};
+use rover_journal::{encode_record, Journal, HEADER_LEN};
 use rover_executive::record::{DecisionSource, Record, Step};
 use rover_executive::state::State;
-use rover_model::msg::{
+use rover_transport::msg::{
     DecisionRequest, Expect, LibraryHeaderMsg, Outcome, OutcomeStatus, PlanUpdate, Progress,
     RunState, PROTOCOL_VERSION,
 };
@@ -294,7 +294,7 @@ fn fuzz_command_and_outcome_validation() {
     let hash = m.model_hash();
     let ex = Expect::new(&m, hash);
     let o = Oracle { m: &m, hash };
-    let base = rover_model::msg::forge::command(&m, hash, 5);
+    let base = rover_transport::msg::forge::command(&m, hash, 5);
     assert!(base.validate(&ex).is_ok());
     let (n, ok) = (AtomicU64::new(0), AtomicU64::new(0));
     runner(CASES)

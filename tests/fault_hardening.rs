@@ -66,7 +66,7 @@ struct Layout {
 /// rover's own iceoryx2 configuration (its private directory), where the set's nodes
 /// and services live and where the supervisor cleans.
 fn rover_config() -> &'static Config {
-    rover_model::transport::ipc_config().expect("rover's iceoryx2 configuration")
+    rover_transport::ipc_config().expect("rover's iceoryx2 configuration")
 }
 
 fn layout() -> Layout {

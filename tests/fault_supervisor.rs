@@ -228,8 +228,8 @@ fn dead_iceoryx2_nodes_are_cleaned_before_the_restart() {
     let pid = s.seen[0]["pids"][0][1].as_u64().unwrap() as u32;
     let count = |want_dead: bool| {
         let mut n = 0;
-        let config = rover_model::transport::ipc_config().unwrap();
-        Node::<rover_model::transport::IpcService>::list(config, |st| {
+        let config = rover_transport::ipc_config().unwrap();
+        Node::<rover_transport::IpcService>::list(config, |st| {
             let (dead, details) = match &st {
                 NodeState::Alive(v) => (false, v.details().clone()),
                 NodeState::Dead(v) => (true, v.details().clone()),

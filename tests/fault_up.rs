@@ -284,7 +284,7 @@ fn a_killed_supervisor_leaves_no_orphans_and_the_mission_resumes() {
         "set gone {:?} after the supervisor kill",
         killed_at.elapsed()
     );
-    let before = rover_executive::journal::Journal::<rover_executive::record::Record>::read(
+    let before = rover_journal::Journal::<rover_executive::record::Record>::read(
         &run_dir.join("journal"),
     )
     .unwrap()

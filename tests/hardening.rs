@@ -16,7 +16,7 @@ use std::time::Duration;
 use e2e_common::role_pids;
 use programs::up::{finish, spawn_new, wait_journal};
 use programs::*;
-use rover_executive::journal::{Journal, HEADER_LEN};
+use rover_journal::{Journal, HEADER_LEN};
 use rover_executive::record::Record;
 
 const MISSION: &str = "missions/risky.toml";
@@ -39,7 +39,7 @@ fn text(b: &[u8]) -> String {
 /// The files a process has mapped or open that are IPC objects: shared memory in
 /// `/dev/shm` and anything under the private directory of the sets.
 fn ipc_files_of(pid: u32, out: &mut Vec<PathBuf>) {
-    let private = rover_model::transport::ipc_dir();
+    let private = rover_transport::ipc_dir();
     let keep = |p: &Path| p.starts_with("/dev/shm") || p.starts_with(&private);
     if let Ok(maps) = std::fs::read_to_string(format!("/proc/{pid}/maps")) {
         for line in maps.lines() {
@@ -135,7 +135,7 @@ fn no_other_user_can_touch_the_ipc_objects_of_a_set() {
     }
     let shm = paths.iter().filter(|p| p.starts_with("/dev/shm")).count();
     assert!(shm > 0, "the set maps no shared memory? {paths:?}");
-    walk(&rover_model::transport::ipc_dir(), &mut paths);
+    walk(&rover_transport::ipc_dir(), &mut paths);
     paths.sort();
     paths.dedup();
     let holes = probe_as_nobody(&paths);

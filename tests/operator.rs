@@ -276,7 +276,7 @@ fn bad_run_directories_are_one_line_errors() {
     }
     {
         let (mut j, _) =
-            rover_executive::journal::Journal::<Record>::open(&foreign.join("journal")).unwrap();
+            rover_journal::Journal::<Record>::open(&foreign.join("journal")).unwrap();
         j.append(&Record::Start {
             mission_hash: 42,
             runs: 1,

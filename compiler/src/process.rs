@@ -19,7 +19,7 @@ pub use policy::{Policy, ANYTIME_REGIONS};
 
 use std::path::PathBuf;
 
-use rover_model::transport::{push_flag, push_path, RoleArgs, RoleCommandLine};
+use rover_transport::{push_flag, push_path, RoleArgs, RoleCommandLine};
 
 /// Command line of the `compiler` role (spawned by `rover up`).
 #[derive(clap::Args, Debug, Clone, PartialEq)]

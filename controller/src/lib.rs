@@ -13,7 +13,7 @@ pub use serve::LibraryInForce;
 use std::path::PathBuf;
 
 use anyhow::Context;
-use rover_model::transport::{push_path, RoleArgs, RoleCommandLine};
+use rover_transport::{push_path, RoleArgs, RoleCommandLine};
 
 /// Command line of the `controller` role (spawned by `rover up`).
 #[derive(clap::Args, Debug, Clone, PartialEq)]

@@ -5,8 +5,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use rover_model::library::LibraryMode;
-use rover_model::msg::{DecisionRequest, DecisionResponse, DecisionStatus, Expect};
-use rover_model::transport::{
+use rover_transport::msg::{DecisionRequest, DecisionResponse, DecisionStatus, Expect};
+use rover_transport::{
     create_node, store, DecisionServer, LibrarySample, LibrarySubscriber, Role, StopFlag, Waiter,
 };
 use rover_model::{heartbeat, Grid, Mission};
@@ -164,7 +164,7 @@ impl LibraryInForce {
 pub(crate) fn serve(args: &Args, mission: &Mission, hash: u64) -> anyhow::Result<()> {
     let stop = StopFlag::install().context("installing signal handlers")?;
     let ns = args.role.namespace()?;
-    rover_model::transport::set_process_wait_mode(args.role.wait);
+    rover_transport::set_process_wait_mode(args.role.wait);
     let grid = Grid::new(mission);
     let node = create_node(Role::Controller).context("creating the iceoryx2 node")?;
     let server = DecisionServer::open(&node, &ns).context("opening the decision service")?;

@@ -7,14 +7,13 @@
 mod admit;
 mod decide;
 pub mod ext;
-pub mod journal;
 pub mod order;
 pub mod record;
 pub mod repair;
 mod run;
 pub mod state;
 
-use rover_model::transport::{push_flag, push_path, RoleArgs, RoleCommandLine};
+use rover_transport::{push_flag, push_path, RoleArgs, RoleCommandLine};
 
 /// Command line of the `executive` role (spawned by `rover up`).
 #[derive(clap::Args, Debug, Clone, PartialEq)]

@@ -85,7 +85,7 @@ pub struct Step {
     pub epoch: u64,
     pub quality_in: u32,
     pub quality_out: u32,
-    /// Outcome status (see `rover_model::msg::OutcomeStatus`).
+    /// Outcome status (see `rover_transport::msg::OutcomeStatus`).
     pub status: u32,
     pub used: Vec<u64>,
     pub resources_after: Vec<u64>,

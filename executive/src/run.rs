@@ -9,11 +9,11 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
 use rover_model::library::LibraryMode;
-use rover_model::msg::{
+use rover_transport::msg::{
     Command, CompilerAck, Expect, Outcome, OutcomeStatus, PlanUpdate, Progress, RunState,
     PROTOCOL_VERSION,
 };
-use rover_model::transport::{
+use rover_transport::{
     create_node, DecisionClient, LibrarySubscriber, Receiver, Role, Sender, StopFlag, Topic, Waiter,
 };
 use rover_model::{heartbeat, testhook, Grid, Mission, PlanEntry};
@@ -21,7 +21,7 @@ use tracing::{debug, info, warn};
 
 use crate::admit::{admissible, conservative};
 use crate::decide::{Decider, Query};
-use crate::journal::Journal;
+use rover_journal::Journal;
 use crate::record::{Record, Step};
 use crate::state::{budget_after, State};
 use crate::{Args, JOURNAL};
@@ -63,7 +63,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
     // The wire mission's grid: the extended grid up to the capacities.
     let grid = Grid::new(&rm.wire);
     let ns = args.role.namespace()?;
-    rover_model::transport::set_process_wait_mode(args.role.wait);
+    rover_transport::set_process_wait_mode(args.role.wait);
     std::fs::create_dir_all(&args.role.run_dir)
         .with_context(|| format!("creating the run directory {}", args.role.run_dir.display()))?;
     let jpath = args.role.run_dir.join(JOURNAL);
@@ -154,7 +154,7 @@ const ID_FLOOR: &str = "command-id-floor";
 fn command_id_floor(
     run_dir: &std::path::Path,
     state: &mut State,
-    recovery: &crate::journal::Recovery<Record>,
+    recovery: &rover_journal::Recovery<Record>,
 ) -> anyhow::Result<()> {
     let path = run_dir.join(ID_FLOOR);
     if let Some(floor) = std::fs::read_to_string(&path)
@@ -243,7 +243,7 @@ impl Exec<'_> {
             module: flight.module,
             quality_in: flight.quality_in,
             reserved: 0,
-            resources_before: rover_model::msg::to_wire(&flight.resources_before),
+            resources_before: rover_transport::msg::to_wire(&flight.resources_before),
         }
     }
 
@@ -645,7 +645,7 @@ impl Exec<'_> {
                 .map(|e| (e.activity as u32, e.weight))
                 .collect();
             plan.extend(entries.iter().map(|e| (e.activity as u32, e.weight)));
-            if plan.len() > rover_model::msg::MAX_PLAN {
+            if plan.len() > rover_transport::msg::MAX_PLAN {
                 self.rejected += 1;
                 warn!(
                     "executive rejected plan update {}: plan too long",

@@ -12,10 +12,8 @@ pub mod heap;
 pub mod heartbeat;
 pub mod library;
 pub mod mission;
-pub mod msg;
 pub mod order_table;
 pub mod testhook;
-pub mod transport;
 
 pub use grid::Grid;
 pub use mission::{

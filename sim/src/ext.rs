@@ -15,7 +15,7 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rover_model::ext_wire::RoleMission;
-use rover_model::msg::{Command, Outcome, OutcomeStatus};
+use rover_transport::msg::{Command, Outcome, OutcomeStatus};
 
 use crate::truth::splitmix;
 
@@ -99,7 +99,7 @@ mod tests {
     use super::*;
     use crate::scenario::Scenario;
     use crate::truth::sample;
-    use rover_model::msg::{to_wire, PROTOCOL_VERSION};
+    use rover_transport::msg::{to_wire, PROTOCOL_VERSION};
 
     const RENEW: &str = include_str!("../../missions/ext-renewable.toml");
 

@@ -15,7 +15,7 @@ pub mod truth;
 
 use std::path::PathBuf;
 
-use rover_model::transport::{push_flag, push_path, RoleArgs, RoleCommandLine};
+use rover_transport::{push_flag, push_path, RoleArgs, RoleCommandLine};
 
 /// Command line of the `sim` role (spawned by `rover up`).
 #[derive(clap::Args, Debug, Clone, PartialEq)]

@@ -4,11 +4,10 @@ use std::collections::{HashMap, VecDeque};
 use std::time::Duration;
 
 use anyhow::Context;
-use std::io::Write;
 
-use rover_executive::journal::{encode_record, Journal};
-use rover_model::msg::{Command, Expect, Outcome, OutcomeStatus, Telemetry};
-use rover_model::transport::{create_node, Receiver, Role, Sender, StopFlag, Topic, Waiter};
+use rover_journal::{Durability, Journal};
+use rover_transport::msg::{Command, Expect, Outcome, OutcomeStatus, Telemetry};
+use rover_transport::{create_node, Receiver, Role, Sender, StopFlag, Topic, Waiter};
 use rover_model::{heartbeat, testhook, Mission, MAX_RESOURCES};
 use serde::{Deserialize, Serialize};
 use tracing::{info, warn};
@@ -53,7 +52,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
     };
     let seed = scenario.seed.unwrap_or(args.seed);
     let ns = args.role.namespace()?;
-    rover_model::transport::set_process_wait_mode(args.role.wait);
+    rover_transport::set_process_wait_mode(args.role.wait);
     let node = create_node(Role::Sim).context("creating the iceoryx2 node")?;
     let commands = Receiver::<Command>::open(&node, &ns, Topic::COMMAND)?;
     let outcomes = Sender::<Outcome>::open(&node, &ns, Topic::OUTCOME, &[Role::Executive])?;
@@ -63,16 +62,10 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
 
     std::fs::create_dir_all(&args.role.run_dir).ok();
     let jpath = args.role.run_dir.join(crate::SIM_JOURNAL);
-    // Open once to recover (a torn tail is cut) and to create the header; then append
-    // records without fsync: a killed sim's writes survive in the page cache, and the
-    // executive's own journal (fsync'd) is the record of what the mission did.
-    let (journal, recovery) = Journal::<Executed>::open(&jpath)
+    // No fsync per record: a killed sim's writes survive in the page cache, and the
+    // executive's own journal (synced) is the record of what the mission did.
+    let (mut journal, recovery) = Journal::<Executed>::open_with(&jpath, Durability::Unsynced)
         .with_context(|| format!("opening the sim journal {}", jpath.display()))?;
-    drop(journal);
-    let mut journal = std::fs::OpenOptions::new()
-        .append(true)
-        .open(&jpath)
-        .with_context(|| format!("appending to the sim journal {}", jpath.display()))?;
     let mut done: HashMap<u64, Outcome> = HashMap::new();
     let mut order: VecDeque<u64> = VecDeque::new();
     let mut hw = Hardware {
@@ -130,7 +123,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
                 sim_time_us: out.sim_time_us,
             };
             journal
-                .write_all(&encode_record(&rec)?)
+                .append(&rec)
                 .context("appending to the sim journal")?;
             executed += 1;
             done.insert(cmd.command_id, out);
@@ -204,7 +197,7 @@ fn execute(
 
 fn to_outcome(r: &Executed, hash: u64, n: usize) -> Outcome {
     Outcome {
-        version: rover_model::msg::PROTOCOL_VERSION,
+        version: rover_transport::msg::PROTOCOL_VERSION,
         status: r.status,
         mission_hash: hash,
         command_id: r.command_id,

@@ -4,7 +4,7 @@
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rover_model::msg::{Command, OutcomeStatus};
+use rover_transport::msg::{Command, OutcomeStatus};
 use rover_model::{Mission, MAX_RESOURCES};
 
 use crate::scenario::Scenario;

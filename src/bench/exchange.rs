@@ -2,7 +2,7 @@
 //! the raw iceoryx2 floor moves exactly the bytes of a decision and the Unix
 //! socket moves as many (size_of DecisionRequest / DecisionResponse).
 
-use rover_model::msg::{DecisionRequest, DecisionResponse, DecisionStatus};
+use rover_transport::msg::{DecisionRequest, DecisionResponse, DecisionStatus};
 
 use super::payload::Exchange;
 

@@ -6,7 +6,7 @@
 
 use anyhow::{Context, Result};
 use rover_model::library::{LibraryBuilder, LibraryMeta, LibraryMode, TableSpec};
-use rover_model::msg::LibraryHeaderMsg;
+use rover_transport::msg::LibraryHeaderMsg;
 use rover_model::{Grid, Mission};
 
 /// A region library for `mission` with one table per activity type in `activities`.

@@ -21,7 +21,7 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::server::Server;
 use iceoryx2::prelude::*;
 use iceoryx2::service::Service;
-pub use rover_model::transport::IpcService;
+pub use rover_transport::IpcService;
 
 use super::payload::Exchange;
 use super::wait::WaitMode;

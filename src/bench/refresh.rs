@@ -13,7 +13,7 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
-use rover_model::transport::{create_node, LibraryPublisher, Namespace, Role};
+use rover_transport::{create_node, LibraryPublisher, Namespace, Role};
 
 use super::decision::{spawn_controller, DecisionPath};
 use super::fixture::{sized_mission_toml, Library};

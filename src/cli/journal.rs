@@ -16,7 +16,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use rover_executive::ext::ExtRecord;
-use rover_executive::journal::{Journal, Recovery};
+use rover_journal::{Journal, Recovery};
 use rover_executive::record::Record;
 use serde::Serialize;
 

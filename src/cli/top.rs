@@ -10,7 +10,7 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use rover_model::transport::{create_node, Role};
+use rover_transport::{create_node, Role};
 
 use crate::cli::user_error;
 use crate::observe::sets::{self, SetWatch};
@@ -157,7 +157,7 @@ fn text(ns: &str, s: &SetStatus) -> String {
 }
 
 fn live(
-    node: &rover_model::transport::IpcNode,
+    node: &rover_transport::IpcNode,
     mut watches: Vec<SetWatch>,
     want: Option<String>,
 ) -> anyhow::Result<ExitCode> {

@@ -20,7 +20,7 @@ mod summary;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use rover_model::transport::WaitMode;
+use rover_transport::WaitMode;
 
 #[derive(clap::Args, Debug, Clone)]
 pub struct Args {

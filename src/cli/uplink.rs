@@ -9,8 +9,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use rover_model::mission;
-use rover_model::msg::{Expect, PlanUpdate, Progress};
-use rover_model::transport::{
+use rover_transport::msg::{Expect, PlanUpdate, Progress};
+use rover_transport::{
     create_node, Namespace, Receiver, Role, Sender, Topic, WaitMode, Waiter,
 };
 

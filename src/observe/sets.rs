@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::CallbackProgression;
 use iceoryx2::service::Service;
-use rover_model::transport::{IpcNode, IpcService, Namespace, Receiver};
+use rover_transport::{IpcNode, IpcService, Namespace, Receiver};
 use serde_json::{json, Value};
 
 use crate::supervisor::status::{
@@ -19,7 +19,7 @@ pub fn list_namespaces() -> anyhow::Result<Vec<String>> {
     let mut out = Vec::new();
     // The sets' services live under rover's own iceoryx2 configuration (its private
     // directory), not iceoryx2's default one.
-    let config = rover_model::transport::ipc_config()
+    let config = rover_transport::ipc_config()
         .map_err(|e| anyhow::anyhow!("rover's iceoryx2 configuration: {e}"))?;
     IpcService::list(config, |details| {
         let name = details.static_details.name().to_string();

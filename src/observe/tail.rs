@@ -9,7 +9,7 @@
 use std::io::{Read, Seek, SeekFrom};
 use std::path::PathBuf;
 
-use rover_executive::journal::{HEADER_LEN, MAGIC, MAX_RECORD_LEN, RECORD_HEADER_LEN};
+use rover_journal::{HEADER_LEN, MAGIC, MAX_RECORD_LEN, RECORD_HEADER_LEN};
 use rover_executive::record::Record;
 
 pub struct JournalTail {

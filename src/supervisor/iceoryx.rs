@@ -8,7 +8,7 @@ use std::time::Duration;
 use iceoryx2::config::Config;
 use iceoryx2::node::{NodeCleanupFailure, NodeState, NodeView};
 use iceoryx2::prelude::{CallbackProgression, Node};
-use rover_model::transport::IpcService;
+use rover_transport::IpcService;
 
 /// What one cleanup of dead nodes did.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
@@ -448,7 +448,7 @@ mod tests {
 
     #[test]
     fn only_old_unfinished_services_of_the_set_are_removed() {
-        let config = rover_model::transport::ipc_config().unwrap().clone();
+        let config = rover_transport::ipc_config().unwrap().clone();
         let dir = std::path::PathBuf::from(config.global.service_dir().to_string());
         std::fs::create_dir_all(&dir).unwrap();
         let ns = format!("rover/stuck-test-{}/", std::process::id());

@@ -744,7 +744,7 @@ fn cleanup_job(policy: &RestartPolicy) -> CleanupJob {
     let config = policy
         .iceoryx_config
         .clone()
-        .or_else(|| rover_model::transport::ipc_config().ok().cloned())
+        .or_else(|| rover_transport::ipc_config().ok().cloned())
         .unwrap_or_else(|| iceoryx2::config::Config::global_config().clone());
     let min_age = config
         .global

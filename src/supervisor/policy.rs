@@ -30,7 +30,7 @@ pub struct RestartPolicy {
     /// `hang_deadline` set.
     pub start_deadline: Duration,
     /// The iceoryx2 configuration whose dead nodes are cleaned before each restart
-    /// (`None`: the process set's, `rover_model::transport::ipc_config`).
+    /// (`None`: the process set's, `rover_transport::ipc_config`).
     pub iceoryx_config: Option<iceoryx2::config::Config>,
     /// Clean dead iceoryx2 nodes before (re)starting anything.
     pub clean_dead_nodes: bool,

@@ -19,8 +19,8 @@ use iceoryx2::prelude::ZeroCopySend;
 use rover_executive::record::{DecisionSource, Record};
 use rover_model::heartbeat::Beat;
 use rover_model::mission::MAX_RESOURCES;
-use rover_model::msg::Progress;
-use rover_model::transport::{create_node, Namespace, Role, Sender, Topic};
+use rover_transport::msg::Progress;
+use rover_transport::{create_node, Namespace, Role, Sender, Topic};
 
 use super::{DeathCause, Supervisor, SupervisorEvent, SupervisorStats};
 use crate::observe::events::{now_unix, Event, EventLog};
@@ -493,9 +493,9 @@ impl StatusPublisher {
         let p = self.progress.as_ref();
         let run_state = p.and_then(|p| p.run_state());
         let state = state.unwrap_or(match run_state {
-            None | Some(rover_model::msg::RunState::Starting) => SetState::Starting,
-            Some(rover_model::msg::RunState::Running) => SetState::Running,
-            Some(rover_model::msg::RunState::Done) => SetState::Done,
+            None | Some(rover_transport::msg::RunState::Starting) => SetState::Starting,
+            Some(rover_transport::msg::RunState::Running) => SetState::Running,
+            Some(rover_transport::msg::RunState::Done) => SetState::Done,
         });
         let q = |v: f64| {
             if self.latency.is_empty() {

@@ -27,9 +27,9 @@ use std::time::Duration;
 use anyhow::{bail, Context};
 use rover_model::library::checksum::blob_checksum;
 use rover_model::library::layout::{H_CHECKSUM, H_EPOCH, H_MISSION_HASH, H_MODE, H_VERSION};
-use rover_model::msg::forge::{bad_command, bad_outcome, bad_progress, bad_request};
-use rover_model::msg::{Command, LibraryHeaderMsg, Outcome, Progress};
-use rover_model::transport::{
+use rover_transport::msg::forge::{bad_command, bad_outcome, bad_progress, bad_request};
+use rover_transport::msg::{Command, LibraryHeaderMsg, Outcome, Progress};
+use rover_transport::{
     create_node, store, DecisionClient, LibraryPublisher, Namespace, Receiver, Role, Sender, Topic,
     WaitMode,
 };

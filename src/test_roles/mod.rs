@@ -213,7 +213,7 @@ fn sleep(a: SleepArgs) -> anyhow::Result<ExitCode> {
     };
     let _node = match &a.node {
         Some(name) => {
-            let node = rover_model::transport::create_named_node(name)?;
+            let node = rover_transport::create_named_node(name)?;
             tracing::info!("holding iceoryx2 node {}", node.id());
             Some(node)
         }

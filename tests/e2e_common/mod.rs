@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use rover_executive::journal::Journal;
+use rover_journal::Journal;
 use rover_executive::record::{DecisionSource, Record};
 
 pub fn rover() -> Command {

@@ -8,7 +8,7 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
-use rover_executive::journal::Journal;
+use rover_journal::Journal;
 use rover_executive::record::Record;
 use rover_model::Mission;
 

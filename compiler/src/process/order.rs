@@ -30,7 +30,7 @@ impl OrderMode {
             .with_context(|| format!("loading the partially ordered plan {}", path.display()))?;
         rover_model::heartbeat::quiet_for(std::time::Duration::from_secs(600));
         let policy =
-            compile(&m, &ext, rover_model::msg::MAX_PLAN).context("compiling the order choice")?;
+            compile(&m, &ext, rover_transport::msg::MAX_PLAN).context("compiling the order choice")?;
         let pairs = policy.pair_plan(&m);
         if pairs != rm.mission.plan {
             bail!(

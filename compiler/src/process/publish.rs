@@ -5,8 +5,8 @@ use std::io::Write;
 use std::path::Path;
 
 use rover_model::library::LibraryMode;
-use rover_model::msg::LibraryHeaderMsg;
-use rover_model::transport::{store, LibraryPublisher};
+use rover_transport::msg::LibraryHeaderMsg;
+use rover_transport::{store, LibraryPublisher};
 use tracing::{info, warn};
 
 pub struct Published {

@@ -4,8 +4,8 @@ use std::time::Duration;
 
 use anyhow::Context;
 use rover_model::library::LibraryMode;
-use rover_model::msg::{CompilerAck, Expect, Progress};
-use rover_model::transport::{
+use rover_transport::msg::{CompilerAck, Expect, Progress};
+use rover_transport::{
     create_node, store, LibraryPublisher, Receiver, Role, Sender, StopFlag, Topic, Waiter,
 };
 use rover_model::{heartbeat, Grid, Mission, PlanEntry};
@@ -52,7 +52,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
     let policy = Policy::parse(&args.policy)?;
     let grid = Grid::new(&mission);
     let ns = args.role.namespace()?;
-    rover_model::transport::set_process_wait_mode(args.role.wait);
+    rover_transport::set_process_wait_mode(args.role.wait);
     let run_dir = args.role.run_dir.clone();
     std::fs::create_dir_all(&run_dir).ok();
     let mut mode = match (&args.partial_order, policy) {

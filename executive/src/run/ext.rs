@@ -4,7 +4,7 @@
 
 use std::time::Instant;
 
-use rover_model::msg::{Expect, OutcomeStatus};
+use rover_transport::msg::{Expect, OutcomeStatus};
 use rover_model::{heartbeat, PlanEntry};
 use tracing::{info, warn};
 
@@ -13,7 +13,7 @@ use crate::admit::{admissible, conservative};
 use crate::decide::Query;
 use crate::ext::{allotment, budget_after, left_after, ExtRecord, ExtStep};
 use crate::record::{Record, Step};
-use rover_model::msg::Outcome;
+use rover_transport::msg::Outcome;
 
 /// What an outcome did to the resources of an extension mission.
 pub(super) struct Accounted {

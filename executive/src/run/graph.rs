@@ -28,7 +28,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use rover_model::ext_wire::WireGraph;
-use rover_model::msg::{Expect, OutcomeStatus};
+use rover_transport::msg::{Expect, OutcomeStatus};
 use rover_model::{heartbeat, testhook, PlanEntry};
 use tracing::{info, warn};
 

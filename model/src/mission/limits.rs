@@ -19,7 +19,7 @@ pub const MAX_PLAN_VALUES: u64 = 1 << 27;
 /// Most plan entries the process set runs: its plan travels in fixed-size messages
 /// (a week of ~100 activities a day is 700). `rover check` and `rover up` refuse a
 /// longer plan; `rover solve` and `rover evaluate` work on it offline.
-pub const MAX_RUN_PLAN: usize = crate::msg::MAX_PLAN;
+pub const MAX_RUN_PLAN: usize = 1024;
 
 fn problem(origin: &str, entry: &str, message: String) -> MissionError {
     MissionError::Invalid(vec![Problem {

@@ -4,7 +4,7 @@
 //!
 //! - **Exact**: the DP of [`super::structured::solve_partial`] over every reachable set
 //!   of done entries (`V(S, r) = max over ready i of V_i^S(r)`), when it takes at most
-//!   [`MAX_EXACT_SOLVES`] activity solves and [`rover_model::msg::MAX_PLAN`] pairs.
+//!   [`MAX_EXACT_SOLVES`] activity solves and [`rover_transport::msg::MAX_PLAN`] pairs.
 //! - **Banded approximation** (beyond that): the same DP restricted to the sets that
 //!   stay within `d` places of one fixed order `O` (the approximate order of
 //!   [`super::structured::approximate_order`]): a set `S` of `k` done entries is kept

@@ -16,7 +16,7 @@ use std::hint::black_box;
 use anyhow::{Context, Result};
 use rover_controller::HeldLibrary;
 use rover_model::library::LibraryView;
-use rover_model::msg::DecisionRequest;
+use rover_transport::msg::DecisionRequest;
 use rover_model::{Grid, Mission};
 use rover_solver::estimator::PlanSummary;
 use rover_solver::pru::Pru;

@@ -7,7 +7,7 @@ use rover_compiler::process::Policy;
 use rover_executive::ext::{ExtRecord, ExtStep};
 use rover_executive::repair::Repair;
 use rover_model::ext_wire::RoleMission;
-use rover_model::msg::OutcomeStatus;
+use rover_transport::msg::OutcomeStatus;
 use rover_model::{Grid, Mission, PlanEntry};
 use serde::Serialize;
 
@@ -163,7 +163,7 @@ pub fn plan_order(text: &str, origin: &str, dynamic: bool) -> anyhow::Result<Opt
     };
     let (run_text, partial) = if dynamic {
         let op =
-            rover_solver::ext::order::compile(&m, &ext, rover_model::msg::MAX_PLAN).map_err(err)?;
+            rover_solver::ext::order::compile(&m, &ext, rover_transport::msg::MAX_PLAN).map_err(err)?;
         let entries: Vec<usize> = op.pairs.iter().map(|&(_, i)| i).collect();
         let pairs = rover_model::ext_wire::pair_plan_text(text, origin, &entries)
             .map_err(|e| user_error(format!("{e}")))?;

@@ -14,8 +14,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use crossbeam_channel::{after, at, never, select, Receiver};
-use rover_model::msg::{Expect, Progress, RunState};
-use rover_model::transport::{
+use rover_transport::msg::{Expect, Progress, RunState};
+use rover_transport::{
     create_node, Namespace, Receiver as TReceiver, Role, Topic, WaitMode, Waiter,
 };
 use rover_model::Mission;

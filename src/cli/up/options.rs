@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use rover_executive::journal::Journal;
+use rover_journal::Journal;
 use rover_executive::record::Record;
 use rover_model::ext_wire;
 use serde::{Deserialize, Serialize};

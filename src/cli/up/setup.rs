@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use rover_model::mission;
-use rover_model::transport::{RoleArgs, RoleCommandLine};
+use rover_transport::{RoleArgs, RoleCommandLine};
 use rover_model::Mission;
 
 use super::options::{Resume, RunOptions};
@@ -384,7 +384,7 @@ mod tests {
         args.speed = 0.25;
         args.spin_us = 9;
         args.deadline_us = 777;
-        args.wait = rover_model::transport::WaitMode::Spin;
+        args.wait = rover_transport::WaitMode::Spin;
         args.policy = "regions:4".into();
         let files = RunFiles {
             run_dir: "/tmp/a run".into(),
@@ -413,7 +413,7 @@ mod tests {
             for r in [&c.role, &s.role, &e.role, &k.role] {
                 assert_eq!(r.mission.as_deref(), Some(files.mission.as_path()));
                 assert_eq!((r.ns.as_str(), r.spin_us), ("up-1-2", 9));
-                assert_eq!(r.wait, rover_model::transport::WaitMode::Spin);
+                assert_eq!(r.wait, rover_transport::WaitMode::Spin);
                 assert_eq!(r.run_dir, files.run_dir);
             }
         }

@@ -4,7 +4,7 @@
 use anyhow::Context;
 use hdrhistogram::Histogram;
 use rover_compiler::process::{region_store_path, Policy};
-use rover_executive::journal::Journal;
+use rover_journal::Journal;
 use rover_executive::record::{DecisionSource, Record, Step};
 use rover_model::{Grid, Mission};
 use serde::Serialize;

@@ -1,6 +1,6 @@
 //! The user header of a published library sample (compiler -> controller, executive).
 //!
-//! The payload is the library blob of `crate::library` (its own header, checksum and
+//! The payload is the library blob of `rover_model::library` (its own header, checksum and
 //! tables); this small header says what plan the blob was built for, which the blob
 //! itself does not know.
 

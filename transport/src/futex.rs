@@ -275,7 +275,7 @@ mod tests {
     use std::sync::Arc;
     use std::time::Duration;
 
-    use crate::transport::{create_node, Namespace, Role, WaitMode, Waiter, Waker};
+    use crate::{create_node, Namespace, Role, WaitMode, Waiter, Waker};
 
     fn ns(tag: &str) -> Namespace {
         Namespace::new(&format!("futex-{tag}-{}", std::process::id())).unwrap()
@@ -299,7 +299,7 @@ mod tests {
         // at the 30 s timeout, after which wait_for would give None).
         let mut polls = 0;
         let got = waiter
-            .wait_for::<(), crate::transport::TransportError>(Duration::from_secs(30), || {
+            .wait_for::<(), crate::TransportError>(Duration::from_secs(30), || {
                 polls += 1;
                 Ok((polls >= 2).then_some(()))
             })
@@ -329,7 +329,7 @@ mod tests {
             waker.wake().unwrap();
         });
         let got = waiter
-            .wait_for::<(), crate::transport::TransportError>(Duration::from_secs(30), || {
+            .wait_for::<(), crate::TransportError>(Duration::from_secs(30), || {
                 Ok(flag.load(Ordering::SeqCst).then_some(()))
             })
             .unwrap();
@@ -355,7 +355,7 @@ mod tests {
         .unwrap();
         let start = std::time::Instant::now();
         let got = waiter
-            .wait_for::<(), crate::transport::TransportError>(Duration::from_millis(30), || {
+            .wait_for::<(), crate::TransportError>(Duration::from_millis(30), || {
                 Ok(None)
             })
             .unwrap();

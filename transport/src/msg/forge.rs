@@ -7,7 +7,7 @@
 
 use super::{Command, DecisionRequest, MsgError, Outcome, OutcomeStatus, Progress, RunState};
 use super::{MAX_PLAN, PROTOCOL_VERSION};
-use crate::mission::{Mission, MAX_RESOURCES};
+use rover_model::mission::{Mission, MAX_RESOURCES};
 
 /// A valid command: the first module of the first level of the plan's first
 /// activity, from the initial resources.
@@ -127,7 +127,7 @@ mod tests {
     /// message each starts from is accepted (so the refusal is the variant's doing).
     #[test]
     fn every_forged_message_is_refused() {
-        let m = crate::mission::parse_str(crate::mission::DEFAULT_MISSION, "default").unwrap();
+        let m = rover_model::mission::parse_str(rover_model::mission::DEFAULT_MISSION, "default").unwrap();
         let hash = m.model_hash();
         let ex = Expect::new(&m, hash);
         let cmd = command(&m, hash, 5);

@@ -4,10 +4,11 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 use super::{Expect, MsgError, PROTOCOL_VERSION};
-use crate::mission::PlanEntry;
+use rover_model::mission::PlanEntry;
 
-/// Most plan entries a message carries.
-pub const MAX_PLAN: usize = 1024;
+/// Most plan entries a message carries: the plan the process set runs
+/// (`rover_model::mission::limits::MAX_RUN_PLAN`).
+pub const MAX_PLAN: usize = rover_model::mission::limits::MAX_RUN_PLAN;
 
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]

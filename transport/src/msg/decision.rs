@@ -3,7 +3,7 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 use super::{Expect, MsgError, PROTOCOL_VERSION};
-use crate::mission::MAX_RESOURCES;
+use rover_model::mission::MAX_RESOURCES;
 
 /// "Which module next?" for plan position `plan_position` (activity type `activity`),
 /// `level` levels done, current quality `quality`, resources actually left

@@ -3,7 +3,7 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 use super::{Expect, MsgError, PROTOCOL_VERSION};
-use crate::mission::MAX_RESOURCES;
+use rover_model::mission::MAX_RESOURCES;
 
 /// Published by the sim after each executed command.
 #[repr(C)]

@@ -3,7 +3,7 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 use super::{Expect, MsgError, PlanMsg, PROTOCOL_VERSION};
-use crate::mission::{PlanEntry, MAX_RESOURCES};
+use rover_model::mission::{PlanEntry, MAX_RESOURCES};
 
 #[repr(u32)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -7,7 +7,7 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 use super::{Expect, MsgError, PROTOCOL_VERSION};
-use crate::mission::MAX_RESOURCES;
+use rover_model::mission::MAX_RESOURCES;
 
 /// Run module `module` of level `level` of activity type `activity` (plan position
 /// `plan_position` of episode `episode`) from input quality `quality_in`, with

@@ -1,7 +1,7 @@
 //! Validation of every message against a small mission built in code.
 
 use super::*;
-use crate::mission::{
+use rover_model::mission::{
     ActivityType, Level, Module, Outcome as Row, PlanEntry, QualityRange, Resource,
 };
 

@@ -24,7 +24,7 @@ pub use plan::{PlanEntryMsg, PlanMsg, PlanUpdate, MAX_PLAN};
 pub use progress::{CompilerAck, Progress, RunState};
 pub use telemetry::Telemetry;
 
-use crate::mission::{Mission, MAX_RESOURCES};
+use rover_model::mission::{Mission, MAX_RESOURCES};
 
 /// Version of the wire protocol; every message carries it and receivers refuse others.
 pub const PROTOCOL_VERSION: u32 = 1;

@@ -5,8 +5,8 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::library::file;
-use crate::library::LibraryError;
+use rover_model::library::file;
+use rover_model::library::LibraryError;
 
 const KEEP: usize = 3;
 
