@@ -16,8 +16,8 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use rover_executive::ext::{ExtRecord, GraphStep};
-use rover_journal::Journal;
 use rover_executive::record::Record;
+use rover_journal::Journal;
 use rover_model::ext_wire::RoleMission;
 
 fn mission_path() -> std::path::PathBuf {

@@ -11,8 +11,8 @@ use e2e_common::*;
 use std::time::{Duration, Instant};
 
 use rover_executive::ext::ExtRecord;
-use rover_journal::Journal;
 use rover_executive::record::Record;
+use rover_journal::Journal;
 
 #[test]
 fn an_infeasible_uplink_is_repaired() {

@@ -16,14 +16,14 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use proptest::prelude::*;
 use proptest::test_runner::{Config, TestRunner};
-use rover_journal::{encode_record, Journal, HEADER_LEN};
 use rover_executive::record::{DecisionSource, Record, Step};
 use rover_executive::state::State;
+use rover_journal::{encode_record, Journal, HEADER_LEN};
+use rover_model::{mission, Grid, Mission, MAX_RESOURCES};
 use rover_transport::msg::{
     DecisionRequest, Expect, LibraryHeaderMsg, Outcome, OutcomeStatus, PlanUpdate, Progress,
     RunState, PROTOCOL_VERSION,
 };
-use rover_model::{mission, Grid, Mission, MAX_RESOURCES};
 
 fn default_mission() -> Mission {
     mission::parse_str(mission::DEFAULT_MISSION, mission::DEFAULT_MISSION_ORIGIN).unwrap()

@@ -14,8 +14,8 @@ use std::process::Command;
 use programs::journal_check::{check_run_dir, check_sim_journal, check_summary, log_lines};
 use programs::up::{finish, spawn_new, wait_journal};
 use programs::*;
-use rover_journal::Journal;
 use rover_executive::record::{DecisionSource, Record};
+use rover_journal::Journal;
 
 const RUNS: u64 = 40;
 

@@ -12,8 +12,8 @@ use std::time::Duration;
 use programs::journal_check::{check_run_dir, check_sim_journal, check_summary, log_lines};
 use programs::up::{finish, run_to_end, spawn, spawn_new, stderr, wait_journal};
 use programs::*;
-use rover_journal::{Journal, HEADER_LEN};
 use rover_executive::record::Record;
+use rover_journal::{Journal, HEADER_LEN};
 
 const RUNS: u64 = 12;
 const SEED: u64 = 5;

@@ -284,12 +284,11 @@ fn a_killed_supervisor_leaves_no_orphans_and_the_mission_resumes() {
         "set gone {:?} after the supervisor kill",
         killed_at.elapsed()
     );
-    let before = rover_journal::Journal::<rover_executive::record::Record>::read(
-        &run_dir.join("journal"),
-    )
-    .unwrap()
-    .records
-    .len();
+    let before =
+        rover_journal::Journal::<rover_executive::record::Record>::read(&run_dir.join("journal"))
+            .unwrap()
+            .records
+            .len();
     // `rover up --resume`: the executive continues from its journal, with the run's
     // own options (run.json).
     let up = Command::new(rover())

@@ -16,8 +16,8 @@ use std::time::Duration;
 use e2e_common::role_pids;
 use programs::up::{finish, spawn_new, wait_journal};
 use programs::*;
-use rover_journal::{Journal, HEADER_LEN};
 use rover_executive::record::Record;
+use rover_journal::{Journal, HEADER_LEN};
 
 const MISSION: &str = "missions/risky.toml";
 

@@ -275,8 +275,7 @@ fn bad_run_directories_are_one_line_errors() {
         std::fs::copy(src.join(f), foreign.join(f)).unwrap();
     }
     {
-        let (mut j, _) =
-            rover_journal::Journal::<Record>::open(&foreign.join("journal")).unwrap();
+        let (mut j, _) = rover_journal::Journal::<Record>::open(&foreign.join("journal")).unwrap();
         j.append(&Record::Start {
             mission_hash: 42,
             runs: 1,

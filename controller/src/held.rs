@@ -12,11 +12,11 @@
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 use rover_model::library::{LibraryError, LibraryMode, LibraryView};
+use rover_model::{Grid, Mission, MAX_RESOURCES};
 use rover_transport::msg::{
     DecisionRequest, DecisionResponse, DecisionStatus, LibraryHeaderMsg, MsgError,
 };
 use rover_transport::LibrarySample;
-use rover_model::{Grid, Mission, MAX_RESOURCES};
 
 /// Why a library was refused (it is then never served).
 #[derive(Debug, thiserror::Error)]

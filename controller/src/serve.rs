@@ -5,11 +5,11 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use rover_model::library::LibraryMode;
+use rover_model::{heartbeat, Grid, Mission};
 use rover_transport::msg::{DecisionRequest, DecisionResponse, DecisionStatus, Expect};
 use rover_transport::{
     create_node, store, DecisionServer, LibrarySample, LibrarySubscriber, Role, StopFlag, Waiter,
 };
-use rover_model::{heartbeat, Grid, Mission};
 use tracing::{debug, info, warn};
 
 use crate::{Args, HeldLibrary};

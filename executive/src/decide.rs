@@ -4,9 +4,9 @@
 use std::time::{Duration, Instant};
 
 use rover_controller::LibraryInForce;
+use rover_model::{Grid, Mission};
 use rover_transport::msg::{DecisionRequest, DecisionStatus, Expect};
 use rover_transport::{DecisionClient, LibrarySubscriber, TransportError};
-use rover_model::{Grid, Mission};
 use tracing::{debug, warn};
 
 use crate::record::DecisionSource;

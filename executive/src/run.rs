@@ -9,6 +9,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
 use rover_model::library::LibraryMode;
+use rover_model::{heartbeat, testhook, Grid, Mission, PlanEntry};
 use rover_transport::msg::{
     Command, CompilerAck, Expect, Outcome, OutcomeStatus, PlanUpdate, Progress, RunState,
     PROTOCOL_VERSION,
@@ -16,15 +17,14 @@ use rover_transport::msg::{
 use rover_transport::{
     create_node, DecisionClient, LibrarySubscriber, Receiver, Role, Sender, StopFlag, Topic, Waiter,
 };
-use rover_model::{heartbeat, testhook, Grid, Mission, PlanEntry};
 use tracing::{debug, info, warn};
 
 use crate::admit::{admissible, conservative};
 use crate::decide::{Decider, Query};
-use rover_journal::Journal;
 use crate::record::{Record, Step};
 use crate::state::{budget_after, State};
 use crate::{Args, JOURNAL};
+use rover_journal::Journal;
 
 const IDLE: Duration = Duration::from_millis(50);
 

@@ -373,13 +373,13 @@ impl<T: Serialize + DeserializeOwned> Journal<T> {
     /// later append never follows a partial record.
     pub fn append(&mut self, rec: &T) -> Result<(), JournalError> {
         let bytes = encode_record(rec)?;
-        let written = self
-            .file
-            .write_all_at(&bytes, self.end)
-            .and_then(|()| match self.durability {
-                Durability::Synced => self.file.sync_data(),
-                Durability::Unsynced => Ok(()),
-            });
+        let written =
+            self.file
+                .write_all_at(&bytes, self.end)
+                .and_then(|()| match self.durability {
+                    Durability::Synced => self.file.sync_data(),
+                    Durability::Unsynced => Ok(()),
+                });
         if let Err(e) = written {
             let _ = self.file.set_len(self.end);
             return Err(io_err(&self.path)(e));

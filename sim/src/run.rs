@@ -6,9 +6,9 @@ use std::time::Duration;
 use anyhow::Context;
 
 use rover_journal::{Durability, Journal};
+use rover_model::{heartbeat, testhook, Mission, MAX_RESOURCES};
 use rover_transport::msg::{Command, Expect, Outcome, OutcomeStatus, Telemetry};
 use rover_transport::{create_node, Receiver, Role, Sender, StopFlag, Topic, Waiter};
-use rover_model::{heartbeat, testhook, Mission, MAX_RESOURCES};
 use serde::{Deserialize, Serialize};
 use tracing::{info, warn};
 

@@ -4,8 +4,8 @@
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rover_transport::msg::{Command, OutcomeStatus};
 use rover_model::{Mission, MAX_RESOURCES};
+use rover_transport::msg::{Command, OutcomeStatus};
 
 use crate::scenario::Scenario;
 

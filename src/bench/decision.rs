@@ -8,9 +8,9 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
+use rover_model::Mission;
 use rover_transport::msg::{DecisionRequest, DecisionResponse, DecisionStatus};
 use rover_transport::{create_node, DecisionClient, IpcNode, Namespace, Role};
-use rover_model::Mission;
 
 use super::child::Proc;
 use super::fixture::Library;

@@ -6,8 +6,8 @@
 
 use anyhow::{Context, Result};
 use rover_model::library::{LibraryBuilder, LibraryMeta, LibraryMode, TableSpec};
-use rover_transport::msg::LibraryHeaderMsg;
 use rover_model::{Grid, Mission};
+use rover_transport::msg::LibraryHeaderMsg;
 
 /// A region library for `mission` with one table per activity type in `activities`.
 pub struct Library {

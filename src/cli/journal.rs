@@ -16,8 +16,8 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use rover_executive::ext::ExtRecord;
-use rover_journal::{Journal, Recovery};
 use rover_executive::record::Record;
+use rover_journal::{Journal, Recovery};
 use serde::Serialize;
 
 use crate::cli::user_error;

@@ -10,9 +10,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use rover_model::mission;
 use rover_transport::msg::{Expect, PlanUpdate, Progress};
-use rover_transport::{
-    create_node, Namespace, Receiver, Role, Sender, Topic, WaitMode, Waiter,
-};
+use rover_transport::{create_node, Namespace, Receiver, Role, Sender, Topic, WaitMode, Waiter};
 
 use super::user_error;
 

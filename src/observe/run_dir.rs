@@ -12,8 +12,8 @@ use std::fs::File;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use rover_journal::{Journal, JournalError};
 use rover_executive::record::Record;
+use rover_journal::{Journal, JournalError};
 use rover_model::ext_wire::RoleMission;
 use serde::Deserialize;
 

@@ -9,8 +9,8 @@
 use std::io::{Read, Seek, SeekFrom};
 use std::path::PathBuf;
 
-use rover_journal::{HEADER_LEN, MAGIC, MAX_RECORD_LEN, RECORD_HEADER_LEN};
 use rover_executive::record::Record;
+use rover_journal::{HEADER_LEN, MAGIC, MAX_RECORD_LEN, RECORD_HEADER_LEN};
 
 pub struct JournalTail {
     path: PathBuf,

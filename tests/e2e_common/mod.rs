@@ -4,8 +4,8 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use rover_journal::Journal;
 use rover_executive::record::{DecisionSource, Record};
+use rover_journal::Journal;
 
 pub fn rover() -> Command {
     Command::new(env!("CARGO_BIN_EXE_rover"))

@@ -8,8 +8,8 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
-use rover_journal::Journal;
 use rover_executive::record::Record;
+use rover_journal::Journal;
 use rover_model::Mission;
 
 #[derive(Debug, Default)]

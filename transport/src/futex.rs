@@ -355,9 +355,7 @@ mod tests {
         .unwrap();
         let start = std::time::Instant::now();
         let got = waiter
-            .wait_for::<(), crate::TransportError>(Duration::from_millis(30), || {
-                Ok(None)
-            })
+            .wait_for::<(), crate::TransportError>(Duration::from_millis(30), || Ok(None))
             .unwrap();
         assert_eq!(got, None);
         // Correctness, not speed: the wait did not give up before its deadline.

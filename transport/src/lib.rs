@@ -9,7 +9,6 @@
 //! event is a futex in shared memory ([`IpcService`], `futex.rs`), waited on with
 //! a timeout, so no WaitSet is needed and a dead peer costs a waiter its timeout.
 
-
 pub mod msg;
 
 mod decision;

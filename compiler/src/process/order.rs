@@ -29,8 +29,8 @@ impl OrderMode {
         let (m, ext) = rover_model::mission::load_extended(path)
             .with_context(|| format!("loading the partially ordered plan {}", path.display()))?;
         rover_model::heartbeat::quiet_for(std::time::Duration::from_secs(600));
-        let policy =
-            compile(&m, &ext, rover_transport::msg::MAX_PLAN).context("compiling the order choice")?;
+        let policy = compile(&m, &ext, rover_transport::msg::MAX_PLAN)
+            .context("compiling the order choice")?;
         let pairs = policy.pair_plan(&m);
         if pairs != rm.mission.plan {
             bail!(

@@ -4,11 +4,11 @@ use std::time::Duration;
 
 use anyhow::Context;
 use rover_model::library::LibraryMode;
+use rover_model::{heartbeat, Grid, Mission, PlanEntry};
 use rover_transport::msg::{CompilerAck, Expect, Progress};
 use rover_transport::{
     create_node, store, LibraryPublisher, Receiver, Role, Sender, StopFlag, Topic, Waiter,
 };
-use rover_model::{heartbeat, Grid, Mission, PlanEntry};
 use tracing::{debug, info, warn};
 
 use super::exact::{self, ExactCache};

@@ -4,8 +4,8 @@
 
 use std::time::Instant;
 
-use rover_transport::msg::{Expect, OutcomeStatus};
 use rover_model::{heartbeat, PlanEntry};
+use rover_transport::msg::{Expect, OutcomeStatus};
 use tracing::{info, warn};
 
 use super::Exec;

@@ -28,8 +28,8 @@ use std::time::Instant;
 
 use anyhow::Context;
 use rover_model::ext_wire::WireGraph;
-use rover_transport::msg::{Expect, OutcomeStatus};
 use rover_model::{heartbeat, testhook, PlanEntry};
+use rover_transport::msg::{Expect, OutcomeStatus};
 use tracing::{info, warn};
 
 use super::ext::Accounted;

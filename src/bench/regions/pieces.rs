@@ -16,11 +16,11 @@ use std::hint::black_box;
 use anyhow::{Context, Result};
 use rover_controller::HeldLibrary;
 use rover_model::library::LibraryView;
-use rover_transport::msg::DecisionRequest;
 use rover_model::{Grid, Mission};
 use rover_solver::estimator::PlanSummary;
 use rover_solver::pru::Pru;
 use rover_solver::region::store::RegionStore;
+use rover_transport::msg::DecisionRequest;
 use serde::Serialize;
 
 use super::queries::Query;

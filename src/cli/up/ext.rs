@@ -7,8 +7,8 @@ use rover_compiler::process::Policy;
 use rover_executive::ext::{ExtRecord, ExtStep};
 use rover_executive::repair::Repair;
 use rover_model::ext_wire::RoleMission;
-use rover_transport::msg::OutcomeStatus;
 use rover_model::{Grid, Mission, PlanEntry};
+use rover_transport::msg::OutcomeStatus;
 use serde::Serialize;
 
 use crate::cli::user_error;
@@ -162,8 +162,8 @@ pub fn plan_order(text: &str, origin: &str, dynamic: bool) -> anyhow::Result<Opt
         choice_us_max: None,
     };
     let (run_text, partial) = if dynamic {
-        let op =
-            rover_solver::ext::order::compile(&m, &ext, rover_transport::msg::MAX_PLAN).map_err(err)?;
+        let op = rover_solver::ext::order::compile(&m, &ext, rover_transport::msg::MAX_PLAN)
+            .map_err(err)?;
         let entries: Vec<usize> = op.pairs.iter().map(|&(_, i)| i).collect();
         let pairs = rover_model::ext_wire::pair_plan_text(text, origin, &entries)
             .map_err(|e| user_error(format!("{e}")))?;

@@ -14,11 +14,11 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use crossbeam_channel::{after, at, never, select, Receiver};
+use rover_model::Mission;
 use rover_transport::msg::{Expect, Progress, RunState};
 use rover_transport::{
     create_node, Namespace, Receiver as TReceiver, Role, Topic, WaitMode, Waiter,
 };
-use rover_model::Mission;
 use tracing::{info, warn};
 
 use super::setup::Set;

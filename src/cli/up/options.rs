@@ -4,8 +4,8 @@
 
 use std::path::{Path, PathBuf};
 
-use rover_journal::Journal;
 use rover_executive::record::Record;
+use rover_journal::Journal;
 use rover_model::ext_wire;
 use serde::{Deserialize, Serialize};
 use tracing::{info, warn};

@@ -4,8 +4,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use rover_model::mission;
-use rover_transport::{RoleArgs, RoleCommandLine};
 use rover_model::Mission;
+use rover_transport::{RoleArgs, RoleCommandLine};
 
 use super::options::{Resume, RunOptions};
 use super::Args;

@@ -4,8 +4,8 @@
 use anyhow::Context;
 use hdrhistogram::Histogram;
 use rover_compiler::process::{region_store_path, Policy};
-use rover_journal::Journal;
 use rover_executive::record::{DecisionSource, Record, Step};
+use rover_journal::Journal;
 use rover_model::{Grid, Mission};
 use serde::Serialize;
 

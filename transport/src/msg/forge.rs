@@ -127,7 +127,8 @@ mod tests {
     /// message each starts from is accepted (so the refusal is the variant's doing).
     #[test]
     fn every_forged_message_is_refused() {
-        let m = rover_model::mission::parse_str(rover_model::mission::DEFAULT_MISSION, "default").unwrap();
+        let m = rover_model::mission::parse_str(rover_model::mission::DEFAULT_MISSION, "default")
+            .unwrap();
         let hash = m.model_hash();
         let ex = Expect::new(&m, hash);
         let cmd = command(&m, hash, 5);
