@@ -45,7 +45,7 @@ fn check_ext_journal(records: &[Record], mission: &Path) -> (u64, u64) {
                     assert_eq!(s.resources_after[k], want, "accounting of {e:?}");
                     assert!(s.resources_after[k] <= cap[k]);
                 }
-                if s.status == rover_model::msg::OutcomeStatus::Aborted as u32 {
+                if s.status == rover_transport::msg::OutcomeStatus::Aborted as u32 {
                     aborted += 1;
                     assert_eq!(s.quality_out, 0);
                     assert!(e.renewed.iter().all(|&x| x == 0));
@@ -86,7 +86,7 @@ fn check(mission: &str) -> serde_json::Value {
         s["extensions"]
     );
     let rm = rover_model::ext_wire::load(Some(&path)).unwrap();
-    let exact = rover_compiler::ext::solve(&rm.mission, &rm.ext)
+    let exact = rover_solver::ext::solve(&rm.mission, &rm.ext)
         .unwrap()
         .value;
     assert!(
@@ -140,7 +140,7 @@ fn unbounded_retries_match_the_exact_extended_value() {
 /// process set actually runs), which is reported next to the dynamic optimum.
 #[test]
 fn partial_order_runs_its_best_fixed_order() {
-    use rover_compiler::ext::structured::{self, Activities, Method};
+    use rover_solver::ext::structured::{self, Activities, Method};
     let dir = run_dir("ext-partial");
     let path = root().join("missions/ext-partial.toml");
     let s = up(

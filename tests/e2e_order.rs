@@ -89,7 +89,7 @@ fn check_choices(records: &[Record], dir: &Path) -> usize {
 /// 5,040 legal orders, the approximate order's value, which the band never falls
 /// below).
 fn exact_values(path: &Path) -> (f64, f64) {
-    use rover_compiler::ext::structured::{self, Activities, Method};
+    use rover_solver::ext::structured::{self, Activities, Method};
     let (m, ext) = rover_model::mission::load_extended(path).unwrap();
     let po = ext.order.clone().unwrap();
     let acts = Activities::new(&m, &ext).unwrap();
@@ -196,7 +196,7 @@ fn banded_order_table_runs_big_plans() {
         v >= fixed - 1e-9 && v <= optimum + 1e-9,
         "{fixed} <= {v} <= {optimum}"
     );
-    assert!(po["pairs"].as_u64().unwrap() <= rover_model::msg::MAX_PLAN as u64);
+    assert!(po["pairs"].as_u64().unwrap() <= rover_transport::msg::MAX_PLAN as u64);
     let (mean, se) = (f(&s, "mean_reward"), f(&s, "stderr"));
     eprintln!("ext-order-big: mean {mean:.4} ± {se:.4}; banded {v:.4}, optimum {optimum:.4}, best fixed {fixed:.4}");
     assert!((mean - v).abs() <= 4.0 * se, "mean {mean} vs {v} ± {se}");

@@ -299,13 +299,13 @@ fn oc_estimates(
         .store
         .clone()
         .unwrap_or_else(|| rover_compiler::process::region_store_path(&run.dir));
-    let store = rover_compiler::library::RegionStore::load(&path, run.mission())
+    let store = rover_solver::region::store::RegionStore::load(&path, run.mission())
         .map_err(|e| anyhow::anyhow!("cannot load the region store {}: {e}", path.display()))?;
     Ok(boundaries
         .iter()
         .map(|(_, _, p, budget, plan)| {
             let rest = plan.get(*p as usize..).unwrap_or(&[]);
-            let summary = rover_compiler::estimator::PlanSummary::new(rest);
+            let summary = rover_solver::estimator::PlanSummary::new(rest);
             store.estimator.value_to_go(&summary, budget)
         })
         .collect())

@@ -4,8 +4,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use rover_model::mission;
-use rover_model::transport::{RoleArgs, RoleCommandLine};
 use rover_model::Mission;
+use rover_transport::{RoleArgs, RoleCommandLine};
 
 use super::options::{Resume, RunOptions};
 use super::Args;
@@ -102,8 +102,8 @@ fn ground_store_if_needed(
     m: &Mission,
     files: &RunFiles,
 ) -> anyhow::Result<Option<PathBuf>> {
-    use rover_compiler::estimator::EstimatorKind;
-    use rover_compiler::library::RegionStore;
+    use rover_solver::estimator::EstimatorKind;
+    use rover_solver::region::store::RegionStore;
     let policy = rover_compiler::process::Policy::parse(&args.policy)
         .map_err(|e| user_error(format!("{e:#}")))?;
     let Some((n, estimator)) = policy.regions() else {
@@ -231,7 +231,7 @@ fn check_role_inputs(args: &Args, planned: &Planned, origin: &str) -> anyhow::Re
     if let (Some(p), rover_compiler::process::Policy::Regions { .. }) = (&args.store, policy) {
         // The compiler loads the store for the file's mission (regions mode runs base
         // missions only).
-        rover_compiler::library::RegionStore::load(p, &planned.rm.mission)
+        rover_solver::region::store::RegionStore::load(p, &planned.rm.mission)
             .map_err(|e| user_error(format!("loading the region store {}: {e}", p.display())))?;
     }
     if let Some(p) = &args.scenario {
@@ -384,7 +384,7 @@ mod tests {
         args.speed = 0.25;
         args.spin_us = 9;
         args.deadline_us = 777;
-        args.wait = rover_model::transport::WaitMode::Spin;
+        args.wait = rover_transport::WaitMode::Spin;
         args.policy = "regions:4".into();
         let files = RunFiles {
             run_dir: "/tmp/a run".into(),
@@ -413,7 +413,7 @@ mod tests {
             for r in [&c.role, &s.role, &e.role, &k.role] {
                 assert_eq!(r.mission.as_deref(), Some(files.mission.as_path()));
                 assert_eq!((r.ns.as_str(), r.spin_us), ("up-1-2", 9));
-                assert_eq!(r.wait, rover_model::transport::WaitMode::Spin);
+                assert_eq!(r.wait, rover_transport::WaitMode::Spin);
                 assert_eq!(r.run_dir, files.run_dir);
             }
         }

@@ -4,8 +4,8 @@
 use anyhow::Context;
 use hdrhistogram::Histogram;
 use rover_compiler::process::{region_store_path, Policy};
-use rover_executive::journal::Journal;
 use rover_executive::record::{DecisionSource, Record, Step};
+use rover_journal::Journal;
 use rover_model::{Grid, Mission};
 use serde::Serialize;
 
@@ -528,7 +528,7 @@ fn expected_value(args: &Args, set: &Set) -> Option<f64> {
     let r0 = grid.flat(&grid.point(&m.initial()));
     match Policy::parse(&args.policy).ok()? {
         Policy::Exact => {
-            let sol = rover_compiler::solve::solve_plan(m, &grid);
+            let sol = rover_solver::solve::solve_plan(m, &grid);
             sol.v_star.first().and_then(|v| v.get(r0)).copied()
         }
         Policy::Regions { .. } => regions_value(args, set, &grid),
@@ -545,9 +545,9 @@ fn regions_value(args: &Args, set: &Set, grid: &Grid) -> Option<f64> {
         .store
         .clone()
         .unwrap_or_else(|| region_store_path(&set.run_dir));
-    let store = rover_compiler::library::RegionStore::load(&path, m).ok()?;
-    let c = rover_compiler::region::RegionController::new(store, m);
-    Some(rover_compiler::evaluate::evaluate_plan(m, grid, &c))
+    let store = rover_solver::region::store::RegionStore::load(&path, m).ok()?;
+    let c = rover_solver::region::RegionController::new(store, m);
+    Some(rover_solver::evaluate::evaluate_plan(m, grid, &c))
 }
 
 fn anytime_band(args: &Args, set: &Set) -> Option<AnytimeBand> {
@@ -555,7 +555,7 @@ fn anytime_band(args: &Args, set: &Set) -> Option<AnytimeBand> {
     let grid = Grid::new(m);
     let r0 = grid.flat(&grid.point(&m.initial()));
     let regions = regions_value(args, set, &grid)?;
-    let sol = rover_compiler::solve::solve_plan_policy(m, &grid);
+    let sol = rover_solver::solve::solve_plan_policy(m, &grid);
     Some(AnytimeBand {
         regions,
         optimal: *sol.value0.get(r0)?,
