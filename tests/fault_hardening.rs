@@ -2,7 +2,9 @@
 //! a role that never reaches its main loop, iceoryx2 leftovers of killed processes
 //! (services stuck in creation, node directories no monitor refers to), a cleanup
 //! that blocks, `--resume` of a live run, the message of a role that keeps failing,
-//! and a short kill storm (the long ones: `rover soak --storm`).
+//! a short kill storm (the long ones: `rover soak --storm`), the restart backoff under
+//! outside kills, a resumed run's first decisions, `--timeout-s` as a hard limit, and
+//! children exiting after their supervisor's SIGKILL.
 //!
 //! Timing: only generous liveness deadlines, never a wall time asserted.
 
@@ -324,6 +326,7 @@ fn a_short_kill_storm_leaves_every_run_complete_within_its_timeout() {
             "120",
             "--seed",
             "7",
+            "--baseline",
             "--json",
             "--dir",
         ])
@@ -345,6 +348,9 @@ fn a_short_kill_storm_leaves_every_run_complete_within_its_timeout() {
         r["runs_mean_reward_within_5_se"], r["runs_completed"],
         "{r}"
     );
+    // The same seeds without kills: the means agree within 5 standard errors.
+    assert_eq!(r["baseline_runs"], r["runs_completed"], "{r}");
+    assert_eq!(r["runs_outside_5_se_of_baseline"], 0, "{r}");
     // Restarts seen by the supervisors: kills of a set are recovered from.
     assert!(r["restarts"].as_u64().unwrap() >= 1, "{r}");
 }
@@ -446,8 +452,8 @@ fn a_cleanup_blocked_on_an_unsized_object_does_not_block_the_supervisor() {
 
 /// Every `Step` record of a run directory's journal, in order.
 fn steps_of(run_dir: &std::path::Path) -> Vec<rover_executive::record::Step> {
-    use rover_executive::journal::Journal;
     use rover_executive::record::Record;
+    use rover_journal::Journal;
     let rec = Journal::<Record>::read(&run_dir.join("journal")).expect("readable journal");
     rec.records
         .into_iter()
@@ -592,4 +598,31 @@ fn children_exit_soon_after_the_supervisor_is_killed_by_the_death_signal() {
 #[test]
 fn children_exit_soon_after_the_supervisor_is_killed_by_the_parent_watch_alone() {
     children_exit_soon_after_the_supervisor_is_killed(&[("ROVER_TEST_NO_PDEATHSIG", "1")]);
+}
+
+/// `--timeout-s` is a hard limit on the whole run: a run far too long for it ends
+/// with exit 2 and the limit's message, its set stopped (the blocked-cleanup case:
+/// the ignored test above).
+#[test]
+fn the_timeout_ends_a_run_that_cannot_finish_in_time() {
+    let d = TempDir::new("timeout");
+    let run_dir = d.path().join("run");
+    let t0 = Instant::now();
+    let out = Command::new(rover())
+        .args(["up", "--json", "--runs", "1000000", "--timeout-s", "3"])
+        .arg("--run-dir")
+        .arg(&run_dir)
+        .output()
+        .unwrap();
+    let took = t0.elapsed();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("did not complete within"), "{err}");
+    // A liveness bound (3 s of limit, the stop's grace, a loaded machine).
+    assert!(took < Duration::from_secs(60), "{took:?}");
+    assert!(
+        wait_until(Duration::from_secs(10), || set_members(&run_dir).is_empty()),
+        "the set outlived the run: {:?}",
+        set_members(&run_dir)
+    );
 }
