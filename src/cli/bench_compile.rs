@@ -9,7 +9,12 @@
 //! `--export-mdp FILE --mission M` writes mission M flattened to an explicit MDP
 //! (format: rover_solver::mdp_export) and exits.
 use crate::{errln, outln};
-use std::{fs, io::BufWriter, path::PathBuf, process::ExitCode};
+use std::{
+    fs,
+    io::BufWriter,
+    path::{Path, PathBuf},
+    process::ExitCode,
+};
 
 use anyhow::Context;
 use rover_bench::{figure2, machine, plot, scaling, toml_out};
@@ -45,43 +50,9 @@ pub struct Args {
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if let (Some(file), Some(mission)) = (&args.export_mdp, &args.mission) {
-        let m = super::solve::load_mission(mission)?;
-        let grid = Grid::new(&m);
-        let mdp = mdp_export::flatten(&m, &grid).context("flattening the mission")?;
-        if args.shape_only {
-            let shape = serde_json::json!({
-                "states": mdp.states, "actions": mdp.actions, "horizon": mdp.horizon,
-            });
-            outln!("{shape}")?;
-            return Ok(ExitCode::SUCCESS);
-        }
-        let f = fs::File::create(file).with_context(|| format!("creating {}", file.display()))?;
-        let nnz = mdp_export::write(&mdp, &mut BufWriter::new(f))
-            .with_context(|| format!("writing {}", file.display()))?;
-        errln!(
-            "wrote {}: {} states, {} actions, horizon {}, {} transitions",
-            file.display(),
-            mdp.states,
-            mdp.actions,
-            mdp.horizon,
-            nnz
-        );
-        return Ok(ExitCode::SUCCESS);
+        return export_mdp(file, mission, args.shape_only);
     }
-    fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
-    for u in figure2::UNITS.into_iter().chain(figure2::EXTRA_UNITS) {
-        let path = args.out.join(format!("figure2-unit{u}.toml"));
-        let (m, forms) = figure2::instance(u);
-        // Factored (quality and consumption lists): the product written out is up to
-        // 2.7 MB of outcome rows.
-        let text = toml_out::mission_toml_with(&m, |_, l, j| Some(&forms[l][j]));
-        fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
-    }
-    for (stem, m) in scaling::instances() {
-        let path = args.out.join(format!("{stem}.toml"));
-        fs::write(&path, toml_out::mission_toml(&m))
-            .with_context(|| format!("writing {}", path.display()))?;
-    }
+    write_instances(&args.out)?;
     let peak = machine::peak();
     let bar = crate::progress::Bar::spinner("Figure 2 sweep", args.json);
     let rows = figure2::sweep(args.repeats);
@@ -118,7 +89,76 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         outln!("{}", serde_json::to_string(&out).context("serialising")?)?;
         return Ok(ExitCode::SUCCESS);
     }
-    outln!("Figure 2 sweep: 1 PRU, 3 levels x (5 modules + skip), 10,000 time units, 101 qualities (median of {})", args.repeats)?;
+    print_sweep(&rows, args.repeats)?;
+    outln!(
+        "machine: {} cores x {} FMA units x {} f64 lanes ({}) x {:.2} GHz = {:.3e} FMA/s peak\n\
+         unit 1: {:.3e} outcome backups/s (levels held as runs: one sum per run of equal values, not per state);\n\
+         unit 1, every level through the dense kernel: {:.3} ms, {:.3e} backups/s, executing {:.3e} FMA/s = {:.1}% of the peak",
+        peak.cores, peak.fma_units, peak.lanes, peak.isa, peak.ghz, peak.fma_per_s, unit1.backups_per_s,
+        unit1.dense_seconds * 1e3, unit1.dense_backups_per_s, unit1.fmas_per_s, fraction * 100.0
+    )?;
+    if !scale.is_empty() {
+        print_scaling(&scale, args.repeats.min(3))?;
+    }
+    outln!("load average during the run: {}", load.trim())?;
+    outln!(
+        "\npeak RSS {:.1} MB; plot {}; instances {}/figure2-unit*.toml",
+        rss as f64 / 1e6,
+        svg.display(),
+        args.out.display()
+    )?;
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `--export-mdp FILE --mission M`: the mission flattened to an explicit MDP (or only
+/// its shape, with `--shape-only`).
+fn export_mdp(file: &Path, mission: &Path, shape_only: bool) -> anyhow::Result<ExitCode> {
+    let m = super::solve::load_mission(mission)?;
+    let grid = Grid::new(&m);
+    let mdp = mdp_export::flatten(&m, &grid).context("flattening the mission")?;
+    if shape_only {
+        let shape = serde_json::json!({
+            "states": mdp.states, "actions": mdp.actions, "horizon": mdp.horizon,
+        });
+        outln!("{shape}")?;
+        return Ok(ExitCode::SUCCESS);
+    }
+    let f = fs::File::create(file).with_context(|| format!("creating {}", file.display()))?;
+    let nnz = mdp_export::write(&mdp, &mut BufWriter::new(f))
+        .with_context(|| format!("writing {}", file.display()))?;
+    errln!(
+        "wrote {}: {} states, {} actions, horizon {}, {} transitions",
+        file.display(),
+        mdp.states,
+        mdp.actions,
+        mdp.horizon,
+        nnz
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The generated instances as mission files, for `rover solve` and the third-party
+/// yardstick outside this process.
+fn write_instances(out: &Path) -> anyhow::Result<()> {
+    fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    for u in figure2::UNITS.into_iter().chain(figure2::EXTRA_UNITS) {
+        let path = out.join(format!("figure2-unit{u}.toml"));
+        let (m, forms) = figure2::instance(u);
+        // Factored (quality and consumption lists): the product written out is up to
+        // 2.7 MB of outcome rows.
+        let text = toml_out::mission_toml_with(&m, |_, l, j| Some(&forms[l][j]));
+        fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
+    }
+    for (stem, m) in scaling::instances() {
+        let path = out.join(format!("{stem}.toml"));
+        fs::write(&path, toml_out::mission_toml(&m))
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(())
+}
+
+fn print_sweep(rows: &[figure2::SweepRow], repeats: usize) -> anyhow::Result<()> {
+    outln!("Figure 2 sweep: 1 PRU, 3 levels x (5 modules + skip), 10,000 time units, 101 qualities (median of {repeats})")?;
     outln!(
         "{:>5} {:>11} {:>9} {:>9} {:>11} {:>13} {:>11} {:>11} {:>13} {:>12}",
         "unit",
@@ -132,7 +172,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         "backups",
         "backups/s"
     )?;
-    for r in &rows {
+    for r in rows {
         outln!(
             "{:>5} {:>11.3} {:>9.3} {:>9.3} {:>11} {:>13} {:>11} {:>10.3}% {:>13} {:>12.3e}",
             r.unit,
@@ -148,48 +188,36 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             r.backups_per_s
         )?;
     }
+    Ok(())
+}
+
+fn print_scaling(scale: &[scaling::ScalingRow], repeats: usize) -> anyhow::Result<()> {
+    outln!("\nScaling (median of {repeats}):")?;
     outln!(
-        "machine: {} cores x {} FMA units x {} f64 lanes ({}) x {:.2} GHz = {:.3e} FMA/s peak\n\
-         unit 1: {:.3e} outcome backups/s (levels held as runs: one sum per run of equal values, not per state);\n\
-         unit 1, every level through the dense kernel: {:.3} ms, {:.3e} backups/s, executing {:.3e} FMA/s = {:.1}% of the peak",
-        peak.cores, peak.fma_units, peak.lanes, peak.isa, peak.ghz, peak.fma_per_s, unit1.backups_per_s,
-        unit1.dense_seconds * 1e3, unit1.dense_backups_per_s, unit1.fmas_per_s, fraction * 100.0
+        "{:<18} {:>10} {:>4} {:>11} {:>10} {:>10} {:>13} {:>12} {:>10}",
+        "case",
+        "activities",
+        "res",
+        "grid",
+        "seconds",
+        "cpu s",
+        "backups",
+        "backups/s",
+        "peak MB"
     )?;
-    if !scale.is_empty() {
-        outln!("\nScaling (median of {}):", args.repeats.min(3))?;
+    for r in scale {
         outln!(
-            "{:<18} {:>10} {:>4} {:>11} {:>10} {:>10} {:>13} {:>12} {:>10}",
-            "case",
-            "activities",
-            "res",
-            "grid",
-            "seconds",
-            "cpu s",
-            "backups",
-            "backups/s",
-            "peak MB"
+            "{:<18} {:>10} {:>4} {:>11} {:>10.4} {:>10.4} {:>13} {:>12.3e} {:>10.1}",
+            r.case,
+            r.activities,
+            r.resources,
+            r.grid_states,
+            r.seconds,
+            r.cpu_seconds,
+            r.backups,
+            r.backups_per_s,
+            r.peak_rss_bytes as f64 / 1e6
         )?;
-        for r in &scale {
-            outln!(
-                "{:<18} {:>10} {:>4} {:>11} {:>10.4} {:>10.4} {:>13} {:>12.3e} {:>10.1}",
-                r.case,
-                r.activities,
-                r.resources,
-                r.grid_states,
-                r.seconds,
-                r.cpu_seconds,
-                r.backups,
-                r.backups_per_s,
-                r.peak_rss_bytes as f64 / 1e6
-            )?;
-        }
     }
-    outln!("load average during the run: {}", load.trim())?;
-    outln!(
-        "\npeak RSS {:.1} MB; plot {}; instances {}/figure2-unit*.toml",
-        rss as f64 / 1e6,
-        svg.display(),
-        args.out.display()
-    )?;
-    Ok(ExitCode::SUCCESS)
+    Ok(())
 }
