@@ -10,6 +10,7 @@ pub mod fixture;
 pub mod harness;
 pub mod lane;
 pub mod load;
+pub mod options;
 pub mod output;
 pub mod payload;
 pub mod peer;

@@ -17,9 +17,9 @@ use rover_transport::{create_node, LibraryPublisher, Namespace, Role};
 
 use super::decision::{spawn_controller, DecisionPath};
 use super::fixture::{sized_mission_toml, Library};
+use super::options::Options;
 use super::output::RefreshRow;
 use super::report::Recorder;
-use super::suite::Options;
 use super::wait::WaitMode;
 
 /// Library sizes measured, bytes (10 kB to 10 MB).

@@ -8,8 +8,8 @@ use std::process::{Command, Stdio};
 use anyhow::{Context, Result};
 use serde::Deserialize;
 
+use super::options::Options;
 use super::report::Summary;
-use super::suite::Options;
 
 #[derive(Deserialize)]
 struct UpPercentiles {

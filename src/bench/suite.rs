@@ -3,7 +3,6 @@
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
-use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
@@ -12,23 +11,10 @@ use serde::Serialize;
 use super::harness::{run_mode, Plan};
 use super::lane::Lane;
 use super::load::Load;
+pub use super::options::Options;
 use super::output::{Modes, Ratios, RefreshRow};
 use super::report::Summary;
 use super::wait::WaitMode;
-
-pub struct Options {
-    pub plan: Plan,
-    /// The plan of the run under load; None skips it.
-    pub loaded: Option<Plan>,
-    pub quick: bool,
-    pub out: PathBuf,
-    /// Waiting modes to measure (all three unless the user narrowed it).
-    pub modes: Vec<WaitMode>,
-    /// Skip refresh and plan step.
-    pub round_trips_only: bool,
-    /// Only the library refresh (development of the refresh path).
-    pub refresh_only: bool,
-}
 
 #[derive(Debug, Serialize)]
 pub struct Machine {
