@@ -6,13 +6,15 @@
 //! cargo run --release -p rover-compiler --example regions_family -- --seeds 0..2
 //! cargo run --release -p rover-compiler --example regions_family -- \
 //!     --seeds 0..4 --estimators curves,lagrange --exact-choice --cells k1
+//! cargo run --release -p rover-compiler --example regions_family -- --lookahead 0:0
 //! ```
 
 use std::collections::BTreeMap;
 
 use clap::Parser;
 use rover_compiler::estimator::EstimatorKind;
-use rover_compiler::region::family::{measure, position_gains, Cell};
+use rover_compiler::library::Lookahead;
+use rover_compiler::region::family::{measure_with, position_gains, Cell};
 use rover_compiler::region::DEFAULT_ESTIMATOR;
 
 #[derive(Parser)]
@@ -42,6 +44,10 @@ struct Args {
     /// Print each mission's plan and resources (Debug form).
     #[arg(long)]
     dump: bool,
+    /// The choice's look-ahead, `DEPTH:WITHIN` (`0:0` = none) [default: the default
+    /// of new stores].
+    #[arg(long)]
+    lookahead: Option<String>,
 }
 
 fn main() -> anyhow::Result<()> {
@@ -60,6 +66,20 @@ fn main() -> anyhow::Result<()> {
             })
             .collect::<anyhow::Result<_>>()?,
     };
+    let lookahead: Option<Lookahead> = a
+        .lookahead
+        .as_ref()
+        .map(|s| {
+            s.split_once(':')
+                .and_then(|(d, w)| {
+                    Some(Lookahead {
+                        depth: d.parse().ok()?,
+                        within: w.parse().ok()?,
+                    })
+                })
+                .ok_or_else(|| anyhow::anyhow!("--lookahead: expected DEPTH:WITHIN"))
+        })
+        .transpose()?;
     let cells: Vec<Cell> = Cell::all()
         .into_iter()
         .filter(|c| {
@@ -109,7 +129,7 @@ fn main() -> anyhow::Result<()> {
                     }
                 }
             }
-            let r = measure(seed, cell, a.regions, &kinds, a.exact_choice);
+            let r = measure_with(seed, cell, a.regions, &kinds, a.exact_choice, lookahead);
             myopic.entry(cell).or_default().push(r.myopic);
             let mut line = format!(
                 "{:<26} seed {seed:3} len {:2} types {} Q {} states {:5} myopic {:.4}",

@@ -204,6 +204,8 @@ fn robust_rule_without_penalty_is_the_mean_rule() {
     let grid = Grid::new(&m);
     let t = Training::build(&m, &grid, TrainingConfig::for_mission(&m), &mut |_| {});
     let mut a = t.store(&m, 8, EstimatorKind::Curves);
+    // The robust rule never looks ahead: compare it with the mean rule's one-step form.
+    a.lookahead = rover_compiler::library::Lookahead::NONE;
     let mut b = a.clone();
     a.choice = ChoiceRule::Mean;
     b.choice = ChoiceRule::Robust { beta: 0.0 };
@@ -217,4 +219,48 @@ fn robust_rule_without_penalty_is_the_mean_rule() {
         .count();
     let total = m.plan.len() * grid.len();
     assert!(differ * 100 <= total, "{differ} of {total} choices differ");
+}
+
+/// The look-ahead choice (the default near the end of a plan): from one state at run
+/// time and over the whole grid in the evaluation controller, the same regions (up to
+/// rounding ties); and it is active: without it some choices of the positions it
+/// reaches differ, while the earlier positions (beyond its reach) never do.
+#[test]
+fn lookahead_run_time_choice_matches_the_evaluation_controller() {
+    use rover_compiler::library::Lookahead;
+    let m = random_tight_mission(1011, 14);
+    let grid = Grid::new(&m);
+    let t = Training::build(&m, &grid, TrainingConfig::for_mission(&m), &mut |_| {});
+    let store = t.store(&m, 8, EstimatorKind::Curves);
+    assert_eq!(store.lookahead, Lookahead::default());
+    assert!(store.lookahead.depth > 0);
+    let c = RegionController::new(store.clone(), &m);
+    let mut plain = store.clone();
+    plain.lookahead = Lookahead::NONE;
+    let p = RegionController::new(plain, &m);
+    let n = m.plan.len();
+    let (mut disagree, mut changed, mut ahead) = (0, 0, 0);
+    for i in 0..n {
+        let reach = store.lookahead_depth(n - i - 1) > 0;
+        for r in 0..grid.len() {
+            let differs = c.policy_key(i, r) != p.policy_key(i, r);
+            if reach {
+                let k = store.region_for(&m.plan[i..], r) as usize;
+                disagree += usize::from(k != c.policy_key(i, r));
+                ahead += 1;
+                changed += usize::from(differs);
+            } else {
+                assert!(!differs, "position {i} is beyond the look-ahead's reach");
+            }
+        }
+    }
+    // Only where the look-ahead acts: the last position (nothing after it) has many
+    // candidates of exactly equal value, whose ties the two summation orders break
+    // differently (`run_time_region_choice_matches_the_evaluation_controller`).
+    assert!(ahead > 0);
+    assert!(
+        disagree * 100 <= ahead,
+        "{disagree} of {ahead} look-ahead choices differ"
+    );
+    assert!(changed > 0, "the look-ahead never changes a choice");
 }

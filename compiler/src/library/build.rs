@@ -423,6 +423,7 @@ impl Training {
             training_choice_kept: 0.0,
             build_seconds: 0.0,
             choice: ChoiceRule::default(),
+            lookahead: super::Lookahead::default(),
             prus: self.model.prus.clone(),
             distinct: Default::default(),
         };

@@ -122,6 +122,105 @@ impl ChoiceRule {
     }
 }
 
+/// How far the region choice looks past the activity about to run: within the last
+/// `within` entries of the plan (counting those after the current one), it backs up
+/// the next `depth` activities exactly under the library's own policies before reading
+/// the estimate (see `RegionStore::region_for`). `depth` 0 = never.
+///
+/// Chosen on the validation family (`region::family`, 54 missions, seeds 0..2 per
+/// cell, regions:16 `curves`, never the shipped missions), worst / mean fraction of
+/// the optimum: no look-ahead 89.85 / 99.59 %; depth 1 everywhere 97.50 / 99.80 %;
+/// depth 1 within 8: 97.66 / 99.83 %; depth 2 everywhere 98.19 / 99.90 %; depth 2
+/// within 8: 98.19 / 99.91 %. Depth 1 alone still misses the plans whose heavy entry
+/// is two activities ahead; the look-ahead is kept to the end of the plan, where the
+/// estimate of a short rest is weakest, so long plans keep their microsecond choice.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Lookahead {
+    pub depth: usize,
+    pub within: usize,
+}
+
+/// Most activities a look-ahead backs up.
+pub const MAX_LOOKAHEAD: usize = 3;
+
+impl Default for Lookahead {
+    fn default() -> Self {
+        Lookahead {
+            depth: 2,
+            within: 8,
+        }
+    }
+}
+
+impl Lookahead {
+    /// No look-ahead (the estimate right after the current activity).
+    pub const NONE: Lookahead = Lookahead {
+        depth: 0,
+        within: 0,
+    };
+
+    /// Activities backed up when `rest` entries follow the current one.
+    pub fn depth_for(&self, rest: usize) -> usize {
+        if rest == 0 || rest > self.within {
+            0
+        } else {
+            self.depth.min(rest).min(MAX_LOOKAHEAD)
+        }
+    }
+}
+
+/// Values of flat states memoised for one look-ahead choice, one table per level,
+/// cleared by bumping a generation (O(1) per choice whatever the grid).
+#[derive(Default)]
+pub(crate) struct Memo {
+    stamp: Vec<u32>,
+    values: Vec<f64>,
+    generation: u32,
+}
+
+impl Memo {
+    fn begin(&mut self, states: usize) {
+        if self.stamp.len() != states {
+            self.stamp = vec![0; states];
+            self.values = vec![0.0; states];
+            self.generation = 0;
+        }
+        self.generation = self.generation.wrapping_add(1);
+        if self.generation == 0 {
+            self.stamp.fill(0);
+            self.generation = 1;
+        }
+    }
+
+    pub(crate) fn get(&self, r: usize) -> Option<f64> {
+        (self.stamp.get(r) == Some(&self.generation)).then(|| self.values[r])
+    }
+
+    pub(crate) fn set(&mut self, r: usize, v: f64) {
+        if r < self.stamp.len() {
+            self.stamp[r] = self.generation;
+            self.values[r] = v;
+        }
+    }
+}
+
+/// One [`Memo`] per look-ahead level.
+#[derive(Default)]
+pub(crate) struct LookaheadMemo {
+    pub(crate) levels: Vec<Memo>,
+}
+
+impl LookaheadMemo {
+    pub(crate) fn begin(&mut self, states: usize, levels: usize) {
+        if self.levels.len() < levels {
+            self.levels.resize_with(levels, Memo::default);
+        }
+        for m in &mut self.levels[..levels] {
+            m.begin(states);
+        }
+    }
+}
+
 /// Per-thread working memory of one region choice: the estimator's terms at every end
 /// state the candidate policies reach, read once per choice and shared by all regions
 /// (an open-addressing table keyed by flat `r`, cleared by bumping a generation).
@@ -187,4 +286,5 @@ impl Scratch {
 
 thread_local! {
     pub(crate) static SCRATCH: RefCell<Scratch> = RefCell::new(Scratch::new());
+    pub(crate) static LOOKAHEAD_MEMO: RefCell<LookaheadMemo> = RefCell::new(LookaheadMemo::default());
 }

@@ -21,13 +21,14 @@ use crate::estimator::{Estimator, EstimatorKind, PlanSummary, Prepared};
 use crate::pru::Pru;
 use crate::solve::PolicyTable;
 pub use build::{CurveOrder, Training, TrainingConfig};
-pub use choice::ChoiceRule;
-use choice::{Scratch, MAX_TERMS, SCRATCH};
+pub use choice::{ChoiceRule, Lookahead};
+use choice::{Memo, Scratch, LOOKAHEAD_MEMO, MAX_TERMS, SCRATCH};
 pub use store_file::StoreError;
 
 /// Bump on any change of [`RegionStore`]'s fields.
 /// 5: `Estimator::CurvesEnsemble` (the training ensemble's `curves` estimator).
-pub const STORE_FORMAT_VERSION: u32 = 5;
+/// 6: `lookahead` (the choice backs up the next activities near the end of the plan).
+pub const STORE_FORMAT_VERSION: u32 = 6;
 /// Largest probe set of any type (4 fractions x (K axes + diagonal), K <= 4).
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -56,6 +57,8 @@ pub struct RegionStore {
     pub build_seconds: f64,
     /// How the region is picked from the candidates' values ([`choice`]).
     pub choice: ChoiceRule,
+    /// How far the choice looks past the activity about to run ([`Lookahead`]).
+    pub lookahead: Lookahead,
     /// The activity types on the grid (rebuilt from the mission on load, not stored).
     #[serde(skip)]
     pub prus: Vec<Pru>,
@@ -102,11 +105,141 @@ impl RegionStore {
         let Some(cur) = remaining_plan.first() else {
             return 0;
         };
+        let start = resources_flat.min(self.grid.len().saturating_sub(1));
+        let depth = self.lookahead_depth(remaining_plan.len() - 1);
+        if depth > 0 {
+            return self.region_for_lookahead(remaining_plan, depth, start);
+        }
         let summary = PlanSummary::new(&remaining_plan[1..]);
-        let r = self
-            .grid
-            .unflat(resources_flat.min(self.grid.len().saturating_sub(1)));
+        let r = self.grid.unflat(start);
         self.region_for_summary(cur.activity, cur.weight, &summary, &r)
+    }
+
+    /// Activities after the current one that the choice backs up exactly when `rest`
+    /// entries follow it (0: the estimate is read right after the current activity).
+    /// Only the mean rule looks ahead: the robust rule scores the estimator's terms,
+    /// which a backup through the next activities would mix.
+    pub fn lookahead_depth(&self, rest: usize) -> usize {
+        if self.choice != ChoiceRule::Mean || self.prototypes.len() <= 1 {
+            return 0;
+        }
+        self.lookahead.depth_for(rest)
+    }
+
+    /// The choice with a look-ahead of `depth` activities: each candidate's policy for
+    /// the activity about to run is valued against `max over regions E[w' U(q') +
+    /// ...]` of the next `depth` activities (each under the best of its own region
+    /// policies, as the later choices would pick them), with the estimate read only
+    /// after them. Near the end of a plan the estimate of a short rest is the least
+    /// reliable (few training suffixes resemble it, and one wrong skip or run of a
+    /// heavy activity costs a large share of the value), and backing up the next
+    /// activities through the library's own policies replaces most of it by exact
+    /// expectations over the activity types' outcomes. Never the plan's solution: the
+    /// policies are the library's, and what follows the look-ahead is the estimator's.
+    fn region_for_lookahead(
+        &self,
+        remaining_plan: &[PlanEntry],
+        depth: usize,
+        start: usize,
+    ) -> u32 {
+        let cur = &remaining_plan[0];
+        if cur.activity >= self.prus.len() || cur.activity >= self.module_counts.len() {
+            return 0;
+        }
+        let ahead = &remaining_plan[1..=depth];
+        if ahead
+            .iter()
+            .any(|e| e.activity >= self.prus.len() || e.activity >= self.tables[0].len())
+        {
+            return 0;
+        }
+        let summary = PlanSummary::new(&remaining_plan[1 + depth..]);
+        let vhat = self.estimator.prepare(&summary);
+        LOOKAHEAD_MEMO.with(|cell| {
+            let mut memo = cell.borrow_mut();
+            memo.begin(self.grid.len(), depth + 1);
+            let pru = &self.prus[cur.activity];
+            let candidates = self.distinct_regions(cur.activity);
+            let mut best = (f64::NEG_INFINITY, candidates.first().copied().unwrap_or(0));
+            for &k in candidates {
+                let policy = &self.tables[k as usize][cur.activity];
+                let v = self.walk_value(pru, policy, cur.weight, 0, 0, start, &mut |r| {
+                    self.ahead_value(ahead, &vhat, &mut memo.levels, r)
+                });
+                if v > best.0 {
+                    best = (v, k);
+                }
+            }
+            best.1
+        })
+    }
+
+    /// Value at flat `r` of what follows, with the activities `ahead` backed up under
+    /// the best of their region policies and the estimate after them (memoised per
+    /// level: the outcome trees of one choice meet the same states many times).
+    fn ahead_value(
+        &self,
+        ahead: &[PlanEntry],
+        vhat: &Prepared<'_>,
+        memo: &mut [Memo],
+        r: usize,
+    ) -> f64 {
+        let (this, deeper) = memo.split_first_mut().expect("one memo level per activity");
+        if let Some(v) = this.get(r) {
+            return v;
+        }
+        let v = match ahead.split_first() {
+            None => {
+                let (pt, k) = unflat_small(&self.grid, r);
+                vhat.value(&pt[..k])
+            }
+            Some((e, rest)) => {
+                let pru = &self.prus[e.activity];
+                let mut best = f64::NEG_INFINITY;
+                for &k in self.distinct_regions(e.activity) {
+                    let policy = &self.tables[k as usize][e.activity];
+                    let v = self.walk_value(pru, policy, e.weight, 0, 0, r, &mut |r2| {
+                        self.ahead_value(rest, vhat, deeper, r2)
+                    });
+                    best = best.max(v);
+                }
+                best
+            }
+        };
+        this.set(r, v);
+        v
+    }
+
+    /// [`walk`](Self::walk) with one term and the value after the activity given by
+    /// `after` (summed in the same order).
+    #[allow(clippy::too_many_arguments)]
+    fn walk_value(
+        &self,
+        pru: &Pru,
+        policy: &PolicyTable,
+        weight: f64,
+        l: usize,
+        q: usize,
+        r: usize,
+        after: &mut dyn FnMut(usize) -> f64,
+    ) -> f64 {
+        if l == pru.level_count() {
+            return weight * pru.reward[q] + after(r);
+        }
+        let j = policy.decide(l, q, r) as usize;
+        match pru.levels[l].modules.get(j).map(|m| &m.branches[q]) {
+            Some(b)
+                if j != 0 && b.admits(&unflat_small(&self.grid, r).0[..self.grid.dims.len()]) =>
+            {
+                let mut acc = 0.0;
+                for o in &b.outcomes {
+                    acc += o.p
+                        * self.walk_value(pru, policy, weight, l + 1, o.q_out, r - o.offset, after);
+                }
+                acc
+            }
+            _ => self.walk_value(pru, policy, weight, l + 1, 0, r, after),
+        }
     }
 
     /// [`region_for`](Self::region_for) with the rest of the plan already summarised.

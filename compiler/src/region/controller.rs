@@ -75,13 +75,38 @@ impl RegionController {
             } else {
                 &all
             };
-            let rest = PlanSummary::new(&mission.plan[i + 1..]);
+            // With a look-ahead of `depth` activities, the estimate is read after them
+            // and the activities in between are backed up under the best of their
+            // region policies, as `RegionStore::region_for` does from one state.
+            let depth = if given.is_some() {
+                0
+            } else {
+                store.lookahead_depth(mission.plan.len() - i - 1)
+            };
+            let rest = PlanSummary::new(&mission.plan[i + 1 + depth..]);
             let est = store.estimator.prepare(&rest);
             let rule = if given.is_some() {
                 ChoiceRule::Mean
             } else {
                 store.choice
             };
+            let ahead: Option<std::sync::Arc<Vec<f64>>> = (depth > 0).then(|| {
+                let mut v: Vec<f64> = estimates.values(&rest).to_vec();
+                for e in mission.plan[i + 1..=i + depth].iter().rev() {
+                    let pru = &store.prus[e.activity];
+                    let w = solve_plan_terminal(pru, e.weight, &v);
+                    let mut best = vec![f64::NEG_INFINITY; states];
+                    for &k in store.distinct_regions(e.activity) {
+                        evaluated += 1;
+                        let x = evaluate_pru(pru, &grid, &store.tables[k as usize][e.activity], &w);
+                        for (b, y) in best.iter_mut().zip(&x) {
+                            *b = b.max(*y);
+                        }
+                    }
+                    v = best;
+                }
+                std::sync::Arc::new(v)
+            });
             let terms = rule.terms(&est);
             let weights: Vec<f64> = (0..terms).map(|j| rule.term_weight(&est, j)).collect();
             let pru = &store.prus[e.activity];
@@ -93,6 +118,8 @@ impl RegionController {
                 // `evaluate::share_estimates` scope (`rover evaluate --controller all`).
                 let vhat: std::sync::Arc<Vec<f64>> = if let Some(v) = given {
                     std::sync::Arc::new(v[i].clone())
+                } else if let Some(v) = &ahead {
+                    v.clone()
                 } else if rule == ChoiceRule::Mean {
                     estimates.values(&rest)
                 } else {

@@ -464,6 +464,19 @@ pub fn measure(
     kinds: &[crate::estimator::EstimatorKind],
     exact_choice: bool,
 ) -> Measured {
+    measure_with(seed, cell, n, kinds, exact_choice, None)
+}
+
+/// [`measure`] with the stores' look-ahead replaced by `lookahead` (`None`: the
+/// default of new stores), to compare choice settings on the family.
+pub fn measure_with(
+    seed: u64,
+    cell: Cell,
+    n: usize,
+    kinds: &[crate::estimator::EstimatorKind],
+    exact_choice: bool,
+    lookahead: Option<crate::library::Lookahead>,
+) -> Measured {
     use crate::controllers::Myopic;
     use crate::evaluate::evaluate_plan;
     use crate::library::{Training, TrainingConfig};
@@ -478,7 +491,10 @@ pub fn measure(
     let training = Training::build(&m, &grid, TrainingConfig::for_mission(&m), &mut |_| {});
     let mut fractions = Vec::new();
     for &kind in kinds {
-        let store = training.store(&m, n, kind);
+        let mut store = training.store(&m, n, kind);
+        if let Some(l) = lookahead {
+            store.lookahead = l;
+        }
         if exact_choice {
             let c =
                 super::RegionController::with_continuation(store.clone(), &m, &plan.v_star[1..]);
