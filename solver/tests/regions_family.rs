@@ -94,7 +94,7 @@ fn regions_16_keeps_98_percent_on_short_tight_family_plans() {
 
 /// The whole family, seeds 0 and 1 (54 missions, 3-5 minutes on 2 cores): every
 /// mission at least 98 % of the optimum and 99.5 % on average (measured: worst 98.19 %,
-/// mean 99.91 %). Run it with
+/// mean 99.90 %). Run it with
 /// `cargo test --release -p rover-solver --test regions_family -- --ignored`.
 #[test]
 #[ignore = "minutes: the whole validation family"]

@@ -127,13 +127,16 @@ impl ChoiceRule {
 /// the next `depth` activities exactly under the library's own policies before reading
 /// the estimate (see `RegionStore::region_for`). `depth` 0 = never.
 ///
-/// Chosen on the validation family (`region::family`, 54 missions, seeds 0..2 per
-/// cell, regions:16 `curves`, never the shipped missions), worst / mean fraction of
-/// the optimum: no look-ahead 89.85 / 99.59 %; depth 1 everywhere 97.50 / 99.80 %;
+/// Chosen on the validation family (`region::family`, regions:16 `curves`, never the
+/// shipped missions), worst / mean fraction of the optimum. Seeds 0..2 per cell (54
+/// missions): no look-ahead 89.85 / 99.59 %; depth 1 everywhere 97.50 / 99.80 %;
 /// depth 1 within 8: 97.66 / 99.83 %; depth 2 everywhere 98.19 / 99.90 %; depth 2
-/// within 8: 98.19 / 99.91 %. Depth 1 alone still misses the plans whose heavy entry
-/// is two activities ahead; the look-ahead is kept to the end of the plan, where the
-/// estimate of a short rest is weakest, so long plans keep their microsecond choice.
+/// within 8: 98.19 / 99.91 %; depth 2 within 12: 98.19 / 99.90 %. Seeds 2..4 (54
+/// others): none 96.56 / 99.81 %, depth 2 within 8 97.72 / 99.89 % (a 57-entry plan
+/// losing 10 entries before its end), depth 2 within 12 98.43 / 99.92 %. Depth 1 alone
+/// still misses plans whose heavy entry is two activities ahead; the look-ahead is
+/// kept to the end of the plan, where the estimate of a short rest is weakest, so the
+/// choice stays in microseconds on the long plans.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Lookahead {
     pub depth: usize,
@@ -147,7 +150,7 @@ impl Default for Lookahead {
     fn default() -> Self {
         Lookahead {
             depth: 2,
-            within: 8,
+            within: 12,
         }
     }
 }
