@@ -21,7 +21,7 @@ use rover_executive::record::Record;
 /// capacity)`, never above the capacity; aborted steps have quality 0 and renew
 /// nothing; each (episode, position, level, attempt) is journaled once.
 fn check_ext_journal(records: &[Record], mission: &Path) -> (u64, u64) {
-    let rm = rover_model::ext_wire::load(Some(mission)).unwrap();
+    let rm = rover_model::wire::load(Some(mission)).unwrap();
     let cap = rm.ext.capacity.clone();
     let mut left = rm.mission.initial();
     let mut seen = std::collections::BTreeSet::new();
@@ -85,7 +85,7 @@ fn check(mission: &str) -> serde_json::Value {
         (mean - ev) / se.max(1e-12),
         s["extensions"]
     );
-    let rm = rover_model::ext_wire::load(Some(&path)).unwrap();
+    let rm = rover_model::wire::load(Some(&path)).unwrap();
     let exact = rover_solver::ext::solve(&rm.mission, &rm.ext)
         .unwrap()
         .value;
@@ -164,7 +164,9 @@ fn partial_order_runs_its_best_fixed_order() {
         .iter()
         .map(|v| v.as_u64().unwrap() as usize)
         .collect();
-    let (m, ext) = rover_model::mission::load_extended(&path).unwrap();
+    let (m, ext) = rover_model::mission::load(&path)
+        .map(rover_model::Mission::into_parts)
+        .unwrap();
     let porder = ext.order.clone().unwrap();
     let acts = Activities::new(&m, &ext).unwrap();
     let n = m.plan.len();

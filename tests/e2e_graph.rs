@@ -18,7 +18,7 @@ use std::time::{Duration, Instant};
 use rover_executive::ext::{ExtRecord, GraphStep};
 use rover_executive::journal::Journal;
 use rover_executive::record::Record;
-use rover_model::ext_wire::RoleMission;
+use rover_model::wire::RoleMission;
 
 fn mission_path() -> std::path::PathBuf {
     root().join("missions/ext-graph.toml")
@@ -232,7 +232,7 @@ fn graph_mission_matches_the_exact_value() {
         (mean - exact).abs() <= 4.0 * se + 1e-9,
         "mean {mean} vs exact {exact}, stderr {se}"
     );
-    let rm = rover_model::ext_wire::load(Some(&path)).unwrap();
+    let rm = rover_model::wire::load(Some(&path)).unwrap();
     let facts = check_graph_journal(&journal(&dir), &rm);
     assert_eq!(s["decisions"].as_u64(), Some(facts.steps));
     // 400 episodes x (3 + 3 + 3 + 1) levels, every one a decision.
@@ -330,7 +330,7 @@ fn executive_killed_mid_graph_resumes_exactly() {
     assert_eq!(s["runs"].as_u64(), Some(80));
     assert!(s["restarts"].as_u64().unwrap() >= 3, "{s}");
     let records = journal(&dir);
-    let rm = rover_model::ext_wire::load(Some(&path)).unwrap();
+    let rm = rover_model::wire::load(Some(&path)).unwrap();
     let facts = check_graph_journal(&records, &rm);
     // The command in flight at the kill finished once, as the next level of its graph.
     let resumed = &facts.commanded[&in_flight];

@@ -23,7 +23,7 @@ use rover_model::Grid;
 /// Check every choice of the journal against the order table in `dir`, replaying the
 /// budget from the steps; returns the number of choices of an entry.
 fn check_choices(records: &[Record], dir: &Path) -> usize {
-    let rm = rover_model::ext_wire::load(Some(&dir.join("mission.toml"))).unwrap();
+    let rm = rover_model::wire::load(Some(&dir.join("mission.toml"))).unwrap();
     let table = OrderTable::read(&dir.join(ORDER_TABLE), rm.hash).expect("the order table");
     let grid = Grid::new(&rm.wire);
     let start: Vec<usize> = grid.point(&rm.mission.initial());
@@ -90,7 +90,9 @@ fn check_choices(records: &[Record], dir: &Path) -> usize {
 /// below).
 fn exact_values(path: &Path) -> (f64, f64) {
     use rover_solver::ext::structured::{self, Activities, Method};
-    let (m, ext) = rover_model::mission::load_extended(path).unwrap();
+    let (m, ext) = rover_model::mission::load(path)
+        .map(rover_model::Mission::into_parts)
+        .unwrap();
     let po = ext.order.clone().unwrap();
     let acts = Activities::new(&m, &ext).unwrap();
     let optimum = structured::solve_partial(&m, &acts, &po).unwrap().value;
@@ -165,7 +167,7 @@ fn dynamic_order_beats_the_best_fixed_order() {
     assert_eq!(j.rewards.len(), 400);
     check_invariants(
         &records,
-        &rover_model::ext_wire::load(Some(&dir.join("mission.toml")))
+        &rover_model::wire::load(Some(&dir.join("mission.toml")))
             .unwrap()
             .mission
             .initial(),
@@ -253,7 +255,7 @@ fn killed_executive_resumes_the_same_order() {
     assert!(s["restarts"].as_u64().unwrap() >= 3, "{s}");
     assert_eq!(s["runs"].as_u64(), Some(150));
     let records = journal(&dir);
-    let rm = rover_model::ext_wire::load(Some(&dir.join("mission.toml"))).unwrap();
+    let rm = rover_model::wire::load(Some(&dir.join("mission.toml"))).unwrap();
     check_invariants(&records, &rm.mission.initial());
     assert_eq!(check_choices(&records, &dir), 150 * 4);
     let (mean, se, ev) = (

@@ -104,6 +104,7 @@ pub fn instance(u: u64) -> (Mission, Forms) {
             activity: 0,
             weight: 1.0,
         }],
+        extensions: None,
     };
     (mission, forms)
 }

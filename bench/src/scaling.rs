@@ -106,6 +106,7 @@ pub fn generated_mission(activities: usize, resources: usize, points: u64) -> Mi
                 weight: 1.0,
             })
             .collect(),
+        extensions: None,
     }
 }
 

@@ -1,7 +1,7 @@
 //! Extension missions in the executive: the journal records and the
 //! resource arithmetic of renewals, aborts and retries, kept out of the base loop.
 //!
-//! Semantics (`rover_model::ext`), applied so the executive follows the extended
+//! Semantics (`rover_model::mission::extensions`), applied so the executive follows the extended
 //! solver's grid model step for step (which is what makes the Monte-Carlo mean of
 //! `rover up --policy exact` agree with `rover_solver::ext::solve`'s value):
 //! - **allotment**: a module is given `min(left, budget * step)` per resource, and the
@@ -57,11 +57,11 @@ pub struct GraphStep {
     /// `step.level` / `step.module` / `step.proposed` are the real level and modules
     /// (not wire choices); `attempt` is 0 and `retry` false (no retries in a graph).
     pub ext: ExtStep,
-    /// Frontier state (`rover_model::ext::frontier::GraphStates` index) the level was
+    /// Frontier state (`rover_model::mission::task_graph::GraphStates` index) the level was
     /// chosen in, and the one it led to.
     pub frontier: u32,
     pub frontier_after: u32,
-    /// The wire choice commanded (`rover_model::ext::frontier::Choices`); 0 when the
+    /// The wire choice commanded (`rover_model::mission::task_graph::Choices`); 0 when the
     /// level was skipped (nothing commanded).
     pub choice: u32,
 }

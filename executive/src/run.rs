@@ -32,7 +32,7 @@ struct Exec<'m> {
     args: Args,
     /// The mission as the file says; messages are checked against `rm.wire`.
     mission: &'m Mission,
-    rm: &'m rover_model::ext_wire::RoleMission,
+    rm: &'m rover_model::wire::RoleMission,
     /// Check the plan for repair at the next activity boundary (`run/repair.rs`).
     repair_check: bool,
     hash: u64,

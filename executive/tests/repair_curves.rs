@@ -53,6 +53,7 @@ fn mission(rng: &mut ChaCha8Rng) -> Mission {
         resources,
         activities,
         plan: Vec::new(),
+        extensions: None,
     }
 }
 

@@ -5,8 +5,6 @@
 //! Every process links this crate, so every type that two processes must agree on
 //! lives here and nowhere else.
 
-pub mod ext;
-pub mod ext_wire;
 pub mod grid;
 pub mod heap;
 pub mod heartbeat;
@@ -16,9 +14,10 @@ pub mod msg;
 pub mod order_table;
 pub mod testhook;
 pub mod transport;
+pub mod wire;
 
 pub use grid::Grid;
 pub use mission::{
-    ActivityType, Level, Mission, Module, Outcome, PlanEntry, QualityRange, Resource, Use,
-    MAX_MODULES_PER_LEVEL, MAX_QUALITY_LEVELS, MAX_RESOURCES, SKIP,
+    ActivityType, Extensions, Level, Mission, Module, Outcome, PlanEntry, QualityRange, Resource,
+    Use, MAX_MODULES_PER_LEVEL, MAX_QUALITY_LEVELS, MAX_RESOURCES, SKIP,
 };

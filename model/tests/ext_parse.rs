@@ -1,11 +1,12 @@
-//! The extension keys (rover_model::ext): the base loader refuses them one problem per
-//! key, the extended loader reads them, base files mean the same under both loaders,
-//! and every validation rule of the extension keys names its entry.
+//! The extension keys (rover_model::mission::extensions): the loader reads them into
+//! the mission's extensions, a file without them is a base mission (no extensions),
+//! an uplinked plan refuses them one problem per key, and every validation rule of the
+//! extension keys names its entry.
 
 use std::path::Path;
 
-use rover_model::ext::Extensions;
-use rover_model::mission::{load, load_extended, parse_extended_str, parse_str};
+use rover_model::mission::Extensions;
+use rover_model::mission::{load, parse_str, plan_from_str};
 
 const BASE: &str = r#"
 quality_levels = 2
@@ -40,38 +41,33 @@ fn messages(e: &rover_model::mission::MissionError) -> Vec<String> {
 }
 
 #[test]
-fn base_loader_refuses_each_extension_key_once() {
-    let t = text(
-        "capacity = 9",
-        "abort = true\nretries = 2",
-        ", renew = [0, 3]",
-    );
-    let e = parse_str(&t, "x.toml").expect_err("extension keys must be refused");
-    let m = messages(&e);
-    assert_eq!(m.len(), 4, "{m:#?}");
-    for key in ["capacity", "abort", "retries", "renew"] {
-        let hits: Vec<_> = m
+fn uplinked_plan_refuses_each_extension_key_once() {
+    let m = parse_str(&text("", "", ""), "x.toml").expect("base file");
+    let plan =
+        "[[plan]]\nactivity = \"a\"\nid = \"one\"\n[[plan]]\nactivity = \"a\"\nafter = [\"one\"]\n";
+    let e = plan_from_str(plan, "plan.toml", &m).expect_err("extension keys must be refused");
+    let msgs = messages(&e);
+    assert_eq!(msgs.len(), 2, "{msgs:#?}");
+    for (key, entry) in [("id", "plan entry 1"), ("after", "plan entry 2")] {
+        let hits: Vec<_> = msgs
             .iter()
-            .filter(|l| l.contains(&format!("`{key}` is an extension key")))
+            .filter(|l| l.contains(&format!("`{key}` is an extension key")) && l.contains(entry))
             .collect();
-        assert_eq!(hits.len(), 1, "{key}: {m:#?}");
-        assert!(hits[0].starts_with("x.toml:"), "{}", hits[0]);
+        assert_eq!(hits.len(), 1, "{key}: {msgs:#?}");
+        assert!(hits[0].starts_with("plan.toml:"), "{}", hits[0]);
     }
-    assert!(m.iter().any(|l| l.contains("resource \"energy\"")));
-    assert!(m
-        .iter()
-        .any(|l| l.contains("activity \"a\" / level \"l1\" / module \"m\" / outcome row 1")));
 }
 
 #[test]
-fn extended_loader_reads_the_keys() {
+fn loader_reads_the_keys() {
     let t = text(
         "capacity = 9",
         "abort = true\nretries = 2",
         ", renew = [0, 3]",
     );
-    let (m, ext) = parse_extended_str(&t, "x.toml").expect("valid extended file");
-    assert!(ext.fits(&m));
+    let m = parse_str(&t, "x.toml").expect("valid extended file");
+    let ext = m.extensions.clone().expect("the file uses extensions");
+    assert!(m.is_extended() && ext.fits(&m));
     assert_eq!(ext.capacity, vec![10, 9]);
     assert_eq!(ext.renewable, vec![false, true]);
     let l = ext.level(0, 0);
@@ -80,15 +76,14 @@ fn extended_loader_reads_the_keys() {
     assert_eq!(ext.renew(0, 0, 1, 0), Some(&[0u64, 3][..]));
     assert_eq!(ext.renew(0, 0, 0, 0), None, "skip renews nothing");
     assert_eq!(ext.keys_used(), vec!["renewable", "abort", "retries"]);
-    // The base part is what the base loader gives for the file without the keys.
-    assert_eq!(
-        m,
-        parse_str(&text("", "", ""), "x.toml").expect("base file")
-    );
+    // The base part is what the loader gives for the file without the keys.
+    let base = parse_str(&text("", "", ""), "x.toml").expect("base file");
+    assert!(!base.is_extended());
+    assert_eq!(m.base(), base);
 }
 
 #[test]
-fn base_files_mean_the_same_under_both_loaders() {
+fn only_extension_files_have_extensions() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../missions");
     let mut n = 0;
     for entry in std::fs::read_dir(&dir).expect("missions dir") {
@@ -101,15 +96,15 @@ fn base_files_mean_the_same_under_both_loaders() {
         if !name.ends_with(".toml") {
             continue;
         }
-        let (m, ext) = load_extended(&path).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let m = load(&path).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let ext = m.extensions();
         assert!(ext.fits(&m), "{name}");
         if name.starts_with("ext-") {
-            assert!(!ext.is_none(), "{name} should use an extension");
-            let e = load(&path).expect_err("base loader refuses extension files");
-            assert!(e.to_string().contains("is an extension key"), "{name}: {e}");
+            assert!(m.is_extended(), "{name} should use an extension");
+            assert!(!ext.is_none(), "{name}");
         } else {
-            assert_eq!(ext, Extensions::none(&m), "{name}");
-            assert_eq!(load(&path).expect("base file"), m, "{name}");
+            assert!(!m.is_extended(), "{name}");
+            assert_eq!(*ext, Extensions::none(&m), "{name}");
             n += 1;
         }
     }
@@ -117,7 +112,7 @@ fn base_files_mean_the_same_under_both_loaders() {
 }
 
 fn one_problem(t: &str, needle: &str) {
-    let e = parse_extended_str(t, "x.toml").expect_err("invalid");
+    let e = parse_str(t, "x.toml").expect_err("invalid");
     let m = messages(&e);
     assert_eq!(m.len(), 1, "{m:#?}");
     assert!(m[0].contains(needle), "{m:#?} should mention {needle:?}");
@@ -150,7 +145,7 @@ fn extension_values_are_validated() {
 #[test]
 fn base_problems_come_first_and_still_name_entries() {
     let t = text("capacity = 9", "", ", renew = [0, 3]").replace("p = 1.0", "p = 0.5");
-    let e = parse_extended_str(&t, "x.toml").expect_err("probabilities do not sum to 1");
+    let e = parse_str(&t, "x.toml").expect_err("probabilities do not sum to 1");
     assert!(e.to_string().contains("sum to 0.5"), "{e}");
 }
 
@@ -212,7 +207,7 @@ fn task_graph_partial_order_and_unbounded_keys_are_read() {
         ["id = \"first\"", "id = \"second\"", "after = [\"first\"]"],
     );
     // A level with `retries` is not allowed in a task graph: move it to a plain file.
-    let e = parse_extended_str(&t, "x.toml").expect_err("retries inside a task graph");
+    let e = parse_str(&t, "x.toml").expect_err("retries inside a task graph");
     assert!(
         e.to_string().contains("not supported in a task graph"),
         "{e}"
@@ -221,29 +216,31 @@ fn task_graph_partial_order_and_unbounded_keys_are_read() {
         ["", "", "after_any = [\"x\", \"y\"]"],
         ["id = \"first\"", "id = \"second\"", "after = [\"first\"]"],
     );
-    let (m, ext) = parse_extended_str(&t, "x.toml").expect("valid");
+    let (m, ext) = parse_str(&t, "x.toml")
+        .map(rover_model::Mission::into_parts)
+        .expect("valid");
     assert!(ext.fits(&m));
     let g = ext.graphs[0].as_ref().expect("graph");
     assert_eq!(g.preds, vec![vec![], vec![], vec![0, 1]]);
-    assert_eq!(g.join[2], rover_model::ext::Join::Any);
+    assert_eq!(g.join[2], rover_model::mission::Join::Any);
     let o = ext.order.as_ref().expect("partial order");
     assert_eq!(o.after, vec![vec![], vec![], vec![0]]);
     assert_eq!(o.ids[1].as_deref(), Some("second"));
     assert_eq!(ext.keys_used(), vec!["task-graph", "partial-order"]);
-    // The base loader refuses each key once.
-    let e = parse_str(&t, "x.toml").expect_err("extension keys");
-    let msgs = messages(&e);
-    assert_eq!(msgs.len(), 4, "{msgs:#?}");
-    assert!(msgs.iter().all(|l| l.contains("is an extension key")));
+    let whole = parse_str(&t, "x.toml").expect("valid");
+    assert_eq!(whole.extensions.as_ref(), Some(&ext));
+    assert_eq!(whole.base(), m);
     // Unbounded retries in a sequence activity.
     let t = graph_text(["retries = \"unbounded\"", "", ""], ["", "", ""]);
-    let (m, ext) = parse_extended_str(&t, "x.toml").expect("valid");
+    let (m, ext) = parse_str(&t, "x.toml")
+        .map(rover_model::Mission::into_parts)
+        .expect("valid");
     assert!(ext.fits(&m) && ext.activities[0][0].unbounded && ext.activities[0][0].may_retry(99));
     assert_eq!(ext.keys_used(), vec!["unbounded-retries"]);
     // An `id` alone only labels: the plan stays totally ordered.
     let t = graph_text(["", "", ""], ["id = \"a\"", "", ""]);
-    let (_, ext) = parse_extended_str(&t, "x.toml").expect("valid");
-    assert!(ext.order.is_none() && ext.is_none());
+    let m = parse_str(&t, "x.toml").expect("valid");
+    assert!(!m.is_extended(), "an `id` alone is a base mission");
 }
 
 #[test]

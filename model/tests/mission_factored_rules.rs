@@ -4,7 +4,7 @@
 //! names the file and line, the entry and what is wrong; and a valid one loads as its
 //! product written out.
 
-use rover_model::mission::{parse_extended_str, parse_str};
+use rover_model::mission::parse_str;
 
 const BASE: &str = r#"
 name = "factored"
@@ -125,10 +125,8 @@ fn factored_module_is_its_product() {
         6,
         "2 x 2 rows from [2, 3], 1 x 2 from [0, 1]"
     );
-    // The extended loader reads the factored form as the same base model.
-    let (m, ext) = parse_extended_str(BASE, "t.toml").unwrap();
-    assert_eq!(m, factored);
-    assert!(ext.is_none());
+    // The factored form uses no extension: a base mission.
+    assert!(!factored.is_extended());
 }
 
 #[test]
@@ -255,13 +253,12 @@ fn unknown_keys_in_rows() {
             "`from`, `p`, `use`",
         ],
     );
-    // `renew` (renewable resources) belongs to outcome rows only, even for the
-    // extended loader.
+    // `renew` (renewable resources) belongs to outcome rows only.
     let renew = mutate(
         "{ p = 0.5, use = [120, 6] }",
         "{ p = 0.5, use = [120, 6], renew = [0, 0] }",
     );
-    let e = parse_extended_str(&renew, "t.toml").unwrap_err();
+    let e = parse_str(&renew, "t.toml").unwrap_err();
     assert!(
         e.lines()
             .iter()

@@ -15,8 +15,8 @@ fn mission_files() -> Vec<PathBuf> {
         .expect("missions/ exists")
         .map(|e| e.expect("readable dir entry").path())
         .filter(|p| p.extension().is_some_and(|e| e == "toml"))
-        // ext-*.toml use extension keys: the base loader refuses them by design; they
-        // are checked by model/tests/ext_parse.rs and solver/tests/ext_examples.rs.
+        // ext-*.toml use extension keys: they are checked by model/tests/ext_parse.rs
+        // and solver/tests/ext_examples.rs.
         .filter(|p| {
             !p.file_name()
                 .is_some_and(|n| n.to_string_lossy().starts_with("ext-"))

@@ -94,7 +94,7 @@ const KEYS: &[&str] = &[
     "p",
     "use",
     "weight",
-    // extension keys (rover_model::ext)
+    // extension keys (rover_model::mission::extensions)
     "capacity",
     "renew",
     "abort",
@@ -211,22 +211,15 @@ fn apply(text: &mut Vec<u8>, m: &Mutation) {
 /// Returns whether the text was still a valid mission.
 fn exercise(text: &str, seed_mission: &rover_model::Mission) -> bool {
     let parsed = parse_str(text, "fuzz.toml");
-    // The extended loader must not panic either; it accepts every base file unchanged.
-    match (mission::parse_extended_str(text, "fuzz.toml"), &parsed) {
-        (Ok((m, ext)), base) => {
-            assert!(ext.fits(&m));
-            if let Ok(b) = base {
-                assert_eq!(&m, b);
-                assert!(ext.is_none());
+    match &parsed {
+        // Extensions are present only when some key is not neutral, and fit the model.
+        Ok(m) => {
+            if let Some(ext) = &m.extensions {
+                assert!(ext.fits(m));
+                assert!(!ext.is_none());
             }
         }
-        (Err(e), base) => {
-            assert!(!e.lines().is_empty());
-            assert!(
-                base.is_err(),
-                "extended loader refused a valid base file: {e}"
-            );
-        }
+        Err(e) => assert!(!e.lines().is_empty()),
     }
     let valid = parsed.is_ok();
     match parsed {

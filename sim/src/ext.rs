@@ -1,21 +1,21 @@
 //! Extensions in the sim: the renewal of the outcome row a command drew.
 //!
 //! The wire mission's levels are copies of the real ones (one per attempt, see
-//! `rover_model::ext_wire`), so [`crate::truth::sample`] draws from the right
+//! `rover_model::wire`), so [`crate::truth::sample`] draws from the right
 //! descriptor unchanged, and the hardware's own rule (a module that would spend more
 //! than it was given is cut short: quality 0, what was left used) is the extension's
 //! abort. What the sample does not say is which row was drawn, and so what it renews:
 //! [`drawn_row`] repeats the draw (the same pure function of seed and command).
 //!
 //! A task-graph activity's wire rows are its frontier states and a command's module
-//! is a wire choice (level and module, `rover_model::ext::frontier::Choices`) whose
+//! is a wire choice (level and module, `rover_model::mission::task_graph::Choices`) whose
 //! descriptor is a copy of the real module's, so the draw is unchanged too; the
 //! renewal is looked up at the real (level, module) the choice names.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rover_model::ext_wire::RoleMission;
 use rover_model::msg::{Command, Outcome, OutcomeStatus};
+use rover_model::wire::RoleMission;
 
 use crate::truth::splitmix;
 
@@ -131,7 +131,7 @@ mod tests {
                 "{ q = 2, p = 0.5, use = [40, 1], renew = [0, 5] },",
                 1,
             );
-        let rm = rover_model::ext_wire::parse(&text, "graph").unwrap();
+        let rm = rover_model::wire::parse(&text, "graph").unwrap();
         let g = rm.graph(0).unwrap();
         let scoop = g.choices.encode(0, 1).unwrap() as u32;
         let (mut renewed, mut total) = (0, 0);
@@ -156,7 +156,7 @@ mod tests {
     /// The repeated draw is the sample's draw: same quality and use, every time.
     #[test]
     fn drawn_row_matches_sample() {
-        let rm = rover_model::ext_wire::parse(RENEW, "renew").unwrap();
+        let rm = rover_model::wire::parse(RENEW, "renew").unwrap();
         let sc = Scenario::default();
         let mut renewed = [0u64; 2];
         for id in 1..2000 {

@@ -8,7 +8,7 @@ mod ext_common;
 use std::path::Path;
 
 use ext_common::{close, Brute};
-use rover_model::mission::load_extended;
+use rover_model::mission::load;
 use rover_solver::ext::solve_file;
 
 fn example(name: &str, extension: &str) {
@@ -24,7 +24,9 @@ fn example(name: &str, extension: &str) {
         report.value_added
     );
     assert!(report.base_in_ext_value <= report.ext_value + 1e-9);
-    let (m, ext) = load_extended(&path).expect("loads");
+    let (m, ext) = load(&path)
+        .map(rover_model::Mission::into_parts)
+        .expect("loads");
     let mut bf = Brute::new(&m, &ext);
     let want = bf.plan_value(0, &bf.start());
     assert!(
@@ -71,7 +73,9 @@ fn unbounded_example() {
     let report = solve_file(&path).expect("solves");
     println!("{report}");
     assert_eq!(report.extensions, vec!["unbounded-retries"]);
-    let (m, ext) = load_extended(&path).expect("loads");
+    let (m, ext) = load(&path)
+        .map(rover_model::Mission::into_parts)
+        .expect("loads");
     // The bounded optima rise to the unbounded one as K grows (brute force).
     let mut last = f64::NEG_INFINITY;
     for k in [0u32, 1, 2, 4, 8, 16, 32, 64] {
@@ -111,7 +115,9 @@ fn structured_example(name: &str, extension: &str) -> rover_solver::ext::ExtRepo
         "{name}: adds only {}",
         report.value_added
     );
-    let (m, ext) = load_extended(&path).expect("loads");
+    let (m, ext) = load(&path)
+        .map(rover_model::Mission::into_parts)
+        .expect("loads");
     let mut bf = ext_common::structured::BruteS::new(&m, &ext);
     let want = bf.plan(0, &bf.start());
     assert!(
@@ -144,13 +150,15 @@ fn partial_order_example() {
 #[test]
 #[ignore = "measurement, prints figures"]
 fn partial_scaling() {
-    use rover_model::ext::PlanOrder;
+    use rover_model::mission::PlanOrder;
     use rover_solver::ext::structured::{
         approximate_order, greedy_order, solve_order, solve_partial, Activities, Method,
     };
     use std::time::Instant;
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../missions/ext-partial.toml");
-    let (base, _) = load_extended(&path).expect("loads");
+    let (base, _) = load(&path)
+        .map(rover_model::Mission::into_parts)
+        .expect("loads");
     // Types in ext-partial: 0 drive, 1 image, 2 sounding, 3 sample.
     let kinds = [1usize, 2, 0, 3];
     println!("entries  sets  exact_value  exact_s  exact_bytes  greedy_value  greedy_s  greedy_bytes  loss%  file_order_value  approx_value  approx_s  approx_loss%");
@@ -163,7 +171,7 @@ fn partial_scaling() {
                 weight: 1.0,
             })
             .collect();
-        let mut ext = rover_model::ext::Extensions::none(&m);
+        let mut ext = rover_model::mission::Extensions::none(&m);
         ext.order = Some(PlanOrder {
             ids: vec![None; n],
             after: (0..n)
@@ -227,7 +235,7 @@ fn partial_scaling() {
 #[test]
 #[ignore = "measurement, prints figures"]
 fn graph_scaling() {
-    use rover_model::ext::{Extensions, Join, TaskGraph};
+    use rover_model::mission::{Extensions, Join, TaskGraph};
     use rover_model::{
         ActivityType, Level, Mission, Module, Outcome, PlanEntry, QualityRange, Resource,
     };
@@ -298,6 +306,7 @@ fn graph_scaling() {
                     weight: 1.0,
                 })
                 .collect(),
+            extensions: None,
         };
         let mut ext = Extensions::none(&m);
         let mut preds = vec![Vec::new(); k + 1];

@@ -14,7 +14,7 @@ mod ext_common;
 use ext_common::close;
 use ext_common::structured::{random_structured, BruteS};
 use rand::Rng;
-use rover_model::ext::PlanOrder;
+use rover_model::mission::PlanOrder;
 use rover_model::order_table::OrderTable;
 use rover_model::PlanEntry;
 use rover_solver::ext::order::{compile, evaluate_table, solve_banded, solve_exact, OrderMethod};
@@ -68,7 +68,7 @@ fn order_table_is_worth_the_brute_force_optimum() {
 }
 
 /// A random mission of the generator with a plan of `n` entries and a random order.
-fn bigger(seed: u64, n: usize) -> (rover_model::Mission, rover_model::ext::Extensions) {
+fn bigger(seed: u64, n: usize) -> (rover_model::Mission, rover_model::mission::Extensions) {
     let mut g = ext_common::rng(seed ^ 0xBA2D);
     let (mut m, mut ext) = random_structured(&mut g, true, false);
     // More room, so that long plans still do something.
@@ -233,8 +233,9 @@ fn search_dynamic_gain() {
                     weight: 1.0,
                 })
                 .collect(),
+            extensions: None,
         };
-        let mut ext = rover_model::ext::Extensions::none(&m);
+        let mut ext = rover_model::mission::Extensions::none(&m);
         ext.order = Some(PlanOrder {
             ids: (0..4).map(|i| Some(format!("e{i}"))).collect(),
             after: vec![vec![], vec![0], vec![0], vec![0]],

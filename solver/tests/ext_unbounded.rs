@@ -6,7 +6,7 @@
 mod ext_common;
 
 use ext_common::{close, random_ext, random_mission, rng, Brute, Features};
-use rover_model::ext::Extensions;
+use rover_model::mission::Extensions;
 use rover_model::Mission;
 use rover_solver::ext::{evaluate_values, solve};
 

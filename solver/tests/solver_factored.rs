@@ -105,6 +105,7 @@ fn independent_mission(seed: u64, long: bool) -> Mission {
                 weight: [1.0, 0.5, 2.0][rng.gen_range(0..3)],
             })
             .collect(),
+        extensions: None,
     }
 }
 

@@ -108,6 +108,7 @@ fn one_resource_mission(seed: u64) -> Mission {
                 weight: [1.0, 0.5, 2.0][rng.gen_range(0..3)],
             })
             .collect(),
+        extensions: None,
     }
 }
 

@@ -32,10 +32,12 @@ struct CheckJson {
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     // What the file says, then what `rover up` would refuse too: `check` passes only
     // a mission the process set runs.
-    let result = mission::load_extended(&args.mission).and_then(|(m, ext)| {
-        mission::limits::check_runnable(&m, &args.mission.display().to_string())?;
-        Ok((m, ext))
-    });
+    let result = mission::load(&args.mission)
+        .map(rover_model::Mission::into_parts)
+        .and_then(|(m, ext)| {
+            mission::limits::check_runnable(&m, &args.mission.display().to_string())?;
+            Ok((m, ext))
+        });
     if args.json {
         let (errors, extensions) = match &result {
             Ok((_, ext)) => (Vec::new(), ext.keys_used()),
@@ -140,7 +142,7 @@ pub fn summary(m: &Mission) -> String {
 }
 
 /// One line naming the extensions a file uses (it needs the extended solver).
-pub fn extension_summary(ext: &rover_model::ext::Extensions) -> String {
+pub fn extension_summary(ext: &rover_model::mission::Extensions) -> String {
     let mut parts: Vec<String> = ext.keys_used().iter().map(|s| s.to_string()).collect();
     let graphs = ext.graphs.iter().flatten().count();
     if graphs > 0 {

@@ -50,6 +50,14 @@ pub struct Args {
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let m = mission::load(&args.mission).map_err(|e| super::user_error(e.to_string()))?;
+    if let Some(e) = &m.extensions {
+        // Region libraries are built for the base model only.
+        return Err(super::user_error(format!(
+            "{}: the mission uses extensions ({}); region libraries are built for the base model only",
+            args.mission.display(),
+            e.keys_used().join(", ")
+        )));
+    }
     let kind = EstimatorKind::parse(&args.estimator).ok_or_else(|| {
         super::user_error(format!(
             "unknown estimator `{}` (known: {})",

@@ -13,7 +13,7 @@ use crate::outln;
 use std::{path::PathBuf, process::ExitCode};
 
 use anyhow::Context;
-use rover_model::ext::Extensions;
+use rover_model::mission::Extensions;
 use rover_model::{mission, Grid, Mission};
 use rover_solver::ext;
 use rover_solver::solve::{solve_plan, solve_plan_policy, solve_plan_runs, PolicyTable};
@@ -96,11 +96,6 @@ pub fn load_mission(path: &std::path::Path) -> anyhow::Result<Mission> {
     mission::load(path).map_err(|e| super::user_error(e.to_string()))
 }
 
-/// Load a mission that may use extension keys; problems are user errors (exit 1).
-pub fn load_extended_mission(path: &std::path::Path) -> anyhow::Result<(Mission, Extensions)> {
-    mission::load_extended(path).map_err(|e| super::user_error(e.to_string()))
-}
-
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     // Keep freed memory, and back a big file's parse and solve with huge pages
     // (see `crate::oneshot`).
@@ -109,18 +104,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if bytes >= oneshot::HUGE_FILE_BYTES {
         oneshot::huge_page_heap();
     }
-    // A file the base loader accepts means exactly its base model (the extended loader
-    // gives it the neutral extensions), so a base file is solved without building them:
-    // one allocation per outcome row less on big generated files. Anything else,
-    // extension files and every error report, goes through the extended loader.
-    if let Ok(m) = mission::load(&args.mission) {
-        return run_base(&args, &m);
+    let m = load_mission(&args.mission)?;
+    match &m.extensions {
+        None => run_base(&args, &m),
+        Some(extensions) => run_extended(&args, &m, extensions),
     }
-    let (m, extensions) = load_extended_mission(&args.mission)?;
-    if extensions.is_none() {
-        return run_base(&args, &m);
-    }
-    run_extended(&args, &m, &extensions)
 }
 
 /// `rover solve` on a base file.
@@ -255,10 +243,10 @@ pub fn evaluate_extended(
     controller: &str,
     json: bool,
 ) -> anyhow::Result<Option<ExitCode>> {
-    let (m, e) = load_extended_mission(path)?;
-    if e.is_none() {
+    let m = load_mission(path)?;
+    let Some(e) = &m.extensions else {
         return Ok(None);
-    }
+    };
     let report = ext::solve_report(&m, &e).context("solving the extended model")?;
     let mut rows: Vec<(&str, f64)> = vec![
         ("optimal", report.ext_value),

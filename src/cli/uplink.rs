@@ -96,7 +96,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     // Extension files too: the set runs on their wire mission and hash.
     let rm =
-        rover_model::ext_wire::load(Some(&mission_path)).map_err(|e| user_error(format!("{e}")))?;
+        rover_model::wire::load(Some(&mission_path)).map_err(|e| user_error(format!("{e}")))?;
     let m = rm.wire.clone();
     let text = std::fs::read_to_string(&args.plan)
         .map_err(|e| user_error(format!("cannot read plan {}: {e}", args.plan.display())))?;

@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use rover_executive::journal::{Journal, JournalError};
 use rover_executive::record::Record;
-use rover_model::ext_wire::RoleMission;
+use rover_model::wire::RoleMission;
 use serde::Deserialize;
 
 use crate::cli::user_error;
@@ -91,7 +91,7 @@ impl RunDir {
                 dir.display()
             ))
         })?;
-        let rm = rover_model::ext_wire::parse(&mission_text, &mission_file.display().to_string())
+        let rm = rover_model::wire::parse(&mission_text, &mission_file.display().to_string())
             .map_err(|e| user_error(format!("{}: mission.toml: {e}", dir.display())))?;
         if rm.hash != options.mission_hash {
             return Err(user_error(format!(

@@ -9,7 +9,7 @@
 use std::collections::HashMap;
 
 use anyhow::Context;
-use rover_model::ext_wire::RoleMission;
+use rover_model::wire::RoleMission;
 use rover_model::PlanEntry;
 
 use crate::ext::structured::{solve_order, Activities, Method, StructuredSolution};
@@ -48,7 +48,7 @@ impl Solved {
 /// graphs by their frontier states.
 fn solve_run(
     mission: &rover_model::Mission,
-    ext: &rover_model::ext::Extensions,
+    ext: &rover_model::mission::Extensions,
 ) -> Result<Solved, ExtError> {
     if ext.graphs.iter().any(Option::is_some) {
         let acts = Activities::new(mission, ext)?;

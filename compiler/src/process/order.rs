@@ -6,8 +6,8 @@
 use std::path::Path;
 
 use anyhow::{bail, Context};
-use rover_model::ext_wire::RoleMission;
 use rover_model::order_table::ORDER_TABLE;
+use rover_model::wire::RoleMission;
 use rover_model::{Mission, PlanEntry};
 use tracing::{info, warn};
 
@@ -26,7 +26,8 @@ impl OrderMode {
     /// Compile the order choice of the partial-order file at `path`, check that the
     /// run's mission is its pair plan, and write the order table.
     pub fn new(path: &Path, rm: &RoleMission, run_dir: &Path) -> anyhow::Result<OrderMode> {
-        let (m, ext) = rover_model::mission::load_extended(path)
+        let (m, ext) = rover_model::mission::load(path)
+            .map(rover_model::Mission::into_parts)
             .with_context(|| format!("loading the partially ordered plan {}", path.display()))?;
         rover_model::heartbeat::quiet_for(std::time::Duration::from_secs(600));
         let policy =

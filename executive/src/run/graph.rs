@@ -2,9 +2,9 @@
 //!
 //! The decision state is the activity's **frontier state** (`State::frontier`: which
 //! levels are finished and the output qualities still needed; its decision key is
-//! `WireGraph::key`, a wire row and a quality of `rover_model::ext_wire`) and the
+//! `WireGraph::key`, a wire row and a quality of `rover_model::wire`) and the
 //! resources. The controller answers it with a wire
-//! **choice** (`rover_model::ext::frontier::Choices`): a ready level and its module.
+//! **choice** (`rover_model::mission::task_graph::Choices`): a ready level and its module.
 //! The executive then runs that level like any other (skip: nothing commanded; else
 //! the module is commanded from the level's input quality, the minimum (`after`) or
 //! maximum (`after_any`) of the outputs it names), and moves to the frontier state the
@@ -27,8 +27,8 @@
 use std::time::Instant;
 
 use anyhow::Context;
-use rover_model::ext_wire::WireGraph;
 use rover_model::msg::{Expect, OutcomeStatus};
+use rover_model::wire::WireGraph;
 use rover_model::{heartbeat, testhook, PlanEntry};
 use tracing::{info, warn};
 

@@ -29,8 +29,13 @@ pub struct Mission {
     pub resources: Vec<Resource>,
     /// Activity types (each one a PRU), in file order.
     pub activities: Vec<ActivityType>,
-    /// The totally ordered plan; each entry references an activity type by index.
+    /// The plan; each entry references an activity type by index. Totally ordered
+    /// (file order) unless the extensions give it a partial order.
     pub plan: Vec<PlanEntry>,
+    /// The extension keys the file uses (renewable resources, abort, retries, task
+    /// graphs, a partially ordered plan: docs/mission-format.md, extensions); `None`
+    /// for a file that uses none, which then means exactly the base model.
+    pub extensions: Option<Extensions>,
 }
 
 /// One resource (time, energy, storage, ...).
@@ -131,25 +136,69 @@ impl Mission {
     pub fn initial(&self) -> Vec<u64> {
         self.resources.iter().map(|r| r.initial).collect()
     }
+
+    /// Does the mission use any extension? (`false`: the base model, whose
+    /// specialised solver and per-position policies apply.)
+    pub fn is_extended(&self) -> bool {
+        self.extensions.is_some()
+    }
+
+    /// The extension data, the neutral one ([`Extensions::none`]) for a base mission.
+    pub fn extensions(&self) -> std::borrow::Cow<'_, Extensions> {
+        match &self.extensions {
+            Some(e) => std::borrow::Cow::Borrowed(e),
+            None => std::borrow::Cow::Owned(Extensions::none(self)),
+        }
+    }
+
+    /// The same mission with `extensions` attached (`None` when they are neutral, so a
+    /// mission that uses none is always a base mission).
+    pub fn with_extensions(mut self, extensions: Extensions) -> Mission {
+        self.extensions = (!extensions.is_none()).then_some(extensions);
+        self
+    }
+
+    /// The base model and the extension data (the neutral one for a base mission)
+    /// apart: the form the extended solver's functions take.
+    pub fn into_parts(mut self) -> (Mission, Extensions) {
+        let ext = match self.extensions.take() {
+            Some(e) => e,
+            None => Extensions::none(&self),
+        };
+        (self, ext)
+    }
+
+    /// The base model alone: the same mission without its extensions.
+    pub fn base(&self) -> Mission {
+        Mission {
+            extensions: None,
+            ..self.clone()
+        }
+    }
 }
 
 mod error;
-mod extended;
+pub(crate) mod extension_keys;
+pub mod extensions;
 pub mod factored;
 mod hash;
 pub mod limits;
 pub(crate) mod parse;
+pub mod partial_order;
 mod plan;
 pub(crate) mod reader;
 mod source;
+pub mod task_graph;
 mod usage;
 pub mod validate;
 
 pub use error::{MissionError, Problem};
-pub use extended::{load_extended, parse_extended_str};
+pub use extensions::{Extensions, LevelExt, MAX_RETRIES};
 pub use factored::{ConsumptionRow, Factored, QualityRow};
 pub use parse::{load, parse_str};
+pub use partial_order::{PlanOrder, MAX_PARTIAL_PLAN};
 pub use plan::plan_from_str;
+pub use task_graph::{Choices, GraphStates, Join, TaskGraph, MAX_GRAPH_LEVELS};
 pub use usage::{TooManyAmounts, Use};
 
 /// The mission embedded in the binary (`missions/sol-default.toml`), run by

@@ -45,8 +45,8 @@ const MODULE_KEYS: &[&str] = &["name", "outcomes", "quality", "consumption"];
 const OUTCOME_KEYS: &[&str] = &["from", "q", "p", "use"];
 const QUALITY_KEYS: &[&str] = &["from", "q", "p"];
 const CONSUMPTION_KEYS: &[&str] = &["from", "p", "use"];
-// Extension keys (crate::ext), with the extension each belongs to: accepted by
-// `load_extended` only; the base loader refuses them so nothing ignores them silently.
+// Extension keys (`super::extensions`), with the extension each belongs to; their
+// values are read by `super::extension_keys` once the base model parsed.
 const RESOURCE_EXT_KEYS: &[(&str, &str)] = &[("capacity", "renewable resources")];
 const LEVEL_EXT_KEYS: &[(&str, &str)] = &[
     ("abort", "abort"),
@@ -56,8 +56,8 @@ const LEVEL_EXT_KEYS: &[(&str, &str)] = &[
 ];
 const OUTCOME_EXT_KEYS: &[(&str, &str)] = &[("renew", "renewable resources")];
 
-/// Unknown-key check of one table. Extension keys are allowed only in extended
-/// mode; in base mode each one present is reported once, as an extension.
+/// Unknown-key check of one table: its base keys and its extension keys (each one
+/// present reported once when `rd.refuse_extensions`).
 pub(crate) fn check_keys(
     rd: &mut Reader<'_>,
     tab: Tab<'_>,
@@ -68,19 +68,19 @@ pub(crate) fn check_keys(
     let mut allowed = base.to_vec();
     allowed.extend(ext.iter().map(|(k, _)| *k));
     rd.check_keys(tab, entry, &allowed);
-    if rd.extended {
-        return;
-    }
     for (key, what) in ext {
         if tab.table.contains_key(key) {
+            rd.saw_extension_key = true;
+            if !rd.refuse_extensions {
+                continue;
+            }
             let span = rd.span_of(tab, key);
             rd.report(
                 &span,
                 entry,
                 format!(
-                    "`{key}` is an extension key ({what}); this file needs the extended model \
-                     and solver (rover_model::mission::load_extended), the base model refuses it \
-                     rather than ignore it"
+                    "`{key}` is an extension key ({what}); an uplinked plan is totally \
+                     ordered and cannot use it"
                 ),
             );
         }
@@ -104,30 +104,38 @@ pub(crate) fn document(text: &str, origin: &str) -> Result<ImDocument<String>, M
     })
 }
 
-/// Read, parse and validate a mission file (extension keys are refused).
+/// Read, parse and validate a mission file, extension keys included.
 pub fn load(path: &Path) -> Result<Mission, MissionError> {
     let origin = path.display().to_string();
     parse_str(&read_text(path, &origin)?, &origin)
 }
 
 /// Parse and validate mission text; `origin` names it in errors (usually the path).
-/// Extension keys are refused (see [`crate::ext`]).
+/// The extension keys are read once the base model parsed without a problem, so their
+/// problems are reported once the base ones are fixed.
 pub fn parse_str(text: &str, origin: &str) -> Result<Mission, MissionError> {
     super::limits::check_file_size(text.len() as u64, origin)?;
     let doc = document(text, origin)?;
     let mut rd = Reader::new(origin, text);
     let mission = parse_doc(&doc, &mut rd, origin);
+    if !rd.problems.is_empty() {
+        return Err(MissionError::Invalid(rd.problems));
+    }
+    super::limits::check_state_space(&mission, origin)?;
+    if !rd.saw_extension_key {
+        return Ok(mission);
+    }
+    let extensions = super::extension_keys::read(&doc, &mut rd, &mission);
     if rd.problems.is_empty() {
-        super::limits::check_state_space(&mission, origin)?;
-        Ok(mission)
+        Ok(mission.with_extensions(extensions))
     } else {
         Err(MissionError::Invalid(rd.problems))
     }
 }
 
 /// The base model of a parsed document; problems go to `rd` (the returned mission is
-/// meaningful only when none were reported). `rd.extended` decides whether the
-/// extension keys are accepted (their values are read by `crate::ext::parse`).
+/// meaningful only when none were reported; its extensions are read afterwards by
+/// `super::extension_keys`).
 pub(crate) fn parse_doc(doc: &ImDocument<String>, rd: &mut Reader<'_>, origin: &str) -> Mission {
     let root = Tab {
         table: doc.as_table() as &dyn TableLike,
@@ -171,6 +179,7 @@ pub(crate) fn parse_doc(doc: &ImDocument<String>, rd: &mut Reader<'_>, origin: &
         resources: resources.unwrap_or_default(),
         activities,
         plan,
+        extensions: None,
     }
 }
 

@@ -10,7 +10,7 @@ use super::reader::{Reader, Tab};
 use super::{Mission, PlanEntry};
 
 const PLAN_KEYS: &[&str] = &["activity", "weight"];
-// Extension keys (crate::ext): accepted by `load_extended` only.
+// Extension keys (`super::partial_order`).
 const PLAN_EXT_KEYS: &[(&str, &str)] = &[
     ("id", "partially ordered plans"),
     ("after", "partially ordered plans"),
@@ -26,6 +26,7 @@ pub fn plan_from_str(
 ) -> Result<Vec<PlanEntry>, MissionError> {
     let doc = document(text, origin)?;
     let mut rd = Reader::new(origin, text);
+    rd.refuse_extensions = true;
     let root = Tab {
         table: doc.as_table() as &dyn TableLike,
         start: None,

@@ -27,9 +27,12 @@ pub(crate) struct Reader<'a> {
     origin: &'a str,
     line_starts: Vec<usize>,
     pub problems: Vec<Problem>,
-    /// Accept the extension keys of [`crate::ext`] (set by `load_extended`); when
-    /// false they are refused as needing the extended solver.
-    pub extended: bool,
+    /// Refuse the extension keys (an uplinked plan file, which is always a totally
+    /// ordered plan); each one present is reported once.
+    pub refuse_extensions: bool,
+    /// Some table holds an extension key (their values are read only then, so a base
+    /// file, large generated ones included, builds no extension data).
+    pub saw_extension_key: bool,
 }
 
 impl<'a> Reader<'a> {
@@ -40,7 +43,8 @@ impl<'a> Reader<'a> {
             origin,
             line_starts,
             problems: Vec::new(),
-            extended: false,
+            refuse_extensions: false,
+            saw_extension_key: false,
         }
     }
 

@@ -44,6 +44,7 @@ fn mission() -> Mission {
             activity: 0,
             weight: 1.0,
         }],
+        extensions: None,
     }
 }
 

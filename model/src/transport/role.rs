@@ -39,15 +39,15 @@ impl RoleArgs {
 
     /// Load the mission (file or embedded default) and its model hash.
     /// A file using renewals, aborts, retries or a task graph gives its wire mission
-    /// and hash (`crate::ext_wire`): what every message and library is checked against.
+    /// and hash (`crate::wire`): what every message and library is checked against.
     pub fn load_mission(&self) -> Result<(Mission, u64), MissionError> {
         let rm = self.load_role_mission()?;
         Ok((rm.wire, rm.hash))
     }
 
-    /// The mission with its extensions and wire mission (`crate::ext_wire`).
-    pub fn load_role_mission(&self) -> Result<crate::ext_wire::RoleMission, MissionError> {
-        crate::ext_wire::load(self.mission.as_deref())
+    /// The mission with its extensions and wire mission (`crate::wire`).
+    pub fn load_role_mission(&self) -> Result<crate::wire::RoleMission, MissionError> {
+        crate::wire::load(self.mission.as_deref())
     }
 }
 

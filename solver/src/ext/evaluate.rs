@@ -2,7 +2,7 @@
 //! with the `max` replaced by the controller's decision. A decision that is not
 //! admissible (or names no module) runs skip, as the on-board executive must.
 
-use rover_model::ext::Extensions;
+use rover_model::mission::Extensions;
 use rover_model::{Grid, Mission};
 
 use super::solve::{module_value, prepare, terminal};

@@ -1,19 +1,19 @@
 //! An [`ExtSolution`] as a policy library (format of `rover_model::library`,
 //! unchanged): the extra state of the extended model, the attempt of a level with
 //! `retries = K`, is `K + 1` table rows, row `row_of[l] + a`, exactly the solver's own
-//! table. The library is checked against the wire mission of `rover_model::ext_wire`
+//! table. The library is checked against the wire mission of `rover_model::wire`
 //! (one level per row, capacities as allocations, so its grid is the extended grid),
 //! which makes `(activity, row, q, r)` an ordinary `(activity, level, q, r)` lookup:
 //! the controller serves it in place like any exact-mode library.
 //!
 //! A mission with task graphs ([`graph_library`]): the table of a graph activity holds
 //! at the decision key `(row, q)` of frontier state `s` (`WireGraph::key`: `s / Q`,
-//! `s % Q`, the wire rows of `rover_model::ext_wire`) the solver's (level, module)
+//! `s % Q`, the wire rows of `rover_model::wire`) the solver's (level, module)
 //! decision in `s` as its wire choice; a finished state (and the padding of the last
 //! row) holds 0.
 
-use rover_model::ext_wire::RoleMission;
 use rover_model::library::{LibraryBuilder, LibraryError, LibraryMeta, LibraryMode, TableSpec};
+use rover_model::wire::RoleMission;
 use rover_model::{Mission, PlanEntry};
 
 use super::structured::{ActPolicy, PlanPolicy, StructuredSolution};
@@ -178,8 +178,8 @@ pub fn graph_library(
 
 #[cfg(test)]
 mod tests {
-    use rover_model::ext_wire;
     use rover_model::library::LibraryView;
+    use rover_model::wire;
 
     const RETRY: &str = include_str!("../../../missions/ext-retry.toml");
     const GRAPH: &str = include_str!("../../../missions/ext-graph.toml");
@@ -189,7 +189,7 @@ mod tests {
     #[test]
     fn graph_library_serves_the_solution() {
         use crate::ext::structured::{ActPolicy, PlanPolicy};
-        let rm = ext_wire::parse(GRAPH, "graph").unwrap();
+        let rm = wire::parse(GRAPH, "graph").unwrap();
         let sol = crate::ext::solve_structured(&rm.mission, &rm.ext).unwrap();
         let blob = super::graph_library(&rm, 4, &rm.mission.plan, &sol).unwrap();
         let view = LibraryView::parse(&blob).unwrap();
@@ -229,7 +229,7 @@ mod tests {
     /// Every decision of the library equals `ExtPolicy::decide` at (row_of[l] + a).
     #[test]
     fn library_serves_the_solution() {
-        let rm = ext_wire::parse(RETRY, "retry").unwrap();
+        let rm = wire::parse(RETRY, "retry").unwrap();
         let sol = super::super::solve(&rm.mission, &rm.ext).unwrap();
         let blob = super::library(&rm.wire, rm.hash, 3, &rm.mission.plan, &sol).unwrap();
         let view = LibraryView::parse(&blob).unwrap();

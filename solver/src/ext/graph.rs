@@ -1,14 +1,14 @@
-//! Task-graph activities (`rover_model::ext::TaskGraph`): the levels form a DAG and
+//! Task-graph activities (`rover_model::mission::TaskGraph`): the levels form a DAG and
 //! the controller picks, in each state, a ready level and its module.
 //!
 //! State of a graph activity: the frontier state ([`GraphStates`], in
-//! `rover_model::ext::frontier` so the process set numbers the states the same way):
+//! `rover_model::mission::task_graph` so the process set numbers the states the same way):
 //! the set of finished levels and the output qualities still needed, in canonical
 //! form. The states reachable from "nothing finished" are enumerated once per activity
 //! type; every transition finishes one more level, so they are solved backward by
 //! decreasing number of finished levels.
 
-pub use rover_model::ext::frontier::GraphStates;
+pub use rover_model::mission::task_graph::GraphStates;
 use rover_model::Grid;
 
 use super::model::{step, ExtPru};

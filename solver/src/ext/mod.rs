@@ -1,8 +1,8 @@
-//! An exact solver for the extended model of `rover_model::ext` (renewable resources,
+//! An exact solver for the extended model of `rover_model::mission::extensions` (renewable resources,
 //! abort, bounded and unbounded retries, task graphs, partially ordered plans; issue
 //! 8), separate from the fast base solver in
 //! [`crate::solve`] and written plainly: it is the reference for the extensions, and
-//! with [`rover_model::ext::Extensions::none`] it gives the base solver's values
+//! with [`rover_model::mission::Extensions::none`] it gives the base solver's values
 //! (checked by `solver/tests/ext_base.rs`).
 //!
 //! - [`solve`]: optimal values `V*(i, r)` and policies per (level, attempt, quality, r);

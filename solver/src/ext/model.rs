@@ -1,4 +1,4 @@
-//! The extended model (`rover_model::ext`) discretised on the compiler's grid, and
+//! The extended model (`rover_model::mission::extensions`) discretised on the compiler's grid, and
 //! its one transition rule, shared by the solver and the evaluator so both read the
 //! same semantics.
 //!
@@ -7,7 +7,7 @@
 //! `ceil(use/step)`, a renewal is worth `floor(renew/step)`: both round against the
 //! controller, so a coarse policy never counts on resources it may not have.
 
-use rover_model::ext::Extensions;
+use rover_model::mission::Extensions;
 use rover_model::{Grid, Mission};
 
 /// One outcome row on the grid (rows with `p == 0` only count for the worst case).

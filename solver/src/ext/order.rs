@@ -22,8 +22,8 @@
 use std::collections::HashMap;
 use std::time::Instant;
 
-use rover_model::ext::{Extensions, PlanOrder};
 use rover_model::library::{LibraryBuilder, LibraryError, LibraryMeta, LibraryMode, TableSpec};
+use rover_model::mission::{Extensions, PlanOrder};
 use rover_model::order_table::{OrderTable, SetChoice};
 use rover_model::{Mission, PlanEntry};
 

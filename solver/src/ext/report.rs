@@ -6,7 +6,7 @@ use std::path::Path;
 use std::time::Instant;
 
 use anyhow::Context;
-use rover_model::ext::Extensions;
+use rover_model::mission::Extensions;
 use rover_model::{Grid, Mission};
 
 use super::structured::{linearised_in_structured, order_figures, OrderFigures};
@@ -43,7 +43,8 @@ pub struct ExtReport {
 
 /// Load a mission file (extension keys allowed) and solve it both ways.
 pub fn solve_file(path: &Path) -> anyhow::Result<ExtReport> {
-    let (mission, ext) = rover_model::mission::load_extended(path)
+    let (mission, ext) = rover_model::mission::load(path)
+        .map(rover_model::Mission::into_parts)
         .with_context(|| format!("loading {}", path.display()))?;
     solve_report(&mission, &ext)
 }

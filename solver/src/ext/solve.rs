@@ -12,7 +12,7 @@
 
 use std::time::Instant;
 
-use rover_model::ext::Extensions;
+use rover_model::mission::Extensions;
 use rover_model::{Grid, Mission};
 
 use super::model::{discretise, ext_grid, step, ExtLevel, ExtPru};

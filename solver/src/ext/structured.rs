@@ -26,7 +26,7 @@
 use std::collections::HashMap;
 use std::time::Instant;
 
-use rover_model::ext::{Extensions, PlanOrder};
+use rover_model::mission::{Extensions, PlanOrder};
 use rover_model::{Grid, Mission};
 
 use super::graph::{solve_graph, GraphPolicy, GraphStates};

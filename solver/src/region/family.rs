@@ -433,6 +433,7 @@ pub fn family_mission(seed: u64, cell: Cell) -> Mission {
         resources,
         activities,
         plan,
+        extensions: None,
     }
 }
 

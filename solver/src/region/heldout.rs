@@ -162,5 +162,6 @@ fn random_tight_mission_on(seed: u64, n: usize, fine: Option<u64>) -> Mission {
         resources,
         activities,
         plan,
+        extensions: None,
     }
 }

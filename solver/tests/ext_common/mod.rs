@@ -1,6 +1,6 @@
 //! Shared by the `ext_*` tests: random small missions with random extensions, and an
 //! independent brute-force recursion over the extended model written as plainly as
-//! possible from the semantics in `rover_model::ext` (nothing here uses
+//! possible from the semantics in `rover_model::mission::extensions` (nothing here uses
 //! `rover_solver::ext`).
 #![allow(dead_code)]
 
@@ -10,7 +10,7 @@ pub mod structured;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rover_model::ext::{Extensions, LevelExt};
+use rover_model::mission::{Extensions, LevelExt};
 use rover_model::{
     ActivityType, Level, Mission, Module, Outcome, PlanEntry, QualityRange, Resource,
 };
@@ -78,6 +78,7 @@ pub fn random_mission(rng: &mut ChaCha8Rng, big_uses: bool) -> Mission {
         resources,
         activities,
         plan,
+        extensions: None,
     }
 }
 

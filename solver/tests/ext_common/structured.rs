@@ -1,5 +1,5 @@
 //! Random missions with task graphs and partially ordered plans, and a brute-force
-//! recursion over them written plainly from `rover_model::ext` (no canonical states,
+//! recursion over them written plainly from `rover_model::mission::extensions` (no canonical states,
 //! no ideals: the full vector of level outputs and the set of done entries are the
 //! memo key). Nothing here uses `rover_solver::ext`.
 
@@ -7,7 +7,7 @@ use std::collections::HashMap;
 
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
-use rover_model::ext::{Extensions, Join, PlanOrder, TaskGraph};
+use rover_model::mission::{Extensions, Join, PlanOrder, TaskGraph};
 use rover_model::{ActivityType, Level, Mission, PlanEntry};
 
 use super::{random_ext, random_module, random_reward, Features};

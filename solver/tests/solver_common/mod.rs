@@ -72,6 +72,7 @@ pub fn random_mission_shaped(seed: u64, long: bool) -> Mission {
         resources,
         activities,
         plan,
+        extensions: None,
     }
 }
 

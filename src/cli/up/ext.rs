@@ -6,8 +6,8 @@ use crate::outln;
 use rover_compiler::process::Policy;
 use rover_executive::ext::{ExtRecord, ExtStep};
 use rover_executive::repair::Repair;
-use rover_model::ext_wire::RoleMission;
 use rover_model::msg::OutcomeStatus;
+use rover_model::wire::RoleMission;
 use rover_model::{Grid, Mission, PlanEntry};
 use serde::Serialize;
 
@@ -96,7 +96,9 @@ fn entry_name(m: &Mission, ids: &[Option<String>], i: usize) -> String {
 /// process set refuses later with its own words).
 pub fn plan_order(text: &str, origin: &str, dynamic: bool) -> anyhow::Result<Option<OrderRun>> {
     use rover_solver::ext::structured::{self, Activities, Method};
-    let Ok((m, ext)) = rover_model::mission::parse_extended_str(text, origin) else {
+    let Ok((m, ext)) =
+        rover_model::mission::parse_str(text, origin).map(rover_model::Mission::into_parts)
+    else {
         return Ok(None);
     };
     let Some(po) = &ext.order else {
@@ -165,10 +167,10 @@ pub fn plan_order(text: &str, origin: &str, dynamic: bool) -> anyhow::Result<Opt
         let op =
             rover_solver::ext::order::compile(&m, &ext, rover_model::msg::MAX_PLAN).map_err(err)?;
         let entries: Vec<usize> = op.pairs.iter().map(|&(_, i)| i).collect();
-        let pairs = rover_model::ext_wire::pair_plan_text(text, origin, &entries)
+        let pairs = rover_model::wire::pair_plan_text(text, origin, &entries)
             .map_err(|e| user_error(format!("{e}")))?;
         let prm =
-            rover_model::ext_wire::parse(&pairs, origin).map_err(|e| user_error(format!("{e}")))?;
+            rover_model::wire::parse(&pairs, origin).map_err(|e| user_error(format!("{e}")))?;
         let table = op.table(&m, prm.hash);
         let v = rover_solver::ext::order::evaluate_table(&m, &acts, &table, &op.policies)
             .map_err(err)?;
@@ -180,7 +182,7 @@ pub fn plan_order(text: &str, origin: &str, dynamic: bool) -> anyhow::Result<Opt
         fix.compile_seconds = Some(op.seconds);
         (pairs, Some(text.to_string()))
     } else {
-        let fixed = rover_model::ext_wire::fixed_order_text(text, origin, &fix.positions)
+        let fixed = rover_model::wire::fixed_order_text(text, origin, &fix.positions)
             .map_err(|e| user_error(format!("{e}")))?;
         (fixed, None)
     };
@@ -207,7 +209,9 @@ pub fn plan_order(text: &str, origin: &str, dynamic: bool) -> anyhow::Result<Opt
 pub fn orders_run(fix: &mut OrderFix, partial: &str, records: &[rover_executive::record::Record]) {
     use rover_executive::ext::ExtRecord;
     use rover_executive::record::Record;
-    let Ok((m, ext)) = rover_model::mission::parse_extended_str(partial, "partial") else {
+    let Ok((m, ext)) =
+        rover_model::mission::parse_str(partial, "partial").map(rover_model::Mission::into_parts)
+    else {
         return;
     };
     let ids = ext.order.map(|o| o.ids).unwrap_or_default();
@@ -479,12 +483,14 @@ mod tests {
         let run = plan_order(PARTIAL, "partial", false).unwrap().unwrap();
         let fix = &run.fix;
         assert!(run.partial.is_none());
-        let rm = rover_model::ext_wire::parse(&run.text, "fixed").unwrap();
+        let rm = rover_model::wire::parse(&run.text, "fixed").unwrap();
         assert!(
             !rm.extended(),
             "a fixed partial-only mission is a base mission"
         );
-        let (m0, ext0) = rover_model::mission::parse_extended_str(PARTIAL, "p").unwrap();
+        let (m0, ext0) = rover_model::mission::parse_str(PARTIAL, "p")
+            .map(rover_model::Mission::into_parts)
+            .unwrap();
         let want: Vec<usize> = fix.positions.iter().map(|&i| m0.plan[i].activity).collect();
         let got: Vec<usize> = rm.mission.plan.iter().map(|e| e.activity).collect();
         assert_eq!(got, want);
@@ -492,7 +498,7 @@ mod tests {
         assert!(fix.order_value <= fix.dynamic_optimum.unwrap() + 1e-9);
         let dynamic = plan_order(PARTIAL, "partial", true).unwrap().unwrap();
         assert_eq!(dynamic.partial.as_deref(), Some(PARTIAL));
-        let pairs = rover_model::ext_wire::parse(&dynamic.text, "pairs").unwrap();
+        let pairs = rover_model::wire::parse(&dynamic.text, "pairs").unwrap();
         let op = rover_solver::ext::order::compile(&m0, &ext0, 1024).unwrap();
         assert_eq!(pairs.mission.plan, op.pair_plan(&m0));
         let v = dynamic.fix.dynamic_value.unwrap();

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use rover_executive::journal::Journal;
 use rover_executive::record::Record;
-use rover_model::ext_wire;
+use rover_model::wire;
 use serde::{Deserialize, Serialize};
 use tracing::{info, warn};
 
@@ -183,7 +183,7 @@ pub fn resolve(args: Args) -> anyhow::Result<(Args, Option<Resume>)> {
     let mission_file = dir.join("mission.toml");
     // ext_wire: the hash a run records is its wire hash (the base model hash for a
     // base mission, mixed with the extension data otherwise).
-    let run_mission = ext_wire::load(Some(&mission_file))
+    let run_mission = wire::load(Some(&mission_file))
         .map_err(|e| user_error(format!("cannot resume {}: {e}", dir.display())))?;
     if run_mission.hash != opts.mission_hash {
         return Err(user_error(format!(
@@ -194,7 +194,7 @@ pub fn resolve(args: Args) -> anyhow::Result<(Args, Option<Resume>)> {
         )));
     }
     if let Some(given) = &args.mission {
-        let m = ext_wire::load(Some(given)).map_err(|e| user_error(format!("{e}")))?;
+        let m = wire::load(Some(given)).map_err(|e| user_error(format!("{e}")))?;
         if m.hash != opts.mission_hash {
             return Err(user_error(format!(
                 "cannot resume {}: it is a run of mission `{}` (hash {:#x}), not of {} (mission `{}`, hash {:#x})",

@@ -18,7 +18,7 @@ pub struct Set {
     pub mission: Mission,
     /// Its renewals, aborts, retries or task graph and its wire mission
     /// (`wire == mission` for a file that uses none).
-    pub rm: rover_model::ext_wire::RoleMission,
+    pub rm: rover_model::wire::RoleMission,
     /// The wire hash every message carries.
     pub hash: u64,
     pub run_dir: PathBuf,
@@ -40,7 +40,7 @@ pub struct Set {
 struct Planned {
     /// The text the roles read (`RUN_DIR/mission.toml`).
     text: String,
-    rm: rover_model::ext_wire::RoleMission,
+    rm: rover_model::wire::RoleMission,
     order_fix: Option<super::ext::OrderFix>,
     partial: Option<String>,
 }
@@ -188,7 +188,7 @@ fn plan(args: &Args, text: String, origin: &str) -> anyhow::Result<Planned> {
     if partial.is_some() && args.policy != "exact" {
         return Err(user_error(rover_compiler::process::ORDER_REGIONS_REFUSED));
     }
-    let rm = rover_model::ext_wire::parse(&text, origin).map_err(|e| user_error(format!("{e}")))?;
+    let rm = rover_model::wire::parse(&text, origin).map_err(|e| user_error(format!("{e}")))?;
     let policy = rover_compiler::process::Policy::parse(&args.policy)
         .map_err(|e| user_error(format!("{e:#}")))?;
     super::ext::check_policy(&rm, policy)?;

@@ -1,11 +1,11 @@
-//! Extensions of the base model, kept beside [`Mission`] rather than inside
-//! it so that the base types (built as struct literals all over the tree) do not change
-//! and a base-model tool can never silently ignore an extension.
+//! The extensions of the base model: optional parts of a [`Mission`]
+//! ([`Mission::extensions`], `None` for a file that uses none).
 //!
-//! The keys, all optional, are read from the same mission file by
-//! [`crate::mission::load_extended`]; the plain [`crate::mission::load`] refuses a file
-//! that uses any of them (one problem per key). A file without extension keys means
-//! exactly what docs/mission-format.md says; [`Extensions::none`] is its neutral extension.
+//! The keys, all optional, are read from the mission file by the one loader
+//! ([`crate::mission::load`]). A file without extension keys means exactly what
+//! docs/mission-format.md says; [`Extensions::none`] is its neutral extension. A tool
+//! that runs only the base model refuses a mission with extensions
+//! ([`Mission::is_extended`]) rather than ignore them.
 //!
 //! - `[[resource]] capacity = N` (base units, `N >= initial`): the resource is
 //!   **renewable** up to `N`. Without `capacity` the resource is non-renewable and its
@@ -58,94 +58,17 @@
 //!   one legal order: the base model's reading of the same file). `id`s are unique and
 //!   non-empty; an `id` alone only labels the entry.
 
-pub mod frontier;
-pub mod parse;
+use serde::{Deserialize, Serialize};
 
-use crate::mission::Mission;
+use super::partial_order::PlanOrder;
+use super::task_graph::TaskGraph;
+use super::Mission;
 
 /// Bound on `retries` per level: the state space grows with `K + 1`.
 pub const MAX_RETRIES: u32 = 16;
 
-/// Levels of one task-graph activity (the state holds a bitmask of finished levels).
-pub const MAX_GRAPH_LEVELS: usize = 16;
-
-/// Entries of a partially ordered plan (a bitmask of done entries). The exact solver
-/// has its own, smaller, limit on the number of reachable sets of done entries.
-pub const MAX_PARTIAL_PLAN: usize = 64;
-
-/// How a task-graph level combines the output qualities of the levels it names.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Join {
-    /// `after`: every named level is needed; input quality = the minimum.
-    #[default]
-    All,
-    /// `after_any`: alternatives; input quality = the maximum.
-    Any,
-}
-
-/// The DAG of one activity type (levels indexed as in [`Mission`]).
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct TaskGraph {
-    /// Per level, the earlier levels it names (sorted, no duplicates; empty = root).
-    pub preds: Vec<Vec<usize>>,
-    /// Per level, how the named levels' qualities combine.
-    pub join: Vec<Join>,
-}
-
-impl TaskGraph {
-    /// Bitmask of the predecessors of level `l`.
-    pub fn pred_mask(&self, l: usize) -> u32 {
-        self.preds
-            .get(l)
-            .map_or(0, |p| p.iter().fold(0, |m, &k| m | (1u32 << k)))
-    }
-
-    /// Is the graph well formed for `levels` levels (earlier predecessors, last level
-    /// the only sink, at most [`MAX_GRAPH_LEVELS`])?
-    pub fn is_valid(&self, levels: usize) -> bool {
-        let n = self.preds.len();
-        let mut used = vec![false; n];
-        for (l, p) in self.preds.iter().enumerate() {
-            for &k in p {
-                if k >= l {
-                    return false;
-                }
-                used[k] = true;
-            }
-        }
-        n == levels
-            && self.join.len() == n
-            && (1..=MAX_GRAPH_LEVELS).contains(&n)
-            && used.iter().take(n - 1).all(|&u| u)
-    }
-}
-
-/// The precedence constraints of a partially ordered plan (indexed like
-/// [`Mission::plan`]).
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct PlanOrder {
-    /// Per entry, the `id` the file gave it.
-    pub ids: Vec<Option<String>>,
-    /// Per entry, the earlier entries it must follow (sorted, no duplicates).
-    pub after: Vec<Vec<usize>>,
-}
-
-impl PlanOrder {
-    /// Bitmask of the predecessors of entry `i` (plans of at most 64 entries).
-    pub fn pred_mask(&self, i: usize) -> u64 {
-        self.after
-            .get(i)
-            .map_or(0, |p| p.iter().fold(0, |m, &k| m | (1u64 << k)))
-    }
-
-    /// Number of precedence edges.
-    pub fn edges(&self) -> usize {
-        self.after.iter().map(Vec::len).sum()
-    }
-}
-
 /// Extension data of one mission, indexed like the [`Mission`] it was parsed with.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Extensions {
     /// Capacity per resource in base units (`== initial` when not renewable).
     pub capacity: Vec<u64>,
@@ -160,7 +83,7 @@ pub struct Extensions {
 }
 
 /// Extension keys of one level.
-#[derive(Debug, Clone, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub struct LevelExt {
     pub abort: bool,
     pub retries: u32,
@@ -270,7 +193,7 @@ impl Extensions {
     }
 
     /// Does this extension fit `mission` (same resource count and descriptor shape)?
-    /// True for everything [`crate::mission::load_extended`] returns.
+    /// True for everything [`crate::mission::load`] returns.
     pub fn fits(&self, mission: &Mission) -> bool {
         let nres = mission.resources.len();
         let graphs_fit = self.graphs.len() == mission.activities.len()

@@ -1,4 +1,5 @@
-//! Reading the extension keys of [`super`] from an already parsed mission document.
+//! Reading the extension keys ([`super::extensions`]) from an already parsed mission
+//! document.
 //!
 //! Runs only after the base model of the same document parsed without a problem, so
 //! the table structure is known to be well formed and every index lines up with the
@@ -7,10 +8,9 @@
 
 use toml_edit::{ImDocument, TableLike, Value};
 
-use super::{
-    Extensions, Join, LevelExt, PlanOrder, TaskGraph, MAX_GRAPH_LEVELS, MAX_PARTIAL_PLAN,
-    MAX_RETRIES,
-};
+use super::extensions::{Extensions, LevelExt, MAX_RETRIES};
+use super::partial_order::{PlanOrder, MAX_PARTIAL_PLAN};
+use super::task_graph::{Join, TaskGraph, MAX_GRAPH_LEVELS};
 use crate::mission::parse::{entry_name, join};
 use crate::mission::reader::{describe, Reader, Tab};
 use crate::mission::validate;

@@ -1,5 +1,5 @@
 //! The frontier states of a task-graph activity ([`TaskGraph`]), shared by the solver
-//! (`rover_solver::ext::graph`), the wire mission (`crate::ext_wire`: one wire row per
+//! (`rover_solver::ext::graph`), the wire mission (`crate::wire`: one wire row per
 //! state) and the executive (which steps through them), so all three number the states
 //! the same way.
 //!
@@ -15,7 +15,57 @@
 
 use std::collections::HashMap;
 
-use super::{Join, TaskGraph};
+use serde::{Deserialize, Serialize};
+
+/// Levels of one task-graph activity (the state holds a bitmask of finished levels).
+pub const MAX_GRAPH_LEVELS: usize = 16;
+
+/// How a task-graph level combines the output qualities of the levels it names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum Join {
+    /// `after`: every named level is needed; input quality = the minimum.
+    #[default]
+    All,
+    /// `after_any`: alternatives; input quality = the maximum.
+    Any,
+}
+
+/// The DAG of one activity type (levels indexed as in [`super::Mission`]).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct TaskGraph {
+    /// Per level, the earlier levels it names (sorted, no duplicates; empty = root).
+    pub preds: Vec<Vec<usize>>,
+    /// Per level, how the named levels' qualities combine.
+    pub join: Vec<Join>,
+}
+
+impl TaskGraph {
+    /// Bitmask of the predecessors of level `l`.
+    pub fn pred_mask(&self, l: usize) -> u32 {
+        self.preds
+            .get(l)
+            .map_or(0, |p| p.iter().fold(0, |m, &k| m | (1u32 << k)))
+    }
+
+    /// Is the graph well formed for `levels` levels (earlier predecessors, last level
+    /// the only sink, at most [`MAX_GRAPH_LEVELS`])?
+    pub fn is_valid(&self, levels: usize) -> bool {
+        let n = self.preds.len();
+        let mut used = vec![false; n];
+        for (l, p) in self.preds.iter().enumerate() {
+            for &k in p {
+                if k >= l {
+                    return false;
+                }
+                used[k] = true;
+            }
+        }
+        n == levels
+            && self.join.len() == n
+            && (1..=MAX_GRAPH_LEVELS).contains(&n)
+            && used.iter().take(n - 1).all(|&u| u)
+    }
+}
 
 /// The reachable frontier states of one graph activity type.
 #[derive(Debug, Clone, PartialEq)]
@@ -206,7 +256,7 @@ impl GraphStates {
 /// skips `l`), travels as the one module byte of the wire protocol: **choice**
 /// `c = 1 + offset[l] + j`, where `offset[l]` counts the modules (skip included) of
 /// the levels before `l`. Choice 0 means "no decision" (a finished state). The wire
-/// row of a frontier state lists the choices as modules (see `crate::ext_wire`).
+/// row of a frontier state lists the choices as modules (see `crate::wire`).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Choices {
     /// Per level, the choices of the levels before it.

@@ -36,10 +36,9 @@
 
 use std::path::Path;
 
-use crate::ext::frontier::{Choices, GraphStates};
-use crate::ext::Extensions;
 use crate::library::layout::MAX_LEVELS;
 use crate::mission::{self, Level, Mission, MissionError, Module, Outcome, Problem, QualityRange};
+use crate::mission::{Choices, Extensions, GraphStates, Join};
 
 /// The extensions the process set runs; other keys are refused with a clear error.
 pub const SUPPORTED: [&str; 5] = [
@@ -101,8 +100,10 @@ impl WireGraph {
 /// A mission as a process role loads it.
 #[derive(Debug, Clone)]
 pub struct RoleMission {
-    /// The mission as the file says (base shape, real `initial`).
+    /// The mission as the file says (real `initial`, its extensions included).
     pub mission: Mission,
+    /// The mission's extensions, the neutral ones for a base mission, materialised
+    /// once so that the roles index them per step without a branch or an allocation.
     pub ext: Extensions,
     /// What messages and libraries are checked against (see the module doc).
     pub wire: Mission,
@@ -115,7 +116,7 @@ pub struct RoleMission {
 impl RoleMission {
     /// True when the file uses any extension key.
     pub fn extended(&self) -> bool {
-        !self.ext.is_none()
+        self.mission.is_extended()
     }
 
     /// The task graph of activity type `activity`, if it is one.
@@ -163,12 +164,13 @@ pub fn row_of(ext: &Extensions, activity: usize, level: usize) -> usize {
         .unwrap_or(level)
 }
 
-/// The wire mission of `(mission, ext)` (see the module doc).
-pub fn wire_mission(mission: &Mission, ext: &Extensions) -> Mission {
+/// The wire mission of `mission` (see the module doc).
+pub fn wire_mission(mission: &Mission) -> Mission {
+    let ext = mission.extensions();
     let graphs: Vec<Option<WireGraph>> = (0..mission.activities.len())
-        .map(|a| WireGraph::new(mission, ext, a))
+        .map(|a| WireGraph::new(mission, &ext, a))
         .collect();
-    wire_with(mission, ext, &graphs)
+    wire_with(mission, &ext, &graphs)
 }
 
 /// The placeholder module of choice "skip level `name`": never commanded (a skip runs
@@ -212,7 +214,8 @@ fn graph_rows(levels: &[Level], g: &WireGraph, nres: usize, nq: usize) -> Vec<Le
 }
 
 fn wire_with(mission: &Mission, ext: &Extensions, graphs: &[Option<WireGraph>]) -> Mission {
-    let mut w = mission.clone();
+    // The wire mission is base-shaped: what the extensions add is spelled out in it.
+    let mut w = mission.base();
     for (r, &cap) in w.resources.iter_mut().zip(&ext.capacity) {
         r.initial = cap.max(r.initial);
     }
@@ -255,7 +258,7 @@ fn ext_hash(ext: &Extensions, base: u64) -> u64 {
         if let Some(g) = g {
             put(a as u64);
             for (p, j) in g.preds.iter().zip(&g.join) {
-                put(u64::from(*j == crate::ext::Join::Any));
+                put(u64::from(*j == Join::Any));
                 put(p.len() as u64);
                 p.iter().for_each(|&k| put(k as u64));
             }
@@ -278,14 +281,11 @@ fn ext_hash(ext: &Extensions, base: u64) -> u64 {
     h
 }
 
-/// Build the [`RoleMission`] of an already parsed pair; `origin` names the file in a
-/// refusal.
-pub fn role_mission(
-    mission: Mission,
-    ext: Extensions,
-    origin: &str,
-) -> Result<RoleMission, MissionError> {
-    if ext.is_none() {
+/// Build the [`RoleMission`] of an already parsed mission; `origin` names the file in
+/// a refusal.
+pub fn role_mission(mission: Mission, origin: &str) -> Result<RoleMission, MissionError> {
+    let ext = mission.extensions().into_owned();
+    if !mission.is_extended() {
         let hash = mission.model_hash();
         return Ok(RoleMission {
             wire: mission.clone(),
@@ -357,8 +357,8 @@ pub fn role_mission(
 pub fn load(path: Option<&Path>) -> Result<RoleMission, MissionError> {
     match path {
         Some(p) => {
-            let (m, ext) = mission::load_extended(p)?;
-            role_mission(m, ext, &p.display().to_string())
+            let m = mission::load(p)?;
+            role_mission(m, &p.display().to_string())
         }
         None => parse(mission::DEFAULT_MISSION, mission::DEFAULT_MISSION_ORIGIN),
     }
@@ -366,8 +366,7 @@ pub fn load(path: Option<&Path>) -> Result<RoleMission, MissionError> {
 
 /// [`load`] on text.
 pub fn parse(text: &str, origin: &str) -> Result<RoleMission, MissionError> {
-    let (m, ext) = mission::parse_extended_str(text, origin)?;
-    role_mission(m, ext, origin)
+    role_mission(mission::parse_str(text, origin)?, origin)
 }
 
 /// The text of a partially ordered mission with its plan fixed to `order` (file
@@ -492,9 +491,9 @@ mod tests {
     fn fixed_order_text_is_a_total_order() {
         let text = include_str!("../../missions/ext-partial.toml");
         let fixed = fixed_order_text(text, "partial", &[3, 4, 0, 2, 1]).unwrap();
-        let (m, ext) = mission::parse_extended_str(&fixed, "fixed").unwrap();
-        assert!(ext.order.is_none());
-        let (m0, _) = mission::parse_extended_str(text, "partial").unwrap();
+        let m = mission::parse_str(&fixed, "fixed").unwrap();
+        assert!(m.extensions().order.is_none());
+        let m0 = mission::parse_str(text, "partial").unwrap();
         let acts: Vec<usize> = m.plan.iter().map(|e| e.activity).collect();
         let want: Vec<usize> = [3, 4, 0, 2, 1]
             .iter()
@@ -503,16 +502,17 @@ mod tests {
         assert_eq!(acts, want);
         assert_eq!(m.plan[1].weight, 1.5);
         assert_eq!(m.activities, m0.activities);
+        assert!(!m.is_extended() && m0.is_extended());
         assert!(fixed_order_text(text, "p", &[0, 1, 2]).is_err());
     }
 
     #[test]
     fn pair_plan_text_repeats_entries_in_either_spelling() {
         let text = include_str!("../../missions/ext-partial.toml");
-        let (m0, _) = mission::parse_extended_str(text, "partial").unwrap();
+        let m0 = mission::parse_str(text, "partial").unwrap();
         let pairs = pair_plan_text(text, "partial", &[2, 2, 0]).unwrap();
-        let (m, ext) = mission::parse_extended_str(&pairs, "pairs").unwrap();
-        assert!(ext.order.is_none());
+        let m = mission::parse_str(&pairs, "pairs").unwrap();
+        assert!(m.extensions().order.is_none());
         let acts: Vec<usize> = m.plan.iter().map(|e| e.activity).collect();
         assert_eq!(
             acts,
@@ -573,11 +573,9 @@ mod tests {
         assert_eq!(rm.level_of_row(0, 0), None);
         assert_eq!(rm.wire.activities[2], rm.mission.activities[2]);
         // The graph is part of the hash: the same levels as a sequence differ.
-        let (m, mut ext) =
-            mission::parse_extended_str(include_str!("../../missions/ext-graph.toml"), "g")
-                .unwrap();
-        ext.graphs[1] = None;
-        let other = role_mission(m, ext, "g").unwrap();
+        let mut m = mission::parse_str(include_str!("../../missions/ext-graph.toml"), "g").unwrap();
+        m.extensions.as_mut().expect("extended").graphs[1] = None;
+        let other = role_mission(m, "g").unwrap();
         assert_ne!(other.hash, rm.hash);
     }
 
