@@ -4,7 +4,7 @@
 //! legal but suspicious features), or every problem, one per line, on stderr and exit
 //! status 1. `--json` prints exactly `{"ok": bool, "errors": [...]}` on stdout, plus
 //! `"extensions": [...]` when the file uses extension keys (the file is read
-//! with `load_extended`, which means exactly the base model for a base file).
+//! with the one loader; a base file has no extensions).
 use crate::outln;
 use std::{path::PathBuf, process::ExitCode};
 

@@ -4,11 +4,11 @@ use std::time::Duration;
 
 use anyhow::Context;
 use rover_model::library::LibraryMode;
-use rover_model::msg::{CompilerAck, Expect, Progress};
-use rover_model::transport::{
+use rover_model::{heartbeat, Grid, Mission, PlanEntry};
+use rover_transport::msg::{CompilerAck, Expect, Progress};
+use rover_transport::{
     create_node, store, LibraryPublisher, Receiver, Role, Sender, StopFlag, Topic, Waiter,
 };
-use rover_model::{heartbeat, Grid, Mission, PlanEntry};
 use tracing::{debug, info, warn};
 
 use super::exact::{self, ExactCache};
@@ -47,12 +47,12 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
         .role
         .load_role_mission()
         .context("loading the mission")?;
-    // The wire mission (the mission itself for a base file, see `ext_wire`).
+    // The wire mission (the mission itself for a base file, see `rover_model::wire`).
     let (mission, hash) = (rm.wire.clone(), rm.hash);
     let policy = Policy::parse(&args.policy)?;
     let grid = Grid::new(&mission);
     let ns = args.role.namespace()?;
-    rover_model::transport::set_process_wait_mode(args.role.wait);
+    rover_transport::set_process_wait_mode(args.role.wait);
     let run_dir = args.role.run_dir.clone();
     std::fs::create_dir_all(&run_dir).ok();
     let mut mode = match (&args.partial_order, policy) {

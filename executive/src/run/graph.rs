@@ -27,9 +27,9 @@
 use std::time::Instant;
 
 use anyhow::Context;
-use rover_model::msg::{Expect, OutcomeStatus};
 use rover_model::wire::WireGraph;
 use rover_model::{heartbeat, testhook, PlanEntry};
+use rover_transport::msg::{Expect, OutcomeStatus};
 use tracing::{info, warn};
 
 use super::ext::Accounted;

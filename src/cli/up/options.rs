@@ -4,8 +4,8 @@
 
 use std::path::{Path, PathBuf};
 
-use rover_executive::journal::Journal;
 use rover_executive::record::Record;
+use rover_journal::Journal;
 use rover_model::wire;
 use serde::{Deserialize, Serialize};
 use tracing::{info, warn};
@@ -181,7 +181,7 @@ pub fn resolve(args: Args) -> anyhow::Result<(Args, Option<Resume>)> {
         )));
     }
     let mission_file = dir.join("mission.toml");
-    // ext_wire: the hash a run records is its wire hash (the base model hash for a
+    // wire: the hash a run records is its wire hash (the base model hash for a
     // base mission, mixed with the extension data otherwise).
     let run_mission = wire::load(Some(&mission_file))
         .map_err(|e| user_error(format!("cannot resume {}: {e}", dir.display())))?;
