@@ -47,7 +47,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
         .role
         .load_role_mission()
         .context("loading the mission")?;
-    // The wire mission (the mission itself for a base file, see `ext_wire`).
+    // The wire mission (the mission itself for a base file, see `rover_model::wire`).
     let (mission, hash) = (rm.wire.clone(), rm.hash);
     let policy = Policy::parse(&args.policy)?;
     let grid = Grid::new(&mission);
