@@ -13,6 +13,7 @@ mod policy;
 mod publish;
 mod regions;
 mod run;
+mod serving;
 
 pub use order::REGIONS_REFUSED as ORDER_REGIONS_REFUSED;
 pub use policy::{Policy, ANYTIME_REGIONS};

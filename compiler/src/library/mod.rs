@@ -23,7 +23,7 @@ use crate::solve::PolicyTable;
 pub use build::{CurveOrder, Training, TrainingConfig};
 pub use choice::ChoiceRule;
 use choice::{Scratch, MAX_TERMS, SCRATCH};
-pub use store_file::StoreError;
+pub use store_file::{ServingStore, StoreError};
 
 /// Bump on any change of [`RegionStore`]'s fields.
 /// 5: `Estimator::CurvesEnsemble` (the training ensemble's `curves` estimator).

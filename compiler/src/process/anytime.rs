@@ -17,8 +17,8 @@ use crossbeam::channel::{unbounded, Receiver, Sender, TryRecvError};
 use rover_model::{Grid, Mission, PlanEntry};
 use tracing::{info, warn};
 
-use crate::library::RegionStore;
-use crate::solve::{solve_plan_policy, PolicyTable};
+use super::serving::Served;
+use crate::solve::{solve_plan_policy, solve_plan_runs, RunPolicy};
 
 /// Solutions kept (each holds one dense table per remaining position): the latest
 /// and the one before (a new episode goes back to the mission's plan).
@@ -36,8 +36,10 @@ fn key(plan: &[PlanEntry]) -> Key {
 /// A finished exact solve of a plan suffix.
 pub struct Solved {
     key: Key,
-    /// `policies[i]`: the optimal policy of the suffix's position `i`.
-    pub policies: Vec<PolicyTable>,
+    /// `policies[i]`: the optimal policy of the suffix's position `i`, as runs (a
+    /// sol-default solution is 18.5 MB of plain tables; the library is written from
+    /// them when published).
+    pub policies: Vec<RunPolicy>,
     pub wall_seconds: f64,
     /// CPU time of the solve thread (what the budget limits).
     pub cpu_seconds: f64,
@@ -59,7 +61,7 @@ pub enum Next {
 }
 
 pub struct Anytime {
-    pub store: RegionStore,
+    pub store: Served,
     jobs: Option<Sender<Job>>,
     done: Receiver<Solved>,
     /// Newest first.
@@ -74,7 +76,7 @@ pub struct Anytime {
 }
 
 impl Anytime {
-    pub fn new(store: RegionStore, grid: &Grid) -> anyhow::Result<Anytime> {
+    pub fn new(store: Served, grid: &Grid) -> anyhow::Result<Anytime> {
         let (jobs, rx) = unbounded::<Job>();
         let (tx, done) = unbounded::<Solved>();
         let grid = grid.clone();
@@ -190,14 +192,17 @@ fn solve_loop(jobs: Receiver<Job>, done: Sender<Solved>, grid: Grid) {
     };
     while let Ok(job) = jobs.recv() {
         let start = Instant::now();
-        let (p, cpu_seconds) = pool.install(|| {
+        let (policies, cpu_seconds) = pool.install(|| {
             let cpu0 = thread_cpu_seconds();
-            let p = solve_plan_policy(&job.mission, &grid);
-            (p, thread_cpu_seconds() - cpu0)
+            (solve_runs(&job.mission, &grid), thread_cpu_seconds() - cpu0)
         });
+        let Some(policies) = policies else {
+            warn!("compiler: an exact policy has too many states for runs; serving regions only");
+            return;
+        };
         let s = Solved {
             key: job.key,
-            policies: p.policies,
+            policies,
             wall_seconds: start.elapsed().as_secs_f64(),
             cpu_seconds,
         };
@@ -205,6 +210,20 @@ fn solve_loop(jobs: Receiver<Job>, done: Sender<Solved>, grid: Grid) {
             return;
         }
     }
+}
+
+/// The plan's optimal policies as runs: each table is compressed as soon as it is
+/// made, so the solve never holds more than one plain table (the same policies, bit
+/// for bit, as `solve_plan_policy`'s).
+fn solve_runs(mission: &Mission, grid: &Grid) -> Option<Vec<RunPolicy>> {
+    if let Some(p) = solve_plan_runs(mission, grid) {
+        return Some(p.policies);
+    }
+    solve_plan_policy(mission, grid)
+        .policies
+        .iter()
+        .map(RunPolicy::from_table)
+        .collect()
 }
 
 /// Nice 19 for the calling thread only (Linux nice values are per thread): within the
@@ -252,11 +271,11 @@ mod tests {
         let first = m.plan.len() - 3;
         let mut tail = m.clone();
         tail.plan = m.plan[first..].to_vec();
-        let part = solve_plan_policy(&tail, &grid);
-        assert_eq!(part.policies.len(), 3);
-        for (i, p) in part.policies.iter().enumerate() {
+        let part = solve_runs(&tail, &grid).unwrap();
+        assert_eq!(part.len(), 3);
+        for (i, p) in part.iter().enumerate() {
             assert!(
-                p.table == whole.policies[first + i].table,
+                p.to_table().table == whole.policies[first + i].table,
                 "position {}",
                 first + i
             );

@@ -91,3 +91,71 @@ pub fn library_from(
     }
     Ok(b.finish())
 }
+
+/// [`library_from`] of policies kept as runs, each written straight into the blob
+/// (the same bytes).
+pub fn library_from_runs(
+    mission: &Mission,
+    grid: &Grid,
+    hash: u64,
+    epoch: u64,
+    plan: &[PlanEntry],
+    first: usize,
+    policies: &[crate::solve::RunPolicy],
+) -> Result<Vec<u8>, LibraryError> {
+    let counts: Vec<Vec<usize>> = mission
+        .activities
+        .iter()
+        .map(|a| a.levels.iter().map(|l| l.module_count()).collect())
+        .collect();
+    let tables: Vec<_> = plan
+        .iter()
+        .skip(first)
+        .zip(policies)
+        .enumerate()
+        .map(|(i, (e, p))| {
+            (
+                (first + i) as u32,
+                e.activity as u32,
+                p,
+                counts[e.activity].as_slice(),
+            )
+        })
+        .collect();
+    super::serving::library_from_runs(
+        LibraryMeta {
+            mission_hash: hash,
+            region: 0,
+            epoch,
+            mode: LibraryMode::ExactPerPosition,
+            qualities: mission.quality_levels,
+            dims: grid.dims.clone(),
+        },
+        &tables,
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::solve::{solve_plan_policy, RunPolicy};
+    use rover_model::mission;
+
+    #[test]
+    fn an_exact_library_from_runs_is_the_plain_one() {
+        let text = include_str!("../../../missions/tight-long.toml");
+        let m = mission::parse_str(text, "tight-long").unwrap();
+        let grid = Grid::new(&m);
+        let sol = solve_plan_policy(&m, &grid);
+        let runs: Vec<RunPolicy> = sol
+            .policies
+            .iter()
+            .map(|p| RunPolicy::from_table(p).unwrap())
+            .collect();
+        for first in [0, m.plan.len() - 2] {
+            let plain = library_from(&m, &grid, 9, 3, &m.plan, first, &sol.policies[first..]);
+            let from_runs = library_from_runs(&m, &grid, 9, 3, &m.plan, first, &runs[first..]);
+            assert!(plain.unwrap() == from_runs.unwrap(), "first {first}");
+        }
+    }
+}

@@ -7,8 +7,9 @@ use anyhow::Context;
 use rover_model::{Grid, Mission};
 use tracing::info;
 
+use super::serving::Served;
 use crate::estimator::EstimatorKind;
-use crate::library::RegionStore;
+use crate::library::{RegionStore, ServingStore};
 
 pub fn load_or_build(
     mission: &Mission,
@@ -17,19 +18,24 @@ pub fn load_or_build(
     estimator: EstimatorKind,
     given: Option<&Path>,
     run_dir: &Path,
-) -> anyhow::Result<RegionStore> {
+) -> anyhow::Result<Served> {
     if let Some(p) = given {
-        let s = RegionStore::load(p, mission)
-            .with_context(|| format!("loading the region store {}", p.display()))?;
+        let s = Served::new(
+            ServingStore::load(p, mission)
+                .with_context(|| format!("loading the region store {}", p.display()))?,
+        );
         info!(
-            "compiler loaded region store {} ({} regions)",
+            "compiler loaded region store {} ({} regions, tables as runs {} kB, peak RSS {} MB)",
             p.display(),
-            s.region_count()
+            s.region_count(),
+            s.run_bytes() / 1024,
+            rss_mb(),
         );
         return Ok(s);
     }
     let cached = super::super::process::region_store_path(run_dir);
-    if let Ok(s) = RegionStore::load(&cached, mission) {
+    if let Ok(s) = ServingStore::load(&cached, mission) {
+        let s = Served::new(s);
         if s.region_count() == n
             && (estimator == EstimatorKind::Auto || s.estimator_kind() == estimator)
         {
@@ -50,24 +56,30 @@ pub fn load_or_build(
         s.region_count(),
         estimator.name(),
         s.build_seconds,
-        peak_rss_mb().map(|m| m.to_string()).unwrap_or_else(|| "?".into())
+        rss_mb()
     );
     if let Err(e) = s.save(&cached) {
         tracing::warn!("compiler could not save its region store: {e}");
     }
-    Ok(s)
+    Served::from_store(s)
 }
 
-/// This process's peak resident set (VmHWM), MB.
-fn peak_rss_mb() -> Option<u64> {
+/// `VmRSS` and `VmHWM` (peak) of this process, kB.
+pub fn rss_kb() -> Option<(u64, u64)> {
     let s = std::fs::read_to_string("/proc/self/status").ok()?;
-    let kb: u64 = s
-        .lines()
-        .find_map(|l| l.strip_prefix("VmHWM:"))?
-        .trim()
-        .trim_end_matches("kB")
-        .trim()
-        .parse()
-        .ok()?;
-    Some(kb / 1024)
+    let field = |name: &str| -> Option<u64> {
+        s.lines()
+            .find_map(|l| l.strip_prefix(name))?
+            .trim()
+            .trim_end_matches("kB")
+            .trim()
+            .parse()
+            .ok()
+    };
+    Some((field("VmRSS:")?, field("VmHWM:")?))
+}
+
+/// This process's peak resident set, MB, for the log ("?" off Linux).
+fn rss_mb() -> String {
+    rss_kb().map_or_else(|| "?".into(), |(_, hwm)| (hwm / 1024).to_string())
 }

@@ -13,8 +13,8 @@ use tracing::{debug, info, warn};
 
 use super::exact::{self, ExactCache};
 use super::publish::{publish, Published};
+use super::serving::Served;
 use super::{regions, Args, Policy};
-use crate::library::RegionStore;
 
 /// Idle period: heartbeat and `update_connections` (late subscribers get the
 /// history sample within this).
@@ -36,7 +36,7 @@ enum Mode {
     Ext(Box<super::ext::ExtCache>),
     /// A partially ordered plan run by its order table, see `super::order`.
     Order(Box<super::order::OrderMode>),
-    Regions(Box<RegionStore>),
+    Regions(Box<Served>),
     /// Regions first, exact when solved, see `super::anytime`.
     Anytime(Box<super::anytime::Anytime>),
 }
@@ -137,6 +137,9 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
                 &reason,
             )?);
             refreshes += 1;
+            if lib_mode == LibraryMode::ExactPerPosition {
+                after_exact_refresh(refreshes);
+            }
         }
         // Tell the executive which library goes with what it reported (after the
         // library itself, so the controller has it before the next request).
@@ -160,6 +163,26 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
         "compiler stopping: {refreshes} libraries published, {rejected} progress messages rejected"
     );
     Ok(())
+}
+
+/// After an exact library (tens of MB of blob, freed by now, and the solve thread's
+/// arena): give the free heap pages back to the kernel (glibc keeps the top of the
+/// heap and the arenas' free chunks otherwise) and log the footprint. Not after a
+/// region library: those come at every activity, the pages would only be faulted in
+/// again, and the work would land just when the next decisions are made.
+fn after_exact_refresh(refreshes: u64) {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: malloc_trim only walks malloc's own free lists.
+    unsafe {
+        libc::malloc_trim(0);
+    }
+    if let Some((rss, hwm)) = super::regions::rss_kb() {
+        info!(
+            "compiler after refresh {refreshes} (exact): RSS {} MB, peak {} MB",
+            rss / 1024,
+            hwm / 1024
+        );
+    }
 }
 
 fn absorb(ex: &Expect<'_>, p: &Progress, seen: &mut Seen, rejected: &mut u64) {
@@ -191,7 +214,7 @@ fn wanted(
             // From the first decision: the region library (a restarted compiler
             // starts its exact solve again).
             a.ask(mission, &seen.plan, seen.position);
-            let region = region_now(&a.store, mission, grid, seen).unwrap_or(0);
+            let region = region_now(&mut a.store, mission, grid, seen).unwrap_or(0);
             a.next = Some(super::anytime::Next::Region(region));
         }
         return Some("start-up".into());
@@ -225,7 +248,7 @@ fn wanted(
                 }
                 Some(_) => None,
                 None => {
-                    let region = region_now(&a.store, mission, grid, seen)?;
+                    let region = region_now(&mut a.store, mission, grid, seen)?;
                     let reason = if last.mode == LibraryMode::ExactPerPosition {
                         format!(
                             "plan version {} -> {}: the exact policies are stale, region {region} until they are solved again",
@@ -260,7 +283,7 @@ fn wanted(
     }
 }
 
-fn region_now(store: &RegionStore, _mission: &Mission, grid: &Grid, seen: &Seen) -> Option<u32> {
+fn region_now(store: &mut Served, _mission: &Mission, grid: &Grid, seen: &Seen) -> Option<u32> {
     let rest = seen.plan.get(seen.position..).filter(|r| !r.is_empty())?;
     let flat = grid.flat(&grid.point(&seen.resources));
     Some(store.region_for(rest, flat))
@@ -297,7 +320,7 @@ fn build(
         }
         Mode::Anytime(a) => match a.next.take() {
             Some(super::anytime::Next::Exact { first, sol }) => {
-                let blob = exact::library_from(
+                let blob = exact::library_from_runs(
                     mission,
                     grid,
                     hash,
@@ -313,7 +336,7 @@ fn build(
                 Ok((blob, region, LibraryMode::RegionPerActivity))
             }
             None => {
-                let region = region_now(&a.store, mission, grid, seen).unwrap_or(0);
+                let region = region_now(&mut a.store, mission, grid, seen).unwrap_or(0);
                 let blob = a.store.library(region, epoch)?;
                 Ok((blob, region, LibraryMode::RegionPerActivity))
             }

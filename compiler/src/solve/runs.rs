@@ -104,8 +104,14 @@ impl RunPolicy {
     /// Back to one byte per state.
     pub fn to_table(&self) -> PolicyTable {
         let mut t = PolicyTable::new(self.levels, self.qualities, self.states);
-        for (k, row) in t
-            .table
+        self.write_table(&mut t.table);
+        t
+    }
+
+    /// The plain table's bytes written into `out` (`levels * qualities * states`
+    /// bytes, for example its place in a library blob).
+    pub fn write_table(&self, out: &mut [u8]) {
+        for (k, row) in out
             .chunks_exact_mut(self.states.max(1))
             .enumerate()
             .take(self.levels * self.qualities)
@@ -117,7 +123,6 @@ impl RunPolicy {
                 r = e as usize;
             }
         }
-        t
     }
 }
 

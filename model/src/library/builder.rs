@@ -173,6 +173,28 @@ impl<'a> LibraryBuilder<'a> {
     /// Write the blob into `out`, which must be exactly `encoded_len()` bytes (its
     /// previous contents do not matter: every byte is written).
     pub fn write_into(&self, out: &mut [u8]) -> Result<usize, LibraryError> {
+        self.write(out, None)
+    }
+
+    /// [`write_into`](Self::write_into) for tables made while the blob is written:
+    /// each added table's `table` stands only for its length (a slice of zeros will
+    /// do), and `fill(i, dest)` writes the bytes of the `i`-th table added into their
+    /// place in the blob, where they are checked against the module counts and
+    /// checksummed as [`add_table`](Self::add_table) would have. A library of tables
+    /// kept compressed never needs them all plain at once.
+    pub fn write_into_with(
+        &self,
+        out: &mut [u8],
+        mut fill: impl FnMut(usize, &mut [u8]),
+    ) -> Result<usize, LibraryError> {
+        self.write(out, Some(&mut fill))
+    }
+
+    fn write(
+        &self,
+        out: &mut [u8],
+        mut fill: Option<&mut dyn FnMut(usize, &mut [u8])>,
+    ) -> Result<usize, LibraryError> {
         let layout = self.placements();
         let (placements, total) = (&layout.tables, layout.total);
         if out.len() != total {
@@ -202,6 +224,7 @@ impl<'a> LibraryBuilder<'a> {
         wr_u64(out, H_DIR_OFFSET, HEADER_LEN as u64);
         wr_u64(out, H_META_LEN, layout.meta_len as u64);
         wr_u32(out, H_BLOCK_LEN, BLOCK_LEN as u32);
+        let per_level = self.meta.qualities * self.states;
         for (i, (t, p)) in self.tables.iter().zip(placements).enumerate() {
             let e = HEADER_LEN + i * DIR_ENTRY_LEN;
             wr_u32(out, e + E_KEY, t.key);
@@ -216,15 +239,45 @@ impl<'a> LibraryBuilder<'a> {
             for (l, &c) in t.module_counts.iter().enumerate() {
                 out[p.max_index_offset + l] = (c - 1) as u8;
             }
-            out[p.table_offset..p.table_offset + t.table.len()].copy_from_slice(t.table);
-            for (b, block) in t.table.chunks(BLOCK_LEN).enumerate() {
-                let at = p.table_offset + b * BLOCK_LEN;
-                wr_u64(out, p.sums_offset + 8 * b, block_checksum(block, at as u64));
+            let range = p.table_offset..p.table_offset + t.table.len();
+            match fill.as_mut() {
+                None => out[range.clone()].copy_from_slice(t.table),
+                Some(f) => {
+                    f(i, &mut out[range.clone()]);
+                    for (l, (&count, chunk)) in t
+                        .module_counts
+                        .iter()
+                        .zip(out[range.clone()].chunks_exact(per_level))
+                        .enumerate()
+                    {
+                        if let Some(&bad) = chunk.iter().find(|&&m| m as usize >= count) {
+                            return Err(LibraryError::Build(format!(
+                                "key {} level {l}: module {bad} >= module count {count}",
+                                t.key
+                            )));
+                        }
+                    }
+                }
+            }
+            let sums: Vec<u64> = out[range]
+                .chunks(BLOCK_LEN)
+                .enumerate()
+                .map(|(b, block)| block_checksum(block, (p.table_offset + b * BLOCK_LEN) as u64))
+                .collect();
+            for (b, sum) in sums.into_iter().enumerate() {
+                wr_u64(out, p.sums_offset + 8 * b, sum);
             }
         }
         let sum = meta_checksum(out, layout.meta_len);
         wr_u64(out, H_CHECKSUM, sum);
         Ok(total)
+    }
+
+    /// [`write_into_with`](Self::write_into_with) into a new vector.
+    pub fn finish_with(&self, fill: impl FnMut(usize, &mut [u8])) -> Result<Vec<u8>, LibraryError> {
+        let mut out = vec![0u8; self.encoded_len()];
+        self.write_into_with(&mut out, fill)?;
+        Ok(out)
     }
 
     /// The blob as a new vector.

@@ -48,6 +48,11 @@ fn format_err(path: &Path, reason: impl Into<String>) -> LibraryError {
 /// Write `bytes` to `path` atomically: readers see the old file or the new one, never
 /// a mix, even across a crash or power loss.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    write_atomic_parts(path, &[bytes])
+}
+
+/// [`write_atomic`] of the concatenation of `parts`.
+pub fn write_atomic_parts(path: &Path, parts: &[&[u8]]) -> std::io::Result<()> {
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
         _ => PathBuf::from("."),
@@ -62,7 +67,9 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     ));
     let result = (|| {
         let mut f = fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
+        for part in parts {
+            f.write_all(part)?;
+        }
         f.sync_all()?;
         fs::rename(&tmp, path)?;
         // The rename is durable only once the directory entry is.
@@ -78,19 +85,22 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
 pub fn save(path: &Path, blob: &[u8]) -> Result<(), LibraryError> {
     let view = LibraryView::parse(blob)?;
     let h = view.header();
-    let file = LibraryFile {
-        meta: LibraryFileMeta {
-            format_version: h.format_version,
-            mission_hash: h.mission_hash,
-            region: h.region,
-            epoch: h.epoch,
-            mode: h.mode,
-        },
-        blob: blob.to_vec(),
+    let meta = LibraryFileMeta {
+        format_version: h.format_version,
+        mission_hash: h.mission_hash,
+        region: h.region,
+        epoch: h.epoch,
+        mode: h.mode,
     };
-    let mut out = FILE_MAGIC.to_vec();
-    out.extend(postcard::to_allocvec(&file).map_err(|e| format_err(path, e.to_string()))?);
-    write_atomic(path, &out).map_err(io_err(path))
+    // Postcard of a `LibraryFile` is its fields in order, the blob as its length
+    // (varint) then its bytes: the head is encoded here and the blob written where it
+    // lies (an exact library is tens of MB; copying it twice doubled the compiler's
+    // memory for every refresh).
+    let mut head = FILE_MAGIC.to_vec();
+    head.extend(
+        postcard::to_allocvec(&(&meta, blob.len())).map_err(|e| format_err(path, e.to_string()))?,
+    );
+    write_atomic_parts(path, &[&head, blob]).map_err(io_err(path))
 }
 
 /// Load a library file; the blob is fully validated (checksum, bounds) and must agree

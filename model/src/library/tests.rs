@@ -448,6 +448,15 @@ fn file_round_trip_is_atomic_and_validated() {
     let (meta, loaded) = file::load(&path).unwrap();
     assert_eq!(loaded, blob);
     assert_eq!((meta.region, meta.epoch), (7, 42));
+    // The bytes of postcard of the whole `LibraryFile` (the blob is written where it
+    // lies, not copied into one).
+    let whole = file::LibraryFile {
+        meta: meta.clone(),
+        blob: blob.clone(),
+    };
+    let mut want = file::FILE_MAGIC.to_vec();
+    want.extend(postcard::to_allocvec(&whole).unwrap());
+    assert_eq!(std::fs::read(&path).unwrap(), want);
     // No temp file left behind.
     let names: Vec<_> = std::fs::read_dir(&dir)
         .unwrap()
@@ -560,4 +569,40 @@ fn fuzz_mutations_never_panic() {
         }
         Ok(())
     });
+}
+
+#[test]
+fn tables_filled_while_writing_give_the_same_blob() {
+    let (blob, tables) = sample(LibraryMode::RegionPerActivity);
+    let counts = [vec![2usize, 3], vec![3usize, 2, 4]];
+    let zeros = vec![0u8; tables.iter().map(|t| t.len()).max().unwrap()];
+    let meta = LibraryMeta {
+        mission_hash: 0xDEAD_BEEF_0123_4567,
+        region: 7,
+        epoch: 42,
+        mode: LibraryMode::RegionPerActivity,
+        qualities: 3,
+        dims: vec![3, 4],
+    };
+    let mut b = LibraryBuilder::new(meta).unwrap();
+    for (i, (t, c)) in tables.iter().zip(&counts).enumerate() {
+        b.add_table(TableSpec {
+            key: i as u32,
+            activity: [1, 0][i],
+            levels: c.len(),
+            table: &zeros[..t.len()],
+            module_counts: c,
+        })
+        .unwrap();
+    }
+    let filled = b
+        .finish_with(|i, out| out.copy_from_slice(&tables[i]))
+        .unwrap();
+    assert!(filled == blob);
+    // A filled byte outside its level's module count is refused.
+    let bad = b.finish_with(|i, out| {
+        out.copy_from_slice(&tables[i]);
+        out[0] = 200;
+    });
+    assert!(matches!(bad, Err(LibraryError::Build(_))));
 }

@@ -1,0 +1,217 @@
+//! The region store as the compiler process holds it ([`ServingStore`]): the decision
+//! tables as runs, and only the plain tables being read at the moment — those of the
+//! activity type about to start, for the region choice, and one region's while its
+//! library is written. On sol-default with 16 regions the plain store holds 111 MB of
+//! tables; the runs and one type's plain tables are a fraction of that (measured in
+//! `bench/RESULTS.md`), which is what lets the process set fit a flight computer's
+//! memory.
+
+use rover_model::library::{LibraryBuilder, LibraryError, LibraryMeta, LibraryMode, TableSpec};
+use rover_model::PlanEntry;
+
+use crate::estimator::EstimatorKind;
+use crate::library::{RegionStore, ServingStore};
+use crate::solve::RunPolicy;
+
+pub struct Served {
+    s: ServingStore,
+    /// The activity type whose plain tables (of its distinct regions) are in
+    /// `s.store.tables` now.
+    column: Option<usize>,
+}
+
+impl Served {
+    pub fn new(s: ServingStore) -> Served {
+        Served { s, column: None }
+    }
+
+    /// A store built here (trained on board): its tables become runs and its
+    /// prototypes are dropped, as [`ServingStore::load`] would have loaded it.
+    pub fn from_store(mut store: RegionStore) -> anyhow::Result<Served> {
+        // Which regions share a table, from the plain tables, before they go.
+        let _ = store.distinct_regions(0);
+        let mut runs = Vec::with_capacity(store.tables.len());
+        for region in &mut store.tables {
+            let mut r = Vec::with_capacity(region.len());
+            for t in region.iter_mut() {
+                r.push(RunPolicy::from_table(t).ok_or_else(|| {
+                    anyhow::anyhow!("a region table has too many states for runs")
+                })?);
+                t.table = Vec::new();
+            }
+            runs.push(r);
+        }
+        for p in &mut store.prototypes {
+            *p = Vec::new();
+        }
+        Ok(Served::new(ServingStore { store, runs }))
+    }
+
+    pub fn region_count(&self) -> usize {
+        self.s.store.region_count()
+    }
+
+    pub fn estimator_kind(&self) -> EstimatorKind {
+        self.s.store.estimator_kind()
+    }
+
+    /// Bytes of the tables as runs.
+    pub fn run_bytes(&self) -> usize {
+        self.s.runs.iter().flatten().map(|r| r.bytes()).sum()
+    }
+
+    /// [`RegionStore::region_for`], bit for bit (the same tables, made plain for the
+    /// type about to start).
+    pub fn region_for(&mut self, remaining_plan: &[PlanEntry], resources_flat: usize) -> u32 {
+        if let Some(cur) = remaining_plan.first() {
+            self.column(cur.activity);
+        }
+        self.s.store.region_for(remaining_plan, resources_flat)
+    }
+
+    /// Make type `a`'s tables plain in the store (only its distinct regions': the
+    /// region choice reads no other), in the previous type's buffers (no fresh pages
+    /// to fault in at every activity).
+    fn column(&mut self, a: usize) {
+        if self.column == Some(a) {
+            return;
+        }
+        let store = &mut self.s.store;
+        let mut pool: Vec<Vec<u8>> = Vec::new();
+        if let Some(old) = self.column.take() {
+            for region in &mut store.tables {
+                if let Some(t) = region.get_mut(old) {
+                    pool.push(std::mem::take(&mut t.table));
+                }
+            }
+        }
+        if a >= store.module_counts.len() {
+            return;
+        }
+        let distinct = store.distinct_regions(a).to_vec();
+        for k in distinct {
+            let k = k as usize;
+            let runs = &self.s.runs[k][a];
+            let mut buf = pool.pop().unwrap_or_default();
+            buf.clear();
+            buf.resize(runs.levels * runs.qualities * runs.states, 0);
+            runs.write_table(&mut buf);
+            store.tables[k][a].table = buf;
+        }
+        self.column = Some(a);
+    }
+
+    /// Region `region`'s library, the same bytes as [`RegionStore::library`], each
+    /// table written from its runs straight into the blob.
+    pub fn library(&self, region: u32, epoch: u64) -> Result<Vec<u8>, LibraryError> {
+        let store = &self.s.store;
+        let runs = self
+            .s
+            .runs
+            .get(region as usize)
+            .ok_or_else(|| LibraryError::Build(format!("no region {region}")))?;
+        let meta = LibraryMeta {
+            mission_hash: store.mission_hash,
+            region,
+            epoch,
+            mode: LibraryMode::RegionPerActivity,
+            qualities: store.qualities,
+            dims: store.grid.dims.clone(),
+        };
+        let keyed: Vec<(u32, u32, &RunPolicy, &[usize])> = runs
+            .iter()
+            .enumerate()
+            .map(|(a, r)| (a as u32, a as u32, r, store.module_counts[a].as_slice()))
+            .collect();
+        library_from_runs(meta, &keyed)
+    }
+}
+
+/// A library whose tables are runs, written without making them plain first:
+/// `tables` are (key, activity, runs, module counts) in key order.
+pub fn library_from_runs(
+    meta: LibraryMeta,
+    tables: &[(u32, u32, &RunPolicy, &[usize])],
+) -> Result<Vec<u8>, LibraryError> {
+    let len = |r: &RunPolicy| r.levels * r.qualities * r.states;
+    // What each table's length is read from (untouched zero pages cost no memory).
+    let zeros = vec![0u8; tables.iter().map(|t| len(t.2)).max().unwrap_or(0)];
+    let mut b = LibraryBuilder::new(meta)?;
+    for &(key, activity, r, module_counts) in tables {
+        b.add_table(TableSpec {
+            key,
+            activity,
+            levels: r.levels,
+            table: &zeros[..len(r)],
+            module_counts,
+        })?;
+    }
+    b.finish_with(|i, out| tables[i].2.write_table(out))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rover_model::{mission, Grid};
+
+    /// The served store against the plain one it was loaded from: the same library
+    /// bytes for every region, the same region for every (position, resources) probe.
+    #[test]
+    fn a_served_store_answers_as_the_plain_store() {
+        let text = include_str!("../../../missions/tight-long.toml");
+        let m = mission::parse_str(text, "tight-long").unwrap();
+        let grid = Grid::new(&m);
+        let built = RegionStore::build(&m, &grid, 4, EstimatorKind::Auto).unwrap();
+        let dir = std::env::temp_dir().join(format!("rover-served-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("t.store");
+        built.save(&path).unwrap();
+        let plain = RegionStore::load(&path, &m).unwrap();
+        let mut loaded = Served::new(ServingStore::load(&path, &m).unwrap());
+        let mut converted = Served::from_store(RegionStore::load(&path, &m).unwrap()).unwrap();
+        std::fs::remove_dir_all(&dir).ok();
+        assert_eq!(loaded.region_count(), plain.region_count());
+        for k in 0..plain.region_count() as u32 {
+            let want = plain.library(k, 7).unwrap();
+            assert!(loaded.library(k, 7).unwrap() == want, "region {k}");
+            assert!(converted.library(k, 7).unwrap() == want, "region {k}");
+        }
+        assert!(loaded.run_bytes() < plain.table_bytes());
+        let mut differ = 0;
+        for pos in 0..m.plan.len() {
+            for flat in (0..grid.len()).step_by(grid.len() / 37 + 1) {
+                let want = plain.region_for(&m.plan[pos..], flat);
+                assert_eq!(loaded.region_for(&m.plan[pos..], flat), want);
+                assert_eq!(converted.region_for(&m.plan[pos..], flat), want);
+                differ += usize::from(want != 0);
+            }
+        }
+        // The probes exercise more than one region.
+        assert!(differ > 0);
+    }
+
+    #[test]
+    fn a_corrupted_store_is_refused_by_the_serving_load() {
+        let text = include_str!("../../../missions/tight-long.toml");
+        let m = mission::parse_str(text, "tight-long").unwrap();
+        let grid = Grid::new(&m);
+        let built = RegionStore::build(&m, &grid, 2, EstimatorKind::Auto).unwrap();
+        let dir = std::env::temp_dir().join(format!("rover-served-bad-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("t.store");
+        built.save(&path).unwrap();
+        let mut bytes = std::fs::read(&path).unwrap();
+        let at = bytes.len() / 2;
+        bytes[at] ^= 0x55;
+        std::fs::write(&path, &bytes).unwrap();
+        let err = ServingStore::load(&path, &m).err().expect("refused");
+        assert!(
+            matches!(err, crate::library::StoreError::ChecksumMismatch { .. }),
+            "{err}"
+        );
+        bytes.truncate(at);
+        std::fs::write(&path, &bytes).unwrap();
+        assert!(ServingStore::load(&path, &m).is_err());
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}
