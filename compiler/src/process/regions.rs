@@ -9,7 +9,7 @@ use tracing::info;
 
 use super::serving::Served;
 use crate::estimator::EstimatorKind;
-use crate::library::{RegionStore, ServingStore};
+use crate::region::store::{RegionStore, ServingStore};
 
 pub fn load_or_build(
     mission: &Mission,

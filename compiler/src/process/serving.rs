@@ -10,7 +10,7 @@ use rover_model::library::{LibraryBuilder, LibraryError, LibraryMeta, LibraryMod
 use rover_model::PlanEntry;
 
 use crate::estimator::EstimatorKind;
-use crate::library::{RegionStore, ServingStore};
+use crate::region::store::{RegionStore, ServingStore};
 use crate::solve::RunPolicy;
 
 pub struct Served {
@@ -206,7 +206,10 @@ mod tests {
         std::fs::write(&path, &bytes).unwrap();
         let err = ServingStore::load(&path, &m).err().expect("refused");
         assert!(
-            matches!(err, crate::library::StoreError::ChecksumMismatch { .. }),
+            matches!(
+                err,
+                crate::region::store::StoreError::ChecksumMismatch { .. }
+            ),
             "{err}"
         );
         bytes.truncate(at);
