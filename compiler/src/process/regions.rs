@@ -19,6 +19,9 @@ pub fn load_or_build(
     given: Option<&Path>,
     run_dir: &Path,
 ) -> anyhow::Result<Served> {
+    // Loading reads the whole store (a fraction of a second of CPU, many seconds
+    // under a small `--cpu-budget`): no beats until it is done.
+    rover_model::heartbeat::quiet_for(std::time::Duration::from_secs(600));
     if let Some(p) = given {
         let s = Served::new(
             ServingStore::load(p, mission)

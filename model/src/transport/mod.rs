@@ -29,4 +29,7 @@ pub use node::{create_named_node, create_node, ipc_config, ipc_dir, IpcNode};
 pub use pubsub::{Receiver, Sender, Topic};
 pub use role::{push_flag, push_path, RoleArgs, RoleCommandLine, StopFlag};
 pub use service::IpcService;
-pub use wait::{set_process_wait_mode, WaitMode, WaitSession, Waiter, Waker, DEFAULT_SPIN};
+pub use wait::{
+    polls_in_busy_set, set_process_wait_mode, WaitMode, WaitSession, Waiter, Waker, BUSY_POLLERS,
+    DEFAULT_SPIN,
+};

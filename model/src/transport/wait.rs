@@ -62,12 +62,24 @@ impl std::str::FromStr for WaitMode {
 /// Whether this process's senders skip wake-ups (every process of the set polls).
 static QUIET_SENDERS: AtomicBool = AtomicBool::new(false);
 
-/// Declare this process's waiting mode. When the whole set busy-polls (`rover up
-/// --wait busy` passes the same mode to every role), wake-ups are pure overhead (a
-/// syscall per message), so senders created afterwards skip them.
+/// Declare this process's waiting mode. In a busy-polling set (`rover up --wait
+/// busy`) the roles that poll ([`polls_in_busy_set`]) need no wake-ups (a syscall per
+/// message), so a polling role's senders created afterwards skip those addressed to
+/// another polling role; the roles that block are still woken.
 pub fn set_process_wait_mode(mode: WaitMode) {
     QUIET_SENDERS.store(mode == WaitMode::Busy, Ordering::Relaxed);
 }
+
+/// The roles that busy-poll under `rover up --wait busy`: the two on the decision
+/// path (the executive waits for each answer, the controller for each request). The
+/// sim and the compiler block: four pollers on a two-core machine starve each other
+/// (and the decision path with them), and neither is on the path of a decision.
+pub fn polls_in_busy_set(role: Role) -> bool {
+    matches!(role, Role::Executive | Role::Controller)
+}
+
+/// How many roles [`polls_in_busy_set`] (the cores a busy set needs).
+pub const BUSY_POLLERS: usize = 2;
 
 /// Sends wake-ups to one role's wake event.
 #[derive(Debug)]
@@ -78,7 +90,10 @@ pub struct Waker {
 
 impl Waker {
     pub fn open(node: &IpcNode, ns: &Namespace, target: Role) -> Result<Waker, TransportError> {
-        Self::open_named(node, ns, &format!("event/{}", target.name()))
+        let mut w = Self::open_named(node, ns, &format!("event/{}", target.name()))?;
+        // A role that blocks is woken even by a polling sender.
+        w.quiet &= polls_in_busy_set(target);
+        Ok(w)
     }
 
     pub(crate) fn open_named(

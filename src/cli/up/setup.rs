@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use rover_model::mission;
-use rover_model::transport::{RoleArgs, RoleCommandLine};
+use rover_model::transport::{RoleArgs, RoleCommandLine, WaitMode};
 use rover_model::Mission;
 
 use super::options::{Resume, RunOptions};
@@ -205,6 +205,16 @@ fn check_options(args: &Args) -> anyhow::Result<()> {
     if args.runs == 0 {
         return Err(user_error("--runs must be at least 1"));
     }
+    if args.wait == WaitMode::Busy {
+        // Never more pollers than cores: a poller that loses its core to another
+        // stalls every decision it is on the path of.
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        if cores < rover_model::transport::BUSY_POLLERS {
+            return Err(user_error(format!(
+                "--wait busy polls the executive and the controller on a core each, and this machine has {cores}: use --wait spin or block"
+            )));
+        }
+    }
     for (what, p) in [("scenario", &args.scenario), ("store", &args.store)] {
         if let Some(p) = p {
             if !p.is_file() {
@@ -302,8 +312,17 @@ fn role_specs(
         wait: args.wait,
         spin_us: args.spin_us,
     };
+    // `--wait busy`: only the roles on the decision path poll; the others block.
+    let role_of = |r: rover_model::transport::Role| RoleArgs {
+        wait: if args.wait == WaitMode::Busy && !rover_model::transport::polls_in_busy_set(r) {
+            WaitMode::Block
+        } else {
+            args.wait
+        },
+        ..role.clone()
+    };
     let compiler = rover_compiler::process::Args {
-        role: role.clone(),
+        role: role_of(rover_model::transport::Role::Compiler),
         policy: args.policy.clone(),
         store: args.store.as_deref().map(absolute).or(ground_store),
         partial_order: partial.then(|| files.partial.clone()),
@@ -313,7 +332,7 @@ fn role_specs(
         ..RoleCommandLine::defaults()
     };
     let sim = rover_sim::Args {
-        role: role.clone(),
+        role: role_of(rover_model::transport::Role::Sim),
         seed: args.seed,
         speed: args.speed,
         scenario: args.scenario.as_deref().map(absolute),

@@ -4,7 +4,7 @@
 //! version, a bad checksum, or a store built for another mission model or grid.
 
 use std::fs::File;
-use std::io::{BufReader, Read};
+use std::io::{BufRead, BufReader, Read};
 use std::path::{Path, PathBuf};
 
 use rover_model::library::file::write_atomic;
@@ -200,16 +200,20 @@ struct ReadFlavor<R> {
     temp: Vec<u8>,
 }
 
-impl<'de, R: Read + 'de> postcard::de_flavors::Flavor<'de> for ReadFlavor<R> {
+impl<'de, R: BufRead + 'de> postcard::de_flavors::Flavor<'de> for ReadFlavor<R> {
     type Remainder = R;
     type Source = ();
 
     fn pop(&mut self) -> postcard::Result<u8> {
-        let mut b = [0u8];
-        self.r
-            .read_exact(&mut b)
-            .map_err(|_| postcard::Error::DeserializeUnexpectedEnd)?;
-        Ok(b[0])
+        // Straight from the buffer: a store is tens of millions of one-byte pops.
+        let b = *self
+            .r
+            .fill_buf()
+            .map_err(|_| postcard::Error::DeserializeUnexpectedEnd)?
+            .first()
+            .ok_or(postcard::Error::DeserializeUnexpectedEnd)?;
+        self.r.consume(1);
+        Ok(b)
     }
 
     /// A store holds no borrowed bytes or strings.
