@@ -185,7 +185,7 @@ impl RunDir {
 }
 
 /// The executive holds an exclusive lock on the journal while it runs (see
-/// `rover_executive::journal`); a shared lock is refused exactly then.
+/// `rover_journal`); a shared lock is refused exactly then.
 fn journal_locked(path: &Path) -> bool {
     let Ok(f) = File::open(path) else {
         return false;

@@ -1,6 +1,6 @@
 //! Reading a journal while an executive appends to it: only the bytes added since the
 //! last call are read and decoded, whole records only (the framing of
-//! `rover_executive::journal`: a 16-byte header, then per record a u32 length, a
+//! `rover_journal`: a 16-byte header, then per record a u32 length, a
 //! crc32 of the length bytes and payload, a postcard payload). A record not finished
 //! yet, or one that fails its checksum (a torn tail the next executive will cut), is
 //! read again later. A file that shrinks (a torn tail cut on a restart) is read again
