@@ -15,14 +15,18 @@ use crate::solve::RunPolicy;
 
 pub struct Served {
     s: ServingStore,
-    /// The activity type whose plain tables (of its distinct regions) are in
-    /// `s.store.tables` now.
-    column: Option<usize>,
+    /// The activity types whose plain tables (of their distinct regions) are in
+    /// `s.store.tables` now: the one about to start and those the choice looks
+    /// ahead through.
+    columns: Vec<usize>,
 }
 
 impl Served {
     pub fn new(s: ServingStore) -> Served {
-        Served { s, column: None }
+        Served {
+            s,
+            columns: Vec::new(),
+        }
     }
 
     /// A store built here (trained on board): its tables become runs and its
@@ -61,44 +65,57 @@ impl Served {
     }
 
     /// [`RegionStore::region_for`], bit for bit (the same tables, made plain for the
-    /// type about to start).
+    /// type about to start and the types the choice looks ahead through).
     pub fn region_for(&mut self, remaining_plan: &[PlanEntry], resources_flat: usize) -> u32 {
-        if let Some(cur) = remaining_plan.first() {
-            self.column(cur.activity);
+        if !remaining_plan.is_empty() {
+            let depth = self.s.store.lookahead_depth(remaining_plan.len() - 1);
+            let mut want: Vec<usize> = Vec::with_capacity(depth + 1);
+            for e in &remaining_plan[..=depth.min(remaining_plan.len() - 1)] {
+                if !want.contains(&e.activity) {
+                    want.push(e.activity);
+                }
+            }
+            self.columns(&want);
         }
         self.s.store.region_for(remaining_plan, resources_flat)
     }
 
-    /// Make type `a`'s tables plain in the store (only its distinct regions': the
-    /// region choice reads no other), in the previous type's buffers (no fresh pages
-    /// to fault in at every activity).
-    fn column(&mut self, a: usize) {
-        if self.column == Some(a) {
-            return;
-        }
+    /// Make the tables of types `want` plain in the store (only their distinct
+    /// regions': the region choice reads no other), reusing the buffers of the types
+    /// no longer wanted (no fresh pages to fault in at every activity).
+    fn columns(&mut self, want: &[usize]) {
         let store = &mut self.s.store;
         let mut pool: Vec<Vec<u8>> = Vec::new();
-        if let Some(old) = self.column.take() {
+        let held = std::mem::take(&mut self.columns);
+        for &old in held.iter().filter(|a| !want.contains(a)) {
             for region in &mut store.tables {
                 if let Some(t) = region.get_mut(old) {
-                    pool.push(std::mem::take(&mut t.table));
+                    if !t.table.is_empty() {
+                        pool.push(std::mem::take(&mut t.table));
+                    }
                 }
             }
         }
-        if a >= store.module_counts.len() {
-            return;
+        for &a in want {
+            if a >= store.module_counts.len() {
+                continue;
+            }
+            if held.contains(&a) {
+                self.columns.push(a);
+                continue;
+            }
+            let distinct = store.distinct_regions(a).to_vec();
+            for k in distinct {
+                let k = k as usize;
+                let runs = &self.s.runs[k][a];
+                let mut buf = pool.pop().unwrap_or_default();
+                buf.clear();
+                buf.resize(runs.levels * runs.qualities * runs.states, 0);
+                runs.write_table(&mut buf);
+                store.tables[k][a].table = buf;
+            }
+            self.columns.push(a);
         }
-        let distinct = store.distinct_regions(a).to_vec();
-        for k in distinct {
-            let k = k as usize;
-            let runs = &self.s.runs[k][a];
-            let mut buf = pool.pop().unwrap_or_default();
-            buf.clear();
-            buf.resize(runs.levels * runs.qualities * runs.states, 0);
-            runs.write_table(&mut buf);
-            store.tables[k][a].table = buf;
-        }
-        self.column = Some(a);
     }
 
     /// Region `region`'s library, the same bytes as [`RegionStore::library`], each

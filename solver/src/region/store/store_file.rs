@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 use xxhash_rust::xxh3::xxh3_64;
 
 use super::packed::{RunsSeed, SkipCurves};
-use super::{ChoiceRule, RegionStore, STORE_FORMAT_VERSION};
+use super::{ChoiceRule, Lookahead, RegionStore, STORE_FORMAT_VERSION};
 use crate::estimator::Estimator;
 use crate::solve::{PolicyTable, RunPolicy};
 
@@ -253,7 +253,7 @@ fn read_varint(r: &mut impl Read) -> Option<u64> {
 
 /// The fields of [`RegionStore`] in its serialized order (postcard writes a struct as
 /// the tuple of its fields).
-const STORE_FIELDS: [&str; 13] = [
+const STORE_FIELDS: [&str; 14] = [
     "format_version",
     "mission_hash",
     "grid",
@@ -267,6 +267,7 @@ const STORE_FIELDS: [&str; 13] = [
     "training_choice_kept",
     "build_seconds",
     "choice",
+    "lookahead",
 ];
 
 struct ServingVisitor;
@@ -310,6 +311,7 @@ impl<'de> Visitor<'de> for ServingVisitor {
         let training_choice_kept: f64 = next(&mut seq, STORE_FIELDS[10])?;
         let build_seconds: f64 = next(&mut seq, STORE_FIELDS[11])?;
         let choice: ChoiceRule = next(&mut seq, STORE_FIELDS[12])?;
+        let lookahead: Lookahead = next(&mut seq, STORE_FIELDS[13])?;
         let tables = runs
             .iter()
             .map(|region| {
@@ -338,6 +340,7 @@ impl<'de> Visitor<'de> for ServingVisitor {
             training_choice_kept,
             build_seconds,
             choice,
+            lookahead,
             prus: Vec::new(),
             distinct: Default::default(),
         };
