@@ -485,6 +485,22 @@ fn a_resumed_run_waits_for_the_published_library_before_deciding() {
     );
     let before = steps_of(&run_dir);
     assert!(!before.is_empty());
+    // The command sent last before the kill: its decision was journaled (`Commanded`)
+    // before the kill, and its step is recorded after the resume with that decision.
+    let commanded = {
+        use rover_executive::record::Record;
+        let rec = rover_journal::Journal::<Record>::read(&run_dir.join("journal"))
+            .expect("readable journal");
+        rec.records.into_iter().rev().find_map(|r| match r {
+            Record::Commanded {
+                episode,
+                position,
+                level,
+                ..
+            } => Some((episode, position, level)),
+            _ => None,
+        })
+    };
     let first_epoch = before.iter().map(|s| s.epoch).max().unwrap();
     let d_arg = run_dir.display().to_string();
     let resumed = up::spawn(&run_dir, &["--resume", &d_arg], &[]);
@@ -500,6 +516,7 @@ fn a_resumed_run_waits_for_the_published_library_before_deciding() {
     let in_flight = |s: &rover_executive::record::Step| {
         let last = before.last().unwrap();
         (s.episode, s.position) == (last.episode, last.position)
+            || Some((s.episode, s.position, s.level)) == commanded
     };
     let resumed_steps: Vec<_> = after[before.len()..]
         .iter()
