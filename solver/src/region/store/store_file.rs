@@ -146,36 +146,14 @@ impl RegionStore {
     /// Internal consistency, so a store that passed its checksum but was written by a
     /// buggy build cannot make `region_for` or `write_library` index out of range.
     fn check_shape(&self) -> Result<(), String> {
+        self.check_serving_shape()?;
         let states = self.grid.len();
-        let types = self.module_counts.len();
-        if self.prototypes.is_empty() || self.prototypes.len() != self.tables.len() {
-            return Err("prototype and table counts differ".into());
-        }
         if self.prototypes.iter().any(|p| p.len() != states) {
             return Err("prototype of wrong length".into());
         }
-        if self.probes.len() != types
-            || self
-                .probes
-                .iter()
-                .flatten()
-                .any(|d| d.len() != self.grid.dims.len())
-        {
-            return Err("probe sets do not match the types or the grid".into());
-        }
-        self.estimator.check(types, self.grid.dims.len())?;
-        for region in &self.tables {
-            if region.len() != types {
-                return Err("a region lacks a table for some activity type".into());
-            }
-            for (t, counts) in region.iter().zip(&self.module_counts) {
-                if t.states != states || t.qualities != self.qualities || t.levels != counts.len() {
-                    return Err("a table has the wrong shape".into());
-                }
-                if t.table.len() != t.levels * t.qualities * t.states {
-                    return Err("a table has the wrong length".into());
-                }
-            }
+        let bytes = |t: &PolicyTable| t.table.len() == t.levels * t.qualities * t.states;
+        if !self.tables.iter().flatten().all(bytes) {
+            return Err("a table has the wrong length".into());
         }
         Ok(())
     }
@@ -459,8 +437,8 @@ impl ServingStore {
 }
 
 impl RegionStore {
-    /// [`check_shape`](Self::check_shape) of a serving store's shells (every
-    /// table's shape, no bytes).
+    /// The shape checks a serving store's shells can pass (every table's shape, no
+    /// bytes, no prototype curves); [`check_shape`](Self::check_shape) adds the bytes.
     fn check_serving_shape(&self) -> Result<(), String> {
         let states = self.grid.len();
         let types = self.module_counts.len();
