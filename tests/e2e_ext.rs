@@ -13,7 +13,7 @@ use e2e_common::*;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use rover_executive::ext::ExtRecord;
+use rover_executive::record::ExtRecord;
 use rover_executive::record::Record;
 
 /// Journal invariants of an extension mission: per episode, every extension step

@@ -15,8 +15,8 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use rover_executive::ext::{ExtRecord, GraphStep};
 use rover_executive::record::Record;
+use rover_executive::record::{ExtRecord, GraphStep};
 use rover_journal::Journal;
 use rover_model::wire::RoleMission;
 
@@ -32,7 +32,7 @@ struct GraphFacts {
     /// Commands per id, from the graph steps.
     commanded: BTreeMap<u64, GraphStep>,
     /// Commands per id, from the sequence levels (the traverse).
-    sequence: BTreeMap<u64, rover_executive::ext::ExtStep>,
+    sequence: BTreeMap<u64, rover_executive::record::ExtStep>,
     /// "sample" activities whose scoop succeeded (quality 2), by whether the drill ran.
     scoop_ok_drill_run: u64,
     scoop_ok_drill_skipped: u64,

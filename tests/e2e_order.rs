@@ -14,8 +14,8 @@ use e2e_common::*;
 use std::path::Path;
 use std::time::Duration;
 
-use rover_executive::ext::ExtRecord;
-use rover_executive::order::OrderChoice;
+use rover_executive::record::ExtRecord;
+use rover_executive::record::OrderChoice;
 use rover_executive::record::Record;
 use rover_model::order_table::{OrderTable, ORDER_TABLE};
 use rover_model::Grid;

@@ -10,7 +10,7 @@ use e2e_common::*;
 
 use std::time::{Duration, Instant};
 
-use rover_executive::ext::ExtRecord;
+use rover_executive::record::ExtRecord;
 use rover_executive::record::Record;
 use rover_journal::Journal;
 

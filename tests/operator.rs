@@ -12,7 +12,7 @@ use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
 use e2e_common::{journal, rover, up};
-use rover_executive::ext::ExtRecord;
+use rover_executive::record::ExtRecord;
 use rover_executive::record::Record;
 
 /// One finished 3-episode run shared by the tests that only read it.

@@ -4,12 +4,12 @@
 //! publishes progress; takes plan updates between activities. A restarted executive
 //! resumes from its journal: no step lost, none executed twice.
 
+pub mod accounting;
 mod admit;
 mod decide;
-pub mod ext;
-pub mod order;
 pub mod record;
 pub mod repair;
+mod replay;
 mod run;
 pub mod state;
 

@@ -1,7 +1,7 @@
 //! Plan repair on board: when an uplinked plan change or a perturbation
 //! leaves the rest of the plan infeasible, the executive drops the activities that
 //! cannot run at all and reorders the others by value per resource, and journals
-//! what it did and why ([`Repair`]).
+//! what it did and why ([`crate::record::Repair`]).
 //!
 //! Infeasible means either
 //! - **hopeless**: some remaining activity cannot start even its cheapest module (no
@@ -26,10 +26,9 @@
 //! free), but it can by order: an activity run first is run on what is actually
 //! left, not on a worst-case reserve (`missions/repair-*.toml`, `tests/e2e_repair.rs`).
 
-use rover_model::{Grid, Mission, PlanEntry};
-use serde::{Deserialize, Serialize};
-
 use crate::admit::worst_case;
+use crate::record::Dropped;
+use rover_model::{Grid, Mission, PlanEntry};
 
 pub mod curves;
 
@@ -41,35 +40,6 @@ pub enum RepairRule {
     Curves,
     /// Descriptor expected reward per expected relative use ([`value_per_resource`]).
     Density,
-}
-
-/// A repair, as journaled (`crate::ext::ExtRecord::Repair`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Repair {
-    pub episode: u64,
-    /// Plan version after the repair.
-    pub plan_version: u64,
-    pub at_position: u32,
-    /// The whole plan after the repair, `(activity, weight)`.
-    pub plan: Vec<(u32, f64)>,
-    /// The activities not started yet, before the repair (for the summary's exact
-    /// comparison of repairing against not repairing).
-    pub before: Vec<(u32, f64)>,
-    pub dropped: Vec<Dropped>,
-    /// The remaining activities were reordered by value per resource.
-    pub reordered: bool,
-    /// Why the plan was infeasible.
-    pub reason: String,
-    /// Resources left (base units) when it was repaired.
-    pub resources: Vec<u64>,
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Dropped {
-    /// Position in the plan before the repair.
-    pub position: u32,
-    pub activity: u32,
-    pub why: String,
 }
 
 /// What [`plan`] decided: the new rest of the plan and the report.

@@ -1,15 +1,15 @@
 //! The executive's main loop: episodes, activities, levels.
 
-mod ext;
-mod graph;
 mod order;
 mod repair;
+mod step;
+mod task_graph;
 
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
 use rover_model::library::LibraryMode;
-use rover_model::{heartbeat, testhook, Grid, Mission, PlanEntry};
+use rover_model::{heartbeat, testhook, Grid, Mission};
 use rover_transport::msg::{
     Command, CompilerAck, Expect, Outcome, OutcomeStatus, PlanUpdate, Progress, RunState,
     PROTOCOL_VERSION,
@@ -19,10 +19,9 @@ use rover_transport::{
 };
 use tracing::{debug, info, warn};
 
-use crate::admit::{admissible, conservative};
 use crate::decide::{Decider, Query};
 use crate::record::{Record, Step};
-use crate::state::{budget_after, State};
+use crate::state::State;
 use crate::{Args, JOURNAL};
 use rover_journal::Journal;
 
@@ -479,110 +478,6 @@ impl Exec<'_> {
         );
         self.publish(RunState::Running)?;
         Ok(())
-    }
-
-    fn step(&mut self, entry: &PlanEntry) -> anyhow::Result<()> {
-        if self.rm.extended() {
-            return self.ext_step(entry);
-        }
-        let t0 = Instant::now();
-        heartbeat::beat();
-        self.decider
-            .refresh_library(&self.rm.wire, self.hash, &self.grid)?;
-        let (activity, level, quality) = (entry.activity, self.state.level, self.state.quality);
-        let flight = match self.state.in_flight.clone() {
-            Some(f) => {
-                info!(
-                    "executive: re-sending command {} in flight at resume",
-                    f.command_id
-                );
-                f
-            }
-            None => {
-                let budget = self.budget_base();
-                let q = Query {
-                    plan_version: self.state.plan_version,
-                    position: self.state.position,
-                    activity,
-                    level,
-                    quality,
-                    resources: &budget,
-                };
-                let (mission, grid) = (self.mission, &self.grid);
-                let (left, gb) = (self.state.resources.clone(), self.state.budget.clone());
-                let ex = Expect::new(&self.rm.wire, self.hash);
-                testhook::point("before-decision");
-                let d = self.decider.decide(&ex, &q, || {
-                    conservative(mission, grid, activity, level, quality, &left, &gb)
-                })?;
-                let module = if admissible(
-                    mission,
-                    grid,
-                    activity,
-                    level,
-                    d.module as usize,
-                    quality,
-                    &left,
-                    &gb,
-                ) {
-                    d.module
-                } else {
-                    warn!(
-                        "executive: module {} of level {level} of {} does not fit {:?}; skipping",
-                        d.module, mission.activities[activity].name, left
-                    );
-                    0
-                };
-                if module == 0 {
-                    let step = self.skip_step(activity, level, quality, &d, t0);
-                    return self.record(Record::Step(step));
-                }
-                let before = self.state.resources.clone();
-                self.journal_command(level, module, quality, before, &d)?
-            }
-        };
-        let cmd = self.command(&flight, activity, level);
-        let Some(out) = self.execute(&cmd)? else {
-            return Ok(()); // stopped; the command stays in flight in the journal
-        };
-        testhook::point("outcome");
-        let n = self.mission.resources.len();
-        let used = out.used[..n].to_vec();
-        let after: Vec<u64> = flight
-            .resources_before
-            .iter()
-            .zip(&used)
-            .map(|(&b, &u)| b.saturating_sub(u))
-            .collect();
-        let budget = budget_after(&self.grid, &self.state.budget, &used, &after);
-        self.note_perturbation(
-            activity,
-            level,
-            flight.module,
-            flight.quality_in,
-            out.quality_out,
-            &used,
-        );
-        let step = Step {
-            episode: self.state.episode,
-            position: self.state.position as u32,
-            activity: activity as u32,
-            level: level as u32,
-            command_id: flight.command_id,
-            module: flight.module,
-            proposed: flight.proposed,
-            source: flight.source,
-            epoch: flight.epoch,
-            quality_in: flight.quality_in,
-            quality_out: out.quality_out,
-            status: out.status,
-            used,
-            resources_after: after,
-            budget_after: budget,
-            decision_ns: flight.decision_ns,
-            step_ns: t0.elapsed().as_nanos() as u64,
-        };
-        self.record(Record::Step(step))
     }
 
     /// Send a command and wait for its outcome, re-sending it while none comes (the

@@ -15,7 +15,7 @@ use std::collections::{BTreeMap, HashSet};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use rover_executive::ext::ExtRecord;
+use rover_executive::record::ExtRecord;
 use rover_executive::record::Record;
 use rover_journal::{Journal, Recovery};
 use serde::Serialize;

@@ -15,7 +15,7 @@
 use std::collections::BTreeMap;
 use std::io::{Seek, Write};
 
-use rover_executive::ext::ExtRecord;
+use rover_executive::record::ExtRecord;
 use rover_executive::record::{DecisionSource, Record, Step};
 use serde_json::{json, Map, Value};
 

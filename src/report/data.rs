@@ -149,7 +149,7 @@ pub fn build(run: &RunDir, logs: &[LogLine]) -> anyhow::Result<ReportData> {
             }
             _ => {}
         }
-        if let Record::Ext(rover_executive::ext::ExtRecord::Repair(rp)) = r {
+        if let Record::Ext(rover_executive::record::ExtRecord::Repair(rp)) = r {
             plan = rp
                 .plan
                 .iter()

@@ -79,7 +79,7 @@ pub fn check_run_dir(run_dir: &Path, runs: u64) -> JournalFacts {
             }
             Record::Commanded { .. } => {}
             // Extension steps and plan repairs: a repair replaces the plan.
-            Record::Ext(rover_executive::ext::ExtRecord::Repair(r)) => {
+            Record::Ext(rover_executive::record::ExtRecord::Repair(r)) => {
                 plan = r.plan.iter().map(|(a, _)| *a as usize).collect();
             }
             Record::Ext(_) => {}

@@ -1,4 +1,4 @@
-//! The order-choice hook of the executive loop (record in `crate::order`): at every
+//! The order-choice hook of the executive loop (record in `crate::record`): at every
 //! activity boundary of a partially ordered plan, the next entry is read from the
 //! compiler's order table at the done set and the budget's grid point, and journaled.
 
@@ -10,8 +10,8 @@ use rover_model::order_table::OrderTable;
 use tracing::{info, warn};
 
 use super::Exec;
-use crate::ext::ExtRecord;
-use crate::order::OrderChoice;
+use crate::record::ExtRecord;
+use crate::record::OrderChoice;
 use crate::record::Record;
 
 /// Read the order table, waiting (bounded) for the compiler to write it.

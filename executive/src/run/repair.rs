@@ -6,9 +6,9 @@
 use tracing::{info, warn};
 
 use super::Exec;
-use crate::ext::ExtRecord;
 use crate::record::Record;
-use crate::repair::{plan, Repair, RepairRule};
+use crate::record::{ExtRecord, Repair};
+use crate::repair::{plan, RepairRule};
 
 impl Exec<'_> {
     /// Repair the rest of the plan if a check is due and it is infeasible (base

@@ -4,8 +4,8 @@
 
 use crate::outln;
 use rover_compiler::process::Policy;
-use rover_executive::ext::{ExtRecord, ExtStep};
-use rover_executive::repair::Repair;
+use rover_executive::record::Repair;
+use rover_executive::record::{ExtRecord, ExtStep};
 use rover_model::wire::RoleMission;
 use rover_model::{Grid, Mission, PlanEntry};
 use rover_transport::msg::OutcomeStatus;
@@ -207,7 +207,7 @@ pub fn plan_order(text: &str, origin: &str, dynamic: bool) -> anyhow::Result<Opt
 
 /// The orders the journal's choices ran, by episode (entry names), counted.
 pub fn orders_run(fix: &mut OrderFix, partial: &str, records: &[rover_executive::record::Record]) {
-    use rover_executive::ext::ExtRecord;
+    use rover_executive::record::ExtRecord;
     use rover_executive::record::Record;
     let Ok((m, ext)) =
         rover_model::mission::parse_str(partial, "partial").map(rover_model::Mission::into_parts)

@@ -290,7 +290,7 @@ impl<'m> Tally<'m> {
                     self.step(&es.step);
                 }
                 None => {
-                    if let rover_executive::ext::ExtRecord::Repair(rp) = e {
+                    if let rover_executive::record::ExtRecord::Repair(rp) = e {
                         self.plan_updates += 1;
                         self.repairs.push(super::ext::repair_line(self.mission, rp));
                     }
