@@ -86,7 +86,7 @@ fn check(mission: &str) -> serde_json::Value {
         s["extensions"]
     );
     let rm = rover_model::wire::load(Some(&path)).unwrap();
-    let exact = rover_solver::ext::solve(&rm.mission, &rm.ext)
+    let exact = rover_solver::extended::solve(&rm.mission, &rm.ext)
         .unwrap()
         .value;
     assert!(
@@ -140,7 +140,7 @@ fn unbounded_retries_match_the_exact_extended_value() {
 /// process set actually runs), which is reported next to the dynamic optimum.
 #[test]
 fn partial_order_runs_its_best_fixed_order() {
-    use rover_solver::ext::structured::{self, Activities, Method};
+    use rover_solver::extended::structured::{self, Activities, Method};
     let dir = run_dir("ext-partial");
     let path = root().join("missions/ext-partial.toml");
     let s = up(

@@ -89,7 +89,7 @@ fn check_choices(records: &[Record], dir: &Path) -> usize {
 /// 5,040 legal orders, the approximate order's value, which the band never falls
 /// below).
 fn exact_values(path: &Path) -> (f64, f64) {
-    use rover_solver::ext::structured::{self, Activities, Method};
+    use rover_solver::extended::structured::{self, Activities, Method};
     let (m, ext) = rover_model::mission::load(path)
         .map(rover_model::Mission::into_parts)
         .unwrap();

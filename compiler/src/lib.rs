@@ -2,6 +2,6 @@
 //! libraries the controller serves. The algorithms are `rover-solver`'s.
 
 // The process's modules name the solver's modules from the crate root.
-use rover_solver::{estimator, ext, region, solve};
+use rover_solver::{estimator, extended, region, solve};
 
 pub mod process;

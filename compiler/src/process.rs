@@ -7,7 +7,7 @@
 
 mod anytime;
 mod exact;
-pub mod ext;
+pub mod exact_extended;
 mod order;
 mod policy;
 mod publish;

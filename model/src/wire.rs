@@ -7,10 +7,10 @@
 //! The wire mission of `(mission, ext)`:
 //! - each resource's `initial` is its `capacity` (so every amount a renewal can reach
 //!   passes the messages' range checks, and `Grid::new(wire)` is exactly the extended
-//!   grid `0..=floor(capacity/step)` of `rover_solver::ext`);
+//!   grid `0..=floor(capacity/step)` of `rover_solver::extended`);
 //! - each level with `retries = K` becomes `K + 1` consecutive copies ("rows"), one
 //!   per attempt, so `row = row_of(activity, level) + attempt` is the table row of
-//!   `rover_solver::ext::ExtPolicy` and the controller serves attempts as levels;
+//!   `rover_solver::extended::ExtPolicy` and the controller serves attempts as levels;
 //! - a **task-graph** activity (`after` / `after_any`): its decision state is the
 //!   reachable **frontier state** `s` ([`GraphStates`], numbered breadth first from
 //!   "nothing finished", the same numbering as the solver's) and r. The frontier holds
@@ -304,7 +304,7 @@ pub fn role_mission(mission: Mission, origin: &str) -> Result<RoleMission, Missi
             line: None,
             entry: String::new(),
             message: format!(
-                "extension `{k}` is not run by the process set (it runs {}); use the extended solver (`rover_solver::ext`) on this file",
+                "extension `{k}` is not run by the process set (it runs {}); use the extended solver (`rover_solver::extended`) on this file",
                 SUPPORTED.join(", ")
             ),
         })

@@ -3,7 +3,7 @@
 //! every executed command is journaled, and a repeat (the executive re-sending a
 //! command in flight) is answered with the recorded outcome, also after a restart.
 
-pub mod ext;
+pub mod renewal;
 mod run;
 pub mod scenario;
 

@@ -40,7 +40,7 @@ struct Hardware {
 
 pub(crate) fn run(args: Args) -> anyhow::Result<()> {
     let stop = StopFlag::install().context("installing signal handlers")?;
-    // The wire mission: the real one for a base file (extensions: `crate::ext`).
+    // The wire mission: the real one for a base file (extensions: `crate::renewal`).
     let rm = args
         .role
         .load_role_mission()
@@ -105,14 +105,14 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
                     "sim: command {} is a repeat; answering the recorded outcome",
                     cmd.command_id
                 );
-                outcomes.send(&crate::ext::with_renewal(&rm, seed, &cmd, *o))?;
+                outcomes.send(&crate::renewal::with_renewal(&rm, seed, &cmd, *o))?;
                 continue;
             }
             testhook::point("received");
             let mut out = execute(&mission, &scenario, seed, &cmd, &mut hw, args.speed);
             if rm.extended() {
-                out = crate::ext::with_renewal(&rm, seed, &cmd, out);
-                hw.left = crate::ext::left_after(&rm, &cmd, &out);
+                out = crate::renewal::with_renewal(&rm, seed, &cmd, out);
+                hw.left = crate::renewal::left_after(&rm, &cmd, &out);
             }
             let rec = Executed {
                 command_id: cmd.command_id,
@@ -206,7 +206,7 @@ fn to_outcome(r: &Executed, hash: u64, n: usize) -> Outcome {
         n_resources: n as u32,
         used: r.used,
         sim_time_us: r.sim_time_us,
-        // Not journaled: `crate::ext::with_renewal` re-derives it on a repeat.
+        // Not journaled: `crate::renewal::with_renewal` re-derives it on a repeat.
         renewed: [0; MAX_RESOURCES],
     }
 }

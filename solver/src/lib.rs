@@ -6,8 +6,9 @@
 pub mod controllers;
 pub mod estimator;
 pub mod evaluate;
-pub mod ext;
+pub mod extended;
 pub mod mdp_export;
+pub mod mission;
 pub mod oc;
 pub mod pru;
 pub mod region;

@@ -7,7 +7,7 @@ mod ext_common;
 use ext_common::{close, random_mission, rng};
 use rover_model::mission::Extensions;
 use rover_model::Grid;
-use rover_solver::ext::{evaluate, solve, BaseInExt};
+use rover_solver::extended::{evaluate, solve, BaseInExt};
 use rover_solver::solve::solve_plan;
 
 #[test]

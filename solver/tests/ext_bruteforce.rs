@@ -1,4 +1,4 @@
-//! `ext::solve` and `ext::evaluate` against the independent brute-force recursion of
+//! `extended::solve` and `extended::evaluate` against the independent brute-force recursion of
 //! `ext_common` on hundreds of random small missions, for each extension alone and all
 //! together, at every plan position and every start vector up to the capacities.
 
@@ -6,7 +6,7 @@ mod ext_common;
 
 use ext_common::{close, random_ext, random_mission, rng, Brute, Features, ALL};
 use rover_model::Grid;
-use rover_solver::ext::{evaluate_values, solve, BaseInExt, ExtController};
+use rover_solver::extended::{evaluate_values, solve, BaseInExt, ExtController};
 use rover_solver::solve::solve_plan;
 
 const MISSIONS: u64 = 400;

@@ -9,7 +9,7 @@ use std::path::Path;
 
 use ext_common::{close, Brute};
 use rover_model::mission::load;
-use rover_solver::ext::solve_file;
+use rover_solver::extended::solve_file;
 
 fn example(name: &str, extension: &str) {
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -102,7 +102,7 @@ fn unbounded_example() {
     );
 }
 
-fn structured_example(name: &str, extension: &str) -> rover_solver::ext::ExtReport {
+fn structured_example(name: &str, extension: &str) -> rover_solver::extended::ExtReport {
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../missions")
         .join(name);
@@ -151,7 +151,7 @@ fn partial_order_example() {
 #[ignore = "measurement, prints figures"]
 fn partial_scaling() {
     use rover_model::mission::PlanOrder;
-    use rover_solver::ext::structured::{
+    use rover_solver::extended::structured::{
         approximate_order, greedy_order, solve_order, solve_partial, Activities, Method,
     };
     use std::time::Instant;
@@ -204,7 +204,7 @@ fn partial_scaling() {
         match exact {
             Ok(e) => {
                 let sets = match &e.plan {
-                    rover_solver::ext::structured::PlanPolicy::Partial { sets, .. } => sets.len(),
+                    rover_solver::extended::structured::PlanPolicy::Partial { sets, .. } => sets.len(),
                     _ => 0,
                 };
                 assert!(gs.value <= e.value + 1e-9);
@@ -239,7 +239,7 @@ fn graph_scaling() {
     use rover_model::{
         ActivityType, Level, Mission, Module, Outcome, PlanEntry, QualityRange, Resource,
     };
-    use rover_solver::ext::{solve, solve_structured};
+    use rover_solver::extended::{solve, solve_structured};
     println!("alternatives  graph_states_per_entry  ext_states  ext_s  ext_bytes  value  seq_states  seq_s  seq_bytes  seq_value");
     for k in 1..=8usize {
         let all = QualityRange { lo: 0, hi: 2 };
@@ -316,7 +316,10 @@ fn graph_scaling() {
         ext.graphs[0] = Some(TaskGraph { preds, join });
         let g = solve_structured(&m, &ext).expect("solves");
         let lin = solve(&m, &Extensions::none(&m)).expect("solves");
-        let gs = rover_solver::ext::graph::GraphStates::new(ext.graphs[0].as_ref().unwrap(), 3);
+        let gs = rover_solver::extended::task_graph::GraphStates::new(
+            ext.graphs[0].as_ref().unwrap(),
+            3,
+        );
         println!(
             "{k:>12} {:>23} {:>11} {:>6.4} {:>10} {:>6.3} {:>11} {:>6.4} {:>10} {:>9.3}",
             gs.len(),

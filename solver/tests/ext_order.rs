@@ -1,4 +1,4 @@
-//! The on-board order choice of partially ordered plans (`rover_solver::ext::order`)
+//! The on-board order choice of partially ordered plans (`rover_solver::extended::partial_order`)
 //! against the brute force of `ext_common::structured`, which maximises over the ready
 //! entries at every (done set, resources) with no ideals and no tables:
 //!
@@ -17,8 +17,10 @@ use rand::Rng;
 use rover_model::mission::PlanOrder;
 use rover_model::order_table::OrderTable;
 use rover_model::PlanEntry;
-use rover_solver::ext::order::{compile, evaluate_table, solve_banded, solve_exact, OrderMethod};
-use rover_solver::ext::structured::{
+use rover_solver::extended::partial_order::{
+    compile, evaluate_table, solve_banded, solve_exact, OrderMethod,
+};
+use rover_solver::extended::structured::{
     approximate_order, solve_order, solve_partial, Activities, Method,
 };
 
@@ -52,11 +54,12 @@ fn order_table_is_worth_the_brute_force_optimum() {
             assert!(s & (1 << i) == 0 && s & order.pred_mask(i) == order.pred_mask(i));
             assert_eq!(op.pair_plan(&m)[p], m.plan[i]);
         }
-        let best_fixed = rover_solver::ext::structured::linear_extensions(order, m.plan.len(), 200)
-            .unwrap()
-            .iter()
-            .map(|o| solve_order(&m, &acts, o, Method::Exact).unwrap().value)
-            .fold(f64::NEG_INFINITY, f64::max);
+        let best_fixed =
+            rover_solver::extended::structured::linear_extensions(order, m.plan.len(), 200)
+                .unwrap()
+                .iter()
+                .map(|o| solve_order(&m, &acts, o, Method::Exact).unwrap().value)
+                .fold(f64::NEG_INFINITY, f64::max);
         beats_fixed += usize::from(run > best_fixed + 1e-9);
         checked += 1;
     }
@@ -243,7 +246,7 @@ fn search_dynamic_gain() {
         let acts = Activities::new(&m, &ext).unwrap();
         let order = ext.order.clone().unwrap();
         let exact = solve_partial(&m, &acts, &order).unwrap().value;
-        let fixed = rover_solver::ext::structured::linear_extensions(&order, 4, 100)
+        let fixed = rover_solver::extended::structured::linear_extensions(&order, 4, 100)
             .unwrap()
             .iter()
             .map(|o| solve_order(&m, &acts, o, Method::Exact).unwrap().value)

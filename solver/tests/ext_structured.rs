@@ -7,8 +7,8 @@ mod ext_common;
 
 use ext_common::close;
 use ext_common::structured::{random_structured, BruteS};
-use rover_solver::ext::solve_structured;
-use rover_solver::ext::structured::{
+use rover_solver::extended::solve_structured;
+use rover_solver::extended::structured::{
     approximate_order, greedy_order, linear_extensions, linearised_in_structured, solve_order,
     solve_partial, Activities, Method,
 };

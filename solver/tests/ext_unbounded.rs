@@ -8,7 +8,7 @@ mod ext_common;
 use ext_common::{close, random_ext, random_mission, rng, Brute, Features};
 use rover_model::mission::Extensions;
 use rover_model::Mission;
-use rover_solver::ext::{evaluate_values, solve};
+use rover_solver::extended::{evaluate_values, solve};
 
 const MISSIONS: u64 = 300;
 const BIG_K: u32 = 40;

@@ -6,17 +6,16 @@
 //! solved (reachable `(l, q)` rows only: see `PlanSolution::states`), `seconds` the
 //! solver's wall time (mission loading excluded).
 //!
-//! A file that uses extension keys is solved by `rover_solver::ext`
+//! A file that uses extension keys is solved by `rover_solver::extended`
 //! instead: the same three keys (`states` counts that solver's decision states),
 //! plus `extensions` and, for task graphs / partial orders, `method`.
 use crate::outln;
 use std::{path::PathBuf, process::ExitCode};
 
 use anyhow::Context;
-use rover_model::mission::Extensions;
 use rover_model::{mission, Grid, Mission};
-use rover_solver::ext;
-use rover_solver::solve::{solve_plan, solve_plan_policy, solve_plan_runs, PolicyTable};
+use rover_solver::extended as ext;
+use rover_solver::mission::{solve_mission, MissionSolution, PolicyForm, Solver};
 
 use crate::oneshot;
 
@@ -39,58 +38,6 @@ pub struct Args {
     pub dense_policy: bool,
 }
 
-/// What `run` reports of a solve.
-struct Solved {
-    value0: Vec<f64>,
-    states: usize,
-    seconds: f64,
-    /// Size of the policy at one byte per state.
-    dense_bytes: usize,
-    /// Bytes and count of the runs, when the policy is held as runs.
-    runs: Option<(usize, usize)>,
-}
-
-fn dense_solved(value0: Vec<f64>, policies: &[PolicyTable], states: usize, seconds: f64) -> Solved {
-    Solved {
-        value0,
-        states,
-        seconds,
-        dense_bytes: policies.iter().map(|p| p.bytes()).sum(),
-        runs: None,
-    }
-}
-
-/// Backward induction keeping only the live value arrays (`V*(0, ·)` and the
-/// policies, not `V*(i, ·)` of every position) and, by default, each policy table as
-/// runs along r as soon as it is made (memory).
-fn solve(m: &Mission, grid: &Grid, args: &Args) -> Solved {
-    if args.keep_all_values {
-        let full = solve_plan(m, grid);
-        let v0 = full.v_star[0].clone();
-        return dense_solved(v0, &full.policies, full.states, full.seconds);
-    }
-    if !args.dense_policy {
-        if let Some(sol) = solve_plan_runs(m, grid) {
-            return Solved {
-                dense_bytes: sol
-                    .policies
-                    .iter()
-                    .map(|p| p.levels * p.qualities * p.states)
-                    .sum(),
-                runs: Some((
-                    sol.policies.iter().map(|p| p.bytes()).sum(),
-                    sol.policies.iter().map(|p| p.runs()).sum(),
-                )),
-                value0: sol.value0,
-                states: sol.states,
-                seconds: sol.seconds,
-            };
-        }
-    }
-    let sol = solve_plan_policy(m, grid);
-    dense_solved(sol.value0, &sol.policies, sol.states, sol.seconds)
-}
-
 /// Load a mission; any problem with the file is a user error (exit 1).
 pub fn load_mission(path: &std::path::Path) -> anyhow::Result<Mission> {
     mission::load(path).map_err(|e| super::user_error(e.to_string()))
@@ -105,16 +52,57 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         oneshot::huge_page_heap();
     }
     let m = load_mission(&args.mission)?;
-    match &m.extensions {
-        None => run_base(&args, &m),
-        Some(extensions) => run_extended(&args, &m, extensions),
+    if m.extensions.is_none() {
+        tune_for_base_solve(&m);
     }
+    let form = if args.keep_all_values {
+        PolicyForm::DenseAllValues
+    } else if args.dense_policy {
+        PolicyForm::Dense
+    } else {
+        PolicyForm::Runs
+    };
+    let sol = solve_mission(&m, form)?;
+    tracing::info!(
+        states = sol.states,
+        seconds = sol.seconds,
+        "solved {}{}",
+        m.name,
+        if m.extensions.is_some() {
+            " (extended)"
+        } else {
+            ""
+        }
+    );
+    let keys = m.extensions.as_ref().map(|e| e.keys_used());
+    if args.json {
+        let mut out = serde_json::json!({
+            "value": sol.value, "states": sol.states, "seconds": sol.seconds,
+        });
+        if let Some(keys) = &keys {
+            out["extensions"] = serde_json::json!(keys);
+        }
+        if let Solver::Structured { method, .. } = sol.solver {
+            out["method"] = serde_json::json!(method);
+        }
+        outln!(
+            "{}",
+            serde_json::to_string(&out).context("serialising the result")?
+        )?;
+        return Ok(ExitCode::SUCCESS);
+    }
+    outln!("mission    {} ({})", m.name, args.mission.display())?;
+    match &keys {
+        Some(keys) => print_extended(&sol, keys)?,
+        None => print_base(&m, &sol)?,
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
-/// `rover solve` on a base file.
-fn run_base(args: &Args, m: &Mission) -> anyhow::Result<ExitCode> {
-    let grid = Grid::new(m);
-    let values = grid.len().saturating_mul(m.quality_levels);
+/// Huge pages and the solver's thread pool, sized by the base solve's value arrays
+/// (see `crate::oneshot`).
+fn tune_for_base_solve(m: &Mission) {
+    let values = Grid::new(m).len().saturating_mul(m.quality_levels);
     if values.saturating_mul(std::mem::size_of::<f64>()) >= oneshot::HUGE_VALUE_BYTES {
         oneshot::huge_page_heap();
     }
@@ -125,25 +113,11 @@ fn run_base(args: &Args, m: &Mission) -> anyhow::Result<ExitCode> {
             1
         });
     }
-    let sol = solve(m, &grid, args);
-    let r0 = grid.flat(&grid.point(&m.initial()));
-    let value = sol.value0[r0];
-    tracing::info!(
-        states = sol.states,
-        seconds = sol.seconds,
-        "solved {}",
-        m.name
-    );
-    if args.json {
-        let out =
-            serde_json::json!({ "value": value, "states": sol.states, "seconds": sol.seconds });
-        outln!(
-            "{}",
-            serde_json::to_string(&out).context("serialising the result")?
-        )?;
-        return Ok(ExitCode::SUCCESS);
-    }
-    outln!("mission    {} ({})", m.name, args.mission.display())?;
+}
+
+/// The human report of a base solve.
+fn print_base(m: &Mission, sol: &MissionSolution) -> anyhow::Result<()> {
+    let grid = Grid::new(m);
     outln!(
         "plan       {} activities, {} activity types, {} quality levels",
         m.plan.len(),
@@ -162,65 +136,57 @@ fn run_base(args: &Args, m: &Mission) -> anyhow::Result<ExitCode> {
         })
         .collect();
     outln!("resources  {}", dims.join(", "))?;
-    outln!("value      {value:.6}  (optimal expected total reward from the initial allocation)")?;
+    outln!(
+        "value      {:.6}  (optimal expected total reward from the initial allocation)",
+        sol.value
+    )?;
     outln!(
         "states     {}  (decision states [activity, level, quality, resources] solved)",
         sol.states
     )?;
     outln!("time       {:.3} ms", sol.seconds * 1e3)?;
-    match sol.runs {
-        Some((bytes, count)) => outln!(
-            "policy     {} bytes at one byte per state; held as {count} runs of equal decisions along r: {bytes} bytes",
-            sol.dense_bytes
+    match sol.solver {
+        Solver::Base {
+            dense_bytes,
+            runs: Some((bytes, count)),
+        } => outln!(
+            "policy     {dense_bytes} bytes at one byte per state; held as {count} runs of equal decisions along r: {bytes} bytes"
         )?,
-        None => outln!(
-            "policy     {} bytes at one byte per state (held dense)",
-            sol.dense_bytes
-        )?,
+        Solver::Base { dense_bytes, .. } => {
+            outln!("policy     {dense_bytes} bytes at one byte per state (held dense)")?
+        }
+        Solver::Extended { policy_bytes } | Solver::Structured { policy_bytes, .. } => {
+            outln!("policy     {policy_bytes} bytes")?
+        }
     }
-    Ok(ExitCode::SUCCESS)
+    Ok(())
 }
 
-/// `rover solve` on a file with extension keys.
-fn run_extended(args: &Args, m: &Mission, e: &Extensions) -> anyhow::Result<ExitCode> {
-    let (value, states, seconds, bytes, method) = if e.is_structured() {
-        let sol = ext::solve_structured(m, e).context("solving the structured model")?;
-        (
-            sol.value,
-            sol.states,
-            sol.seconds,
-            sol.policy_bytes,
-            Some(sol.method.name()),
-        )
-    } else {
-        let sol = ext::solve(m, e).context("solving the extended model")?;
-        (sol.value, sol.states, sol.seconds, sol.policy_bytes, None)
-    };
-    tracing::info!(states, seconds, "solved {} (extended)", m.name);
-    if args.json {
-        let mut out = serde_json::json!({
-            "value": value, "states": states, "seconds": seconds,
-            "extensions": e.keys_used(),
-        });
-        if let Some(method) = method {
-            out["method"] = serde_json::json!(method);
+/// The human report of a solve of a file with extension keys.
+fn print_extended(sol: &MissionSolution, keys: &[&str]) -> anyhow::Result<()> {
+    outln!("extensions {}", keys.join(", "))?;
+    outln!(
+        "value      {:.6}  (optimal expected total reward of the extended model)",
+        sol.value
+    )?;
+    let bytes = match sol.solver {
+        Solver::Structured {
+            method,
+            policy_bytes,
+        } => {
+            outln!("method     {method}")?;
+            policy_bytes
         }
-        outln!(
-            "{}",
-            serde_json::to_string(&out).context("serialising the result")?
-        )?;
-        return Ok(ExitCode::SUCCESS);
-    }
-    outln!("mission    {} ({})", m.name, args.mission.display())?;
-    outln!("extensions {}", e.keys_used().join(", "))?;
-    outln!("value      {value:.6}  (optimal expected total reward of the extended model)")?;
-    if let Some(method) = method {
-        outln!("method     {method}")?;
-    }
-    outln!("states     {states}  (decision states of the extended solver)")?;
+        Solver::Extended { policy_bytes } => policy_bytes,
+        Solver::Base { dense_bytes, .. } => dense_bytes,
+    };
+    outln!(
+        "states     {}  (decision states of the extended solver)",
+        sol.states
+    )?;
     outln!("policy     {bytes} bytes")?;
-    outln!("time       {:.3} ms", seconds * 1e3)?;
-    Ok(ExitCode::SUCCESS)
+    outln!("time       {:.3} ms", sol.seconds * 1e3)?;
+    Ok(())
 }
 
 /// Controllers `rover evaluate` knows on extension files.

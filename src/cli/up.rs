@@ -9,10 +9,12 @@
 //! `--resume RUN_DIR` continues an interrupted run (a killed `rover up`, a power cut)
 //! from its journal, with the options recorded in `RUN_DIR/run.json` at its start.
 
-mod ext;
+mod extensions;
 mod lock;
 mod monitor;
 mod options;
+mod partial_order;
+mod repairs;
 mod report;
 mod setup;
 mod summary;

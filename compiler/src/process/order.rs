@@ -1,5 +1,5 @@
 //! A partially ordered plan in the compiler process: the order choice is
-//! compiled once (`crate::ext::order::compile`, exact or banded), its order table is
+//! compiled once (`crate::extended::partial_order::compile`, exact or banded), its order table is
 //! written to the run directory for the executive, and the library is the exact-mode
 //! library of the pair plan (one table per (done set, entry) pair).
 
@@ -11,7 +11,7 @@ use rover_model::wire::RoleMission;
 use rover_model::{Mission, PlanEntry};
 use tracing::{info, warn};
 
-use crate::ext::order::{compile, OrderPolicy};
+use crate::extended::partial_order::{compile, OrderPolicy};
 
 /// Why `--policy regions:N` is refused on a partially ordered plan.
 pub const REGIONS_REFUSED: &str = "--policy regions:N is not available for partially ordered plans: the order choice and its pairs' policies are compiled exactly; use --policy exact";

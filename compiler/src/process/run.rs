@@ -33,7 +33,7 @@ struct Seen {
 enum Mode {
     Exact(ExactCache),
     /// An extension mission: exact only, see `super::ext`.
-    Ext(Box<super::ext::ExtCache>),
+    Ext(Box<super::exact_extended::ExtCache>),
     /// A partially ordered plan run by its order table, see `super::order`.
     Order(Box<super::order::OrderMode>),
     Regions(Box<Served>),
@@ -63,9 +63,11 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
             anyhow::bail!(super::order::REGIONS_REFUSED)
         }
         (None, policy) => match policy {
-            Policy::Exact if rm.extended() => Mode::Ext(Box::new(super::ext::ExtCache::new(rm))),
+            Policy::Exact if rm.extended() => {
+                Mode::Ext(Box::new(super::exact_extended::ExtCache::new(rm)))
+            }
             Policy::Regions { .. } | Policy::Anytime { .. } if rm.extended() => {
-                anyhow::bail!(super::ext::REGIONS_REFUSED)
+                anyhow::bail!(super::exact_extended::REGIONS_REFUSED)
             }
             Policy::Exact => Mode::Exact(ExactCache::default()),
             Policy::Regions { n, estimator } => Mode::Regions(Box::new(regions::load_or_build(

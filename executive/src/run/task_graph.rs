@@ -13,7 +13,7 @@
 //! takes `L` steps (`State::level` counts them as usual) and ends on its last level,
 //! the graph's only sink, whose output is the activity's quality.
 //!
-//! The executive follows the solver's rules (`rover_solver::ext::graph::solve_graph`
+//! The executive follows the solver's rules (`rover_solver::extended::task_graph::solve_graph`
 //! with a given controller) where the answer cannot run as it is: a choice naming a
 //! level that is not ready (or no choice) skips the first ready level; a module that
 //! does not fit (outside an `abort` level) skips its level. That is what makes the

@@ -31,7 +31,7 @@
 //!   an infinite-horizon problem per level, solved as a fixed point (the attempt number
 //!   is not part of the state). An attempt that would come back to the very same state
 //!   with probability 1 (every applicable row fails and costs nothing on the grid) can
-//!   never make progress and is not admissible there. See `rover_solver::ext` for the
+//!   never make progress and is not admissible there. See `rover_solver::extended` for the
 //!   method and its tolerance.
 //! - level `after = ["name", ..]` / `after_any = ["name", ..]` (**task graph**): an
 //!   activity in which any level has one of these keys is a task graph (a DAG) instead

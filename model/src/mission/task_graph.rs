@@ -1,5 +1,5 @@
 //! The frontier states of a task-graph activity ([`TaskGraph`]), shared by the solver
-//! (`rover_solver::ext::graph`), the wire mission (`crate::wire`: one wire row per
+//! (`rover_solver::extended::task_graph`), the wire mission (`crate::wire`: one wire row per
 //! state) and the executive (which steps through them), so all three number the states
 //! the same way.
 //!

@@ -1,7 +1,7 @@
 //! Shared by the `ext_*` tests: random small missions with random extensions, and an
 //! independent brute-force recursion over the extended model written as plainly as
 //! possible from the semantics in `rover_model::mission::extensions` (nothing here uses
-//! `rover_solver::ext`).
+//! `rover_solver::extended`).
 #![allow(dead_code)]
 
 use std::collections::HashMap;

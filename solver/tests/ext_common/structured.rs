@@ -1,7 +1,7 @@
 //! Random missions with task graphs and partially ordered plans, and a brute-force
 //! recursion over them written plainly from `rover_model::mission::extensions` (no canonical states,
 //! no ideals: the full vector of level outputs and the set of done entries are the
-//! memo key). Nothing here uses `rover_solver::ext`.
+//! memo key). Nothing here uses `rover_solver::extended`.
 
 use std::collections::HashMap;
 

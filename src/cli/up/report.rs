@@ -160,7 +160,7 @@ pub fn write_and_print(args: &Args, set: &Set, s: &Summary) -> anyhow::Result<()
         t.p99,
         t.max
     )?;
-    super::ext::print(s.extensions.as_ref(), &s.repairs, s.partial_order.as_ref())?;
+    super::extensions::print(s.extensions.as_ref(), &s.repairs, s.partial_order.as_ref())?;
     outln!("  run directory    {}", s.run_dir)?;
     Ok(())
 }

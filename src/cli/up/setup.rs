@@ -28,7 +28,7 @@ pub struct Set {
     pub resume: Option<Resume>,
     /// A partially ordered plan: how it runs (the roles read the pair plan or the
     /// fixed order as plan).
-    pub order_fix: Option<super::ext::OrderFix>,
+    pub order_fix: Option<super::partial_order::OrderFix>,
     /// Dynamic order: the original partially ordered text (`PARTIAL_FILE`).
     pub partial: Option<String>,
     /// The kernel limits of budgeted roles (`--cpu-budget`, `--mem-budget`); its
@@ -41,7 +41,7 @@ struct Planned {
     /// The text the roles read (`RUN_DIR/mission.toml`).
     text: String,
     rm: rover_model::wire::RoleMission,
-    order_fix: Option<super::ext::OrderFix>,
+    order_fix: Option<super::partial_order::OrderFix>,
     partial: Option<String>,
 }
 
@@ -165,7 +165,7 @@ fn mission_text(args: &Args, resuming: bool) -> anyhow::Result<(String, String)>
         if let Some(p) = args
             .run_dir
             .as_ref()
-            .map(|d| d.join(super::ext::PARTIAL_FILE))
+            .map(|d| d.join(super::partial_order::PARTIAL_FILE))
         {
             if p.is_file() {
                 text = std::fs::read_to_string(&p)
@@ -181,7 +181,7 @@ fn mission_text(args: &Args, resuming: bool) -> anyhow::Result<(String, String)>
 /// a policy the mission cannot run under.
 fn plan(args: &Args, text: String, origin: &str) -> anyhow::Result<Planned> {
     let (text, order_fix, partial) =
-        match super::ext::plan_order(&text, origin, args.order == "dynamic")? {
+        match super::partial_order::plan_order(&text, origin, args.order == "dynamic")? {
             Some(run) => (run.text, Some(run.fix), run.partial),
             None => (text, None, None),
         };
@@ -191,7 +191,7 @@ fn plan(args: &Args, text: String, origin: &str) -> anyhow::Result<Planned> {
     let rm = rover_model::wire::parse(&text, origin).map_err(|e| user_error(format!("{e}")))?;
     let policy = rover_compiler::process::Policy::parse(&args.policy)
         .map_err(|e| user_error(format!("{e:#}")))?;
-    super::ext::check_policy(&rm, policy)?;
+    super::extensions::check_policy(&rm, policy)?;
     Ok(Planned {
         text,
         rm,
@@ -265,7 +265,7 @@ fn run_files(args: &Args) -> anyhow::Result<RunFiles> {
     let run_dir = run_dir.canonicalize().unwrap_or(run_dir);
     Ok(RunFiles {
         mission: run_dir.join("mission.toml"),
-        partial: run_dir.join(super::ext::PARTIAL_FILE),
+        partial: run_dir.join(super::partial_order::PARTIAL_FILE),
         run_dir,
     })
 }

@@ -138,12 +138,12 @@ pub struct Summary {
     pub activities: Vec<ActivityLine>,
     /// Missions with renewals, aborts or retries only: what they did.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub extensions: Option<super::ext::ExtSummary>,
+    pub extensions: Option<super::extensions::ExtSummary>,
     /// Plan repairs by the executive, with what was dropped and why.
-    pub repairs: Vec<super::ext::RepairLine>,
+    pub repairs: Vec<super::repairs::RepairLine>,
     /// Partially ordered plans only: the fixed order run and its values.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub partial_order: Option<super::ext::OrderFix>,
+    pub partial_order: Option<super::partial_order::OrderFix>,
     /// A run ended early because a role kept failing: which, why, how it last
     /// ended and the last lines of its log.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -249,8 +249,8 @@ struct Tally<'m> {
     activities: Vec<ActivityLine>,
     /// Episode 0's steps of the activity under way.
     current: Vec<Step>,
-    ext: Option<super::ext::ExtSummary>,
-    repairs: Vec<super::ext::RepairLine>,
+    ext: Option<super::extensions::ExtSummary>,
+    repairs: Vec<super::repairs::RepairLine>,
 }
 
 impl<'m> Tally<'m> {
@@ -274,7 +274,7 @@ impl<'m> Tally<'m> {
             step: hist()?,
             activities: Vec::new(),
             current: Vec::new(),
-            ext: super::ext::ExtSummary::new(&set.rm),
+            ext: super::extensions::ExtSummary::new(&set.rm),
             repairs: Vec::new(),
         })
     }
@@ -282,7 +282,7 @@ impl<'m> Tally<'m> {
     fn record(&mut self, r: &Record) {
         match r {
             // An extension step counts as a step; it and a repair also feed the extra keys.
-            Record::Ext(e) => match super::ext::step_of(e) {
+            Record::Ext(e) => match super::extensions::step_of(e) {
                 Some(es) => {
                     if let Some(x) = self.ext.as_mut() {
                         x.absorb(es);
@@ -292,7 +292,8 @@ impl<'m> Tally<'m> {
                 None => {
                     if let rover_executive::record::ExtRecord::Repair(rp) = e {
                         self.plan_updates += 1;
-                        self.repairs.push(super::ext::repair_line(self.mission, rp));
+                        self.repairs
+                            .push(super::repairs::repair_line(self.mission, rp));
                     }
                 }
             },
@@ -477,7 +478,7 @@ pub fn build(args: &Args, set: &Set, out: &SetOutcome) -> anyhow::Result<Summary
         repairs: t.repairs,
         partial_order: set.order_fix.clone().map(|mut f| {
             if let Some(p) = &set.partial {
-                super::ext::orders_run(&mut f, p, &rec.records);
+                super::partial_order::orders_run(&mut f, p, &rec.records);
             }
             f
         }),
@@ -522,7 +523,7 @@ fn expected_value(args: &Args, set: &Set) -> Option<f64> {
         return Some(v);
     }
     if set.rm.extended() {
-        return super::ext::expected_value(&set.rm);
+        return super::extensions::expected_value(&set.rm);
     }
     let grid = Grid::new(m);
     let r0 = grid.flat(&grid.point(&m.initial()));

@@ -6,7 +6,7 @@ use rover_model::mission::Extensions;
 use rover_model::{Grid, Mission};
 
 use super::solve::{module_value, prepare, terminal};
-use super::unbounded;
+use super::unbounded_retry;
 use super::ExtError;
 use crate::solve::PlanSolution;
 
@@ -79,7 +79,7 @@ pub fn evaluate_values(
             if level.unbounded {
                 let choose = |q: usize, r: usize| c.decide(i, l, 0, q, r);
                 let (values, _, _) =
-                    unbounded::solve_level(level, &grid, &points, &next, Some(&choose))?;
+                    unbounded_retry::solve_level(level, &grid, &points, &next, Some(&choose))?;
                 next = values;
                 continue;
             }

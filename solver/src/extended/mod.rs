@@ -19,20 +19,20 @@
 
 mod evaluate;
 pub mod export;
-pub mod graph;
 mod model;
-pub mod order;
+pub mod partial_order;
 mod report;
 mod solve;
 pub mod structured;
-mod unbounded;
+pub mod task_graph;
+mod unbounded_retry;
 
 pub use evaluate::{evaluate, evaluate_values, BaseInExt, ExtController};
 pub use model::{discretise, ext_grid, step, ExtBranch, ExtLevel, ExtOutcome, ExtPru, Step};
 pub use report::{solve_file, solve_report, ExtReport};
 pub use solve::{solve, ExtPolicy, ExtSolution};
 pub use structured::{solve_structured, StructuredSolution};
-pub use unbounded::{FIXED_POINT_TOLERANCE, MAX_SWEEPS, SELF_LOOP_LIMIT};
+pub use unbounded_retry::{FIXED_POINT_TOLERANCE, MAX_SWEEPS, SELF_LOOP_LIMIT};
 
 /// Why the extended model cannot be solved.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -41,7 +41,7 @@ pub enum ExtError {
     Mismatch,
     #[error("the resource grid up to the capacities is too large to index")]
     TooLarge,
-    #[error("the mission uses task graphs or a partially ordered plan: solve it with `ext::solve_structured`")]
+    #[error("the mission uses task graphs or a partially ordered plan: solve it with `extended::solve_structured`")]
     Structured,
     #[error("the fixed point of an unbounded-retry level did not converge in {0} sweeps")]
     NoConvergence(usize),

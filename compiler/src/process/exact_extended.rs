@@ -1,9 +1,9 @@
 //! Extension missions in the compiler process: exact mode only. The plan in
-//! force is solved by the extended solver [`crate::ext::solve`] (renewable resources,
+//! force is solved by the extended solver [`crate::extended::solve`] (renewable resources,
 //! abort, bounded retries) or, when the mission has task graphs, by the exact
-//! structured solver over the plan in its order ([`crate::ext::structured::solve_order`],
+//! structured solver over the plan in its order ([`crate::extended::structured::solve_order`],
 //! frontier states per graph activity), and published as an ordinary exact-mode
-//! library over the wire mission ([`crate::ext::export`]). Region libraries are not
+//! library over the wire mission ([`crate::extended::export`]). Region libraries are not
 //! built for the extended model; `--policy regions:N` on such a file is refused.
 
 use std::collections::HashMap;
@@ -12,8 +12,8 @@ use anyhow::Context;
 use rover_model::wire::RoleMission;
 use rover_model::PlanEntry;
 
-use crate::ext::structured::{solve_order, Activities, Method, StructuredSolution};
-use crate::ext::{solve, ExtError, ExtSolution};
+use crate::extended::structured::{solve_order, Activities, Method, StructuredSolution};
+use crate::extended::{solve, ExtError, ExtSolution};
 
 /// The exact solution the process set runs for the mission's plan.
 enum Solved {
@@ -103,9 +103,11 @@ impl ExtCache {
         }
         match &self.solved[&key] {
             Solved::Linear(sol) => {
-                crate::ext::export::library(&self.rm.wire, self.rm.hash, epoch, plan, sol)
+                crate::extended::export::library(&self.rm.wire, self.rm.hash, epoch, plan, sol)
             }
-            Solved::Graph(sol) => crate::ext::export::graph_library(&self.rm, epoch, plan, sol),
+            Solved::Graph(sol) => {
+                crate::extended::export::graph_library(&self.rm, epoch, plan, sol)
+            }
         }
         .context("building the extended library")
     }

@@ -8,7 +8,7 @@
 //! `V_l(a, q, r) = max_j Σ p · next`, where `next` is `V_l(a+1, q, r')` when `j` is a
 //! declared module, the outcome's quality is 0 and `a < K`, and `V_{l+1}(0, q', r')`
 //! otherwise (`V_L(0, q, r) = W(q, r)`). A level with `retries = "unbounded"` has one
-//! stationary row, solved as a fixed point by [`super::unbounded`].
+//! stationary row, solved as a fixed point by [`super::unbounded_retry`].
 
 use std::time::Instant;
 
@@ -16,7 +16,7 @@ use rover_model::mission::Extensions;
 use rover_model::{Grid, Mission};
 
 use super::model::{discretise, ext_grid, step, ExtLevel, ExtPru};
-use super::unbounded;
+use super::unbounded_retry;
 use super::ExtError;
 use crate::solve::PolicyTable;
 
@@ -92,7 +92,7 @@ pub(crate) fn prepare(
 
 /// Solve the extended plan exactly (renewable resources, abort, bounded and unbounded
 /// retries). A mission with task graphs or a partially ordered plan needs a different
-/// controller state: [`ExtError::Structured`] (see `ext::solve_structured`).
+/// controller state: [`ExtError::Structured`] (see `super::solve_structured`).
 pub fn solve(mission: &Mission, ext: &Extensions) -> Result<ExtSolution, ExtError> {
     if ext.is_structured() {
         return Err(ExtError::Structured);
@@ -149,7 +149,8 @@ pub(crate) fn solve_pru(
     let mut next = terminal.to_vec();
     for (l, level) in pru.levels.iter().enumerate().rev() {
         if level.unbounded {
-            let (values, decisions, _) = unbounded::solve_level(level, grid, points, &next, None)?;
+            let (values, decisions, _) =
+                unbounded_retry::solve_level(level, grid, points, &next, None)?;
             for q in 0..nq {
                 table
                     .row_mut(row_of[l], q)

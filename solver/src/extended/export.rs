@@ -79,7 +79,7 @@ pub fn library(
 pub fn graph_table(
     rm: &RoleMission,
     activity: usize,
-    policy: &super::graph::GraphPolicy,
+    policy: &super::task_graph::GraphPolicy,
 ) -> Result<Vec<u8>, LibraryError> {
     let g = rm
         .graph(activity)
@@ -188,9 +188,9 @@ mod tests {
     /// every unfinished frontier state, every input quality and every grid point.
     #[test]
     fn graph_library_serves_the_solution() {
-        use crate::ext::structured::{ActPolicy, PlanPolicy};
+        use crate::extended::structured::{ActPolicy, PlanPolicy};
         let rm = wire::parse(GRAPH, "graph").unwrap();
-        let sol = crate::ext::solve_structured(&rm.mission, &rm.ext).unwrap();
+        let sol = crate::extended::solve_structured(&rm.mission, &rm.ext).unwrap();
         let blob = super::graph_library(&rm, 4, &rm.mission.plan, &sol).unwrap();
         let view = LibraryView::parse(&blob).unwrap();
         view.expect_mission(rm.hash).unwrap();

@@ -3,7 +3,7 @@
 //!
 //! - **Plan in a fixed order** (a total order, or one linear extension of a partial
 //!   order): backward over the positions as in [`super::solve`], each activity solved
-//!   by the sequence solver or, for a task graph, by [`super::graph::solve_graph`].
+//!   by the sequence solver or, for a task graph, by [`super::task_graph::solve_graph`].
 //! - **Partially ordered plan, exact**: `V(S, r) = max over ready i of V_i^S(r)`, over
 //!   the sets `S` of done entries that respect the order (downward-closed sets, the
 //!   "ideals"), where `V_i^S` is entry `i` solved with terminal
@@ -29,10 +29,10 @@ use std::time::Instant;
 use rover_model::mission::{Extensions, PlanOrder};
 use rover_model::{Grid, Mission};
 
-use super::graph::{solve_graph, GraphPolicy, GraphStates};
 use super::model::ExtPru;
 use super::solve::{module_value, prepare, solve_pru, terminal};
-use super::{unbounded, ExtError, ExtPolicy};
+use super::task_graph::{solve_graph, GraphPolicy, GraphStates};
+use super::{unbounded_retry, ExtError, ExtPolicy};
 
 /// Most activity solves (ideal x ready entry) the exact partial-order solver does.
 pub const MAX_EXACT_SOLVES: usize = 20_000;
@@ -199,7 +199,8 @@ pub(crate) fn evaluate_linear(
     for (l, level) in pru.levels.iter().enumerate().rev() {
         if level.unbounded {
             let choose = |q: usize, r: usize| decide(l, 0, q, r);
-            let (values, _, _) = unbounded::solve_level(level, grid, points, &next, Some(&choose))?;
+            let (values, _, _) =
+                unbounded_retry::solve_level(level, grid, points, &next, Some(&choose))?;
             next = values;
             continue;
         }

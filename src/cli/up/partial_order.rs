@@ -1,32 +1,15 @@
-//! `rover up` on extension missions and with plan repair: the policy
-//! check, the exact extended value, and the summary's extra keys (`extensions`,
-//! `repairs`), read from the executive's `Record::Ext` journal records.
+//! `rover up` on a partially ordered plan: the order the process set runs (chosen on
+//! board from the compiler's order table, or one fixed order chosen at start), and
+//! the orders the journal shows were run.
 
-use crate::outln;
-use rover_compiler::process::Policy;
-use rover_executive::record::Repair;
-use rover_executive::record::{ExtRecord, ExtStep};
-use rover_model::wire::RoleMission;
-use rover_model::{Grid, Mission, PlanEntry};
-use rover_transport::msg::OutcomeStatus;
+use rover_model::Mission;
 use serde::Serialize;
 
 use crate::cli::user_error;
 
-/// `--policy regions:N` is refused on an extension file (region libraries are built
-/// for the base model only).
-pub fn check_policy(rm: &RoleMission, policy: Policy) -> anyhow::Result<()> {
-    match policy {
-        Policy::Regions { .. } | Policy::Anytime { .. } if rm.extended() => {
-            Err(user_error(rover_compiler::process::ext::REGIONS_REFUSED))
-        }
-        _ => Ok(()),
-    }
-}
-
 /// How `rover up` runs a partially ordered plan. `--order dynamic` (the
 /// default): the executive chooses the next ready entry on board after every activity
-/// from the compiler's order table (`rover_solver::ext::order`), over the *pair
+/// from the compiler's order table (`rover_solver::extended::partial_order`), over the *pair
 /// plan* the roles run (one position per (done set, entry) pair). `--order fixed`: one
 /// fixed order chosen here at start. Every value reported is exact.
 #[derive(Debug, Clone, Serialize)]
@@ -95,7 +78,7 @@ fn entry_name(m: &Mission, ids: &[Option<String>], i: usize) -> String {
 /// `None` when `text` has no partial order (or also uses task graphs, which the
 /// process set refuses later with its own words).
 pub fn plan_order(text: &str, origin: &str, dynamic: bool) -> anyhow::Result<Option<OrderRun>> {
-    use rover_solver::ext::structured::{self, Activities, Method};
+    use rover_solver::extended::structured::{self, Activities, Method};
     let Ok((m, ext)) =
         rover_model::mission::parse_str(text, origin).map(rover_model::Mission::into_parts)
     else {
@@ -107,7 +90,7 @@ pub fn plan_order(text: &str, origin: &str, dynamic: bool) -> anyhow::Result<Opt
     if ext.graphs.iter().any(Option::is_some) {
         return Ok(None);
     }
-    let err = |e: rover_solver::ext::ExtError| user_error(format!("{origin}: {e}"));
+    let err = |e: rover_solver::extended::ExtError| user_error(format!("{origin}: {e}"));
     let acts = Activities::new(&m, &ext).map_err(err)?;
     let n = m.plan.len();
     let value = |o: &[usize]| -> anyhow::Result<f64> {
@@ -137,7 +120,7 @@ pub fn plan_order(text: &str, origin: &str, dynamic: bool) -> anyhow::Result<Opt
     };
     let dynamic_optimum = match structured::solve_partial(&m, &acts, po) {
         Ok(s) => Some(s.value),
-        Err(rover_solver::ext::ExtError::TooManyStates(_)) => None,
+        Err(rover_solver::extended::ExtError::TooManyStates(_)) => None,
         Err(e) => return Err(err(e)),
     };
     let file: Vec<usize> = (0..n).collect();
@@ -164,16 +147,21 @@ pub fn plan_order(text: &str, origin: &str, dynamic: bool) -> anyhow::Result<Opt
         choice_us_max: None,
     };
     let (run_text, partial) = if dynamic {
-        let op = rover_solver::ext::order::compile(&m, &ext, rover_transport::msg::MAX_PLAN)
-            .map_err(err)?;
+        let op = rover_solver::extended::partial_order::compile(
+            &m,
+            &ext,
+            rover_transport::msg::MAX_PLAN,
+        )
+        .map_err(err)?;
         let entries: Vec<usize> = op.pairs.iter().map(|&(_, i)| i).collect();
         let pairs = rover_model::wire::pair_plan_text(text, origin, &entries)
             .map_err(|e| user_error(format!("{e}")))?;
         let prm =
             rover_model::wire::parse(&pairs, origin).map_err(|e| user_error(format!("{e}")))?;
         let table = op.table(&m, prm.hash);
-        let v = rover_solver::ext::order::evaluate_table(&m, &acts, &table, &op.policies)
-            .map_err(err)?;
+        let v =
+            rover_solver::extended::partial_order::evaluate_table(&m, &acts, &table, &op.policies)
+                .map_err(err)?;
         fix.dynamic_method = Some(op.method.name());
         fix.dynamic_value = Some(v);
         fix.sets = Some(op.sets.len());
@@ -244,230 +232,6 @@ pub fn orders_run(fix: &mut OrderFix, partial: &str, records: &[rover_executive:
     fix.choice_us_max = ns.last().map(|&x| x as f64 / 1e3);
 }
 
-/// `V*(r0)` of the extended model as the process set runs it (task graphs included).
-pub fn expected_value(rm: &RoleMission) -> Option<f64> {
-    rover_compiler::process::ext::expected_value(rm).ok()
-}
-
-/// What the extensions did over all runs.
-#[derive(Debug, Clone, Default, Serialize)]
-pub struct ExtSummary {
-    /// Extension keys the mission uses.
-    pub keys: Vec<&'static str>,
-    /// Level attempts journaled (every decision of an extension mission).
-    pub attempts: u64,
-    /// Attempts after the first at a level (`retries`).
-    pub retries: u64,
-    /// Modules cut short by an exhausted resource (`abort`).
-    pub aborted: u64,
-    /// Outcomes that renewed something, and the total renewed per resource (base
-    /// units, before the capacity clamp).
-    pub renewals: u64,
-    pub renewed: Vec<u64>,
-}
-
-/// One plan repair, with the exact values of the rest of the plan from the resources
-/// at the repair, repaired and as uplinked (the optimal policy of each plan).
-#[derive(Debug, Clone, Serialize)]
-pub struct RepairLine {
-    pub episode: u64,
-    pub at_position: u32,
-    pub plan_version: u64,
-    pub reason: String,
-    pub reordered: bool,
-    pub dropped: Vec<DroppedLine>,
-    pub before: Vec<String>,
-    pub after: Vec<String>,
-    pub resources: Vec<u64>,
-    pub value_unrepaired: f64,
-    pub value_repaired: f64,
-}
-
-#[derive(Debug, Clone, Serialize)]
-pub struct DroppedLine {
-    pub position: u32,
-    pub activity: String,
-    pub why: String,
-}
-
-impl ExtSummary {
-    pub fn new(rm: &RoleMission) -> Option<ExtSummary> {
-        rm.extended().then(|| ExtSummary {
-            keys: rm.ext.keys_used(),
-            renewed: vec![0; rm.mission.resources.len()],
-            ..ExtSummary::default()
-        })
-    }
-
-    pub fn absorb(&mut self, e: &ExtStep) {
-        self.attempts += 1;
-        if e.attempt > 0 {
-            self.retries += 1;
-        }
-        if e.step.status == OutcomeStatus::Aborted as u32 {
-            self.aborted += 1;
-        }
-        if e.renewed.iter().any(|&x| x > 0) {
-            self.renewals += 1;
-        }
-        for (t, &x) in self.renewed.iter_mut().zip(&e.renewed) {
-            *t = t.saturating_add(x);
-        }
-    }
-}
-
-/// The step of an extension record, if it is one (the summary counts it as a step).
-pub fn step_of(e: &ExtRecord) -> Option<&ExtStep> {
-    e.step()
-}
-
-fn entries(plan: &[(u32, f64)]) -> Vec<PlanEntry> {
-    plan.iter()
-        .map(|&(a, w)| PlanEntry {
-            activity: a as usize,
-            weight: w,
-        })
-        .collect()
-}
-
-/// `V*` of `rest` from `left` (exact, base solver on the allocation `left`).
-fn rest_value(m: &Mission, rest: &[PlanEntry], left: &[u64]) -> f64 {
-    if rest.is_empty() {
-        return 0.0;
-    }
-    let mut sub = m.clone();
-    sub.plan = rest.to_vec();
-    for (r, &l) in sub.resources.iter_mut().zip(left) {
-        r.initial = l;
-    }
-    let grid = Grid::new(&sub);
-    let r0 = grid.flat(&grid.point(&sub.initial()));
-    let sol = rover_solver::solve::solve_plan(&sub, &grid);
-    sol.v_star
-        .first()
-        .and_then(|v| v.get(r0))
-        .copied()
-        .unwrap_or(0.0)
-}
-
-pub fn repair_line(m: &Mission, r: &Repair) -> RepairLine {
-    let name = |a: u32| {
-        m.activities
-            .get(a as usize)
-            .map_or_else(|| format!("#{a}"), |x| x.name.clone())
-    };
-    let before = entries(&r.before);
-    let after = entries(r.plan.get(r.at_position as usize..).unwrap_or_default());
-    RepairLine {
-        episode: r.episode,
-        at_position: r.at_position,
-        plan_version: r.plan_version,
-        reason: r.reason.clone(),
-        reordered: r.reordered,
-        dropped: r
-            .dropped
-            .iter()
-            .map(|d| DroppedLine {
-                position: d.position,
-                activity: name(d.activity),
-                why: d.why.clone(),
-            })
-            .collect(),
-        before: before.iter().map(|e| name(e.activity as u32)).collect(),
-        after: after.iter().map(|e| name(e.activity as u32)).collect(),
-        resources: r.resources.clone(),
-        value_unrepaired: rest_value(m, &before, &r.resources),
-        value_repaired: rest_value(m, &after, &r.resources),
-    }
-}
-
-/// The human lines of the extra keys.
-pub fn print(
-    ext: Option<&ExtSummary>,
-    repairs: &[RepairLine],
-    order: Option<&OrderFix>,
-) -> anyhow::Result<()> {
-    if let Some(o) = order {
-        let optimum = o.dynamic_optimum.map_or_else(
-            || "not solved (too large)".to_string(),
-            |v| format!("{v:.4}"),
-        );
-        match (o.dynamic_value, &o.dynamic_method) {
-            (Some(v), Some(how)) => {
-                outln!(
-                    "  partial order    next entry chosen on board ({how}; {} sets, {} pairs, {} runs): exact value {v:.4}; dynamic optimum {optimum}; best fixed order [{}] {:.4}; file order {:.4}",
-                    o.sets.unwrap_or(0),
-                    o.pairs.unwrap_or(0),
-                    o.table_runs.unwrap_or(0),
-                    o.order.join(", "),
-                    o.order_value,
-                    o.file_order_value
-                )?;
-                if let (Some(p50), Some(max)) = (o.choice_us_p50, o.choice_us_max) {
-                    outln!(
-                        "                   {} choices on board, table lookup p50 {p50:.2} us, max {max:.2} us",
-                        o.choices
-                    )?;
-                }
-                for c in o.orders_run.iter().take(6) {
-                    outln!(
-                        "                   {:>6} episodes ran [{}]",
-                        c.episodes,
-                        c.order.join(", ")
-                    )?;
-                }
-            }
-            _ => outln!(
-                "  partial order    run in one fixed order [{}] ({}): exact value {:.4}; dynamic optimum {optimum}; file order {:.4}",
-                o.order.join(", "),
-                o.method,
-                o.order_value,
-                o.file_order_value
-            )?,
-        }
-    }
-    if let Some(e) = ext {
-        outln!(
-            "  extensions       {} — {} attempts, {} retries, {} aborted, {} renewals (renewed {:?})",
-            e.keys.join(", "),
-            e.attempts,
-            e.retries,
-            e.aborted,
-            e.renewals,
-            e.renewed
-        )?;
-    }
-    for r in repairs {
-        outln!(
-            "  plan repair      episode {} position {}: {}{}",
-            r.episode,
-            r.at_position,
-            r.reason,
-            if r.reordered {
-                "; reordered by value per resource"
-            } else {
-                ""
-            }
-        )?;
-        for d in &r.dropped {
-            outln!(
-                "                   dropped {} (position {}): {}",
-                d.activity,
-                d.position,
-                d.why
-            )?;
-        }
-        outln!(
-            "                   [{}] -> [{}]; exact value of the rest {:.4} unrepaired, {:.4} repaired",
-            r.before.join(", "),
-            r.after.join(", "),
-            r.value_unrepaired,
-            r.value_repaired
-        )?;
-    }
-    Ok(())
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -499,7 +263,7 @@ mod tests {
         let dynamic = plan_order(PARTIAL, "partial", true).unwrap().unwrap();
         assert_eq!(dynamic.partial.as_deref(), Some(PARTIAL));
         let pairs = rover_model::wire::parse(&dynamic.text, "pairs").unwrap();
-        let op = rover_solver::ext::order::compile(&m0, &ext0, 1024).unwrap();
+        let op = rover_solver::extended::partial_order::compile(&m0, &ext0, 1024).unwrap();
         assert_eq!(pairs.mission.plan, op.pair_plan(&m0));
         let v = dynamic.fix.dynamic_value.unwrap();
         assert!((v - dynamic.fix.dynamic_optimum.unwrap()).abs() < 1e-9);
