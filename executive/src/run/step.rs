@@ -70,33 +70,10 @@ impl<'m> Exec<'m> {
                 );
                 f
             }
-            None => {
-                testhook::point("before-decision");
-                let d = self.decide_level(activity, &at)?;
-                let run = self.runnable(activity, &at, d.module);
-                if run.module == 0 {
-                    let mut step = self.skip_step(activity, run.level, run.quality_in, &d, t0);
-                    step.proposed = run.proposed as u32;
-                    let none = vec![0; self.mission.resources.len()];
-                    return self.record_level(&at, step, 0, none, false);
-                }
-                let wire_module = match &at {
-                    Level::Sequence { .. } => run.module as u32,
-                    Level::Graph { g, .. } => g
-                        .choices
-                        .encode(run.level, run.module)
-                        .context("a runnable module has a wire choice")?
-                        as u32,
-                };
-                // What the module is given: on an extension mission the hardware stops
-                // it at its allotment (abort); a base module always fits what is left.
-                let given = if self.rm.extended() {
-                    allotment(&self.grid, &self.state.resources, &self.state.budget)
-                } else {
-                    self.state.resources.clone()
-                };
-                self.journal_command(run.level, wire_module, run.quality_in, given, &d)?
-            }
+            None => match self.decide_and_journal(activity, &at, t0)? {
+                Some(f) => f,
+                None => return Ok(()), // the level was skipped and journaled
+            },
         };
         let (level, module, proposed) = self.commanded(&at, &flight)?;
         let row = match &at {
@@ -173,6 +150,43 @@ impl<'m> Exec<'m> {
             step_ns: t0.elapsed().as_nanos() as u64,
         };
         self.record_level(&at, step, flight.module, renewed, retry)
+    }
+
+    /// Decide the level under way and journal the command that carries the decision
+    /// (it becomes the command in flight), or journal the skip (`None`).
+    fn decide_and_journal(
+        &mut self,
+        activity: usize,
+        at: &Level<'m>,
+        t0: Instant,
+    ) -> anyhow::Result<Option<InFlight>> {
+        testhook::point("before-decision");
+        let d = self.decide_level(activity, at)?;
+        let run = self.runnable(activity, at, d.module);
+        if run.module == 0 {
+            let mut step = self.skip_step(activity, run.level, run.quality_in, &d, t0);
+            step.proposed = run.proposed as u32;
+            let none = vec![0; self.mission.resources.len()];
+            self.record_level(at, step, 0, none, false)?;
+            return Ok(None);
+        }
+        let wire_module = match at {
+            Level::Sequence { .. } => run.module as u32,
+            Level::Graph { g, .. } => {
+                g.choices
+                    .encode(run.level, run.module)
+                    .context("a runnable module has a wire choice")? as u32
+            }
+        };
+        // What the module is given: on an extension mission the hardware stops it at
+        // its allotment (abort); a base module always fits what is left.
+        let given = if self.rm.extended() {
+            allotment(&self.grid, &self.state.resources, &self.state.budget)
+        } else {
+            self.state.resources.clone()
+        };
+        let f = self.journal_command(run.level, wire_module, run.quality_in, given, &d)?;
+        Ok(Some(f))
     }
 
     fn level_under_way(&self, activity: usize) -> anyhow::Result<Level<'m>> {

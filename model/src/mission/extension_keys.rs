@@ -11,8 +11,7 @@ use toml_edit::{ImDocument, TableLike, Value};
 use super::extensions::{Extensions, LevelExt, MAX_RETRIES};
 use super::partial_order::{PlanOrder, MAX_PARTIAL_PLAN};
 use super::task_graph::{Join, TaskGraph, MAX_GRAPH_LEVELS};
-use crate::mission::parse::{entry_name, join};
-use crate::mission::reader::{describe, Reader, Tab};
+use crate::mission::reader::{describe, entry_name, join, Reader, Tab};
 use crate::mission::validate;
 use crate::mission::Mission;
 

@@ -177,6 +177,7 @@ impl Mission {
     }
 }
 
+mod descriptor;
 mod error;
 pub(crate) mod extension_keys;
 pub mod extensions;

@@ -5,7 +5,7 @@
 use toml_edit::TableLike;
 
 use super::error::MissionError;
-use super::parse::document;
+use super::reader::document;
 use super::reader::{Reader, Tab};
 use super::{Mission, PlanEntry};
 
@@ -72,7 +72,7 @@ pub(crate) fn parse_plan_entries(
     let mut out = Vec::new();
     for (i, &tab) in tabs.iter().enumerate() {
         let entry = format!("plan entry {}", i + 1);
-        super::parse::check_keys(rd, tab, &entry, PLAN_KEYS, PLAN_EXT_KEYS);
+        super::reader::check_keys(rd, tab, &entry, PLAN_KEYS, PLAN_EXT_KEYS);
         let activity = rd.string(tab, &entry, "activity", true).and_then(|name| {
             match activities.iter().position(|a| *a == name) {
                 Some(index) => Some(index),

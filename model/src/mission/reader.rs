@@ -4,9 +4,9 @@
 
 use std::ops::Range;
 
-use toml_edit::{Item, TableLike, Value};
+use toml_edit::{ImDocument, Item, TableLike, Value};
 
-use super::error::Problem;
+use super::error::{MissionError, Problem};
 
 /// A table from either `[[header]]` / `[header]` syntax or an inline `{ ... }` table.
 #[derive(Clone, Copy)]
@@ -313,5 +313,70 @@ pub(crate) fn describe(v: &Value) -> String {
         Value::Datetime(_) => "a datetime".to_string(),
         Value::Array(_) => "an array".to_string(),
         Value::InlineTable(_) => "a table".to_string(),
+    }
+}
+
+/// Unknown-key check of one table: its base keys and its extension keys (each one
+/// present reported once when `rd.refuse_extensions`).
+pub(crate) fn check_keys(
+    rd: &mut Reader<'_>,
+    tab: Tab<'_>,
+    entry: &str,
+    base: &[&str],
+    ext: &[(&str, &str)],
+) {
+    let mut allowed = base.to_vec();
+    allowed.extend(ext.iter().map(|(k, _)| *k));
+    rd.check_keys(tab, entry, &allowed);
+    for (key, what) in ext {
+        if tab.table.contains_key(key) {
+            rd.saw_extension_key = true;
+            if !rd.refuse_extensions {
+                continue;
+            }
+            let span = rd.span_of(tab, key);
+            rd.report(
+                &span,
+                entry,
+                format!(
+                    "`{key}` is an extension key ({what}); an uplinked plan is totally \
+                     ordered and cannot use it"
+                ),
+            );
+        }
+    }
+}
+
+/// Parse TOML text into a document, or the syntax error as a problem.
+pub(crate) fn document(text: &str, origin: &str) -> Result<ImDocument<String>, MissionError> {
+    ImDocument::parse(text.to_string()).map_err(|e| {
+        let reader = Reader::new(origin, text);
+        let line = reader.line(&e.span());
+        MissionError::Invalid(vec![Problem {
+            origin: origin.to_string(),
+            line,
+            entry: String::new(),
+            message: format!(
+                "TOML syntax error: {}",
+                e.message().trim().replace('\n', "; ")
+            ),
+        }])
+    })
+}
+
+/// The name of an entry in messages: its `name` if it has one, else its 1-based index.
+pub(crate) fn entry_name(kind: &str, name: Option<&str>, index: usize) -> String {
+    match name {
+        Some(n) => format!("{kind} {n:?}"),
+        None => format!("{kind} {}", index + 1),
+    }
+}
+
+/// The path of a child entry in messages (`activity "drive" / level 2`).
+pub(crate) fn join(parent: &str, child: &str) -> String {
+    if parent.is_empty() {
+        child.to_string()
+    } else {
+        format!("{parent} / {child}")
     }
 }
