@@ -12,7 +12,6 @@ pub use serve::LibraryInForce;
 
 use std::path::PathBuf;
 
-use anyhow::Context;
 use rover_transport::{push_path, RoleArgs, RoleCommandLine};
 
 /// Command line of the `controller` role (spawned by `rover up`).
@@ -35,6 +34,5 @@ impl RoleCommandLine for Args {
 
 /// Entry point of the role.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let (mission, hash) = args.role.load_mission().context("loading the mission")?;
-    serve::serve(&args, &mission, hash)
+    serve::serve(&args)
 }

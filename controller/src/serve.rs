@@ -7,9 +7,7 @@ use anyhow::Context;
 use rover_model::library::LibraryMode;
 use rover_model::{heartbeat, Grid, Mission};
 use rover_transport::msg::{DecisionRequest, DecisionResponse, DecisionStatus, Expect};
-use rover_transport::{
-    create_node, store, DecisionServer, LibrarySample, LibrarySubscriber, Role, StopFlag, Waiter,
-};
+use rover_transport::{store, DecisionServer, LibrarySample, LibrarySubscriber, Role, RoleStart};
 use tracing::{debug, info, warn};
 
 use crate::{Args, HeldLibrary};
@@ -161,22 +159,13 @@ impl LibraryInForce {
     }
 }
 
-pub(crate) fn serve(args: &Args, mission: &Mission, hash: u64) -> anyhow::Result<()> {
-    let stop = StopFlag::install().context("installing signal handlers")?;
-    let ns = args.role.namespace()?;
-    rover_transport::set_process_wait_mode(args.role.wait);
+pub(crate) fn serve(args: &Args) -> anyhow::Result<()> {
+    let RoleStart { stop, rm, ns } = args.role.start()?;
+    let (mission, hash) = (&rm.wire, rm.hash);
     let grid = Grid::new(mission);
-    let node = create_node(Role::Controller).context("creating the iceoryx2 node")?;
+    let (node, waiter) = RoleStart::open_node_for(Role::Controller, &ns, &args.role)?;
     let server = DecisionServer::open(&node, &ns).context("opening the decision service")?;
     let libs = LibrarySubscriber::open(&node, &ns).context("opening the library service")?;
-    let waiter = Waiter::open(
-        &node,
-        &ns,
-        Role::Controller,
-        args.role.wait,
-        args.role.spin(),
-    )
-    .context("opening the controller's wake event")?;
     let ex = Expect::new(mission, hash);
     let mut lib = LibraryInForce::new("controller");
 

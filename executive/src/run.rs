@@ -15,7 +15,7 @@ use rover_transport::msg::{
     PROTOCOL_VERSION,
 };
 use rover_transport::{
-    create_node, DecisionClient, LibrarySubscriber, Receiver, Role, Sender, StopFlag, Topic, Waiter,
+    DecisionClient, LibrarySubscriber, Receiver, Role, Sender, StopFlag, Topic, Waiter,
 };
 use tracing::{debug, info, warn};
 
@@ -53,18 +53,11 @@ struct Exec<'m> {
 }
 
 pub(crate) fn run(args: Args) -> anyhow::Result<()> {
-    let stop = StopFlag::install().context("installing signal handlers")?;
-    let rm = args
-        .role
-        .load_role_mission()
-        .context("loading the mission")?;
+    let start = args.role.start()?;
+    let (rm, ns) = (&start.rm, &start.ns);
     let (mission, hash) = (rm.mission.clone(), rm.hash);
     // The wire mission's grid: the extended grid up to the capacities.
     let grid = Grid::new(&rm.wire);
-    let ns = args.role.namespace()?;
-    rover_transport::set_process_wait_mode(args.role.wait);
-    std::fs::create_dir_all(&args.role.run_dir)
-        .with_context(|| format!("creating the run directory {}", args.role.run_dir.display()))?;
     let jpath = args.role.run_dir.join(JOURNAL);
     let (mut journal, recovery) = Journal::<Record>::open(&jpath)
         .with_context(|| format!("opening the journal {}", jpath.display()))?;
@@ -102,35 +95,24 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
         );
     }
 
-    let node = create_node(Role::Executive).context("creating the iceoryx2 node")?;
-    let client = DecisionClient::open(&node, &ns, args.role.wait, args.role.spin())?;
-    let libs = LibrarySubscriber::open(&node, &ns)?;
+    let (node, waiter) = start.open_node(Role::Executive, &args.role)?;
+    let client = DecisionClient::open(&node, ns, args.role.wait, args.role.spin())?;
+    let libs = LibrarySubscriber::open(&node, ns)?;
     let mut exec = Exec {
         decider: Decider::new(client, libs, Duration::from_micros(args.deadline_us)),
-        commands: Sender::open(&node, &ns, Topic::COMMAND, &[Role::Sim])?,
-        outcomes: Receiver::open(&node, &ns, Topic::OUTCOME)?,
-        progress: Sender::open(
-            &node,
-            &ns,
-            Topic::PROGRESS,
-            &[Role::Compiler, Role::Monitor],
-        )?,
-        uplink: Receiver::open(&node, &ns, Topic::UPLINK)?,
-        acks: Receiver::open(&node, &ns, Topic::ACK)?,
-        waiter: Waiter::open(
-            &node,
-            &ns,
-            Role::Executive,
-            args.role.wait,
-            args.role.spin(),
-        )?,
+        commands: Sender::open(&node, ns, Topic::COMMAND, &[Role::Sim])?,
+        outcomes: Receiver::open(&node, ns, Topic::OUTCOME)?,
+        progress: Sender::open(&node, ns, Topic::PROGRESS, &[Role::Compiler, Role::Monitor])?,
+        uplink: Receiver::open(&node, ns, Topic::UPLINK)?,
+        acks: Receiver::open(&node, ns, Topic::ACK)?,
+        waiter,
         args,
         mission: &mission,
         repair_check: state.last_update_id != 0,
-        rm: &rm,
+        rm,
         hash,
         grid,
-        stop,
+        stop: start.stop.clone(),
         journal,
         state,
         rejected: 0,

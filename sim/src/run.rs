@@ -8,7 +8,7 @@ use anyhow::Context;
 use rover_journal::{Durability, Journal};
 use rover_model::{heartbeat, testhook, Mission, MAX_RESOURCES};
 use rover_transport::msg::{Command, Expect, Outcome, OutcomeStatus, Telemetry};
-use rover_transport::{create_node, Receiver, Role, Sender, StopFlag, Topic, Waiter};
+use rover_transport::{Receiver, Role, RoleStart, Sender, Topic};
 use serde::{Deserialize, Serialize};
 use tracing::{info, warn};
 
@@ -39,28 +39,20 @@ struct Hardware {
 }
 
 pub(crate) fn run(args: Args) -> anyhow::Result<()> {
-    let stop = StopFlag::install().context("installing signal handlers")?;
+    let RoleStart { stop, rm, ns } = args.role.start()?;
     // The wire mission: the real one for a base file (extensions: `crate::renewal`).
-    let rm = args
-        .role
-        .load_role_mission()
-        .context("loading the mission")?;
     let (mission, hash) = (rm.wire.clone(), rm.hash);
     let scenario = match &args.scenario {
         Some(p) => Scenario::load(p, &mission)?,
         None => Scenario::default(),
     };
     let seed = scenario.seed.unwrap_or(args.seed);
-    let ns = args.role.namespace()?;
-    rover_transport::set_process_wait_mode(args.role.wait);
-    let node = create_node(Role::Sim).context("creating the iceoryx2 node")?;
+    let (node, waiter) = RoleStart::open_node_for(Role::Sim, &ns, &args.role)?;
     let commands = Receiver::<Command>::open(&node, &ns, Topic::COMMAND)?;
     let outcomes = Sender::<Outcome>::open(&node, &ns, Topic::OUTCOME, &[Role::Executive])?;
     let telemetry = Sender::<Telemetry>::open(&node, &ns, Topic::TELEMETRY, &[])?;
-    let waiter = Waiter::open(&node, &ns, Role::Sim, args.role.wait, args.role.spin())?;
     let ex = Expect::new(&mission, hash);
 
-    std::fs::create_dir_all(&args.role.run_dir).ok();
     let jpath = args.role.run_dir.join(crate::SIM_JOURNAL);
     // No fsync per record: a killed sim's writes survive in the page cache, and the
     // executive's own journal (synced) is the record of what the mission did.

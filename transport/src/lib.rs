@@ -29,7 +29,9 @@ pub use library::{LibraryPublisher, LibrarySample, LibrarySubscriber};
 pub use names::{Namespace, Role};
 pub use node::{create_named_node, create_node, ipc_config, ipc_dir, IpcNode};
 pub use pubsub::{Receiver, Sender, Topic};
-pub use role::{push_flag, push_path, RoleArgs, RoleCommandLine, StopFlag};
+pub use role::{
+    push_flag, push_path, RoleArgs, RoleCommandLine, RoleStart, RoleStartError, StopFlag,
+};
 pub use service::IpcService;
 pub use wait::{
     polls_in_busy_set, set_process_wait_mode, WaitMode, WaitSession, Waiter, Waker, BUSY_POLLERS,

@@ -1,12 +1,14 @@
-//! What every process role shares on its command line, and its stop flag.
+//! What every process role shares: its command line, its start-up (stop flag,
+//! mission, namespace, wait mode, run directory, node and waiter) and its stop flag.
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
-use super::{Namespace, TransportError, WaitMode};
+use super::{create_node, IpcNode, Namespace, Role, TransportError, WaitMode, Waiter};
 use rover_model::mission::{Mission, MissionError};
+use rover_model::wire::RoleMission;
 
 /// Options common to `rover executive|controller|sim|compiler`.
 #[derive(clap::Args, Debug, Clone, PartialEq)]
@@ -48,6 +50,72 @@ impl RoleArgs {
     /// The mission with its extensions and wire mission (`rover_model::wire`).
     pub fn load_role_mission(&self) -> Result<rover_model::wire::RoleMission, MissionError> {
         rover_model::wire::load(self.mission.as_deref())
+    }
+}
+
+/// What every role sets up before its own work (see [`RoleArgs::start`]).
+pub struct RoleStart {
+    /// Raised by SIGINT or SIGTERM.
+    pub stop: StopFlag,
+    /// The mission with its extensions and wire mission.
+    pub rm: RoleMission,
+    pub ns: Namespace,
+}
+
+/// Why a role could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum RoleStartError {
+    #[error("installing signal handlers")]
+    Signals(#[source] std::io::Error),
+    #[error("loading the mission")]
+    Mission(#[source] MissionError),
+    #[error(transparent)]
+    Namespace(TransportError),
+    #[error("creating the run directory {0}")]
+    RunDir(String, #[source] std::io::Error),
+    #[error("creating the iceoryx2 node")]
+    Node(#[source] TransportError),
+    #[error("opening the {0}'s wake event")]
+    Waiter(&'static str, #[source] TransportError),
+}
+
+impl RoleArgs {
+    /// The start-up every role shares, in the order it needs it: the stop flag first
+    /// (a signal during start-up is not lost), the mission, the namespace, the
+    /// process's wait mode, the run directory.
+    pub fn start(&self) -> Result<RoleStart, RoleStartError> {
+        let stop = StopFlag::install().map_err(RoleStartError::Signals)?;
+        let rm = self.load_role_mission().map_err(RoleStartError::Mission)?;
+        let ns = self.namespace().map_err(RoleStartError::Namespace)?;
+        super::set_process_wait_mode(self.wait);
+        std::fs::create_dir_all(&self.run_dir)
+            .map_err(|e| RoleStartError::RunDir(self.run_dir.display().to_string(), e))?;
+        Ok(RoleStart { stop, rm, ns })
+    }
+}
+
+impl RoleStart {
+    /// The role's iceoryx2 node and the waiter of its own wake event (separate from
+    /// [`RoleArgs::start`] so that a role can take its locks, the executive's journal,
+    /// before it shows up on the transport).
+    pub fn open_node(
+        &self,
+        role: Role,
+        args: &RoleArgs,
+    ) -> Result<(IpcNode, Waiter), RoleStartError> {
+        Self::open_node_for(role, &self.ns, args)
+    }
+
+    /// [`RoleStart::open_node`] in namespace `ns`.
+    pub fn open_node_for(
+        role: Role,
+        ns: &Namespace,
+        args: &RoleArgs,
+    ) -> Result<(IpcNode, Waiter), RoleStartError> {
+        let node = create_node(role).map_err(RoleStartError::Node)?;
+        let waiter = Waiter::open(&node, ns, role, args.wait, args.spin())
+            .map_err(|e| RoleStartError::Waiter(role.name(), e))?;
+        Ok((node, waiter))
     }
 }
 

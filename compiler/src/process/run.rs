@@ -2,13 +2,10 @@
 
 use std::time::Duration;
 
-use anyhow::Context;
 use rover_model::library::LibraryMode;
 use rover_model::{heartbeat, Grid, Mission, PlanEntry};
 use rover_transport::msg::{CompilerAck, Expect, Progress};
-use rover_transport::{
-    create_node, store, LibraryPublisher, Receiver, Role, Sender, StopFlag, Topic, Waiter,
-};
+use rover_transport::{store, LibraryPublisher, Receiver, Role, RoleStart, Sender, Topic};
 use tracing::{debug, info, warn};
 
 use super::exact::{self, ExactCache};
@@ -42,19 +39,12 @@ enum Mode {
 }
 
 pub(crate) fn run(args: Args) -> anyhow::Result<()> {
-    let stop = StopFlag::install().context("installing signal handlers")?;
-    let rm = args
-        .role
-        .load_role_mission()
-        .context("loading the mission")?;
+    let RoleStart { stop, rm, ns } = args.role.start()?;
     // The wire mission (the mission itself for a base file, see `rover_model::wire`).
     let (mission, hash) = (rm.wire.clone(), rm.hash);
     let policy = Policy::parse(&args.policy)?;
     let grid = Grid::new(&mission);
-    let ns = args.role.namespace()?;
-    rover_transport::set_process_wait_mode(args.role.wait);
     let run_dir = args.role.run_dir.clone();
-    std::fs::create_dir_all(&run_dir).ok();
     let mut mode = match (&args.partial_order, policy) {
         (Some(path), Policy::Exact) => {
             Mode::Order(Box::new(super::order::OrderMode::new(path, &rm, &run_dir)?))
@@ -91,11 +81,10 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
             }
         },
     };
-    let node = create_node(Role::Compiler).context("creating the iceoryx2 node")?;
+    let (node, waiter) = RoleStart::open_node_for(Role::Compiler, &ns, &args.role)?;
     let progress = Receiver::<Progress>::open(&node, &ns, Topic::PROGRESS)?;
     let publisher = LibraryPublisher::open(&node, &ns, 1 << 16)?;
     let acks = Sender::<CompilerAck>::open(&node, &ns, Topic::ACK, &[Role::Executive])?;
-    let waiter = Waiter::open(&node, &ns, Role::Compiler, args.role.wait, args.role.spin())?;
     let ex = Expect::new(&mission, hash);
     let mut epoch = store::latest_epoch(&run_dir);
     let mut rejected = 0u64;
