@@ -16,6 +16,7 @@ mod count;
 mod factor;
 mod kernel;
 mod plan;
+mod rows;
 mod runs;
 mod single;
 mod steps;
@@ -29,11 +30,11 @@ pub use plan::{
     solve_position, solve_position_in, terminal as solve_plan_terminal, PlanPolicy, PlanRuns,
     PlanSolution,
 };
+pub use rows::{taps, Separable};
 pub use runs::RunPolicy;
 pub use single::{
     solve_pru, solve_pru_in, solve_pru_levels, solve_pru_separable_in, solve_pru_separable_runs_in,
-    solve_pru_tol, taps, tie_tolerance, PruLevels, Separable, Workspace, PARALLEL_STATES,
-    TIE_RELATIVE,
+    solve_pru_tol, tie_tolerance, PruLevels, Workspace, PARALLEL_STATES, TIE_RELATIVE,
 };
 
 use serde::{Deserialize, Serialize};

@@ -10,9 +10,8 @@ use std::time::Instant;
 
 use rover_model::{Grid, Mission};
 
-use super::single::{
-    solve_pru_separable_in, solve_pru_separable_runs_in, Separable, Workspace, TIE_RELATIVE,
-};
+use super::rows::Separable;
+use super::single::{solve_pru_separable_in, solve_pru_separable_runs_in, Workspace, TIE_RELATIVE};
 use super::{PolicyTable, PruSolution, RunPolicy};
 use crate::pru::{discretise_reachable, Pru};
 
