@@ -5,8 +5,8 @@
 use std::collections::BTreeMap;
 
 use hdrhistogram::Histogram;
-use rover_executive::record::{DecisionSource, Record, Step};
-use rover_model::{Grid, PlanEntry};
+use rover_executive::record::{DecisionSource, ExtRecord, Record, Step};
+use rover_model::{Grid, Mission, PlanEntry};
 
 use crate::observe::logs::LogLine;
 use crate::observe::run_dir::RunDir;
@@ -88,6 +88,174 @@ fn source_name(s: DecisionSource) -> &'static str {
     }
 }
 
+/// An activity boundary: when it started, its episode and position, the grid budget
+/// and the plan in force there.
+type Boundary = (f64, u64, u32, Vec<usize>, Vec<PlanEntry>);
+
+/// What the walk of the journal gathers, record by record.
+struct Walk<'a> {
+    m: &'a Mission,
+    grid: Grid,
+    initial: Vec<u64>,
+    regions_mode: bool,
+    region_of: BTreeMap<u64, u32>,
+    episodes: Vec<EpisodeTrace>,
+    modules: BTreeMap<(u32, u32), Vec<(String, u64)>>,
+    latency_ns: Vec<u64>,
+    by_source: [u64; 3],
+    decisions: u64,
+    last_epoch: u64,
+    switches: Vec<(f64, u64)>,
+    regions: Vec<RegionPoint>,
+    plan: Vec<PlanEntry>,
+    budget: Vec<usize>,
+    seen_position: Option<(u64, u32)>,
+    pending_boundary: Option<Boundary>,
+    boundaries: Vec<Boundary>,
+    last_after: Option<Vec<u64>>,
+}
+
+fn plan_of(p: &[(u32, f64)]) -> Vec<PlanEntry> {
+    p.iter()
+        .map(|&(activity, weight)| PlanEntry {
+            activity: activity as usize,
+            weight,
+        })
+        .collect()
+}
+
+impl<'a> Walk<'a> {
+    fn new(run: &'a RunDir) -> Walk<'a> {
+        let m = run.mission();
+        let initial = m.initial();
+        let grid = Grid::new(m);
+        let budget = grid.point(&initial);
+        Walk {
+            m,
+            grid,
+            initial,
+            regions_mode: run.options.policy.starts_with("regions"),
+            region_of: run.refreshes.iter().map(|r| (r.epoch, r.region)).collect(),
+            episodes: Vec::new(),
+            modules: BTreeMap::new(),
+            latency_ns: Vec::new(),
+            by_source: [0; 3],
+            decisions: 0,
+            last_epoch: 0,
+            switches: Vec::new(),
+            regions: Vec::new(),
+            plan: m.plan.clone(),
+            budget,
+            seen_position: None,
+            pending_boundary: None,
+            boundaries: Vec::new(),
+            last_after: None,
+        }
+    }
+
+    /// One journal record at time `t` (seconds into the run).
+    fn record(&mut self, t: f64, r: &Record) {
+        match r {
+            Record::EpisodeStart { .. } => {
+                self.episodes.push(EpisodeTrace {
+                    resources: vec![(0.0, self.initial.clone())],
+                    reward: None,
+                });
+                self.plan = self.m.plan.clone();
+                self.budget = self.grid.point(&self.initial);
+            }
+            Record::PlanChange { plan: p, .. } => self.plan = plan_of(p),
+            Record::ActivityDone { position, .. } => {
+                if let (Some(e), Some(last)) = (self.episodes.last_mut(), &self.last_after) {
+                    e.resources.push((*position as f64 + 1.0, last.clone()));
+                }
+            }
+            Record::EpisodeEnd { reward, .. } => {
+                if let Some(e) = self.episodes.last_mut() {
+                    e.reward = Some(*reward);
+                }
+            }
+            Record::Ext(ExtRecord::Repair(rp)) => self.plan = plan_of(&rp.plan),
+            _ => {}
+        }
+        if let Some(s) = step_of(r) {
+            self.step(t, s);
+        }
+    }
+
+    /// One step: its decision, the region and boundary it starts, the module it ran.
+    fn step(&mut self, t: f64, s: &Step) {
+        self.decisions += 1;
+        self.by_source[s.source as usize] += 1;
+        if s.source == DecisionSource::Controller && s.decision_ns > 0 {
+            self.latency_ns.push(s.decision_ns);
+        }
+        if s.epoch != 0 && s.epoch != self.last_epoch {
+            if self.last_epoch != 0 {
+                self.switches.push((t, s.epoch));
+            }
+            self.last_epoch = s.epoch;
+        }
+        if self.seen_position != Some((s.episode, s.position)) {
+            self.seen_position = Some((s.episode, s.position));
+            if let Some(b) = self.pending_boundary.take() {
+                self.boundaries.push(b);
+            }
+            self.pending_boundary = Some((
+                t,
+                s.episode,
+                s.position,
+                self.budget.clone(),
+                self.plan.clone(),
+            ));
+            if self.regions_mode {
+                self.regions.push(RegionPoint {
+                    t,
+                    x: self.regions.len() as f64,
+                    epoch: s.epoch,
+                    region: self.region_of.get(&s.epoch).copied(),
+                    oc: None,
+                });
+            }
+        }
+        self.last_after = Some(s.resources_after.clone());
+        self.budget = s.budget_after.iter().map(|&b| b as usize).collect();
+        let a = self.m.activities.get(s.activity as usize);
+        let counts = self
+            .modules
+            .entry((s.position, s.level))
+            .or_insert_with(|| {
+                a.and_then(|a| a.levels.get(s.level as usize))
+                    .map(|l| {
+                        (0..l.module_count())
+                            .map(|j| (l.module_name(j).to_string(), 0))
+                            .collect()
+                    })
+                    .unwrap_or_default()
+            });
+        if let Some(c) = counts.get_mut(s.module as usize) {
+            c.1 += 1;
+        }
+    }
+}
+
+/// p50, p99 and max of the controller's decision round trips, microseconds.
+fn latency_summary(latency_ns: &[u64]) -> Option<(f64, f64, f64)> {
+    if latency_ns.is_empty() {
+        return None;
+    }
+    let mut h = Histogram::<u64>::new_with_bounds(1, 3_600_000_000_000, 3).expect("bounds");
+    for &v in latency_ns {
+        h.saturating_record(v);
+    }
+    let us = |v: u64| v as f64 / 1e3;
+    Some((
+        us(h.value_at_quantile(0.5)),
+        us(h.value_at_quantile(0.99)),
+        us(h.max()),
+    ))
+}
+
 pub fn build(run: &RunDir, logs: &[LogLine]) -> anyhow::Result<ReportData> {
     let m = run.mission();
     let start_us = logs
@@ -98,137 +266,24 @@ pub fn build(run: &RunDir, logs: &[LogLine]) -> anyhow::Result<ReportData> {
         .unwrap_or(0);
     let times = crate::observe::timeline::record_times(&run.records, logs, start_us);
     let secs = |t_us: u64| t_us.saturating_sub(start_us) as f64 / 1e6;
-    let initial = m.initial();
-    let grid = Grid::new(m);
-    let mut episodes: Vec<EpisodeTrace> = Vec::new();
-    let mut modules: BTreeMap<(u32, u32), Vec<(String, u64)>> = BTreeMap::new();
-    let mut latency_ns = Vec::new();
-    let mut by_source = [0u64; 3];
-    let mut decisions = 0;
-    let mut last_epoch = 0u64;
-    let mut switches = Vec::new();
-    let mut regions = Vec::new();
-    let region_of: BTreeMap<u64, u32> = run.refreshes.iter().map(|r| (r.epoch, r.region)).collect();
-    let mut plan: Vec<PlanEntry> = m.plan.clone();
-    let mut budget = grid.point(&initial);
-    let mut seen_position: Option<(u64, u32)> = None;
-    let mut pending_boundary: Option<(f64, u64, u32, Vec<usize>, Vec<PlanEntry>)> = None;
-    let regions_mode = run.options.policy.starts_with("regions");
-    let mut boundaries = Vec::new();
-    let mut last_after: Option<Vec<u64>> = None;
+    let mut walk = Walk::new(run);
     for (i, r) in run.records.iter().enumerate() {
-        let t = secs(times[i]);
-        match r {
-            Record::EpisodeStart { episode } => {
-                let _ = episode;
-                episodes.push(EpisodeTrace {
-                    resources: vec![(0.0, initial.clone())],
-                    reward: None,
-                });
-                plan = m.plan.clone();
-                budget = grid.point(&initial);
-            }
-            Record::PlanChange { plan: p, .. } => {
-                plan = p
-                    .iter()
-                    .map(|&(activity, weight)| PlanEntry {
-                        activity: activity as usize,
-                        weight,
-                    })
-                    .collect();
-            }
-            Record::ActivityDone { position, .. } => {
-                if let (Some(e), Some(last)) = (episodes.last_mut(), &last_after) {
-                    e.resources.push((*position as f64 + 1.0, last.clone()));
-                }
-            }
-            Record::EpisodeEnd { reward, .. } => {
-                if let Some(e) = episodes.last_mut() {
-                    e.reward = Some(*reward);
-                }
-            }
-            _ => {}
-        }
-        if let Record::Ext(rover_executive::record::ExtRecord::Repair(rp)) = r {
-            plan = rp
-                .plan
-                .iter()
-                .map(|&(activity, weight)| PlanEntry {
-                    activity: activity as usize,
-                    weight,
-                })
-                .collect();
-        }
-        let Some(s) = step_of(r) else { continue };
-        decisions += 1;
-        by_source[s.source as usize] += 1;
-        if s.source == DecisionSource::Controller && s.decision_ns > 0 {
-            latency_ns.push(s.decision_ns);
-        }
-        if s.epoch != 0 && s.epoch != last_epoch {
-            if last_epoch != 0 {
-                switches.push((t, s.epoch));
-            }
-            last_epoch = s.epoch;
-        }
-        if seen_position != Some((s.episode, s.position)) {
-            seen_position = Some((s.episode, s.position));
-            if let Some(b) = pending_boundary.take() {
-                boundaries.push(b);
-            }
-            pending_boundary = Some((t, s.episode, s.position, budget.clone(), plan.clone()));
-            if regions_mode {
-                regions.push(RegionPoint {
-                    t,
-                    x: regions.len() as f64,
-                    epoch: s.epoch,
-                    region: region_of.get(&s.epoch).copied(),
-                    oc: None,
-                });
-            }
-        }
-        last_after = Some(s.resources_after.clone());
-        budget = s.budget_after.iter().map(|&b| b as usize).collect();
-        let a = m.activities.get(s.activity as usize);
-        let counts = modules.entry((s.position, s.level)).or_insert_with(|| {
-            a.and_then(|a| a.levels.get(s.level as usize))
-                .map(|l| {
-                    (0..l.module_count())
-                        .map(|j| (l.module_name(j).to_string(), 0))
-                        .collect()
-                })
-                .unwrap_or_default()
-        });
-        if let Some(c) = counts.get_mut(s.module as usize) {
-            c.1 += 1;
-        }
+        walk.record(secs(times[i]), r);
     }
-    if let Some(b) = pending_boundary.take() {
-        boundaries.push(b);
+    if let Some(b) = walk.pending_boundary.take() {
+        walk.boundaries.push(b);
     }
     let mut oc_note = None;
-    if regions_mode {
-        match oc_estimates(run, &boundaries) {
+    if walk.regions_mode {
+        match oc_estimates(run, &walk.boundaries) {
             Ok(v) => {
-                for (p, oc) in regions.iter_mut().zip(v) {
+                for (p, oc) in walk.regions.iter_mut().zip(v) {
                     p.oc = Some(oc);
                 }
             }
             Err(e) => oc_note = Some(format!("OC estimate not shown: {e:#}")),
         }
     }
-    let latency = (!latency_ns.is_empty()).then(|| {
-        let mut h = Histogram::<u64>::new_with_bounds(1, 3_600_000_000_000, 3).expect("bounds");
-        for &v in &latency_ns {
-            h.saturating_record(v);
-        }
-        let us = |v: u64| v as f64 / 1e3;
-        (
-            us(h.value_at_quantile(0.5)),
-            us(h.value_at_quantile(0.99)),
-            us(h.max()),
-        )
-    });
     let refreshes = refresh_times(run, logs, start_us);
     let (faults, roles) = faults(run, logs, start_us);
     let end_us = logs
@@ -237,6 +292,11 @@ pub fn build(run: &RunDir, logs: &[LogLine]) -> anyhow::Result<ReportData> {
         .chain(times.iter().copied())
         .max()
         .unwrap_or(start_us);
+    let sources = [
+        DecisionSource::Controller,
+        DecisionSource::FallbackLibrary,
+        DecisionSource::FallbackConservative,
+    ];
     Ok(ReportData {
         title: format!(
             "{} — policy {} — {}",
@@ -246,39 +306,34 @@ pub fn build(run: &RunDir, logs: &[LogLine]) -> anyhow::Result<ReportData> {
         ),
         state: run.state_line(),
         live: run.live,
-        regions_mode,
+        regions_mode: walk.regions_mode,
         resource_names: m.resources.iter().map(|r| r.name.clone()).collect(),
         resource_units: m.resources.iter().map(|r| r.unit.clone()).collect(),
-        limits: initial,
+        limits: walk.initial,
         plan_len: m.plan.len(),
-        episodes,
+        episodes: walk.episodes,
         expected_value: run
             .summary
             .as_ref()
             .and_then(|s| s.get("expected_value"))
             .and_then(|v| v.as_f64()),
-        modules,
+        modules: walk.modules,
         position_names: m
             .plan
             .iter()
             .map(|e| m.activities[e.activity].name.clone())
             .collect(),
-        latency_ns,
-        latency,
-        by_source: (0..3)
-            .map(|i| {
-                let s = [
-                    DecisionSource::Controller,
-                    DecisionSource::FallbackLibrary,
-                    DecisionSource::FallbackConservative,
-                ][i];
-                (source_name(s), by_source[i])
-            })
+        latency: latency_summary(&walk.latency_ns),
+        latency_ns: walk.latency_ns,
+        by_source: sources
+            .iter()
+            .zip(walk.by_source)
+            .map(|(&s, n)| (source_name(s), n))
             .collect(),
-        decisions,
-        regions,
+        decisions: walk.decisions,
+        regions: walk.regions,
         refreshes,
-        switches,
+        switches: walk.switches,
         oc_note,
         faults,
         roles,
