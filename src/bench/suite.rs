@@ -220,114 +220,30 @@ pub fn table(r: &Report) -> String {
         "rover bench latency  ({} cpus, {}, kernel {}, loadavg {})",
         m.cpus, m.cpu_model, m.kernel, m.loadavg_at_start
     );
-    let head = |t: &mut String, title: &str| {
-        let _ = writeln!(t, "\n{title}");
-        let _ = writeln!(
-            t,
-            "{:<16} {:<14} {:>9} {:>9} {:>9} {:>9} {:>10} {:>8} {:>10} {:>10}",
-            "mode",
-            "path",
-            "p50 us",
-            "p90 us",
-            "p99 us",
-            "p99.9 us",
-            "max us",
-            "count",
-            "cpu cli us",
-            "cpu srv us"
-        );
-    };
-    let rows = |t: &mut String, modes: &Modes| {
-        for mode in WaitMode::ALL {
-            let rep = modes.mode(mode);
-            let cpu = modes.cpu_per_decision.get(mode.json_key());
-            let paths = [
-                ("decision", rep.decision, cpu.and_then(|c| c.decision)),
-                (
-                    "iceoryx2_raw",
-                    rep.iceoryx2_raw,
-                    cpu.and_then(|c| c.iceoryx2_raw),
-                ),
-                (
-                    "unix_socket",
-                    rep.unix_socket,
-                    cpu.and_then(|c| c.unix_socket),
-                ),
-                (
-                    "iceoryx2_dgram",
-                    rep.iceoryx2_raw_dgram,
-                    cpu.and_then(|c| c.iceoryx2_raw_dgram),
-                ),
-            ];
-            for (name, s, c) in paths {
-                let Some(s) = s else { continue };
-                let (cc, cs) = c.map(|c| (c.client_us, c.server_us)).unwrap_or((0.0, 0.0));
-                let _ = writeln!(
-                    t,
-                    "{:<16} {:<14} {:>9.2} {:>9.2} {:>9.2} {:>9.2} {:>10.2} {:>8} {:>10.2} {:>10.2}",
-                    mode.json_key(),
-                    name,
-                    s.p50_us,
-                    s.p90_us,
-                    s.p99_us,
-                    s.p999_us,
-                    s.max_us,
-                    s.count,
-                    cc,
-                    cs
-                );
-            }
-        }
-    };
-    head(
+    mode_head(
         &mut t,
         "round trips, back to back, idle machine (cpu = CPU us per round trip, requester / answerer)",
     );
-    rows(&mut t, &r.idle);
-    head(
+    mode_rows(&mut t, &r.idle);
+    mode_head(
         &mut t,
         &format!(
             "paced: one round trip every {} us (CPU cost of waiting between decisions)",
             r.paced.gap_us
         ),
     );
-    rows(&mut t, &r.paced.modes);
+    mode_rows(&mut t, &r.paced.modes);
     if let Some(l) = &r.loaded {
-        head(
+        mode_head(
             &mut t,
             &format!(
                 "loaded: {} spinner processes on {} cpus, back to back",
                 l.load_processes, m.cpus
             ),
         );
-        rows(&mut t, &l.modes);
+        mode_rows(&mut t, &l.modes);
     }
-    if !r.refresh.is_empty() {
-        let _ = writeln!(
-            t,
-            "\nlibrary refresh: publish -> controller's first answer from the new epoch"
-        );
-        let _ = writeln!(
-            t,
-            "{:>12} {:>9} {:>9} {:>9} {:>10} {:>6} {:>12} {:>12}",
-            "bytes", "p50 us", "p90 us", "p99 us", "max us", "count", "switch us", "full us"
-        );
-        for row in &r.refresh {
-            let s = row.latency;
-            let _ = writeln!(
-                t,
-                "{:>12} {:>9.2} {:>9.2} {:>9.2} {:>10.2} {:>6} {:>12.2} {:>12.2}",
-                row.bytes,
-                s.p50_us,
-                s.p90_us,
-                s.p99_us,
-                s.max_us,
-                s.count,
-                row.validate_in_process_us,
-                row.validate_full_us
-            );
-        }
-    }
+    refresh_rows(&mut t, r);
     if let Some(s) = r.step {
         let _ = writeln!(
             t,
@@ -335,6 +251,115 @@ pub fn table(r: &Report) -> String {
             s.p50_us, s.p90_us, s.p99_us, s.max_us, s.count
         );
     }
+    ratio_rows(&mut t, r);
+    for n in &r.notes {
+        let _ = writeln!(t, "note: {n}");
+    }
+    let _ = writeln!(t, "wall seconds per part: {:?}", r.seconds);
+    let _ = writeln!(
+        t,
+        "reports: {}/report.json, <mode>-<path>.svg histograms, refresh.svg, step.svg",
+        r.out_dir
+    );
+    t
+}
+
+/// The title and column heads of a table of round trips per wait mode and path.
+fn mode_head(t: &mut String, title: &str) {
+    let _ = writeln!(t, "\n{title}");
+    let _ = writeln!(
+        t,
+        "{:<16} {:<14} {:>9} {:>9} {:>9} {:>9} {:>10} {:>8} {:>10} {:>10}",
+        "mode",
+        "path",
+        "p50 us",
+        "p90 us",
+        "p99 us",
+        "p99.9 us",
+        "max us",
+        "count",
+        "cpu cli us",
+        "cpu srv us"
+    );
+}
+
+/// One line per wait mode and measured path: latency percentiles and CPU per round trip.
+fn mode_rows(t: &mut String, modes: &Modes) {
+    for mode in WaitMode::ALL {
+        let rep = modes.mode(mode);
+        let cpu = modes.cpu_per_decision.get(mode.json_key());
+        let paths = [
+            ("decision", rep.decision, cpu.and_then(|c| c.decision)),
+            (
+                "iceoryx2_raw",
+                rep.iceoryx2_raw,
+                cpu.and_then(|c| c.iceoryx2_raw),
+            ),
+            (
+                "unix_socket",
+                rep.unix_socket,
+                cpu.and_then(|c| c.unix_socket),
+            ),
+            (
+                "iceoryx2_dgram",
+                rep.iceoryx2_raw_dgram,
+                cpu.and_then(|c| c.iceoryx2_raw_dgram),
+            ),
+        ];
+        for (name, s, c) in paths {
+            let Some(s) = s else { continue };
+            let (cc, cs) = c.map(|c| (c.client_us, c.server_us)).unwrap_or((0.0, 0.0));
+            let _ = writeln!(
+                t,
+                "{:<16} {:<14} {:>9.2} {:>9.2} {:>9.2} {:>9.2} {:>10.2} {:>8} {:>10.2} {:>10.2}",
+                mode.json_key(),
+                name,
+                s.p50_us,
+                s.p90_us,
+                s.p99_us,
+                s.p999_us,
+                s.max_us,
+                s.count,
+                cc,
+                cs
+            );
+        }
+    }
+}
+
+/// The library refresh table: publish to the controller's first answer from it.
+fn refresh_rows(t: &mut String, r: &Report) {
+    if r.refresh.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        t,
+        "\nlibrary refresh: publish -> controller's first answer from the new epoch"
+    );
+    let _ = writeln!(
+        t,
+        "{:>12} {:>9} {:>9} {:>9} {:>10} {:>6} {:>12} {:>12}",
+        "bytes", "p50 us", "p90 us", "p99 us", "max us", "count", "switch us", "full us"
+    );
+    for row in &r.refresh {
+        let s = row.latency;
+        let _ = writeln!(
+            t,
+            "{:>12} {:>9.2} {:>9.2} {:>9.2} {:>10.2} {:>6} {:>12.2} {:>12.2}",
+            row.bytes,
+            s.p50_us,
+            s.p90_us,
+            s.p99_us,
+            s.max_us,
+            s.count,
+            row.validate_in_process_us,
+            row.validate_full_us
+        );
+    }
+}
+
+/// The ratios against their targets.
+fn ratio_rows(t: &mut String, r: &Report) {
     let _ = writeln!(t, "\nratios (target):");
     let ratio = |t: &mut String, name: &str, x: &Option<super::output::Ratio>| match x {
         Some(x) => {
@@ -350,34 +375,21 @@ pub fn table(r: &Report) -> String {
             let _ = writeln!(t, "  {name:<40} not measured");
         }
     };
+    let rs = &r.ratios;
     ratio(
-        &mut t,
-        "busy decision p50 / raw iceoryx2 p50",
-        &r.ratios.busy_decision_p50_over_raw_p50,
-    );
-    ratio(
-        &mut t,
-        "busy decision p99 / raw iceoryx2 p99",
-        &r.ratios.busy_decision_p99_over_raw_p99,
-    );
-    ratio(
-        &mut t,
-        "blocking decision p50 / unix socket p50",
-        &r.ratios.blocking_decision_p50_over_uds_p50,
-    );
-    ratio(
-        &mut t,
-        "refresh 10 MB p50 (us)",
-        &r.ratios.refresh_10mb_p50_us,
-    );
-    for n in &r.notes {
-        let _ = writeln!(t, "note: {n}");
-    }
-    let _ = writeln!(t, "wall seconds per part: {:?}", r.seconds);
-    let _ = writeln!(
         t,
-        "reports: {}/report.json, <mode>-<path>.svg histograms, refresh.svg, step.svg",
-        r.out_dir
+        "busy decision p50 / raw iceoryx2 p50",
+        &rs.busy_decision_p50_over_raw_p50,
     );
-    t
+    ratio(
+        t,
+        "busy decision p99 / raw iceoryx2 p99",
+        &rs.busy_decision_p99_over_raw_p99,
+    );
+    ratio(
+        t,
+        "blocking decision p50 / unix socket p50",
+        &rs.blocking_decision_p50_over_uds_p50,
+    );
+    ratio(t, "refresh 10 MB p50 (us)", &rs.refresh_10mb_p50_us);
 }
