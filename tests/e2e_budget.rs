@@ -190,6 +190,25 @@ fn a_killed_budgeted_role_restarts_inside_its_limits_and_the_groups_go_with_the_
     assert!(after.is_empty(), "groups left: {after:?}");
 }
 
+/// The region store built on the ground, at full speed, in `dir`.
+fn ground_store(dir: &Path, mission: &Path, regions: usize) -> PathBuf {
+    std::fs::create_dir_all(dir).unwrap();
+    let store = dir.join("ground.store");
+    let out = rover()
+        .args(["compile", mission.to_str().unwrap(), "--regions"])
+        .arg(regions.to_string())
+        .arg("-o")
+        .arg(&store)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    store
+}
+
 /// Under a twentieth of a core the compiler's exact solve takes many decisions'
 /// time; until it is done the region library answers, then the exact policies. The
 /// run's mean reward lies in the band from the region policy's exact value to the
@@ -201,20 +220,8 @@ fn anytime_under_a_small_compiler_budget_switches_to_exact() {
         return;
     }
     let dir = run_dir("budget-anytime");
-    std::fs::create_dir_all(&dir).unwrap();
     let mission = root().join("missions/tight-long.toml");
-    let store = dir.join("ground.store");
-    // The region store is built on the ground, at full speed.
-    let out = rover()
-        .args(["compile", mission.to_str().unwrap(), "--regions", "8", "-o"])
-        .arg(&store)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let store = ground_store(&dir, &mission, 8);
     let up_dir = dir.join("run");
     let s = up(
         &[
@@ -261,4 +268,44 @@ fn anytime_under_a_small_compiler_budget_switches_to_exact() {
         "mean {mean} ± {se} outside [{lo}, {hi}]"
     );
     assert_eq!(s["cpu_budget"]["compiler"].as_f64(), Some(0.05), "{s}");
+}
+
+/// Under a hundredth of a core the region phase lasts many activities, and a region
+/// library is only as good as its region: the OC re-estimate at each activity must
+/// still reach the decisions (a set that kept the start-up region for the whole
+/// region phase skipped every activity of tight-long and scored 0). Anytime is never
+/// worse than regions alone: its mean is within 4 standard errors of the region
+/// policy's exact value or above it.
+#[test]
+fn anytime_under_a_tiny_compiler_budget_is_never_worse_than_regions() {
+    if v1_base("cpu").is_none() && !Path::new("/sys/fs/cgroup/cgroup.controllers").exists() {
+        eprintln!("skipped: no cpu controller this test may use");
+        return;
+    }
+    let dir = run_dir("budget-anytime-tiny");
+    let mission = root().join("missions/tight-long.toml");
+    let store = ground_store(&dir, &mission, 4);
+    let s = up(
+        &[
+            mission.to_str().unwrap(),
+            "--policy",
+            "anytime:4",
+            "--store",
+            store.to_str().unwrap(),
+            "--cpu-budget",
+            "compiler=0.01",
+            "--runs",
+            "8",
+            "--speed",
+            "20000",
+        ],
+        &dir.join("run"),
+    );
+    let regions = f(&s["anytime_band"], "regions");
+    let (mean, se) = (f(&s, "mean_reward"), f(&s, "stderr"));
+    assert!(
+        mean >= regions - 4.0 * se,
+        "anytime mean {mean} ± {se} below the regions-only value {regions}: {s}"
+    );
+    assert_eq!(s["cpu_budget"]["compiler"].as_f64(), Some(0.01), "{s}");
 }

@@ -697,9 +697,16 @@ impl Exec<'_> {
 
     /// Regions mode: wait (bounded) until the compiler has re-estimated the OC for the
     /// activity about to start and its library is in force.
+    /// Anytime mode: also while the exact library in force is stale for the plan (the
+    /// region library kept beside it answers).
     fn sync_region(&mut self) -> anyhow::Result<()> {
-        let regions = self.decider.lib.held.as_ref().map(|h| h.mode())
-            == Some(LibraryMode::RegionPerActivity);
+        let regions = match self.decider.lib.held.as_ref() {
+            Some(h) if h.mode() == LibraryMode::RegionPerActivity => true,
+            Some(h) => {
+                h.plan_version() != self.state.plan_version && self.decider.lib.backup.is_some()
+            }
+            None => false,
+        };
         if !regions {
             return Ok(());
         }
@@ -710,7 +717,6 @@ impl Exec<'_> {
         );
         let limit = Duration::from_millis(self.args.region_sync_ms);
         if limit.is_zero() {
-            // Anytime mode: decisions never wait for the compiler.
             return Ok(());
         }
         let ex = Expect::new(&self.rm.wire, self.hash);

@@ -19,6 +19,11 @@ pub struct Served {
     /// `s.store.tables` now: the one about to start and those the choice looks
     /// ahead through.
     columns: Vec<usize>,
+    /// The last choice made: (remaining plan, resources, region). The loop asks at
+    /// every wake-up; under a small `--cpu-budget` recomputing an unchanged choice
+    /// (its look-ahead reads whole tables) took the CPU the next re-estimate and the
+    /// anytime solve needed.
+    last: Option<(Vec<PlanEntry>, usize, u32)>,
 }
 
 impl Served {
@@ -26,6 +31,7 @@ impl Served {
         Served {
             s,
             columns: Vec::new(),
+            last: None,
         }
     }
 
@@ -67,6 +73,11 @@ impl Served {
     /// [`RegionStore::region_for`], bit for bit (the same tables, made plain for the
     /// type about to start and the types the choice looks ahead through).
     pub fn region_for(&mut self, remaining_plan: &[PlanEntry], resources_flat: usize) -> u32 {
+        if let Some((plan, flat, region)) = &self.last {
+            if *flat == resources_flat && plan.as_slice() == remaining_plan {
+                return *region;
+            }
+        }
         if !remaining_plan.is_empty() {
             let depth = self.s.store.lookahead_depth(remaining_plan.len() - 1);
             let mut want: Vec<usize> = Vec::with_capacity(depth + 1);
@@ -77,7 +88,9 @@ impl Served {
             }
             self.columns(&want);
         }
-        self.s.store.region_for(remaining_plan, resources_flat)
+        let region = self.s.store.region_for(remaining_plan, resources_flat);
+        self.last = Some((remaining_plan.to_vec(), resources_flat, region));
+        region
     }
 
     /// Make the tables of types `want` plain in the store (only their distinct

@@ -345,11 +345,13 @@ fn role_specs(
         ..RoleCommandLine::defaults()
     };
     let executive = if args.policy.starts_with("anytime") {
-        // Anytime: no decision waits for the compiler (its OC re-estimates and its
-        // libraries are taken when they arrive; a stale exact library is answered
-        // for by the region library kept beside it).
+        // Anytime: no decision waits for the exact solve (a stale exact library is
+        // answered for by the region library kept beside it). While a region library
+        // answers, the executive waits at an activity boundary for the OC re-estimate
+        // as in regions mode: a region library is only as good as its region, and
+        // under a small budget the start-up region would otherwise answer a whole
+        // episode.
         rover_executive::Args {
-            region_sync_ms: 0,
             plan_sync_ms: 0,
             ..executive
         }
