@@ -72,7 +72,11 @@ fn rover_config() -> &'static Config {
 }
 
 fn layout() -> Layout {
-    let g = &rover_config().global;
+    layout_of(rover_config())
+}
+
+fn layout_of(config: &Config) -> Layout {
+    let g = &config.global;
     Layout {
         node_dir: PathBuf::from(g.node_dir().to_string()),
         service_dir: PathBuf::from(g.service_dir().to_string()),
@@ -83,11 +87,30 @@ fn layout() -> Layout {
     }
 }
 
-/// A standalone `rover fault-sleep --node NAME` (not supervised) and its node id,
-/// once iceoryx2 lists it alive.
-fn node_holder(name: &str) -> (std::process::Child, u128) {
+/// A private directory for the sets of one test (`ROVER_IPC_DIR`) and the iceoryx2
+/// configuration of its processes: what the test plants there no other set sees.
+fn private_ipc(d: &TempDir) -> (PathBuf, Config) {
+    use std::os::unix::fs::DirBuilderExt;
+    let dir = d.path().join("ipc");
+    std::fs::DirBuilder::new().mode(0o700).create(&dir).unwrap();
+    let mut config = rover_config().clone();
+    let root = format!("{}/iceoryx2/", dir.display());
+    config
+        .global
+        .set_root_path(&iceoryx2::prelude::Path::new(root.as_bytes()).unwrap());
+    (dir, config)
+}
+
+/// A standalone `rover fault-sleep --node NAME` (not supervised, run with `env`) and
+/// its node id, once iceoryx2 lists it alive under `config`.
+fn node_holder_in(
+    name: &str,
+    config: &Config,
+    env: &[(&str, &std::path::Path)],
+) -> (std::process::Child, u128) {
     let child = Command::new(rover())
         .args(["fault-sleep", "--node", name])
+        .envs(env.iter().copied())
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
@@ -95,7 +118,7 @@ fn node_holder(name: &str) -> (std::process::Child, u128) {
     let mut id = None;
     assert!(
         wait_until(LIVENESS, || {
-            Node::<ipc::Service>::list(rover_config(), |st| {
+            Node::<ipc::Service>::list(config, |st| {
                 if let NodeState::Alive(v) = &st {
                     if v.details()
                         .as_ref()
@@ -355,24 +378,32 @@ fn a_short_kill_storm_leaves_every_run_complete_within_its_timeout() {
     assert!(r["restarts"].as_u64().unwrap() >= 1, "{r}");
 }
 
-/// Ignored by default: the planted object blocks every iceoryx2 node creation on the
-/// machine (iceoryx2 cleans dead nodes when it creates one) until the supervisor
-/// removes it, ~2 s; other sets running meanwhile would stall that long. Run alone:
-/// `cargo test --release --test fault_hardening -- --ignored`.
+/// The set runs in a private directory (`ROVER_IPC_DIR`): the planted dead node,
+/// whose cleanup blocks, is in no other set's node directory, and no rover node
+/// cleans dead nodes when it is created any more, so no other set on the machine
+/// stalls on it.
 #[test]
-#[ignore]
 fn a_cleanup_blocked_on_an_unsized_object_does_not_block_the_supervisor() {
     // A dead node tags a service whose shared dynamic config was left unsized and
     // write-only (a creator killed between creating and sizing it): iceoryx2 0.10
     // retries opening such an object every 1 ms without a bound, so the dead node's
     // cleanup never returns. A supervisor running that cleanup itself before a
     // restart stopped there (seen for 185 s).
-    let l = layout();
     let d = TempDir::new("blocked");
-    let mut s = Supervised::start(d.path(), &["fault-sleep"], &[]);
+    let (ipc_dir, config) = private_ipc(&d);
+    let l = layout_of(&config);
+    let env = [(rover_transport::IPC_DIR_ENV, ipc_dir.as_path())];
+    let run_dir = d.path().join("run");
+    std::fs::create_dir_all(&run_dir).unwrap();
+    let mut s = Supervised::start_env(
+        &run_dir,
+        &["fault-sleep"],
+        &[],
+        &[(rover_transport::IPC_DIR_ENV, ipc_dir.to_str().unwrap())],
+    );
     let service = format!("rover/blocked-{}/probe", std::process::id());
     let node = NodeBuilder::new()
-        .config(rover_config())
+        .config(&config)
         .create::<ipc::Service>()
         .unwrap();
     let name = ServiceName::new(&service).unwrap();
@@ -419,7 +450,11 @@ fn a_cleanup_blocked_on_an_unsized_object_does_not_block_the_supervisor() {
                 .is_some_and(|n| n.ends_with(&format!("_{id}.dynamic")))
         })
         .expect("the service's dynamic config in /dev/shm");
-    let (mut holder, node_id) = node_holder(&format!("blocked-user-{}", std::process::id()));
+    let (mut holder, node_id) = node_holder_in(
+        &format!("blocked-user-{}", std::process::id()),
+        &config,
+        &env,
+    );
     let tag = l
         .node_dir
         .join(node_id.to_string())
@@ -448,6 +483,73 @@ fn a_cleanup_blocked_on_an_unsized_object_does_not_block_the_supervisor() {
     assert_eq!(summary["restarts"], 1, "{summary}");
     drop(port);
     drop(node);
+}
+
+#[test]
+fn a_leftover_that_cannot_be_removed_is_said_once() {
+    // A service left in creation by a dead creator (empty, iceoryx2's initial mode,
+    // old, tagged by no node) that cannot be removed: immutable (`chattr +i`, as
+    // root). Every cleanup pass (one before each restart) finds it again; it is said
+    // once, in one line naming it and why.
+    let d = TempDir::new("uncleanable");
+    let (ipc_dir, config) = private_ipc(&d);
+    let l = layout_of(&config);
+    std::fs::create_dir_all(&l.service_dir).unwrap();
+    std::fs::create_dir_all(&l.node_dir).unwrap();
+    let hash = format!("{:040x}", 0x5eed_u128 << 64 | std::process::id() as u128);
+    let file = l
+        .service_dir
+        .join(format!("{}{hash}{}", l.prefix, l.service_suffix));
+    std::fs::write(&file, b"").unwrap();
+    std::fs::File::options()
+        .write(true)
+        .open(&file)
+        .unwrap()
+        .set_modified(std::time::SystemTime::now() - Duration::from_secs(60))
+        .unwrap();
+    std::fs::set_permissions(&file, std::fs::Permissions::from_mode(0o600)).unwrap();
+    let immutable = Command::new("chattr")
+        .arg("+i")
+        .arg(&file)
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    if !immutable || std::fs::remove_file(&file).is_ok() {
+        eprintln!("skipped: cannot make a file impossible to remove here (needs root and chattr)");
+        return;
+    }
+    let run_dir = d.path().join("run");
+    std::fs::create_dir_all(&run_dir).unwrap();
+    let mut s = Supervised::start_env(
+        &run_dir,
+        &["fault-sleep"],
+        &[],
+        &[(rover_transport::IPC_DIR_ENV, ipc_dir.to_str().unwrap())],
+    );
+    let mut pid = s.seen[0]["pids"][0][1].as_u64().unwrap() as u32;
+    let kills = 3;
+    for _ in 0..kills {
+        signal(pid, "KILL");
+        let e = s
+            .wait_event(LIVENESS, |e| e["event"] == "restarted")
+            .expect("no restart");
+        pid = e["pid"].as_u64().unwrap() as u32;
+    }
+    let summary = s.stop();
+    let _ = Command::new("chattr").arg("-i").arg(&file).status();
+    let _ = std::fs::remove_file(&file);
+    assert_eq!(summary["restarts"], kills, "{summary}");
+    let log = std::fs::read_to_string(run_dir.join("supervise-test.stderr")).unwrap();
+    let said: Vec<&str> = log.lines().filter(|l| l.contains(&hash)).collect();
+    assert_eq!(
+        said.len(),
+        1,
+        "said {} times:\n{}",
+        said.len(),
+        said.join("\n")
+    );
+    assert!(said[0].contains("cannot be removed"), "{}", said[0]);
+    assert!(said[0].contains("Operation not permitted"), "{}", said[0]);
 }
 
 /// Every `Step` record of a run directory's journal, in order.

@@ -4,9 +4,10 @@
 //! those opens wait without a bound (iceoryx2 0.10 retries an object left unsized by
 //! a killed creator every 1 ms, forever): a `rover up` whose main loop ran the pass
 //! itself was seen silent for 185 s, three roles dead and not restarted, deaf to its
-//! own `--timeout-s`. So the pass runs here, on a worker thread, and the supervisor
-//! only ever waits for it with a bound ([`CLEANUP_WAIT`]): a restart waits at most
-//! that long for the pass asked for before it, then goes ahead without it.
+//! own `--timeout-s`. So the pass runs here, on a worker thread, asked for at each
+//! death and never waited for by a restart (under a kill storm a restart that
+//! waited for it, p50 162 ms, left the set stalled for the whole storm); the start
+//! and the stop of the set wait for one at most [`CLEANUP_WAIT`].
 //!
 //! A worker busy past [`WORKER_STUCK`] is given up on (its thread is left behind; a
 //! new worker takes the next pass) and, from the supervisor's own thread, the
@@ -21,7 +22,7 @@ use iceoryx2::config::Config;
 
 use super::iceoryx;
 
-/// How long a restart waits for the cleanup pass asked for before it.
+/// How long the start and the stop of the set wait for a cleanup pass.
 pub const CLEANUP_WAIT: Duration = Duration::from_secs(2);
 /// A pass running this long is taken as stuck: the next one gets a new worker.
 pub const WORKER_STUCK: Duration = Duration::from_secs(5);
@@ -48,8 +49,8 @@ pub struct CleanupReport {
     pub unfinished_nodes_removed: u64,
     pub stuck_services_removed: u64,
     pub unsized_shm_removed: u64,
-    /// Dead nodes that could not be removed: (node id, why).
-    pub failed: Vec<(u128, String)>,
+    /// What could not be removed: (what, why).
+    pub failed: iceoryx::Leftovers,
     pub took: Duration,
 }
 
@@ -60,23 +61,33 @@ pub struct CleanupReport {
 /// monitor refers to.
 pub fn cleanup_pass(job: &CleanupJob) -> CleanupReport {
     let t0 = Instant::now();
-    let mut r = CleanupReport {
-        unsized_shm_removed: iceoryx::cleanup_unsized_shared_memory(&job.config, job.min_age),
-        ..CleanupReport::default()
-    };
-    r.stuck_services_removed +=
-        iceoryx::cleanup_services_of_dead_creators(&job.config, job.min_age);
-    if let Some(prefix) = &job.service_prefix {
-        r.stuck_services_removed +=
-            iceoryx::cleanup_stuck_services(&job.config, prefix, job.min_age);
-    }
-    let nodes = iceoryx::cleanup_dead_nodes(&job.config);
+    let mut r = CleanupReport::default();
+    let (config, f) = (&job.config, &mut r.failed);
+    r.unsized_shm_removed = iceoryx::cleanup_unsized_shared_memory(config, job.min_age, f);
+    r.stuck_services_removed = stuck_services(job, f);
+    let nodes = iceoryx::cleanup_dead_nodes(config);
     r.nodes_removed = nodes.removed;
     r.unfinished_nodes_removed =
-        nodes.finished + iceoryx::cleanup_unfinished_node_dirs(&job.config, job.min_age);
-    r.failed = nodes.failed;
+        nodes.finished + iceoryx::cleanup_unfinished_node_dirs(config, job.min_age, f);
+    let node_dir = config.global.node_dir();
+    f.extend(
+        nodes
+            .failed
+            .into_iter()
+            .map(|(id, why)| (format!("the dead node {id} (in {node_dir})"), why)),
+    );
     r.took = t0.elapsed();
     r
+}
+
+/// The services left in creation by dead processes (see
+/// [`Cleaner::remove_stuck_services`]).
+fn stuck_services(job: &CleanupJob, failed: &mut iceoryx::Leftovers) -> u64 {
+    let mut n = iceoryx::cleanup_services_of_dead_creators(&job.config, job.min_age, failed);
+    if let Some(prefix) = &job.service_prefix {
+        n += iceoryx::cleanup_stuck_services(&job.config, prefix, job.min_age, failed);
+    }
+    n
 }
 
 struct Worker {
@@ -112,8 +123,8 @@ pub struct Cleaner {
     again: bool,
     abandoned: usize,
     last_unsized: Instant,
-    /// Dead nodes already said to be impossible to remove (said once).
-    reported: HashSet<u128>,
+    /// Leftovers already said to be impossible to remove (each said once).
+    reported: HashSet<String>,
     /// Passes finished so far.
     pub passes: u64,
 }
@@ -165,6 +176,17 @@ impl Cleaner {
         }
     }
 
+    /// Remove the services left in creation by a dead process, on the caller's
+    /// thread: only files are read (and the node list when a service is in
+    /// creation), no shared memory is opened, so nothing here can wait on a
+    /// leftover. Returns how many were removed.
+    pub fn remove_stuck_services(&mut self) -> u64 {
+        let mut failed = Vec::new();
+        let n = stuck_services(&self.job, &mut failed);
+        self.say_failures(&failed);
+        n
+    }
+
     /// Whether a pass is in progress.
     pub fn busy(&self) -> bool {
         self.busy_since.is_some()
@@ -191,7 +213,7 @@ impl Cleaner {
         if let Some(r) = got {
             self.busy_since = None;
             self.passes += 1;
-            self.say_failures(&r);
+            self.say_failures(&r.failed);
             if self.again {
                 self.send();
             }
@@ -202,7 +224,9 @@ impl Cleaner {
         {
             // What a stuck pass most likely waits on; only files, never a wait.
             self.last_unsized = now;
-            iceoryx::cleanup_unsized_shared_memory(&self.job.config, self.job.min_age);
+            let mut failed = Vec::new();
+            iceoryx::cleanup_unsized_shared_memory(&self.job.config, self.job.min_age, &mut failed);
+            self.say_failures(&failed);
         }
         if busy >= WORKER_STUCK {
             self.busy_since = None;
@@ -219,24 +243,25 @@ impl Cleaner {
         None
     }
 
-    /// Say once which dead nodes cannot be removed and why.
-    fn say_failures(&mut self, r: &CleanupReport) {
-        let new: Vec<&(u128, String)> = r
-            .failed
+    /// Say once what cannot be removed and why: one line for what is new.
+    fn say_failures(&mut self, failed: &iceoryx::Leftovers) {
+        let new: Vec<String> = failed
             .iter()
-            .filter(|(id, _)| self.reported.insert(*id))
+            .filter(|(what, _)| self.reported.insert(what.clone()))
+            .map(|(what, why)| format!("{what}: {why}"))
             .collect();
         if new.is_empty() {
             return;
         }
-        let mut why: Vec<&str> = new.iter().map(|(_, w)| w.as_str()).collect();
-        why.sort_unstable();
-        why.dedup();
+        const SHOWN: usize = 8;
+        let more = match new.len().saturating_sub(SHOWN) {
+            0 => String::new(),
+            n => format!("; and {n} more"),
+        };
         tracing::warn!(
-            "{} dead iceoryx2 node(s) cannot be removed (left in {}): {}",
+            "{} iceoryx2 leftover(s) cannot be removed: {}{more}",
             new.len(),
-            self.job.config.global.node_dir(),
-            why.join("; ")
+            new[..new.len().min(SHOWN)].join("; ")
         );
     }
 
@@ -259,7 +284,7 @@ impl Cleaner {
                         // Put it where `poll` finds it.
                         self.busy_since = None;
                         self.passes += 1;
-                        self.say_failures(&r);
+                        self.say_failures(&r.failed);
                         if self.again {
                             self.send();
                         }

@@ -10,6 +10,11 @@ use iceoryx2::node::{NodeCleanupFailure, NodeState, NodeView};
 use iceoryx2::prelude::{CallbackProgression, Node};
 use rover_transport::IpcService;
 
+/// What a cleanup could not remove: (what, why), for the caller to say once (a
+/// leftover that cannot be removed stays so, and a message per pass repeated it at
+/// every restart).
+pub type Leftovers = Vec<(String, String)>;
+
 /// What one cleanup of dead nodes did.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct NodeCleanup {
@@ -24,38 +29,33 @@ pub struct NodeCleanup {
 
 /// Remove the resources of every dead node under `config`.
 ///
-/// A node that iceoryx2 cannot remove because a cleaner killed in the middle left
-/// it without its details (`InternalError`, once per later `rover up` and forever)
-/// is finished by hand when nothing of it is left but files that no service refers
-/// to (see [`finish_half_removed_node`]). What still cannot be removed is returned
-/// in `failed`, not logged: the caller says it once.
+/// A dead node without its details (a process killed while creating its node, or a
+/// cleaner killed while removing one) is removed here, not by iceoryx2: iceoryx2
+/// cleans such a node under its *global* configuration (the node's own is in the
+/// details), so under rover's private root it found nothing, reported the node as
+/// already cleaned up and left it, and every later pass and `rover up` met it again
+/// (hundreds after a few storms, 50-160 ms per pass). See
+/// [`remove_node_without_details`]. What still cannot be removed is returned in
+/// `failed`, not logged: the caller says it once.
 pub fn cleanup_dead_nodes(config: &Config) -> NodeCleanup {
     let mut out = NodeCleanup::default();
     for view in dead_nodes(config) {
         let id = view.id().value();
-        let name = view
-            .details()
-            .as_ref()
-            .map(|d| d.name().to_string())
-            .unwrap_or_else(|| "?".into());
-        let without_details = view.details().is_none();
+        let Some(name) = view.details().as_ref().map(|d| d.name().to_string()) else {
+            match remove_node_without_details(config, view.id()) {
+                Ok(true) => out.finished += 1,
+                Ok(false) => {}
+                Err(why) => out.failed.push((id, why)),
+            }
+            continue;
+        };
         match view.try_remove_stale_resources() {
             Ok(()) | Err(NodeCleanupFailure::ResourcesAlreadyCleanedUp) => {
-                tracing::info!(node = %name, "removed the iceoryx2 resources of a dead node");
+                tracing::debug!(node = %name, "removed the iceoryx2 resources of a dead node");
                 out.removed += 1;
             }
             // Its cleaner holds it; whether that one finishes is its business.
             Err(NodeCleanupFailure::AnotherInstanceIsCleaningUpTheNode) => {}
-            Err(e) if without_details => match finish_half_removed_node(config, id) {
-                Ok(()) => {
-                    tracing::info!(
-                        node = id,
-                        "finished removing a dead iceoryx2 node left half-removed"
-                    );
-                    out.finished += 1;
-                }
-                Err(why) => out.failed.push((id, format!("{e:?}: {why}"))),
-            },
             Err(e) => out.failed.push((id, format!("{e:?}"))),
         }
     }
@@ -105,39 +105,141 @@ fn service_tags(config: &Config, dir: &Path) -> Option<Vec<String>> {
     )
 }
 
-/// Finish what iceoryx2's cleanup of dead node `id` left: it removes a node's
-/// details only after every service and port of it, so a dead node without details
-/// has nothing left that a service refers to. Under its cleaner lock (no other
-/// process cleans it meanwhile), remove its directory; dropping the cleaner removes
-/// its monitor.
-fn finish_half_removed_node(config: &Config, id: u128) -> Result<(), String> {
+/// Remove dead node `id`, which has no details, under rover's `config`: under its
+/// cleaner lock (no other process cleans it meanwhile), take it out of every service
+/// it tags (iceoryx2's own removal of a node from a service, which also drops the
+/// tag), then remove its directory; dropping the cleaner removes its monitor.
+/// `Ok(false)`: another cleaner holds it, or it is gone already. A node that still
+/// tags ports cannot be removed so: their resources are known only to iceoryx2's
+/// cleanup of a node with details.
+fn remove_node_without_details(
+    config: &Config,
+    id: &iceoryx2::identifiers::UniqueNodeId,
+) -> Result<bool, String> {
     use iceoryx2::prelude::FileName;
     use iceoryx2::prelude::SemanticString;
-    use iceoryx2_cal::monitoring::{Monitoring, MonitoringBuilder};
+    use iceoryx2::service::internal::ServiceInternal;
+    use iceoryx2::service::service_hash::ServiceHash;
+    use iceoryx2_cal::monitoring::{
+        Monitoring, MonitoringBuilder, MonitoringCleaner, MonitoringCreateCleanerError,
+    };
     use iceoryx2_cal::named_concept::{
         NamedConceptBuilder, NamedConceptConfiguration, NamedConceptMgmt,
     };
     type Mon = iceoryx2_cal::monitoring::file_lock::FileLockMonitoring;
-    let dir = node_dir(config, id);
-    if service_tags(config, &dir).is_some_and(|t| !t.is_empty()) {
-        return Err("its directory still tags services".into());
-    }
-    let name = FileName::new(id.to_string().as_bytes()).map_err(|e| format!("{e:?}"))?;
+    let dir = node_dir(config, id.value());
+    let name = FileName::new(id.value().to_string().as_bytes()).map_err(|e| format!("{e:?}"))?;
     let mon_config = <Mon as NamedConceptMgmt>::Configuration::default()
         .prefix(&config.global.prefix)
         .suffix(&config.global.node.monitor_suffix)
         .path_hint(&config.global.node_dir());
-    let cleaner = <Mon as Monitoring>::Builder::new(&name)
+    let cleaner = match <Mon as Monitoring>::Builder::new(&name)
         .config(&mon_config)
         .cleaner()
-        .map_err(|e| format!("its monitor: {e:?}"))?;
+    {
+        Ok(c) => c,
+        Err(MonitoringCreateCleanerError::DoesNotExist) => return Ok(false),
+        Err(MonitoringCreateCleanerError::AlreadyOwnedByAnotherInstance)
+        | Err(MonitoringCreateCleanerError::IsBeingCleanedUpOrAnotherCleanerCrashedDuringCleanup) => {
+            return Ok(false)
+        }
+        Err(e) => return Err(format!("its monitor: {e:?}")),
+    };
+    // Its ports: a port's resources are shared memory objects named after the port
+    // (its data segment, its connections); a tag whose port left none refers to
+    // nothing any more.
+    let port_suffix = config.global.node.port_tag_suffix.to_string();
+    let shm = shm_names(&config.global.prefix.to_string());
+    for (file, port) in tagged(&dir, &config.global.prefix.to_string(), &port_suffix) {
+        if shm.iter().any(|n| names_port(n, &port)) {
+            cleaner.relinquish();
+            return Err(format!(
+                "it has no details and its port {port} still has shared memory"
+            ));
+        }
+        if let Err(e) = remove_if_there(&file) {
+            cleaner.relinquish();
+            return Err(format!("removing {}: {e}", file.display()));
+        }
+    }
+    let service_dir = PathBuf::from(config.global.service_dir().to_string());
+    let service_suffix = config
+        .global
+        .service
+        .static_config_storage_suffix
+        .to_string();
+    let tag_suffix = config.global.node.service_tag_suffix.to_string();
+    for (file, hash) in tagged(&dir, &config.global.prefix.to_string(), &tag_suffix) {
+        let service = service_dir.join(format!("{}{hash}{service_suffix}", config.global.prefix));
+        if !service.exists() {
+            // The service is gone: only the tag is left.
+            if let Err(e) = remove_if_there(&file) {
+                cleaner.relinquish();
+                return Err(format!("removing {}: {e}", file.display()));
+            }
+            continue;
+        }
+        let Ok(hash) = ServiceHash::try_from(hash.as_str()) else {
+            continue;
+        };
+        if let Err(e) = <rover_transport::IpcService as ServiceInternal<
+            rover_transport::IpcService,
+        >>::__internal_remove_node_from_service(id, &hash, config)
+        {
+            cleaner.relinquish();
+            return Err(format!("removing it from service {hash}: {e:?}"));
+        }
+    }
     match std::fs::remove_dir_all(&dir) {
         Ok(()) => {}
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-        Err(e) => return Err(format!("removing {}: {e}", dir.display())),
+        Err(e) => {
+            cleaner.relinquish();
+            return Err(format!("removing {}: {e}", dir.display()));
+        }
     }
     drop(cleaner);
-    Ok(())
+    Ok(true)
+}
+
+/// The files `<prefix><what><suffix>` of `dir`: (path, what).
+fn tagged(dir: &Path, prefix: &str, suffix: &str) -> Vec<(PathBuf, String)> {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Vec::new();
+    };
+    entries
+        .flatten()
+        .filter_map(|e| {
+            let name = e.file_name().into_string().ok()?;
+            let what = name.strip_prefix(prefix)?.strip_suffix(suffix)?.to_string();
+            Some((e.path(), what))
+        })
+        .collect()
+}
+
+fn remove_if_there(path: &Path) -> std::io::Result<()> {
+    match std::fs::remove_file(path) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(e),
+        _ => Ok(()),
+    }
+}
+
+/// The names of the shared memory objects starting with `prefix`.
+fn shm_names(prefix: &str) -> Vec<String> {
+    std::fs::read_dir(SHM_DIR).map_or(Vec::new(), |entries| {
+        entries
+            .flatten()
+            .filter_map(|e| e.file_name().into_string().ok())
+            .filter(|n| n.starts_with(prefix))
+            .collect()
+    })
+}
+
+/// Whether shared memory object `name` belongs to port `port` (iceoryx2 names a
+/// port's data segment `<prefix><port>.<kind>` and a connection
+/// `<prefix><sender>_<receiver>.<kind>`).
+fn names_port(name: &str, port: &str) -> bool {
+    name.split(['_', '.']).any(|part| part == port)
 }
 
 /// Node directories no monitor refers to, with no service tag, unchanged for
@@ -145,7 +247,11 @@ fn finish_half_removed_node(config: &Config, id: u128) -> Result<(), String> {
 /// node's directory and details first, then the monitor that makes it a node; a
 /// live creator does that within microseconds). iceoryx2 never lists them, so
 /// nothing else removes them. Returns how many were removed.
-pub fn cleanup_unfinished_node_dirs(config: &Config, min_age: Duration) -> u64 {
+pub fn cleanup_unfinished_node_dirs(
+    config: &Config,
+    min_age: Duration,
+    failed: &mut Leftovers,
+) -> u64 {
     let root = PathBuf::from(config.global.node_dir().to_string());
     let prefix = config.global.prefix.to_string();
     let suffix = config.global.node.monitor_suffix.to_string();
@@ -169,8 +275,10 @@ pub fn cleanup_unfinished_node_dirs(config: &Config, min_age: Duration) -> u64 {
         if service_tags(config, &e.path()).is_none_or(|t| !t.is_empty()) {
             continue;
         }
-        if std::fs::remove_dir_all(e.path()).is_ok() {
-            removed += 1;
+        match std::fs::remove_dir_all(e.path()) {
+            Ok(()) => removed += 1,
+            Err(err) if err.kind() == std::io::ErrorKind::NotFound => {}
+            Err(err) => failed.push((e.path().display().to_string(), err.to_string())),
         }
     }
     if removed > 0 {
@@ -188,9 +296,27 @@ pub fn cleanup_unfinished_node_dirs(config: &Config, min_age: Duration) -> u64 {
 /// other node does, or when no node at all tags it and the file is at least
 /// `min_age` old (a live creator finishes within iceoryx2's creation timeout, which
 /// `min_age` is at least). Returns how many were removed.
-pub fn cleanup_services_of_dead_creators(config: &Config, min_age: Duration) -> u64 {
+pub fn cleanup_services_of_dead_creators(
+    config: &Config,
+    min_age: Duration,
+    failed: &mut Leftovers,
+) -> u64 {
     use std::collections::HashSet;
     let started = std::time::SystemTime::now();
+    let dir = PathBuf::from(config.global.service_dir().to_string());
+    let prefix = config.global.prefix.to_string();
+    let suffix = config
+        .global
+        .service
+        .static_config_storage_suffix
+        .to_string();
+    // 0o600: iceoryx2's INIT_PERMISSIONS; a finished service file is 0o400.
+    let in_creation = left_in_creation(&dir, 0o600, Duration::ZERO, |name, _| {
+        name.starts_with(&prefix) && name.ends_with(&suffix)
+    });
+    if in_creation.is_empty() {
+        return 0; // the common case: one directory read
+    }
     let root = PathBuf::from(config.global.node_dir().to_string());
     let dead: HashSet<u128> = dead_nodes(config).iter().map(|v| v.id().value()).collect();
     let (mut by_dead, mut by_other) = (HashSet::new(), HashSet::new());
@@ -212,18 +338,7 @@ pub fn cleanup_services_of_dead_creators(config: &Config, min_age: Duration) -> 
     } else {
         all_read = false;
     }
-    let dir = PathBuf::from(config.global.service_dir().to_string());
-    let prefix = config.global.prefix.to_string();
-    let suffix = config
-        .global
-        .service
-        .static_config_storage_suffix
-        .to_string();
     let mut removed = 0;
-    // 0o600: iceoryx2's INIT_PERMISSIONS; a finished service file is 0o400.
-    let in_creation = left_in_creation(&dir, 0o600, Duration::ZERO, |name, _| {
-        name.starts_with(&prefix) && name.ends_with(&suffix)
-    });
     for e in in_creation {
         let name = e.file_name().to_string_lossy().to_string();
         let hash = &name[prefix.len()..name.len() - suffix.len()];
@@ -260,10 +375,18 @@ pub fn cleanup_services_of_dead_creators(config: &Config, min_age: Duration) -> 
                 removed += 1;
             }
             Err(err) if err.kind() == std::io::ErrorKind::NotFound => {}
-            Err(err) => tracing::warn!("cannot remove the stuck service {service}: {err}"),
+            Err(err) => failed.push((stuck_what(&e.path(), &service), err.to_string())),
         }
     }
     removed
+}
+
+/// How a service file that cannot be removed is named to the user.
+fn stuck_what(path: &Path, service: &str) -> String {
+    format!(
+        "the service stuck in creation {} ({service})",
+        path.display()
+    )
 }
 
 /// Remove the static files of services of the namespace `service_prefix`
@@ -278,6 +401,7 @@ pub fn cleanup_stuck_services(
     config: &Config,
     service_prefix: &str,
     min_age: std::time::Duration,
+    failed: &mut Leftovers,
 ) -> u64 {
     let dir = std::path::PathBuf::from(config.global.service_dir().to_string());
     let suffix = config
@@ -307,7 +431,8 @@ pub fn cleanup_stuck_services(
                 );
                 removed += 1;
             }
-            Err(err) => tracing::warn!("cannot remove the stuck service {service}: {err}"),
+            Err(err) if err.kind() == std::io::ErrorKind::NotFound => {}
+            Err(err) => failed.push((stuck_what(&e.path(), &service), err.to_string())),
         }
     }
     removed
@@ -361,15 +486,25 @@ const SHM_DIR: &str = "/dev/shm";
 /// every later `rover up` of this user. A creator sizes the object right after
 /// creating it; one still empty and write-only after `min_age` (at least iceoryx2's
 /// creation timeout) belongs to a dead process, whichever program it was.
-pub fn cleanup_unsized_shared_memory(config: &Config, min_age: std::time::Duration) -> u64 {
+pub fn cleanup_unsized_shared_memory(
+    config: &Config,
+    min_age: std::time::Duration,
+    failed: &mut Leftovers,
+) -> u64 {
     cleanup_unsized_in(
         std::path::Path::new(SHM_DIR),
         &config.global.prefix.to_string(),
         min_age,
+        failed,
     )
 }
 
-fn cleanup_unsized_in(dir: &std::path::Path, prefix: &str, min_age: std::time::Duration) -> u64 {
+fn cleanup_unsized_in(
+    dir: &std::path::Path,
+    prefix: &str,
+    min_age: std::time::Duration,
+    failed: &mut Leftovers,
+) -> u64 {
     let mut removed = 0;
     // 0o200: iceoryx2's INIT_PERMISSIONS for dynamic storage (owner write only).
     let empty = |name: &str, meta: &std::fs::Metadata| name.starts_with(prefix) && meta.len() == 0;
@@ -381,9 +516,11 @@ fn cleanup_unsized_in(dir: &std::path::Path, prefix: &str, min_age: std::time::D
                 tracing::warn!("removed an iceoryx2 shared memory object left unsized by a dead process: {name}");
                 removed += 1;
             }
-            Err(err) => {
-                tracing::warn!("cannot remove the unsized shared memory object {name}: {err}")
-            }
+            Err(err) if err.kind() == std::io::ErrorKind::NotFound => {}
+            Err(err) => failed.push((
+                format!("the unsized shared memory object {}", e.path().display()),
+                err.to_string(),
+            )),
         }
     }
     removed
@@ -436,7 +573,7 @@ mod tests {
         let sized = file("iox2_c.connection", 0o200, b"x", old);
         let finished = file("iox2_d.connection", 0o600, b"", old);
         let foreign = file("other_e.connection", 0o200, b"", old);
-        let removed = cleanup_unsized_in(&dir, "iox2_", Duration::from_secs(5));
+        let removed = cleanup_unsized_in(&dir, "iox2_", Duration::from_secs(5), &mut Vec::new());
         let exists: Vec<bool> = [&stuck, &young, &sized, &finished, &foreign]
             .iter()
             .map(|p| p.exists())
@@ -463,7 +600,7 @@ mod tests {
         );
         let done = fake(&dir, "done", &format!("{ns}progress"), 0o400, old);
         let other = fake(&dir, "other", "rover/another-set/outcome", 0o600, old);
-        let removed = cleanup_stuck_services(&config, &ns, Duration::from_secs(5));
+        let removed = cleanup_stuck_services(&config, &ns, Duration::from_secs(5), &mut Vec::new());
         let exists: Vec<bool> = [&stuck, &young, &done, &other]
             .iter()
             .map(|p| p.exists())

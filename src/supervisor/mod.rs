@@ -5,8 +5,10 @@
 //! appended to `run_dir/logs/<role>.log`. [`Supervisor::poll`] never blocks: it reaps
 //! dead children, detects hung ones by their heartbeat (`rover_model::heartbeat`) or
 //! by a start that never reaches the main loop, and restarts with exponential backoff
-//! within a restart budget, after a pass of the iceoryx2 cleanup of dead processes'
-//! leftovers (on a worker thread, waited for with a bound: see `cleaner`). The
+//! within a restart budget. A death asks for a pass of the iceoryx2 cleanup of dead
+//! processes' leftovers (on a worker thread, never waited for by a restart: see
+//! `cleaner`); the restart itself only removes first the services the dead process
+//! left in creation (files only). The
 //! caller's event loop waits on [`Supervisor::wakeups`] (a child died, a cleanup
 //! finished) and until [`Supervisor::next_deadline`], then polls; so no wait of the
 //! supervisor is unbounded. [`Supervisor::stop`] ends the set (SIGTERM, grace period,
@@ -154,8 +156,8 @@ pub struct SupervisorStats {
     pub stuck_services_removed: u64,
     /// Dead nodes left half-removed (or half-created) by a killed process, removed.
     pub unfinished_nodes_removed: u64,
-    /// Cleanup passes finished, and restarts that went ahead without waiting
-    /// longer for a pass that was blocked.
+    /// Cleanup passes finished, and starts or stops of the set that went ahead
+    /// without waiting longer for a pass that was blocked.
     pub cleanup_passes: u64,
     pub cleanups_not_waited_for: u64,
     /// Lives that died (not by an outside kill) before their first heartbeat.
@@ -224,8 +226,6 @@ pub struct Supervisor {
     gave_up: bool,
     failure: Option<RoleFailure>,
     cleaner: Option<cleaner::Cleaner>,
-    /// When the cleanup pass the pending restarts wait for was asked for.
-    restart_cleanup: Option<Instant>,
     wake_rx: Receiver<()>,
     /// Forwards SIGCHLD to `wake_rx` (closed on drop).
     sigchld: Option<signal_hook::iterator::Handle>,
@@ -276,7 +276,6 @@ impl Supervisor {
             gave_up: false,
             failure: None,
             cleaner,
-            restart_cleanup: None,
             wake_rx,
             sigchld,
         };
@@ -322,9 +321,6 @@ impl Supervisor {
             if let SlotState::Waiting { until, .. } = slot.state {
                 next = next.min(until);
             }
-        }
-        if let Some(t) = self.restart_cleanup {
-            next = next.min(t + CLEANUP_WAIT);
         }
         if let Some(t) = self.cleaner.as_ref().and_then(|c| c.next_due()) {
             next = next.min(t);
@@ -520,6 +516,10 @@ impl Supervisor {
             let Some(death) = self.slots[i].try_reap() else {
                 continue;
             };
+            // Its leftovers, on the cleaner's thread, while its restart goes ahead.
+            if let Some(c) = self.cleaner.as_mut() {
+                c.request();
+            }
             let slot = &mut self.slots[i];
             let role = slot.spec.role;
             let counted = match death.cause {
@@ -635,31 +635,16 @@ impl Supervisor {
         if due.is_empty() {
             return;
         }
-        // The leftovers of the dead process go first: a service it was creating
-        // blocks every later open of it (`HangsInCreation`), its new incarnation's
-        // included. The pass runs on the cleaner's thread; the restart waits for it
-        // at most CLEANUP_WAIT.
+        // A service the dead process was creating blocks every later open of it
+        // (`HangsInCreation`), its new incarnation's included: those go first, here
+        // (files only, and nothing to do unless a service is in creation). The rest
+        // of its leftovers (its ports, its node) does not hold up the restart: the
+        // pass asked for at its death removes them on the cleaner's thread, and a
+        // role opening a service removes that service's dead nodes itself. A
+        // restart that waited for the whole pass (p50 162 ms under a kill storm)
+        // left the set stalled for the whole storm.
         if let Some(c) = self.cleaner.as_mut() {
-            match self.restart_cleanup {
-                None => {
-                    c.request();
-                    self.restart_cleanup = Some(now);
-                    if c.busy() {
-                        return;
-                    }
-                }
-                Some(asked) if c.busy() => {
-                    if now.saturating_duration_since(asked) < CLEANUP_WAIT {
-                        return;
-                    }
-                    self.stats.cleanups_not_waited_for += 1;
-                    tracing::warn!(
-                        "the iceoryx2 cleanup before a restart is taking over {CLEANUP_WAIT:?}; restarting without it"
-                    );
-                }
-                Some(_) => {}
-            }
-            self.restart_cleanup = None;
+            self.stats.stuck_services_removed += c.remove_stuck_services();
         }
         let now = Instant::now();
         for i in due {

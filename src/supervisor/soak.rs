@@ -70,6 +70,10 @@ pub struct Args {
     /// Directory of the run directories (default: a temporary one).
     #[arg(long)]
     dir: Option<PathBuf>,
+    /// Keep the run directories of completed runs too (their logs show each
+    /// restart); by default only a failed run's is kept.
+    #[arg(long)]
+    keep: bool,
     #[arg(long)]
     json: bool,
 }
@@ -161,11 +165,14 @@ struct Tally {
     /// One line per `rover up`, for comparisons outside (an unstormed run of the
     /// same seed).
     per_run: Vec<serde_json::Value>,
+    /// Keep completed runs' directories.
+    keep: bool,
 }
 
 impl Tally {
-    fn new() -> Tally {
+    fn new(keep: bool) -> Tally {
         Tally {
+            keep,
             kills: 0,
             at_run_end: 0,
             unrecovered: 0,
@@ -250,7 +257,9 @@ impl Tally {
                         tracing::error!("run {i}: mean reward {mean} is more than 5 standard errors ({se}) from the expected value {ev}");
                     }
                 }
-                let _ = std::fs::remove_dir_all(run_dir);
+                if !self.keep {
+                    let _ = std::fs::remove_dir_all(run_dir);
+                }
             }
             _ => {
                 self.failed += 1;
@@ -445,7 +454,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         .clone()
         .unwrap_or_else(|| std::env::temp_dir().join(format!("rover-soak-{}", std::process::id())));
     std::fs::create_dir_all(&base).with_context(|| format!("creating {}", base.display()))?;
-    let mut t = Tally::new();
+    let mut t = Tally::new(a.keep);
     if a.storm {
         storm(&a, &exe, &base, &mut t)?;
     } else {
@@ -473,7 +482,9 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
                     run_dir.display()
                 );
             };
-            let _ = std::fs::remove_dir_all(&run_dir);
+            if !a.keep {
+                let _ = std::fs::remove_dir_all(&run_dir);
+            }
             let z = if se > 0.0 {
                 (mean - base_mean).abs() / se
             } else if mean == base_mean {

@@ -27,7 +27,7 @@ pub use decision::{DecisionClient, DecisionServer, PendingDecision};
 pub use error::TransportError;
 pub use library::{LibraryPublisher, LibrarySample, LibrarySubscriber};
 pub use names::{Namespace, Role};
-pub use node::{create_named_node, create_node, ipc_config, ipc_dir, IpcNode};
+pub use node::{create_named_node, create_node, ipc_config, ipc_dir, IpcNode, IPC_DIR_ENV};
 pub use pubsub::{Receiver, Sender, Topic};
 pub use role::{push_flag, push_path, RoleArgs, RoleCommandLine, StopFlag};
 pub use service::IpcService;

@@ -40,13 +40,26 @@ pub fn create_named_node(name: &str) -> Result<IpcNode, TransportError> {
         .map_err(ipc("node create"))
 }
 
-/// The private directory of this user's rover process sets: `/tmp/rover-<uid>/`,
-/// mode 0700. Every set of the user shares it (the supervisor cleans the leftovers of
-/// dead nodes of earlier sets in it).
+/// Environment variable naming another private directory for the sets (see
+/// [`ipc_dir`]): sets under different directories do not see each other's nodes and
+/// services (the fault tests give a set that plants leftovers its own).
+pub const IPC_DIR_ENV: &str = "ROVER_IPC_DIR";
+
+/// The private directory of this user's rover process sets: `$ROVER_IPC_DIR`, or
+/// `/dev/shm/rover-<uid>/`; mode 0700. Every set of the user shares it (the
+/// supervisor cleans the leftovers of dead nodes of earlier sets in it).
+///
+/// It is on tmpfs: iceoryx2 writes and fsyncs a file for a node's details and for
+/// each service and port a process opens (10-30 per role). Under `/tmp` on a disk
+/// that was 4-12 ms per fsync on a busy machine, 40-360 ms per start of a role,
+/// which a kill storm (a kill every 30-100 ms) never let any role finish.
 pub fn ipc_dir() -> PathBuf {
+    if let Some(dir) = std::env::var_os(IPC_DIR_ENV).filter(|d| !d.is_empty()) {
+        return PathBuf::from(dir);
+    }
     // SAFETY: geteuid has no preconditions and cannot fail.
     let uid = unsafe { libc::geteuid() };
-    PathBuf::from(format!("/tmp/rover-{uid}"))
+    PathBuf::from(format!("/dev/shm/rover-{uid}"))
 }
 
 /// The iceoryx2 configuration of every rover process: the global one (iceoryx2's
@@ -63,6 +76,14 @@ pub fn ipc_config() -> Result<&'static Config, TransportError> {
             let root = Path::new(root.as_bytes()).map_err(ipc("root path"))?;
             let mut config = Config::global_config().clone();
             config.global.set_root_path(&root);
+            // The supervisor cleans the dead nodes (at the set's start, after each
+            // death, at its stop). A node that does it too when it is created or
+            // dropped made every start of a role scan every dead node of the user
+            // (50-160 ms with a few hundred, competing with the supervisor for each
+            // one), so a role killed every few hundred ms never reached its main
+            // loop. Opening a service still removes that service's dead nodes.
+            config.global.node.cleanup_dead_nodes_on_creation = false;
+            config.global.node.cleanup_dead_nodes_on_destruction = false;
             Ok(config)
         })
         .as_ref()
