@@ -43,6 +43,7 @@ pub fn taps(branch: &Branch, grid: &Grid) -> Vec<Tap> {
 
 /// Taps of a branch for a next-level array whose quality `q` is row `row_of(q)`, read
 /// from lines that start in row `from` (the skip row).
+#[inline]
 fn taps_on(branch: &Branch, grid: &Grid, row_of: impl Fn(usize) -> usize, from: usize) -> Vec<Tap> {
     let states = grid.len() as isize;
     branch
@@ -93,6 +94,7 @@ pub struct Separable<'a> {
 
 /// Taps of a branch against a separable terminal: one per distinct cost, in the order
 /// of first appearance, and the constant `sum_o p_o u[q_o]`.
+#[inline]
 fn separable_taps(branch: &Branch, grid: &Grid, u: &[f64]) -> (Vec<Tap>, f64) {
     let mut c = 0.0;
     let mut taps: Vec<Tap> = Vec::with_capacity(branch.outcomes.len());
@@ -118,6 +120,7 @@ struct ModuleSum {
 /// A module's sum against next-level rows ([`Next::Rows`]): a factored branch
 /// ([`super::factor`]) mixes its output qualities' rows into one row over every state
 /// first and is summed over its costs on that row; any other over its outcomes.
+#[inline]
 fn row_sum(
     b: &Branch,
     grid: &Grid,
@@ -177,6 +180,7 @@ fn row_sum(
 /// module replacing the incumbent only if strictly better (lowest index wins ties).
 /// Works line by line along the innermost resource; on each line a module is
 /// admissible from `worst[inner]` on if the outer coordinates admit it.
+#[inline]
 pub(super) fn best_row<'a>(
     grid: &Grid,
     next: Next<'_>,
@@ -259,6 +263,7 @@ pub(super) fn best_row<'a>(
 /// module of a reachable row sums its outcomes unfactored. Returns the quality-to-row
 /// index of the skip row alone (`q = 0` is row 0, no other quality is written), or an
 /// empty index if every row was written (in `rows_below` order).
+#[inline]
 pub(super) fn write_below(
     pru: &Pru,
     l: usize,
@@ -303,6 +308,7 @@ pub(super) enum StepNext<'a> {
 /// row's values and decisions, or `None` as soon as a row (or a sum on the way)
 /// would have more than [`steps::max_runs`] runs. Same sums, in the same order, and
 /// the same tie rule as [`best_row`].
+#[inline]
 pub(super) fn step_level(
     pru: &Pru,
     l: usize,
@@ -324,6 +330,7 @@ pub(super) fn step_level(
 }
 
 /// One row `(l, q)` on runs (see [`step_level`]).
+#[inline]
 fn step_row<'a>(
     grid: &Grid,
     next: StepNext<'_>,
