@@ -164,7 +164,6 @@ impl LibraryInForce {
 pub(crate) fn serve(args: &Args, mission: &Mission, hash: u64) -> anyhow::Result<()> {
     let stop = StopFlag::install().context("installing signal handlers")?;
     let ns = args.role.namespace()?;
-    rover_transport::set_process_wait_mode(args.role.wait);
     let grid = Grid::new(mission);
     let node = create_node(Role::Controller).context("creating the iceoryx2 node")?;
     let server = DecisionServer::open(&node, &ns).context("opening the decision service")?;

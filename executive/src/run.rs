@@ -63,7 +63,6 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
     // The wire mission's grid: the extended grid up to the capacities.
     let grid = Grid::new(&rm.wire);
     let ns = args.role.namespace()?;
-    rover_transport::set_process_wait_mode(args.role.wait);
     std::fs::create_dir_all(&args.role.run_dir)
         .with_context(|| format!("creating the run directory {}", args.role.run_dir.display()))?;
     let jpath = args.role.run_dir.join(JOURNAL);

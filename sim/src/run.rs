@@ -52,7 +52,6 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
     };
     let seed = scenario.seed.unwrap_or(args.seed);
     let ns = args.role.namespace()?;
-    rover_transport::set_process_wait_mode(args.role.wait);
     let node = create_node(Role::Sim).context("creating the iceoryx2 node")?;
     let commands = Receiver::<Command>::open(&node, &ns, Topic::COMMAND)?;
     let outcomes = Sender::<Outcome>::open(&node, &ns, Topic::OUTCOME, &[Role::Executive])?;

@@ -172,6 +172,13 @@ pub fn spawn_controller(
 /// first activity type written to a file the controller loads at start.
 pub fn lane(ns: &str, mode: WaitMode, spin: Duration, logs: &Path) -> Result<Lane> {
     let ns = format!("{ns}-dec");
+    // Busy: the roles poll for their spin budget, then sleep (what `rover up --wait
+    // busy` runs). Here the budget never runs out, so the lane polls all the time as
+    // the raw busy lane does: the two differ only by the decision path's own work.
+    let spin = match mode {
+        WaitMode::Busy => Duration::from_secs(3600),
+        _ => spin,
+    };
     let mission = rover_model::mission::parse_str(
         rover_model::mission::DEFAULT_MISSION,
         rover_model::mission::DEFAULT_MISSION_ORIGIN,

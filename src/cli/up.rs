@@ -48,7 +48,9 @@ pub struct Args {
     /// Sim speed relative to real time; 0 = as fast as possible.
     #[arg(long, default_value_t = 0.0)]
     pub speed: f64,
-    /// Waiting strategy of every process: block (WaitSet), busy, spin.
+    /// Waiting strategy: block (futex wait); busy (the executive and the controller
+    /// poll for --spin-us, then block; the others block); spin (every role polls for
+    /// --spin-us, then blocks).
     #[arg(long, default_value = "block")]
     pub wait: WaitMode,
     /// Spin budget of `--wait spin`, microseconds.

@@ -76,8 +76,7 @@ impl DecisionClient {
             .client_builder()
             .create()
             .map_err(ipc("client create"))?;
-        let mut controller = Waker::open(node, ns, Role::Controller)?;
-        controller.set_quiet(wait == WaitMode::Busy);
+        let controller = Waker::open(node, ns, Role::Controller)?;
         Ok(DecisionClient {
             client,
             controller,

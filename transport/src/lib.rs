@@ -32,6 +32,5 @@ pub use pubsub::{Receiver, Sender, Topic};
 pub use role::{push_flag, push_path, RoleArgs, RoleCommandLine, StopFlag};
 pub use service::IpcService;
 pub use wait::{
-    polls_in_busy_set, set_process_wait_mode, WaitMode, WaitSession, Waiter, Waker, BUSY_POLLERS,
-    DEFAULT_SPIN,
+    polls_in_busy_set, WaitMode, WaitSession, Waiter, Waker, BUSY_POLLERS, DEFAULT_SPIN,
 };

@@ -20,7 +20,8 @@ pub struct RoleArgs {
     /// Run directory (journal, library store, logs).
     #[arg(long, default_value = ".")]
     pub run_dir: PathBuf,
-    /// Waiting strategy: block (futex timed wait, default), busy, spin (then block).
+    /// Waiting strategy: block (futex timed wait, default), busy or spin (poll for
+    /// `--spin-us`, then block).
     #[arg(long, default_value = "block")]
     pub wait: WaitMode,
     /// Spin budget of `--wait spin`, microseconds.

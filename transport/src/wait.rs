@@ -3,12 +3,21 @@
 //!
 //! - `block` (default): a timed wait on the wake listener (a futex sleep, see
 //!   `futex.rs`); no CPU while idle.
-//! - `busy`: never sleeps; re-polls in a tight loop (lowest latency, one core).
-//! - `spin`: busy for at most `spin` (bounded), then blocks like `block`.
+//! - `busy`: the roles on the decision path (executive, controller) poll in a tight
+//!   loop for at most `spin`, then block like `block`; the other roles block.
+//! - `spin`: every role polls for at most `spin`, then blocks like `block`.
 //!
-//! Senders always notify, so a receiver in any mode works with senders in any mode.
+//! Why `busy` sleeps too: a poller that never sleeps is, to the kernel's scheduler, a
+//! CPU hog. On a machine where the decision path does not own its cores (two cores
+//! here, shared with the sim, the supervisor and everything else) every other
+//! runnable process preempts it for a whole scheduler slice, and a decision that
+//! arrives then waits milliseconds: 866-1,367 of 1,600 decisions fell back that way
+//! (`bench/RESULTS.md`). A poller that sleeps between bursts keeps a sleeper's place
+//! in the run queue and is back on a core within microseconds of its wake-up.
+//!
+//! Senders always notify (a syscall only when the receiver sleeps), so a receiver in
+//! any mode works with senders in any mode.
 
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use iceoryx2::port::listener::Listener;
@@ -25,7 +34,7 @@ pub enum WaitMode {
     /// Event driven: a timed wait on the wake listener.
     #[default]
     Block,
-    /// Busy polling.
+    /// The decision path's roles poll for the spin budget, then block.
     Busy,
     /// Spin for a bounded time, then block.
     Spin,
@@ -59,21 +68,10 @@ impl std::str::FromStr for WaitMode {
     }
 }
 
-/// Whether this process's senders skip wake-ups (every process of the set polls).
-static QUIET_SENDERS: AtomicBool = AtomicBool::new(false);
-
-/// Declare this process's waiting mode. In a busy-polling set (`rover up --wait
-/// busy`) the roles that poll ([`polls_in_busy_set`]) need no wake-ups (a syscall per
-/// message), so a polling role's senders created afterwards skip those addressed to
-/// another polling role; the roles that block are still woken.
-pub fn set_process_wait_mode(mode: WaitMode) {
-    QUIET_SENDERS.store(mode == WaitMode::Busy, Ordering::Relaxed);
-}
-
-/// The roles that busy-poll under `rover up --wait busy`: the two on the decision
-/// path (the executive waits for each answer, the controller for each request). The
-/// sim and the compiler block: four pollers on a two-core machine starve each other
-/// (and the decision path with them), and neither is on the path of a decision.
+/// The roles that poll under `rover up --wait busy`: the two on the decision path
+/// (the executive waits for each answer, the controller for each request). The sim
+/// and the compiler block: four pollers on a two-core machine starve each other (and
+/// the decision path with them), and neither is on the path of a decision.
 pub fn polls_in_busy_set(role: Role) -> bool {
     matches!(role, Role::Executive | Role::Controller)
 }
@@ -85,15 +83,11 @@ pub const BUSY_POLLERS: usize = 2;
 #[derive(Debug)]
 pub struct Waker {
     notifier: Notifier<IpcService>,
-    quiet: bool,
 }
 
 impl Waker {
     pub fn open(node: &IpcNode, ns: &Namespace, target: Role) -> Result<Waker, TransportError> {
-        let mut w = Self::open_named(node, ns, &format!("event/{}", target.name()))?;
-        // A role that blocks is woken even by a polling sender.
-        w.quiet &= polls_in_busy_set(target);
-        Ok(w)
+        Self::open_named(node, ns, &format!("event/{}", target.name()))
     }
 
     pub(crate) fn open_named(
@@ -106,23 +100,12 @@ impl Waker {
             .notifier_builder()
             .create()
             .map_err(ipc("notifier create"))?;
-        Ok(Waker {
-            notifier,
-            quiet: QUIET_SENDERS.load(Ordering::Relaxed),
-        })
-    }
-
-    /// Skip (or not) every wake-up of this waker.
-    pub fn set_quiet(&mut self, quiet: bool) {
-        self.quiet = quiet;
+        Ok(Waker { notifier })
     }
 
     /// Wake every listener of the target. A failure only costs the receiver a poll
     /// period, so it is reported, not fatal.
     pub fn wake(&self) -> Result<(), TransportError> {
-        if self.quiet {
-            return Ok(());
-        }
         self.notifier.notify().map(|_| ()).map_err(ipc("notify"))
     }
 }
@@ -212,8 +195,7 @@ impl Waiter {
                 return Ok(None);
             }
             match self.mode {
-                WaitMode::Busy => std::hint::spin_loop(),
-                WaitMode::Spin if elapsed < self.spin => std::hint::spin_loop(),
+                WaitMode::Busy | WaitMode::Spin if elapsed < self.spin => std::hint::spin_loop(),
                 _ => self.block(timeout - elapsed)?,
             }
         }

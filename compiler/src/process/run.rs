@@ -52,7 +52,6 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
     let policy = Policy::parse(&args.policy)?;
     let grid = Grid::new(&mission);
     let ns = args.role.namespace()?;
-    rover_transport::set_process_wait_mode(args.role.wait);
     let run_dir = args.role.run_dir.clone();
     std::fs::create_dir_all(&run_dir).ok();
     let mut mode = match (&args.partial_order, policy) {
