@@ -34,6 +34,5 @@ pub use role::{
 };
 pub use service::IpcService;
 pub use wait::{
-    polls_in_busy_set, set_process_wait_mode, WaitMode, WaitSession, Waiter, Waker, BUSY_POLLERS,
-    DEFAULT_SPIN,
+    polls_in_busy_set, WaitMode, WaitSession, Waiter, Waker, BUSY_POLLERS, DEFAULT_SPIN,
 };

@@ -1,5 +1,5 @@
 //! What every process role shares: its command line, its start-up (stop flag,
-//! mission, namespace, wait mode, run directory, node and waiter) and its stop flag.
+//! mission, namespace, run directory, node and waiter) and its stop flag.
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -22,7 +22,8 @@ pub struct RoleArgs {
     /// Run directory (journal, library store, logs).
     #[arg(long, default_value = ".")]
     pub run_dir: PathBuf,
-    /// Waiting strategy: block (futex timed wait, default), busy, spin (then block).
+    /// Waiting strategy: block (futex timed wait, default), busy or spin (poll for
+    /// `--spin-us`, then block).
     #[arg(long, default_value = "block")]
     pub wait: WaitMode,
     /// Spin budget of `--wait spin`, microseconds.
@@ -81,13 +82,12 @@ pub enum RoleStartError {
 
 impl RoleArgs {
     /// The start-up every role shares, in the order it needs it: the stop flag first
-    /// (a signal during start-up is not lost), the mission, the namespace, the
-    /// process's wait mode, the run directory.
+    /// (a signal during start-up is not lost), the mission, the namespace, the run
+    /// directory.
     pub fn start(&self) -> Result<RoleStart, RoleStartError> {
         let stop = StopFlag::install().map_err(RoleStartError::Signals)?;
         let rm = self.load_role_mission().map_err(RoleStartError::Mission)?;
         let ns = self.namespace().map_err(RoleStartError::Namespace)?;
-        super::set_process_wait_mode(self.wait);
         std::fs::create_dir_all(&self.run_dir)
             .map_err(|e| RoleStartError::RunDir(self.run_dir.display().to_string(), e))?;
         Ok(RoleStart { stop, rm, ns })
