@@ -153,6 +153,70 @@ fn sample_peaks(sup: &Supervisor, peaks: &mut std::collections::BTreeMap<&'stati
     }
 }
 
+/// What `rover up` follows of the executive's progress: the set connected, runs done.
+struct Follow {
+    connected: bool,
+    last_done: u64,
+    bar: Option<crate::progress::Bar>,
+}
+
+impl Follow {
+    /// Take in one progress message; true once every run is done.
+    fn progress(&mut self, p: &Progress, runs: u64, start: Instant) -> bool {
+        let state = p.run_state();
+        if !self.connected && state != Some(RunState::Starting) {
+            self.connected = true;
+            info!("process set connected after {:?}", start.elapsed());
+        }
+        if p.episodes_done != self.last_done {
+            self.last_done = p.episodes_done;
+            if let Some(b) = &self.bar {
+                b.set(self.last_done);
+            }
+            if self.last_done % 100 == 0 || self.last_done == p.runs {
+                info!("{}/{} runs done", self.last_done, p.runs);
+            }
+        }
+        state == Some(RunState::Done) && p.episodes_done >= runs
+    }
+}
+
+/// The supervisor's events into the status and the log.
+fn log_events(sup: &mut Supervisor, status: &mut crate::supervisor::status::StatusPublisher) {
+    let events = sup.poll();
+    status.events(&events);
+    for ev in events {
+        match &ev {
+            SupervisorEvent::GaveUp { .. } | SupervisorEvent::SpawnFailed { .. } => {
+                warn!("{ev:?}")
+            }
+            _ => info!("{ev:?}"),
+        }
+    }
+}
+
+/// What stopping the set cleaned up and what it saw.
+fn log_stop(stats: &crate::supervisor::SupervisorStats) {
+    if stats.stuck_services_removed > 0 {
+        info!(
+            "{} iceoryx2 service(s) stuck in creation by a killed process were removed",
+            stats.stuck_services_removed
+        );
+    }
+    if stats.unsized_shm_removed > 0 {
+        info!(
+            "{} iceoryx2 shared memory object(s) left unsized by a killed process were removed",
+            stats.unsized_shm_removed
+        );
+    }
+    if stats.not_restarted > 0 || stats.killed_while_stopping > 0 {
+        info!(
+            "{} death(s) not restarted and {} outside kill(s) while the set was stopping",
+            stats.not_restarted, stats.killed_while_stopping
+        );
+    }
+}
+
 pub fn run_set(args: &Args, set: &Set) -> anyhow::Result<SetOutcome> {
     let signals = signal_channel();
     let ns = Namespace::new(&set.ns)?;
@@ -187,12 +251,15 @@ pub fn run_set(args: &Args, set: &Set) -> anyhow::Result<SetOutcome> {
             .join(", ")
     );
     let limit = after(timeout.saturating_sub(start.elapsed()));
-    let (mut connected, mut done, mut interrupted) = (false, false, false);
-    let mut last_done = 0;
+    let (mut done, mut interrupted) = (false, false);
     let mut progress_rejected = 0u64;
     let mut signals = Some(signals);
     let mut progress = Some(progress);
-    let bar = (args.runs > 1).then(|| crate::progress::Bar::new(args.runs, "runs", args.json));
+    let mut follow = Follow {
+        connected: false,
+        last_done: 0,
+        bar: (args.runs > 1).then(|| crate::progress::Bar::new(args.runs, "runs", args.json)),
+    };
     let mut peaks = std::collections::BTreeMap::new();
     let mut last_sample = Instant::now();
     while !done {
@@ -217,23 +284,7 @@ pub fn run_set(args: &Args, set: &Set) -> anyhow::Result<SetOutcome> {
             recv(prog_rx) -> msg => match msg {
                 Ok(FromProgress::Progress(p)) => {
                     status.progress(&p);
-                    let state = p.run_state();
-                    if !connected && state != Some(RunState::Starting) {
-                        connected = true;
-                        info!("process set connected after {:?}", start.elapsed());
-                    }
-                    if p.episodes_done != last_done {
-                        last_done = p.episodes_done;
-                        if let Some(b) = &bar {
-                            b.set(last_done);
-                        }
-                        if last_done % 100 == 0 || last_done == p.runs {
-                            info!("{last_done}/{} runs done", p.runs);
-                        }
-                    }
-                    if state == Some(RunState::Done) && p.episodes_done >= args.runs {
-                        done = true;
-                    }
+                    done = follow.progress(&p, args.runs, start);
                 }
                 Ok(FromProgress::Rejected(e)) => {
                     progress_rejected += 1;
@@ -257,21 +308,12 @@ pub fn run_set(args: &Args, set: &Set) -> anyhow::Result<SetOutcome> {
                 );
             },
         }
-        let events = sup.poll();
-        status.events(&events);
-        for ev in events {
-            match &ev {
-                SupervisorEvent::GaveUp { .. } | SupervisorEvent::SpawnFailed { .. } => {
-                    warn!("{ev:?}")
-                }
-                _ => info!("{ev:?}"),
-            }
-        }
+        log_events(&mut sup, &mut status);
         if sup.gave_up() {
             break;
         }
     }
-    drop(bar);
+    drop(follow);
     let wall_seconds = start.elapsed().as_secs_f64();
     sample_peaks(&sup, &mut peaks);
     let restarts_by_role = sup.restarts_by_role();
@@ -280,24 +322,7 @@ pub fn run_set(args: &Args, set: &Set) -> anyhow::Result<SetOutcome> {
     watchdog.store(true, Ordering::SeqCst);
     let stats = stats.context("stopping the process set")?;
     status.stopped(&restarts_by_role, &stats);
-    if stats.stuck_services_removed > 0 {
-        info!(
-            "{} iceoryx2 service(s) stuck in creation by a killed process were removed",
-            stats.stuck_services_removed
-        );
-    }
-    if stats.unsized_shm_removed > 0 {
-        info!(
-            "{} iceoryx2 shared memory object(s) left unsized by a killed process were removed",
-            stats.unsized_shm_removed
-        );
-    }
-    if stats.not_restarted > 0 || stats.killed_while_stopping > 0 {
-        info!(
-            "{} death(s) not restarted and {} outside kill(s) while the set was stopping",
-            stats.not_restarted, stats.killed_while_stopping
-        );
-    }
+    log_stop(&stats);
     Ok(SetOutcome {
         restarts: stats.restarts,
         restarts_by_role,
