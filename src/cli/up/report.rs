@@ -15,6 +15,18 @@ pub fn write_and_print(args: &Args, set: &Set, s: &Summary) -> anyhow::Result<()
         outln!("{json}")?;
         return Ok(());
     }
+    print_runs(s)?;
+    print_values(s)?;
+    print_budgets(s)?;
+    print_set(s)?;
+    print_latency(s)?;
+    super::extensions::print(s.extensions.as_ref(), &s.repairs, s.partial_order.as_ref())?;
+    outln!("  run directory    {}", s.run_dir)?;
+    Ok(())
+}
+
+/// The mission line, an early end and each activity of the last run.
+fn print_runs(s: &Summary) -> anyhow::Result<()> {
     outln!(
         "mission {} — policy {} — {} run(s) in {:.2} s",
         s.mission,
@@ -44,6 +56,11 @@ pub fn write_and_print(args: &Args, set: &Set, s: &Summary) -> anyhow::Result<()
             a.reward
         )?;
     }
+    Ok(())
+}
+
+/// The values: the mean reward against the exact expected value, decisions, the exact share.
+fn print_values(s: &Summary) -> anyhow::Result<()> {
     let ev = s
         .expected_value
         .map(|v| format!("{v:.4}"))
@@ -85,6 +102,11 @@ pub fn write_and_print(args: &Args, set: &Set, s: &Summary) -> anyhow::Result<()
             b.optimal
         )?;
     }
+    Ok(())
+}
+
+/// The CPU and memory budgets in force and each role's peak RSS.
+fn print_budgets(s: &Summary) -> anyhow::Result<()> {
     let budgets: Vec<String> = s
         .cpu_budget
         .iter()
@@ -106,6 +128,11 @@ pub fn write_and_print(args: &Args, set: &Set, s: &Summary) -> anyhow::Result<()
             s.peak_rss_mb.values().sum::<f64>()
         )?;
     }
+    Ok(())
+}
+
+/// The set: library refreshes, restarts, refused input, the journals at a resume.
+fn print_set(s: &Summary) -> anyhow::Result<()> {
     outln!(
         "  library          {} refreshes published, {} switches served, {} plan updates",
         s.library_refreshes,
@@ -148,6 +175,11 @@ pub fn write_and_print(args: &Args, set: &Set, s: &Summary) -> anyhow::Result<()
             a.re_executed, a.sim_commands
         )?;
     }
+    Ok(())
+}
+
+/// Decision and plan-step latency.
+fn print_latency(s: &Summary) -> anyhow::Result<()> {
     let l = &s.decision_latency_us;
     outln!(
         "  decision latency p50 {:.1} us, p90 {:.1} us, p99 {:.1} us, max {:.1} us ({} answered by the controller)",
@@ -160,7 +192,5 @@ pub fn write_and_print(args: &Args, set: &Set, s: &Summary) -> anyhow::Result<()
         t.p99,
         t.max
     )?;
-    super::extensions::print(s.extensions.as_ref(), &s.repairs, s.partial_order.as_ref())?;
-    outln!("  run directory    {}", s.run_dir)?;
     Ok(())
 }
