@@ -93,11 +93,10 @@ fn a_plan_update_refreshes_the_exact_library() {
     assert!(log(&dir, "executive").contains("executive applied plan update"));
 }
 
-// Ignored while its regression is open: on the merged tree the perturbed run (reward
-// 60.1 against 65.5, so the perturbation acts) publishes the very same region
-// sequence as the base run. Run it with `-- --ignored`.
+/// A perturbation scenario changes the resources left at activity starts, and with
+/// them where the OC estimate shifts region: the compiler chooses from the budget the
+/// executive reports, so the perturbed run publishes another region sequence.
 #[test]
-#[ignore = "the perturbed run publishes the base run's region sequence; under investigation"]
 fn a_perturbation_shifts_the_region_sequence() {
     let mission = root().join("tests/data/e2e-regions.toml");
     let m = mission.to_str().unwrap();
@@ -139,6 +138,26 @@ fn a_perturbation_shifts_the_region_sequence() {
             })
             .collect()
     };
+    // The budget the policies (and the compiler's OC estimate) see after each step:
+    // the scenario must change it, or the sequences cannot differ (a perturbation of
+    // activities the libraries skip, or a failure that changes only a quality, leaves
+    // the resources as they were).
+    let budgets = |d: &std::path::Path| -> Vec<(u32, u32, Vec<u64>)> {
+        journal(d)
+            .into_iter()
+            .filter_map(|r| match r {
+                rover_executive::record::Record::Step(s) => {
+                    Some((s.position, s.level, s.budget_after))
+                }
+                _ => None,
+            })
+            .collect()
+    };
+    assert_ne!(
+        budgets(&base),
+        budgets(&pert),
+        "the scenario did not change the budget at any step"
+    );
     let (a, b) = (seq(&base), seq(&pert));
     assert!(
         a.len() >= 2,
