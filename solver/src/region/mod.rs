@@ -102,19 +102,25 @@ pub fn training_for(mission: &Mission, grid: &Grid) -> Arc<Training> {
 /// Where the store of `regions:N:E` for this mission lives in cache directory `dir`.
 /// The name carries the model hash and a hash of everything else the store depends
 /// on (store format, plan length and weights, which the training plans are drawn
-/// around, the training sizes, N, the estimator), so a stale file is never picked up;
+/// around, the training sizes, N, the estimator, the choice settings new stores get),
+/// so a stale file is never picked up;
 /// what is loaded is validated again (checksum, version, mission hash, grid).
 pub fn cache_path(dir: &Path, mission: &Mission, n: usize, kind: EstimatorKind) -> PathBuf {
     let mut weights: Vec<u64> = mission.plan.iter().map(|e| e.weight.to_bits()).collect();
     weights.sort_unstable();
     weights.dedup();
+    // The choice settings new stores get are part of the key: a store keeps its own
+    // (it answers the same way after a reload), so a cached one from before a change
+    // of the defaults would otherwise go on choosing the old way.
     let key = format!(
-        "v{} len{} w{:?} cfg{:?} n{n} {}",
+        "v{} len{} w{:?} cfg{:?} n{n} {} {:?} {:?}",
         crate::region::store::STORE_FORMAT_VERSION,
         mission.plan.len(),
         weights,
         TrainingConfig::for_mission(mission),
-        kind.name()
+        kind.name(),
+        crate::region::store::Lookahead::default(),
+        crate::region::store::choice::DEFAULT_CHOICE,
     );
     dir.join(format!(
         "regions-{:016x}-{:016x}-n{n}-{}.store",
