@@ -117,6 +117,8 @@ pub struct CurvesQuery<'a> {
     /// `(curve, neighbour weight, value factor, resource factor per axis)`; the
     /// neighbour weights sum to 1.
     terms: Vec<(usize, f64, f64, [f64; 4])>,
+    /// Each term's curve values (what `term_value` reads, one indirection fewer).
+    values: Vec<&'a [f32]>,
 }
 
 impl CurvesOc {
@@ -274,6 +276,7 @@ impl CurvesOc {
         let mut q = CurvesQuery {
             est: self,
             terms: Vec::with_capacity(MAX_NEIGHBOURS),
+            values: Vec::with_capacity(MAX_NEIGHBOURS),
         };
         if s.len == 0 || self.curves.is_empty() {
             return q;
@@ -392,6 +395,7 @@ impl CurvesOc {
                 };
             }
             q.terms.push((i, w, z / c.z.max(1e-12), scale));
+            q.values.push(&c.values);
         }
         q
     }
@@ -465,9 +469,19 @@ impl CurvesQuery<'_> {
     /// Estimated `V*(remaining, r)` at grid point `r`: the weighted mean of the
     /// neighbours' own estimates.
     pub fn value(&self, r: &[usize]) -> f64 {
+        match self.est.dims.len() {
+            0 => self.value_k::<0>(r),
+            1 => self.value_k::<1>(r),
+            2 => self.value_k::<2>(r),
+            3 => self.value_k::<3>(r),
+            _ => self.value_k::<4>(r),
+        }
+    }
+
+    fn value_k<const K: usize>(&self, r: &[usize]) -> f64 {
         let mut out = 0.0;
         for j in 0..self.terms.len() {
-            out += self.terms[j].1 * self.term_value(j, r);
+            out += self.terms[j].1 * self.term_value_k::<K>(j, r);
         }
         out
     }
@@ -485,31 +499,42 @@ impl CurvesQuery<'_> {
     /// Neighbour `j`'s own estimate of `V*(remaining, r)`: its curve rescaled by value
     /// and read at `r` scaled by demand (multilinear, clamped to the grid).
     pub fn term_value(&self, j: usize, r: &[usize]) -> f64 {
+        // One copy per number of resources (1..=4, `check`), so the 2^K corners unroll:
+        // the region choice reads thousands of these per decision.
+        match self.est.dims.len() {
+            0 => self.term_value_k::<0>(j, r),
+            1 => self.term_value_k::<1>(j, r),
+            2 => self.term_value_k::<2>(j, r),
+            3 => self.term_value_k::<3>(j, r),
+            _ => self.term_value_k::<4>(j, r),
+        }
+    }
+
+    #[inline(always)]
+    fn term_value_k<const K: usize>(&self, j: usize, r: &[usize]) -> f64 {
         let e = self.est;
-        let k = e.dims.len();
-        let (i, _, factor, scale) = &self.terms[j];
-        let values = &e.curves[*i].values;
-        let mut lo = [0usize; 4];
-        let mut t = [0.0f64; 4];
-        for d in 0..k {
-            let top = (e.dims[d] - 1) as f64;
+        let (_, _, factor, scale) = &self.terms[j];
+        let values = self.values[j];
+        let (dims, strides) = (&e.dims[..K], &e.strides[..K]);
+        let mut lo = [0usize; K];
+        let mut t = [0.0f64; K];
+        for d in 0..K {
+            let top = (dims[d] - 1) as f64;
+            // Never below 0 (resources and demand ratios are not negative; 0 x inf is
+            // NaN, which `min` turns into `top`), so truncation is the floor.
             let x = (r[d] as f64 * scale[d]).min(top);
-            let l = (x.floor() as usize).min(e.dims[d].saturating_sub(2));
+            let l = (x as usize).min(dims[d].saturating_sub(2));
             lo[d] = l;
             t[d] = (x - l as f64).clamp(0.0, 1.0);
         }
         let mut v = 0.0;
-        for mask in 0..(1usize << k) {
+        for mask in 0..(1usize << K) {
             let mut idx = 0usize;
             let mut w = 1.0;
-            for d in 0..k {
+            for d in 0..K {
                 let up = mask >> d & 1 == 1;
-                let c = if up && e.dims[d] > 1 {
-                    lo[d] + 1
-                } else {
-                    lo[d]
-                };
-                idx += c * e.strides[d];
+                let c = if up && dims[d] > 1 { lo[d] + 1 } else { lo[d] };
+                idx += c * strides[d];
                 w *= if up { t[d] } else { 1.0 - t[d] };
             }
             if w != 0.0 {

@@ -172,22 +172,30 @@ impl Lookahead {
     }
 }
 
-/// Values of flat states memoised for one look-ahead choice, one table per level,
-/// cleared by bumping a generation (O(1) per choice whatever the grid).
+/// Values of flat states memoised for one look-ahead choice, one table per level: an
+/// open-addressing table keyed by flat `r` (a choice meets tens to hundreds of states
+/// per level, so the table stays in the first-level cache whatever the grid), cleared
+/// by bumping a generation (O(1) per choice).
 #[derive(Default)]
 pub(crate) struct Memo {
+    keys: Vec<u32>,
     stamp: Vec<u32>,
     values: Vec<f64>,
     generation: u32,
+    len: usize,
 }
 
+/// Initial slots of a [`Memo`] (doubled whenever it is half full).
+const MEMO_SLOTS: usize = 256;
+
 impl Memo {
-    fn begin(&mut self, states: usize) {
-        if self.stamp.len() != states {
-            self.stamp = vec![0; states];
-            self.values = vec![0.0; states];
-            self.generation = 0;
+    fn begin(&mut self) {
+        if self.keys.is_empty() {
+            self.keys = vec![0; MEMO_SLOTS];
+            self.stamp = vec![0; MEMO_SLOTS];
+            self.values = vec![0.0; MEMO_SLOTS];
         }
+        self.len = 0;
         self.generation = self.generation.wrapping_add(1);
         if self.generation == 0 {
             self.stamp.fill(0);
@@ -195,14 +203,55 @@ impl Memo {
         }
     }
 
+    /// The slot of `r`: where it is, or the empty slot it would go to.
+    fn find(&self, r: u32) -> usize {
+        let mask = self.keys.len() - 1;
+        let mut i = (r.wrapping_mul(0x9E37_79B9) >> 8) as usize & mask;
+        while self.stamp[i] == self.generation && self.keys[i] != r {
+            i = (i + 1) & mask;
+        }
+        i
+    }
+
     pub(crate) fn get(&self, r: usize) -> Option<f64> {
-        (self.stamp.get(r) == Some(&self.generation)).then(|| self.values[r])
+        if self.keys.is_empty() {
+            return None;
+        }
+        let i = self.find(r as u32);
+        (self.stamp[i] == self.generation).then(|| self.values[i])
     }
 
     pub(crate) fn set(&mut self, r: usize, v: f64) {
-        if r < self.stamp.len() {
-            self.stamp[r] = self.generation;
-            self.values[r] = v;
+        if self.keys.is_empty() {
+            self.begin();
+        }
+        let i = self.find(r as u32);
+        if self.stamp[i] != self.generation {
+            self.len += 1;
+        }
+        self.stamp[i] = self.generation;
+        self.keys[i] = r as u32;
+        self.values[i] = v;
+        if self.len * 2 > self.keys.len() {
+            self.grow();
+        }
+    }
+
+    fn grow(&mut self) {
+        let live: Vec<(u32, f64)> = (0..self.keys.len())
+            .filter(|&i| self.stamp[i] == self.generation)
+            .map(|i| (self.keys[i], self.values[i]))
+            .collect();
+        let slots = self.keys.len() * 2;
+        self.keys = vec![0; slots];
+        self.stamp = vec![0; slots];
+        self.values = vec![0.0; slots];
+        self.generation = 1;
+        for (r, v) in live {
+            let i = self.find(r);
+            self.stamp[i] = 1;
+            self.keys[i] = r;
+            self.values[i] = v;
         }
     }
 }
@@ -214,12 +263,12 @@ pub(crate) struct LookaheadMemo {
 }
 
 impl LookaheadMemo {
-    pub(crate) fn begin(&mut self, states: usize, levels: usize) {
+    pub(crate) fn begin(&mut self, levels: usize) {
         if self.levels.len() < levels {
             self.levels.resize_with(levels, Memo::default);
         }
         for m in &mut self.levels[..levels] {
-            m.begin(states);
+            m.begin();
         }
     }
 }

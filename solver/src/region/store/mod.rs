@@ -10,6 +10,7 @@
 
 pub mod build;
 pub mod choice;
+mod lookahead;
 mod packed;
 pub mod store_file;
 
@@ -23,6 +24,7 @@ use crate::solve::PolicyTable;
 pub use build::{CurveOrder, Training, TrainingConfig};
 pub use choice::{ChoiceRule, Lookahead};
 use choice::{Memo, Scratch, LOOKAHEAD_MEMO, MAX_TERMS, SCRATCH};
+use lookahead::GROUP_BUFFERS;
 pub use store_file::{ServingStore, StoreError};
 
 /// Bump on any change of [`RegionStore`]'s fields.
@@ -102,13 +104,31 @@ impl RegionStore {
     /// (its type and weight matter), the rest is what its OC is about; `resources_flat`
     /// is the flat grid index of the resources left now.
     pub fn region_for(&self, remaining_plan: &[PlanEntry], resources_flat: usize) -> u32 {
+        self.region_for_with(remaining_plan, resources_flat, true)
+    }
+
+    /// [`region_for`](Self::region_for) with the look-ahead walked region by region
+    /// (each candidate's outcome tree on its own): the straightforward form of the
+    /// same choice, kept as the reference the grouped walk is tested against
+    /// (`grouped_lookahead_choice_is_the_plain_walk` in `tests/regions_store.rs`).
+    #[doc(hidden)]
+    pub fn region_for_plain(&self, remaining_plan: &[PlanEntry], resources_flat: usize) -> u32 {
+        self.region_for_with(remaining_plan, resources_flat, false)
+    }
+
+    fn region_for_with(
+        &self,
+        remaining_plan: &[PlanEntry],
+        resources_flat: usize,
+        grouped: bool,
+    ) -> u32 {
         let Some(cur) = remaining_plan.first() else {
             return 0;
         };
         let start = resources_flat.min(self.grid.len().saturating_sub(1));
         let depth = self.lookahead_depth(remaining_plan.len() - 1);
         if depth > 0 {
-            return self.region_for_lookahead(remaining_plan, depth, start);
+            return self.region_for_lookahead(remaining_plan, depth, start, grouped);
         }
         let summary = PlanSummary::new(&remaining_plan[1..]);
         let r = self.grid.unflat(start);
@@ -141,6 +161,7 @@ impl RegionStore {
         remaining_plan: &[PlanEntry],
         depth: usize,
         start: usize,
+        grouped: bool,
     ) -> u32 {
         let cur = &remaining_plan[0];
         if cur.activity >= self.prus.len() || cur.activity >= self.module_counts.len() {
@@ -157,7 +178,25 @@ impl RegionStore {
         let vhat = self.estimator.prepare(&summary);
         LOOKAHEAD_MEMO.with(|cell| {
             let mut memo = cell.borrow_mut();
-            memo.begin(self.grid.len(), depth + 1);
+            memo.begin(depth + 1);
+            if grouped {
+                let picked = GROUP_BUFFERS.with(|b| {
+                    self.region_for_lookahead_grouped(
+                        remaining_plan,
+                        depth,
+                        start,
+                        &vhat,
+                        &mut memo.levels,
+                        &mut b.borrow_mut(),
+                    )
+                });
+                if let Some(k) = picked {
+                    return k;
+                }
+                // A stage the grouped walk does not take (more than 256 candidates):
+                // the plain walk, on fresh memo tables.
+                memo.begin(depth + 1);
+            }
             let pru = &self.prus[cur.activity];
             let candidates = self.distinct_regions(cur.activity);
             let mut best = (f64::NEG_INFINITY, candidates.first().copied().unwrap_or(0));
