@@ -264,3 +264,54 @@ fn lookahead_run_time_choice_matches_the_evaluation_controller() {
     );
     assert!(changed > 0, "the look-ahead never changes a choice");
 }
+
+/// The look-ahead choice walks all candidate regions of an activity together (one node
+/// per distinct decision, `region/store/lookahead.rs`); region by region
+/// (`region_for_plain`) is the straightforward form. The two must pick the same region
+/// from every state, on missions of one to three resources and with 4 to 16 regions:
+/// every value is the same sum in the same order, so not even ties may differ.
+#[test]
+fn grouped_lookahead_choice_is_the_plain_walk() {
+    use rover_solver::region::family::{family_mission, Cell, Length, Tightness};
+    use rover_solver::region::store::Lookahead;
+    let cells = [
+        (1, Tightness::VeryTight, Length::Short, 16),
+        (2, Tightness::Tight, Length::Short, 8),
+        (3, Tightness::VeryTight, Length::Medium, 4),
+    ];
+    let mut compared = 0;
+    for (seed, &(resources, tightness, length, n)) in cells.iter().enumerate() {
+        let m = family_mission(
+            seed as u64 + 7,
+            Cell {
+                resources,
+                tightness,
+                length,
+            },
+        );
+        let grid = Grid::new(&m);
+        let t = Training::build(&m, &grid, TrainingConfig::for_mission(&m), &mut |_| {});
+        let mut store = t.store(&m, n, EstimatorKind::Curves);
+        // Every position looks ahead as far as it can (depth 3 near the end).
+        store.lookahead = Lookahead {
+            depth: 3,
+            within: m.plan.len(),
+        };
+        let step = (grid.len() / 400).max(1);
+        for i in 0..m.plan.len() {
+            if store.lookahead_depth(m.plan.len() - i - 1) == 0 {
+                continue;
+            }
+            for r in (0..grid.len()).step_by(step) {
+                assert_eq!(
+                    store.region_for(&m.plan[i..], r),
+                    store.region_for_plain(&m.plan[i..], r),
+                    "{} position {i} state {r}",
+                    m.name
+                );
+                compared += 1;
+            }
+        }
+    }
+    assert!(compared > 1000, "only {compared} choices compared");
+}
