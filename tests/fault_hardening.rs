@@ -231,18 +231,43 @@ fn node_directories_no_monitor_refers_to_are_removed() {
         .node_dir
         .join(format!("{}{id}{}", l.prefix, l.monitor_suffix))
         .exists());
+    // Killed a moment later: its monitor created, still write-only and empty (the
+    // creator had not taken its lock yet). iceoryx2 lists it as neither alive nor
+    // dead.
+    let id2 = id + (1 << 100);
+    let dir2 = l.node_dir.join(id2.to_string());
+    std::fs::create_dir_all(&dir2).unwrap();
+    std::fs::write(dir2.join(format!("{}node.details", l.prefix)), b"").unwrap();
+    let monitor = l
+        .node_dir
+        .join(format!("{}{id2}{}", l.prefix, l.monitor_suffix));
+    std::fs::write(&monitor, b"").unwrap();
+    std::fs::set_permissions(&monitor, std::fs::Permissions::from_mode(0o200)).unwrap();
+    for p in [&dir2, &monitor] {
+        let status = Command::new("touch")
+            .args(["-d", "-1 minute"])
+            .arg(p)
+            .status()
+            .unwrap();
+        assert!(status.success());
+    }
     let mut s = Supervised::start(d.path(), &["fault-sleep"], &[]);
     let pid = s.seen[0]["pids"][0][1].as_u64().unwrap() as u32;
     signal(pid, "KILL");
     s.wait_event(LIVENESS, |e| e["event"] == "restarted")
         .expect("no restart");
-    let gone = wait_until(Duration::from_secs(10), || !dir.exists());
+    let gone = wait_until(Duration::from_secs(10), || {
+        !dir.exists() && !dir2.exists() && !monitor.exists()
+    });
+    let left: Vec<String> = [&dir, &dir2, &monitor]
+        .iter()
+        .filter(|p| p.exists())
+        .map(|p| p.display().to_string())
+        .collect();
     let _ = std::fs::remove_dir_all(&dir);
-    assert!(
-        gone,
-        "the unfinished node directory {} was left",
-        dir.display()
-    );
+    let _ = std::fs::remove_dir_all(&dir2);
+    let _ = std::fs::remove_file(&monitor);
+    assert!(gone, "unfinished node leftovers were left: {left:?}");
     s.stop();
 }
 

@@ -269,7 +269,15 @@ pub fn cleanup_unfinished_node_dirs(
             .ok()
             .and_then(|t| t.elapsed().ok())
             .is_some_and(|age| age >= min_age);
-        if !meta.is_dir() || !old || root.join(format!("{prefix}{id}{suffix}")).exists() {
+        let monitor = root.join(format!("{prefix}{id}{suffix}"));
+        // A monitor still in creation (write-only and empty, as its creator makes it
+        // before it takes its lock) counts as none once old: its creator was killed
+        // in between, iceoryx2 lists such a node as neither alive nor dead, and one
+        // was left by about every storm.
+        let unfinished_monitor = left_in_creation(&root, 0o200, min_age, |name, meta| {
+            meta.len() == 0 && monitor.file_name().is_some_and(|m| m == name)
+        });
+        if !meta.is_dir() || !old || (monitor.exists() && unfinished_monitor.is_empty()) {
             continue;
         }
         if service_tags(config, &e.path()).is_none_or(|t| !t.is_empty()) {
@@ -279,6 +287,14 @@ pub fn cleanup_unfinished_node_dirs(
             Ok(()) => removed += 1,
             Err(err) if err.kind() == std::io::ErrorKind::NotFound => {}
             Err(err) => failed.push((e.path().display().to_string(), err.to_string())),
+        }
+        if !unfinished_monitor.is_empty() {
+            for end in ["", "_context", "_owner_lock"] {
+                let f = root.join(format!("{prefix}{id}{suffix}{end}"));
+                if let Err(err) = remove_if_there(&f) {
+                    failed.push((f.display().to_string(), err.to_string()));
+                }
+            }
         }
     }
     if removed > 0 {
