@@ -460,47 +460,11 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     } else {
         soak(&a, &exe, &base, &mut t)?;
     }
-    let mut baseline_outside_5se = 0u64;
-    let mut baseline_runs = 0u64;
-    if a.baseline {
-        for r in t.per_run.iter_mut() {
-            let (Some(seed), Some(mean), Some(se)) = (
-                r["seed"].as_u64(),
-                r["mean_reward"].as_f64(),
-                r["stderr"].as_f64(),
-            ) else {
-                continue;
-            };
-            let run_dir = base.join(format!("baseline-{seed}"));
-            let (mut up, reader) = start_up(&exe, &run_dir, a.runs, seed, None)?;
-            let status = up.wait().context("waiting for the baseline rover up")?;
-            let out = reader.join().unwrap_or_default();
-            let s: serde_json::Value = serde_json::from_str(&out).unwrap_or_default();
-            let Some(base_mean) = s["mean_reward"].as_f64().filter(|_| status.success()) else {
-                anyhow::bail!(
-                    "the baseline run of seed {seed} failed ({status}); kept {}",
-                    run_dir.display()
-                );
-            };
-            if !a.keep {
-                let _ = std::fs::remove_dir_all(&run_dir);
-            }
-            let z = if se > 0.0 {
-                (mean - base_mean).abs() / se
-            } else if mean == base_mean {
-                0.0
-            } else {
-                f64::INFINITY
-            };
-            baseline_runs += 1;
-            if z > 5.0 {
-                baseline_outside_5se += 1;
-                tracing::error!("seed {seed}: mean reward {mean} is {z:.2} standard errors from the unkilled run's {base_mean}");
-            }
-            r["baseline_mean_reward"] = serde_json::json!(base_mean);
-            r["se_from_baseline"] = serde_json::json!(z);
-        }
-    }
+    let (baseline_runs, baseline_outside_5se) = if a.baseline {
+        compare_with_baseline(&a, &exe, &base, &mut t)?
+    } else {
+        (0, 0)
+    };
     let n = t.run_s.len().max(1) as f64;
     let mean_run_s = t.run_s.iter().sum::<f64>() / n;
     let report = serde_json::json!({
@@ -563,4 +527,55 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
             ExitCode::from(2)
         },
     )
+}
+
+/// Rerun each stormed or soaked run's seed unkilled and compare the means: how many
+/// runs were compared, and how many lie more than 5 standard errors from their
+/// unkilled run (each run's JSON gets its baseline mean and distance).
+fn compare_with_baseline(
+    a: &Args,
+    exe: &std::path::Path,
+    base: &std::path::Path,
+    t: &mut Tally,
+) -> anyhow::Result<(u64, u64)> {
+    let mut baseline_outside_5se = 0u64;
+    let mut baseline_runs = 0u64;
+    for r in t.per_run.iter_mut() {
+        let (Some(seed), Some(mean), Some(se)) = (
+            r["seed"].as_u64(),
+            r["mean_reward"].as_f64(),
+            r["stderr"].as_f64(),
+        ) else {
+            continue;
+        };
+        let run_dir = base.join(format!("baseline-{seed}"));
+        let (mut up, reader) = start_up(&exe, &run_dir, a.runs, seed, None)?;
+        let status = up.wait().context("waiting for the baseline rover up")?;
+        let out = reader.join().unwrap_or_default();
+        let s: serde_json::Value = serde_json::from_str(&out).unwrap_or_default();
+        let Some(base_mean) = s["mean_reward"].as_f64().filter(|_| status.success()) else {
+            anyhow::bail!(
+                "the baseline run of seed {seed} failed ({status}); kept {}",
+                run_dir.display()
+            );
+        };
+        if !a.keep {
+            let _ = std::fs::remove_dir_all(&run_dir);
+        }
+        let z = if se > 0.0 {
+            (mean - base_mean).abs() / se
+        } else if mean == base_mean {
+            0.0
+        } else {
+            f64::INFINITY
+        };
+        baseline_runs += 1;
+        if z > 5.0 {
+            baseline_outside_5se += 1;
+            tracing::error!("seed {seed}: mean reward {mean} is {z:.2} standard errors from the unkilled run's {base_mean}");
+        }
+        r["baseline_mean_reward"] = serde_json::json!(base_mean);
+        r["se_from_baseline"] = serde_json::json!(z);
+    }
+    Ok((baseline_runs, baseline_outside_5se))
 }
