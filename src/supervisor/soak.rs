@@ -549,7 +549,7 @@ fn compare_with_baseline(
             continue;
         };
         let run_dir = base.join(format!("baseline-{seed}"));
-        let (mut up, reader) = start_up(&exe, &run_dir, a.runs, seed, None)?;
+        let (mut up, reader) = start_up(exe, &run_dir, a.runs, seed, None)?;
         let status = up.wait().context("waiting for the baseline rover up")?;
         let out = reader.join().unwrap_or_default();
         let s: serde_json::Value = serde_json::from_str(&out).unwrap_or_default();
