@@ -109,38 +109,7 @@ fn json_of(args: &[String]) -> Result<serde_json::Value> {
 
 pub fn run(mut args: Args) -> Result<ExitCode> {
     crate::logging::init("bench");
-    if args.quick {
-        args.budgets = vec![1.0, 0.02];
-        args.runs = args.runs.min(4);
-        args.speed = args.speed.max(5000.0);
-        if args.missions.is_empty() {
-            args.missions = vec![
-                "missions/tight-long.toml".into(),
-                "missions/sol-default.toml".into(),
-            ];
-        }
-    }
-    if args.missions.is_empty() {
-        args.missions = ["sol-default", "sol-100", "tight-long"]
-            .iter()
-            .map(|m| PathBuf::from(format!("missions/{m}.toml")))
-            .collect();
-    }
-    for b in &args.budgets {
-        if !(*b > 0.0 && *b <= 1.0) {
-            return Err(super::user_error(format!(
-                "--budgets: {b} is not a fraction in (0, 1]"
-            )));
-        }
-    }
-    for m in &args.missions {
-        if !m.is_file() {
-            return Err(super::user_error(format!(
-                "no mission file {}",
-                m.display()
-            )));
-        }
-    }
+    defaults_and_checks(&mut args)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let started = Instant::now();
@@ -176,26 +145,7 @@ pub fn run(mut args: Args) -> Result<ExitCode> {
                     .out
                     .join(format!("{name}-{policy}-{budget}").replace(':', "_"));
                 let _ = std::fs::remove_dir_all(&dir);
-                let mut a: Vec<String> = vec![
-                    "up".into(),
-                    mission.display().to_string(),
-                    "--policy".into(),
-                    policy.clone(),
-                    "--runs".into(),
-                    args.runs.to_string(),
-                    "--speed".into(),
-                    args.speed.to_string(),
-                    "--cpu-budget".into(),
-                    format!("compiler={budget}"),
-                    "--timeout-s".into(),
-                    args.timeout_s.to_string(),
-                    "--run-dir".into(),
-                    dir.display().to_string(),
-                    "--json".into(),
-                ];
-                if policy != "exact" {
-                    a.extend(["--store".into(), store.display().to_string()]);
-                }
+                let a = up_args(&args, mission, policy, budget, &dir, &store);
                 eprintln!("bench budget: {name} {policy} compiler={budget}");
                 let s = match json_of(&a) {
                     Ok(s) => s,
@@ -228,35 +178,15 @@ pub fn run(mut args: Args) -> Result<ExitCode> {
             }
         };
         for (policy, budget, s) in mission_rows {
-            let g = |k: &str| s[k].as_f64().unwrap_or(f64::NAN);
-            let (mean, se) = (g("mean_reward"), g("stderr"));
-            let rss = s["peak_rss_mb"].clone();
-            let rss_sum = rss
-                .as_object()
-                .map(|m| m.values().filter_map(|v| v.as_f64()).sum())
-                .unwrap_or(0.0);
-            rows.push(Row {
-                mission: name.clone(),
+            rows.push(row_of(
+                &name,
                 policy,
                 budget,
-                speed: args.speed,
-                runs: s["runs"].as_u64().unwrap_or(0),
-                mean,
-                stderr: se,
+                &s,
+                args.speed,
                 optimum,
                 regions_value,
-                vs_optimum_se: (mean - optimum) / se,
-                vs_regions_se: (mean - regions_value) / se,
-                exact_share: g("exact_share"),
-                first_exact_s: s["first_exact_after_s"].as_f64(),
-                latency_p50_us: s["decision_latency_us"]["p50"].as_f64().unwrap_or(f64::NAN),
-                latency_p99_us: s["decision_latency_us"]["p99"].as_f64().unwrap_or(f64::NAN),
-                decisions: s["decisions"].as_u64().unwrap_or(0),
-                fallbacks: s["fallback_decisions"].as_u64().unwrap_or(0),
-                peak_rss_mb: rss,
-                peak_rss_sum_mb: rss_sum,
-                wall_s: g("wall_seconds"),
-            });
+            ));
         }
         let mine: Vec<&Row> = rows.iter().filter(|r| r.mission == name).collect();
         let svg = args.out.join(format!("budget-{name}.svg"));
@@ -280,6 +210,116 @@ pub fn run(mut args: Args) -> Result<ExitCode> {
         print!("{}", table(&rows));
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// `--quick`'s settings and the default missions; budgets and mission files checked.
+fn defaults_and_checks(args: &mut Args) -> Result<()> {
+    if args.quick {
+        args.budgets = vec![1.0, 0.02];
+        args.runs = args.runs.min(4);
+        args.speed = args.speed.max(5000.0);
+        if args.missions.is_empty() {
+            args.missions = vec![
+                "missions/tight-long.toml".into(),
+                "missions/sol-default.toml".into(),
+            ];
+        }
+    }
+    if args.missions.is_empty() {
+        args.missions = ["sol-default", "sol-100", "tight-long"]
+            .iter()
+            .map(|m| PathBuf::from(format!("missions/{m}.toml")))
+            .collect();
+    }
+    for b in &args.budgets {
+        if !(*b > 0.0 && *b <= 1.0) {
+            return Err(super::user_error(format!(
+                "--budgets: {b} is not a fraction in (0, 1]"
+            )));
+        }
+    }
+    for m in &args.missions {
+        if !m.is_file() {
+            return Err(super::user_error(format!(
+                "no mission file {}",
+                m.display()
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// The `rover up` command line of one budgeted run.
+fn up_args(
+    args: &Args,
+    mission: &std::path::Path,
+    policy: &str,
+    budget: f64,
+    dir: &std::path::Path,
+    store: &std::path::Path,
+) -> Vec<String> {
+    let mut a: Vec<String> = vec![
+        "up".into(),
+        mission.display().to_string(),
+        "--policy".into(),
+        policy.to_string(),
+        "--runs".into(),
+        args.runs.to_string(),
+        "--speed".into(),
+        args.speed.to_string(),
+        "--cpu-budget".into(),
+        format!("compiler={budget}"),
+        "--timeout-s".into(),
+        args.timeout_s.to_string(),
+        "--run-dir".into(),
+        dir.display().to_string(),
+        "--json".into(),
+    ];
+    if policy != "exact" {
+        a.extend(["--store".into(), store.display().to_string()]);
+    }
+    a
+}
+
+/// One row of the table from a run's summary.
+fn row_of(
+    name: &str,
+    policy: String,
+    budget: f64,
+    s: &serde_json::Value,
+    speed: f64,
+    optimum: f64,
+    regions_value: f64,
+) -> Row {
+    let g = |k: &str| s[k].as_f64().unwrap_or(f64::NAN);
+    let (mean, se) = (g("mean_reward"), g("stderr"));
+    let rss = s["peak_rss_mb"].clone();
+    let rss_sum = rss
+        .as_object()
+        .map(|m| m.values().filter_map(|v| v.as_f64()).sum())
+        .unwrap_or(0.0);
+    Row {
+        mission: name.to_string(),
+        policy,
+        budget,
+        speed,
+        runs: s["runs"].as_u64().unwrap_or(0),
+        mean,
+        stderr: se,
+        optimum,
+        regions_value,
+        vs_optimum_se: (mean - optimum) / se,
+        vs_regions_se: (mean - regions_value) / se,
+        exact_share: g("exact_share"),
+        first_exact_s: s["first_exact_after_s"].as_f64(),
+        latency_p50_us: s["decision_latency_us"]["p50"].as_f64().unwrap_or(f64::NAN),
+        latency_p99_us: s["decision_latency_us"]["p99"].as_f64().unwrap_or(f64::NAN),
+        decisions: s["decisions"].as_u64().unwrap_or(0),
+        fallbacks: s["fallback_decisions"].as_u64().unwrap_or(0),
+        peak_rss_mb: rss,
+        peak_rss_sum_mb: rss_sum,
+        wall_s: g("wall_seconds"),
+    }
 }
 
 /// The results as a markdown table.
