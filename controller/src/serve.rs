@@ -163,7 +163,7 @@ pub(crate) fn serve(args: &Args) -> anyhow::Result<()> {
     let RoleStart { stop, rm, ns } = args.role.start()?;
     let (mission, hash) = (&rm.wire, rm.hash);
     let grid = Grid::new(mission);
-    let (node, waiter) = RoleStart::open_node_for(Role::Controller, &ns, &args.role)?;
+    let (node, waiter) = RoleStart::open_node(Role::Controller, &ns, &args.role)?;
     let server = DecisionServer::open(&node, &ns).context("opening the decision service")?;
     let libs = LibrarySubscriber::open(&node, &ns).context("opening the library service")?;
     let ex = Expect::new(mission, hash);

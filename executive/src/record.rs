@@ -5,6 +5,7 @@
 //! The journal is postcard, which numbers enum variants in order: new variants go
 //! last so that journals written before them decode unchanged.
 
+use rover_model::PlanEntry;
 use serde::{Deserialize, Serialize};
 
 /// How a module was chosen.
@@ -201,4 +202,14 @@ pub struct Dropped {
     pub position: u32,
     pub activity: u32,
     pub why: String,
+}
+
+/// A plan as the journal holds it, `(activity, weight)` per entry, as plan entries.
+pub fn plan_entries(plan: &[(u32, f64)]) -> Vec<PlanEntry> {
+    plan.iter()
+        .map(|&(activity, weight)| PlanEntry {
+            activity: activity as usize,
+            weight,
+        })
+        .collect()
 }

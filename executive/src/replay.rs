@@ -2,10 +2,10 @@
 //! restarted executive continues exactly where the last acknowledged record left it.
 //! The records themselves are `crate::record`.
 
-use rover_model::{Grid, Mission, PlanEntry};
+use rover_model::{Grid, Mission};
 
 use crate::accounting::initial_budget;
-use crate::record::{ExtRecord, OrderChoice, Record, Step};
+use crate::record::{plan_entries, ExtRecord, OrderChoice, Record, Step};
 use crate::state::{InFlight, State};
 
 impl State {
@@ -37,13 +37,7 @@ impl State {
                 plan,
                 ..
             } => {
-                self.plan = plan
-                    .iter()
-                    .map(|&(activity, weight)| PlanEntry {
-                        activity: activity as usize,
-                        weight,
-                    })
-                    .collect();
+                self.plan = plan_entries(plan);
                 self.plan_version = *plan_version;
                 self.last_update_id = *update_id;
             }
@@ -129,14 +123,7 @@ fn apply_ext(s: &mut State, rec: &ExtRecord) {
         }
         ExtRecord::Order(c) => apply_order(s, c),
         ExtRecord::Repair(r) => {
-            s.plan = r
-                .plan
-                .iter()
-                .map(|&(activity, weight)| PlanEntry {
-                    activity: activity as usize,
-                    weight,
-                })
-                .collect();
+            s.plan = plan_entries(&r.plan);
             s.plan_version = r.plan_version;
         }
     }

@@ -15,7 +15,7 @@ use rover_transport::msg::{
     PROTOCOL_VERSION,
 };
 use rover_transport::{
-    DecisionClient, LibrarySubscriber, Receiver, Role, Sender, StopFlag, Topic, Waiter,
+    DecisionClient, LibrarySubscriber, Receiver, Role, RoleStart, Sender, StopFlag, Topic, Waiter,
 };
 use tracing::{debug, info, warn};
 
@@ -95,7 +95,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
         );
     }
 
-    let (node, waiter) = start.open_node(Role::Executive, &args.role)?;
+    let (node, waiter) = RoleStart::open_node(Role::Executive, ns, &args.role)?;
     let client = DecisionClient::open(&node, ns, args.role.wait, args.role.spin())?;
     let libs = LibrarySubscriber::open(&node, ns)?;
     let mut exec = Exec {

@@ -47,7 +47,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
         None => Scenario::default(),
     };
     let seed = scenario.seed.unwrap_or(args.seed);
-    let (node, waiter) = RoleStart::open_node_for(Role::Sim, &ns, &args.role)?;
+    let (node, waiter) = RoleStart::open_node(Role::Sim, &ns, &args.role)?;
     let commands = Receiver::<Command>::open(&node, &ns, Topic::COMMAND)?;
     let outcomes = Sender::<Outcome>::open(&node, &ns, Topic::OUTCOME, &[Role::Executive])?;
     let telemetry = Sender::<Telemetry>::open(&node, &ns, Topic::TELEMETRY, &[])?;

@@ -182,12 +182,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         }
     }
     let first = logs::merge(tails.iter_mut().map(|t| t.poll()).collect());
-    let start = first
-        .iter()
-        .filter(|l| l.stamped)
-        .map(|l| l.t_us)
-        .min()
-        .unwrap_or(0);
+    let start = crate::observe::timeline::start_us(&first);
     let now_us = crate::observe::events::now_unix() as u64 * 1_000_000;
     let filter = Filter {
         roles: args.role.clone(),

@@ -367,12 +367,7 @@ pub fn export<W: Write + Seek>(run: &RunDir, logs: &[LogLine], out: W) -> anyhow
         names: m.resources.iter().map(|r| r.name.clone()).collect(),
         mission: m,
     };
-    let start_us = logs
-        .iter()
-        .filter(|l| l.stamped)
-        .map(|l| l.t_us)
-        .min()
-        .unwrap_or(0);
+    let start_us = super::timeline::start_us(logs);
     let times = super::timeline::record_times(&run.records, logs, start_us);
     // (log time ns, order of appearance, channel, message)
     let mut msgs: Vec<(u64, usize, &'static str, Value)> = Vec::new();

@@ -25,6 +25,15 @@ fn episode_done(message: &str) -> Option<u64> {
     rest.starts_with("done").then(|| n.parse().ok())?
 }
 
+/// The run's time origin: its earliest time-stamped log line (0 when none is).
+pub fn start_us(logs: &[LogLine]) -> u64 {
+    logs.iter()
+        .filter(|l| l.stamped)
+        .map(|l| l.t_us)
+        .min()
+        .unwrap_or(0)
+}
+
 /// One wall time (microseconds since the Unix epoch) per record of `records`;
 /// `start_us` is when the run started (the first executive line, or `run.json`'s time).
 pub fn record_times(records: &[Record], logs: &[LogLine], start_us: u64) -> Vec<u64> {

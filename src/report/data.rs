@@ -5,7 +5,7 @@
 use std::collections::BTreeMap;
 
 use hdrhistogram::Histogram;
-use rover_executive::record::{DecisionSource, ExtRecord, Record, Step};
+use rover_executive::record::{plan_entries, DecisionSource, ExtRecord, Record, Step};
 use rover_model::{Grid, Mission, PlanEntry};
 
 use crate::observe::logs::LogLine;
@@ -115,15 +115,6 @@ struct Walk<'a> {
     last_after: Option<Vec<u64>>,
 }
 
-fn plan_of(p: &[(u32, f64)]) -> Vec<PlanEntry> {
-    p.iter()
-        .map(|&(activity, weight)| PlanEntry {
-            activity: activity as usize,
-            weight,
-        })
-        .collect()
-}
-
 impl<'a> Walk<'a> {
     fn new(run: &'a RunDir) -> Walk<'a> {
         let m = run.mission();
@@ -164,7 +155,7 @@ impl<'a> Walk<'a> {
                 self.plan = self.m.plan.clone();
                 self.budget = self.grid.point(&self.initial);
             }
-            Record::PlanChange { plan: p, .. } => self.plan = plan_of(p),
+            Record::PlanChange { plan: p, .. } => self.plan = plan_entries(p),
             Record::ActivityDone { position, .. } => {
                 if let (Some(e), Some(last)) = (self.episodes.last_mut(), &self.last_after) {
                     e.resources.push((*position as f64 + 1.0, last.clone()));
@@ -175,7 +166,7 @@ impl<'a> Walk<'a> {
                     e.reward = Some(*reward);
                 }
             }
-            Record::Ext(ExtRecord::Repair(rp)) => self.plan = plan_of(&rp.plan),
+            Record::Ext(ExtRecord::Repair(rp)) => self.plan = plan_entries(&rp.plan),
             _ => {}
         }
         if let Some(s) = step_of(r) {
@@ -258,12 +249,7 @@ fn latency_summary(latency_ns: &[u64]) -> Option<(f64, f64, f64)> {
 
 pub fn build(run: &RunDir, logs: &[LogLine]) -> anyhow::Result<ReportData> {
     let m = run.mission();
-    let start_us = logs
-        .iter()
-        .filter(|l| l.stamped)
-        .map(|l| l.t_us)
-        .min()
-        .unwrap_or(0);
+    let start_us = crate::observe::timeline::start_us(logs);
     let times = crate::observe::timeline::record_times(&run.records, logs, start_us);
     let secs = |t_us: u64| t_us.saturating_sub(start_us) as f64 / 1e6;
     let mut walk = Walk::new(run);

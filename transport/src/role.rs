@@ -95,19 +95,10 @@ impl RoleArgs {
 }
 
 impl RoleStart {
-    /// The role's iceoryx2 node and the waiter of its own wake event (separate from
-    /// [`RoleArgs::start`] so that a role can take its locks, the executive's journal,
-    /// before it shows up on the transport).
+    /// The role's iceoryx2 node in namespace `ns` and the waiter of its own wake
+    /// event (separate from [`RoleArgs::start`] so that a role can take its locks, the
+    /// executive's journal, before it shows up on the transport).
     pub fn open_node(
-        &self,
-        role: Role,
-        args: &RoleArgs,
-    ) -> Result<(IpcNode, Waiter), RoleStartError> {
-        Self::open_node_for(role, &self.ns, args)
-    }
-
-    /// [`RoleStart::open_node`] in namespace `ns`.
-    pub fn open_node_for(
         role: Role,
         ns: &Namespace,
         args: &RoleArgs,

@@ -81,7 +81,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
             }
         },
     };
-    let (node, waiter) = RoleStart::open_node_for(Role::Compiler, &ns, &args.role)?;
+    let (node, waiter) = RoleStart::open_node(Role::Compiler, &ns, &args.role)?;
     let progress = Receiver::<Progress>::open(&node, &ns, Topic::PROGRESS)?;
     let publisher = LibraryPublisher::open(&node, &ns, 1 << 16)?;
     let acks = Sender::<CompilerAck>::open(&node, &ns, Topic::ACK, &[Role::Executive])?;

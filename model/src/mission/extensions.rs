@@ -177,13 +177,19 @@ impl Extensions {
             .map(|v| v.as_slice())
     }
 
-    /// The extension keys of one level (neutral when out of range).
-    pub fn level(&self, activity: usize, level: usize) -> LevelExt {
+    /// The extension keys of one level (neutral when out of range). Borrowed: the
+    /// executive asks at every step, and a level's renewals are nested vectors.
+    pub fn level(&self, activity: usize, level: usize) -> &LevelExt {
+        static NEUTRAL: LevelExt = LevelExt {
+            abort: false,
+            retries: 0,
+            renew: Vec::new(),
+            unbounded: false,
+        };
         self.activities
             .get(activity)
             .and_then(|a| a.get(level))
-            .cloned()
-            .unwrap_or_default()
+            .unwrap_or(&NEUTRAL)
     }
 
     /// Does any activity type use a task graph, or the plan a partial order? (Such

@@ -1,7 +1,7 @@
 //! Plan repairs in the summary of `rover up`: each repair the executive journaled,
 //! with the exact value of the rest of the plan repaired and as uplinked.
 
-use rover_executive::record::Repair;
+use rover_executive::record::{plan_entries, Repair};
 use rover_model::{Grid, Mission, PlanEntry};
 use serde::Serialize;
 
@@ -27,15 +27,6 @@ pub struct DroppedLine {
     pub position: u32,
     pub activity: String,
     pub why: String,
-}
-
-fn entries(plan: &[(u32, f64)]) -> Vec<PlanEntry> {
-    plan.iter()
-        .map(|&(a, w)| PlanEntry {
-            activity: a as usize,
-            weight: w,
-        })
-        .collect()
 }
 
 /// `V*` of `rest` from `left` (exact, base solver on the allocation `left`).
@@ -64,8 +55,8 @@ pub fn repair_line(m: &Mission, r: &Repair) -> RepairLine {
             .get(a as usize)
             .map_or_else(|| format!("#{a}"), |x| x.name.clone())
     };
-    let before = entries(&r.before);
-    let after = entries(r.plan.get(r.at_position as usize..).unwrap_or_default());
+    let before = plan_entries(&r.before);
+    let after = plan_entries(r.plan.get(r.at_position as usize..).unwrap_or_default());
     RepairLine {
         episode: r.episode,
         at_position: r.at_position,
