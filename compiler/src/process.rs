@@ -14,6 +14,7 @@ mod publish;
 mod regions;
 mod run;
 mod serving;
+mod solve_group;
 
 pub use order::REGIONS_REFUSED as ORDER_REGIONS_REFUSED;
 pub use policy::{Policy, ANYTIME_REGIONS};

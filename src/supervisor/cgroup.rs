@@ -334,6 +334,8 @@ struct Entry {
     run_dir: PathBuf,
     role: String,
     procs: Arc<Vec<CString>>,
+    /// The role's CPU budget, a fraction of one core.
+    cpu: Option<f64>,
 }
 
 /// The groups each budgeted role of each live set enters, looked up by [`confine`].
@@ -434,6 +436,7 @@ impl CgroupSet {
         for (role, files) in procs {
             reg.push(Entry {
                 run_dir: set.run_dir.clone(),
+                cpu: budgets.cpu.get(&role).copied(),
                 role,
                 procs: Arc::new(files),
             });
@@ -477,6 +480,7 @@ impl Drop for CgroupSet {
             .unwrap_or_else(|p| p.into_inner())
             .retain(|e| e.run_dir != self.run_dir);
         for d in &self.dirs {
+            remove_children(d);
             if let Err(e) = rmdir_retry(d, Duration::from_secs(2)) {
                 tracing::warn!("cannot remove the group {}: {e}", d.display());
             }
@@ -533,6 +537,23 @@ fn rmdir_retry(p: &Path, patience: Duration) -> io::Result<()> {
     }
 }
 
+/// Remove the groups a role made inside its own (the compiler's exact solve has one,
+/// see the compiler's `solve_group`): a group with children cannot be removed.
+fn remove_children(dir: &Path) {
+    let Ok(rd) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for e in rd.flatten() {
+        if e.file_type().is_ok_and(|t| t.is_dir()) {
+            let sub = e.path();
+            remove_children(&sub);
+            if let Err(e) = rmdir_retry(&sub, Duration::from_secs(2)) {
+                tracing::warn!("cannot remove the group {}: {e}", sub.display());
+            }
+        }
+    }
+}
+
 /// Remove the groups of supervisors that no longer run (killed before they could).
 fn sweep(base: &Path) {
     let Ok(rd) = std::fs::read_dir(base) else {
@@ -562,12 +583,30 @@ fn sweep(base: &Path) {
             .unwrap_or_default();
         let mut ok = true;
         for s in subs {
+            remove_children(&s);
             ok &= std::fs::remove_dir(&s).is_ok();
         }
         if ok && std::fs::remove_dir(&top).is_ok() {
             tracing::info!("removed the groups {} of a dead supervisor", top.display());
         }
     }
+}
+
+/// Below this CPU budget a role's hang deadline grows (see [`hang_scale`]).
+const HANG_FULL_FRACTION: f64 = 0.1;
+
+/// How much longer than the set's hang deadline a role of the set in `run_dir` may
+/// go without a heartbeat: 1 without a CPU budget or with at least
+/// [`HANG_FULL_FRACTION`] of a core, else in inverse proportion to its budget. The
+/// deadline is wall time, but a role at 0.005 of a core gets 15 ms of CPU in 3 s, less
+/// than one of a compiler's OC re-estimates on a large mission: taken for hung, it
+/// was killed in the middle of its work and restarted into the same starvation.
+pub fn hang_scale(run_dir: &Path, role: &str) -> f64 {
+    let reg = REGISTRY.lock().unwrap_or_else(|p| p.into_inner());
+    reg.iter()
+        .find(|e| e.run_dir == run_dir && e.role == role)
+        .and_then(|e| e.cpu)
+        .map_or(1.0, |f| (HANG_FULL_FRACTION / f).max(1.0))
 }
 
 /// Called where a role's process is spawned: if the role of the set in `run_dir` has
@@ -653,6 +692,31 @@ mod tests {
             assert!(Budgets::parse(None, Some(bad)).is_err(), "{bad}");
         }
         assert!(Budgets::parse(Some(""), None).unwrap().is_empty());
+    }
+
+    #[test]
+    fn a_starved_role_gets_a_longer_hang_deadline() {
+        let dir = PathBuf::from("/nonexistent/rover-hang-scale-test");
+        {
+            let mut reg = REGISTRY.lock().unwrap();
+            for (role, cpu) in [
+                ("compiler", Some(0.005)),
+                ("sim", Some(0.5)),
+                ("controller", None),
+            ] {
+                reg.push(Entry {
+                    run_dir: dir.clone(),
+                    role: role.into(),
+                    procs: Arc::new(Vec::new()),
+                    cpu,
+                });
+            }
+        }
+        assert_eq!(hang_scale(&dir, "compiler"), 20.0);
+        assert_eq!(hang_scale(&dir, "sim"), 1.0);
+        assert_eq!(hang_scale(&dir, "controller"), 1.0);
+        assert_eq!(hang_scale(&dir, "executive"), 1.0);
+        REGISTRY.lock().unwrap().retain(|e| e.run_dir != dir);
     }
 
     #[test]

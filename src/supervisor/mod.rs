@@ -460,6 +460,9 @@ impl Supervisor {
                 }
             }
             let Some(deadline) = deadline else { continue };
+            let scale = cgroup::hang_scale(&self.run_dir, slot.spec.role);
+            let (deadline, start_deadline) =
+                (deadline.mul_f64(scale), start_deadline.mul_f64(scale));
             if let Some((pid, silent_for)) = slot.hung(now, deadline, start_deadline) {
                 tracing::warn!(
                     role = slot.spec.role,

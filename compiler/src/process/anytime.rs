@@ -10,6 +10,7 @@
 //! change makes the exact one stale, and asks for a new solve of the plan from the
 //! current position on. Nothing here ever blocks the loop.
 
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -20,8 +21,8 @@ use tracing::{info, warn};
 use super::serving::Served;
 use crate::solve::{solve_plan_policy, solve_plan_runs, RunPolicy};
 
-/// Solutions kept (each holds one dense table per remaining position): the latest
-/// and the one before (a new episode goes back to the mission's plan).
+/// Solutions kept (each holds one compressed table per remaining position): the
+/// latest and the one before (a new episode goes back to the mission's plan).
 const KEEP: usize = 2;
 
 /// Plan content a solution is for (activity, weight bits per entry).
@@ -37,25 +38,59 @@ fn key(plan: &[PlanEntry]) -> Key {
 pub struct Solved {
     key: Key,
     /// `policies[i]`: the optimal policy of the suffix's position `i`, as runs (a
-    /// sol-default solution is 18.5 MB of plain tables; the library is written from
-    /// them when published).
+    /// sol-default solution is 18.5 MB of plain tables; a library is written from
+    /// them, on the solve thread).
     pub policies: Vec<RunPolicy>,
     pub wall_seconds: f64,
     /// CPU time of the solve thread (what the budget limits).
     pub cpu_seconds: f64,
 }
 
-struct Job {
-    key: Key,
-    mission: Mission,
+/// What the solve thread is asked for.
+enum Job {
+    /// Solve the suffix (`mission.plan`) and write its library for position `first`
+    /// of `plan`.
+    Solve {
+        key: Key,
+        mission: Mission,
+        plan: Vec<PlanEntry>,
+        first: usize,
+    },
+    /// Write the library of a kept solution for position `first` of `plan` (a plan
+    /// seen before, from another position).
+    Library {
+        sol: Arc<Solved>,
+        plan: Vec<PlanEntry>,
+        first: usize,
+    },
+    /// Save a published exact library to the store on disk (tens of MB: parsed,
+    /// written, synced; off the publishing loop, which has sent it already).
+    Save {
+        run_dir: PathBuf,
+        epoch: u64,
+        plan_version: u64,
+        blob: Vec<u8>,
+    },
+}
+
+/// What the solve thread hands back.
+struct Done {
+    sol: Arc<Solved>,
+    /// Whether `sol` is a new solve (else a library of a kept one).
+    new: bool,
+    first: usize,
+    /// The exact library of `sol` from position `first` on, stamped with epoch 0
+    /// (the publishing loop stamps its own); `None` if it could not be written.
+    blob: Option<Vec<u8>>,
+    /// CPU time of writing it, seconds.
+    library_cpu_seconds: f64,
 }
 
 /// What the publishing loop publishes next.
 pub enum Next {
-    /// The exact library of positions `first..` of the plan in force.
+    /// The exact library of the plan in force, written by the solve thread.
     Exact {
-        first: usize,
-        sol: Arc<Solved>,
+        blob: Vec<u8>,
     },
     Region(u32),
 }
@@ -63,11 +98,15 @@ pub enum Next {
 pub struct Anytime {
     pub store: Served,
     jobs: Option<Sender<Job>>,
-    done: Receiver<Solved>,
+    done: Receiver<Done>,
     /// Newest first.
     solved: Vec<Arc<Solved>>,
     /// The suffix being solved, and since when.
     pending: Option<(Key, Instant)>,
+    /// The library being written: (solution, first position).
+    pending_library: Option<(Arc<Solved>, usize)>,
+    /// The newest library written and not yet published: (solution, first, blob).
+    ready: Option<(Arc<Solved>, usize, Vec<u8>)>,
     /// Set by the loop's `wanted`, taken by its `build`.
     pub next: Option<Next>,
     thread: Option<std::thread::JoinHandle<()>>,
@@ -76,50 +115,69 @@ pub struct Anytime {
 }
 
 impl Anytime {
-    pub fn new(store: Served, grid: &Grid) -> anyhow::Result<Anytime> {
+    pub fn new(
+        store: Served,
+        mission: &Mission,
+        grid: &Grid,
+        hash: u64,
+    ) -> anyhow::Result<Anytime> {
         let (jobs, rx) = unbounded::<Job>();
-        let (tx, done) = unbounded::<Solved>();
-        let grid = grid.clone();
+        let (tx, done) = unbounded::<Done>();
+        let (mission, grid) = (mission.clone(), grid.clone());
         let thread = std::thread::Builder::new()
             .name("exact-solve".into())
-            .spawn(move || solve_loop(rx, tx, grid))?;
+            .spawn(move || solve_loop(rx, tx, mission, grid, hash))?;
         Ok(Anytime {
             store,
             jobs: Some(jobs),
             done,
             solved: Vec::new(),
             pending: None,
+            pending_library: None,
+            ready: None,
             next: None,
             thread: Some(thread),
             solves: 0,
         })
     }
 
-    /// Take in finished solves (never waits).
+    /// Take in finished solves and libraries (never waits).
     pub fn collect(&mut self) {
         loop {
             match self.done.try_recv() {
-                Ok(s) => {
-                    self.solves += 1;
-                    let waited = self
-                        .pending
-                        .take_if(|(k, _)| *k == s.key)
-                        .map(|(_, t)| t.elapsed().as_secs_f64())
-                        .unwrap_or(s.wall_seconds);
-                    info!(
-                        "compiler: exact policies of a {}-position plan ready {waited:.3} s after they were asked for ({:.3} s CPU)",
-                        s.policies.len(),
-                        s.cpu_seconds
-                    );
-                    self.solved.retain(|o| o.key != s.key);
-                    self.solved.insert(0, Arc::new(s));
-                    self.solved.truncate(KEEP);
+                Ok(d) => {
+                    let s = &d.sol;
+                    if d.new {
+                        self.solves += 1;
+                        let waited = self
+                            .pending
+                            .take_if(|(k, _)| *k == s.key)
+                            .map(|(_, t)| t.elapsed().as_secs_f64())
+                            .unwrap_or(s.wall_seconds);
+                        info!(
+                            "compiler: exact policies of a {}-position plan ready {waited:.3} s after they were asked for ({:.3} s CPU; {} kB as runs; library {} kB, {:.3} s CPU)",
+                            s.policies.len(),
+                            s.cpu_seconds,
+                            s.policies.iter().map(|r| r.bytes()).sum::<usize>() / 1024,
+                            d.blob.as_ref().map_or(0, |b| b.len() / 1024),
+                            d.library_cpu_seconds
+                        );
+                        self.solved.retain(|o| o.key != s.key);
+                        self.solved.insert(0, Arc::clone(s));
+                        self.solved.truncate(KEEP);
+                    } else {
+                        self.pending_library = None;
+                    }
+                    // Only the newest library is kept (an older one is for a plan
+                    // position already passed): one blob at a time in memory.
+                    self.ready = d.blob.map(|b| (d.sol, d.first, b));
                 }
                 Err(TryRecvError::Empty) => return,
                 Err(TryRecvError::Disconnected) => {
                     if self.pending.take().is_some() {
                         warn!("compiler: the exact solve thread is gone; serving regions only");
                     }
+                    self.pending_library = None;
                     return;
                 }
             }
@@ -132,6 +190,55 @@ impl Anytime {
             let first = plan.len().checked_sub(s.key.len())?;
             (first <= position && key(&plan[first..]) == s.key).then(|| (first, Arc::clone(s)))
         })
+    }
+
+    /// The written library of `sol` from `first` on, if it is ready; else it is asked
+    /// for (once) and `None` returned: the loop never writes a library itself.
+    pub fn library(
+        &mut self,
+        sol: &Arc<Solved>,
+        plan: &[PlanEntry],
+        first: usize,
+    ) -> Option<Vec<u8>> {
+        match self.ready.take() {
+            Some((s, f, blob)) if Arc::ptr_eq(&s, sol) && f == first => return Some(blob),
+            _ => {}
+        }
+        let asked = self
+            .pending_library
+            .as_ref()
+            .is_some_and(|(s, f)| Arc::ptr_eq(s, sol) && *f == first);
+        if !asked {
+            if let Some(jobs) = &self.jobs {
+                let job = Job::Library {
+                    sol: Arc::clone(sol),
+                    plan: plan.to_vec(),
+                    first,
+                };
+                if jobs.send(job).is_ok() {
+                    self.pending_library = Some((Arc::clone(sol), first));
+                }
+            }
+        }
+        None
+    }
+
+    /// Save a published exact library to the store on the solve thread (here if the
+    /// thread is gone).
+    pub fn save_later(&mut self, run_dir: &Path, epoch: u64, plan_version: u64, blob: Vec<u8>) {
+        let job = Job::Save {
+            run_dir: run_dir.to_path_buf(),
+            epoch,
+            plan_version,
+            blob,
+        };
+        let unsent = match &self.jobs {
+            Some(jobs) => jobs.send(job).err().map(|e| e.into_inner()),
+            None => Some(job),
+        };
+        if let Some(Job::Save { blob, .. }) = unsent {
+            super::publish::save_to_store(run_dir, epoch, plan_version, &blob);
+        }
     }
 
     /// Ask for the exact policies of `plan[position..]` unless they are known or being
@@ -149,9 +256,11 @@ impl Anytime {
         m.plan = suffix.to_vec();
         let k = key(suffix);
         if jobs
-            .send(Job {
+            .send(Job::Solve {
                 key: k.clone(),
                 mission: m,
+                plan: plan.to_vec(),
+                first: position,
             })
             .is_ok()
         {
@@ -173,15 +282,22 @@ impl Drop for Anytime {
     }
 }
 
-fn solve_loop(jobs: Receiver<Job>, done: Sender<Solved>, grid: Grid) {
+/// The solve threads' start: the lowest priority, and under a CPU budget a group of
+/// their own with half the compiler's quota (`super::solve_group`).
+fn solve_thread_start() {
     lowest_priority();
+    super::solve_group::enter();
+}
+
+fn solve_loop(jobs: Receiver<Job>, done: Sender<Done>, base: Mission, grid: Grid, hash: u64) {
+    solve_thread_start();
     // The solver's parallel loops run on one worker of our own, at our priority:
     // the global pool's workers would run at the publishing loop's priority, and a
     // budget below one core gains nothing from a second thread.
     let pool = match rayon::ThreadPoolBuilder::new()
         .num_threads(1)
         .thread_name(|_| "exact-solve-worker".into())
-        .start_handler(|_| lowest_priority())
+        .start_handler(|_| solve_thread_start())
         .build()
     {
         Ok(p) => p,
@@ -191,22 +307,74 @@ fn solve_loop(jobs: Receiver<Job>, done: Sender<Solved>, grid: Grid) {
         }
     };
     while let Ok(job) = jobs.recv() {
-        let start = Instant::now();
-        let (policies, cpu_seconds) = pool.install(|| {
-            let cpu0 = thread_cpu_seconds();
-            (solve_runs(&job.mission, &grid), thread_cpu_seconds() - cpu0)
-        });
-        let Some(policies) = policies else {
-            warn!("compiler: an exact policy has too many states for runs; serving regions only");
-            return;
+        let (sol, new, plan, first) = match job {
+            Job::Solve {
+                key,
+                mission,
+                plan,
+                first,
+            } => {
+                let start = Instant::now();
+                let (policies, cpu_seconds) = pool.install(|| {
+                    let cpu0 = thread_cpu_seconds();
+                    (solve_runs(&mission, &grid), thread_cpu_seconds() - cpu0)
+                });
+                let Some(policies) = policies else {
+                    warn!("compiler: an exact policy has too many states for runs; serving regions only");
+                    return;
+                };
+                let sol = Arc::new(Solved {
+                    key,
+                    policies,
+                    wall_seconds: start.elapsed().as_secs_f64(),
+                    cpu_seconds,
+                });
+                (sol, true, plan, first)
+            }
+            Job::Library { sol, plan, first } => (sol, false, plan, first),
+            Job::Save {
+                run_dir,
+                epoch,
+                plan_version,
+                blob,
+            } => {
+                super::publish::save_to_store(&run_dir, epoch, plan_version, &blob);
+                drop(blob);
+                // The blob's pages back to the kernel (see the loop's trim after an
+                // exact refresh, which ran before this thread freed it).
+                #[cfg(all(target_os = "linux", target_env = "gnu"))]
+                // SAFETY: malloc_trim only walks malloc's own free lists.
+                unsafe {
+                    libc::malloc_trim(0);
+                }
+                continue;
+            }
         };
-        let s = Solved {
-            key: job.key,
-            policies,
-            wall_seconds: start.elapsed().as_secs_f64(),
-            cpu_seconds,
+        let cpu0 = thread_cpu_seconds();
+        // The wire mission's activities and qualities (a suffix mission has the same).
+        let blob = match super::exact::library_from_runs(
+            &base,
+            &grid,
+            hash,
+            0,
+            &plan,
+            first,
+            &sol.policies,
+        ) {
+            Ok(b) => Some(b),
+            Err(e) => {
+                warn!("compiler: cannot write the exact library: {e}");
+                None
+            }
         };
-        if done.send(s).is_err() {
+        let d = Done {
+            sol,
+            new,
+            first,
+            blob,
+            library_cpu_seconds: thread_cpu_seconds() - cpu0,
+        };
+        if done.send(d).is_err() {
             return;
         }
     }
@@ -243,7 +411,7 @@ fn lowest_priority() {
 }
 
 /// CPU time of the calling thread, seconds.
-fn thread_cpu_seconds() -> f64 {
+pub(crate) fn thread_cpu_seconds() -> f64 {
     let mut ts = libc::timespec {
         tv_sec: 0,
         tv_nsec: 0,

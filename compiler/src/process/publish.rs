@@ -1,5 +1,7 @@
 //! Publishing a library: shared memory first (the controller switches at once), then
-//! the store on disk, then one line in `refreshes.jsonl` (what `rover up` counts).
+//! the store on disk, then one line in `refreshes.jsonl` (what `rover up` counts). An
+//! anytime compiler saves its exact libraries to the store after the line, on its
+//! solve thread: the publishing loop keeps answering the executive meanwhile.
 
 use std::io::Write;
 use std::path::Path;
@@ -15,6 +17,31 @@ pub struct Published {
     pub mode: LibraryMode,
 }
 
+/// Save a published library to the store on disk (what a restarted controller
+/// loads; the shared-memory history serves it first).
+pub fn save_to_store(run_dir: &Path, epoch: u64, plan_version: u64, blob: &[u8]) {
+    if let Err(e) = store::save(run_dir, epoch, plan_version, blob) {
+        warn!("compiler could not save library epoch {epoch} to the store: {e}");
+    }
+}
+
+/// The newest epoch published in this run directory: the store's, or the last line
+/// of `refreshes.jsonl` where that is newer (an anytime compiler saves its exact
+/// libraries after publishing them, off its publishing loop; a restarted compiler
+/// must not publish an epoch the controller has already seen).
+pub fn latest_epoch(run_dir: &Path) -> u64 {
+    let logged = std::fs::read_to_string(run_dir.join("refreshes.jsonl"))
+        .ok()
+        .and_then(|t| {
+            let line = t.lines().rev().find(|l| !l.trim().is_empty())?.to_string();
+            let rest = line.split_once("\"epoch\":")?.1;
+            let digits: String = rest.chars().take_while(|c| c.is_ascii_digit()).collect();
+            digits.parse::<u64>().ok()
+        })
+        .unwrap_or(0);
+    store::latest_epoch(run_dir).max(logged)
+}
+
 #[allow(clippy::too_many_arguments)]
 pub fn publish(
     publisher: &LibraryPublisher,
@@ -27,6 +54,7 @@ pub fn publish(
     position: usize,
     blob: &[u8],
     reason: &str,
+    save: bool,
 ) -> anyhow::Result<Published> {
     let header = LibraryHeaderMsg::new(mode as u32, hash, epoch, plan_version, blob.len(), region);
     rover_model::testhook::point("before-publish");
@@ -36,8 +64,8 @@ pub fn publish(
         "compiler refresh: published library epoch {epoch} (region {region}, plan version {plan_version}, position {position}, {} bytes): {reason}",
         blob.len()
     );
-    if let Err(e) = store::save(run_dir, epoch, plan_version, blob) {
-        warn!("compiler could not save library epoch {epoch} to the store: {e}");
+    if save {
+        save_to_store(run_dir, epoch, plan_version, blob);
     }
     let kind = match mode {
         LibraryMode::ExactPerPosition => "exact",

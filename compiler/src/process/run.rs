@@ -5,7 +5,7 @@ use std::time::Duration;
 use rover_model::library::LibraryMode;
 use rover_model::{heartbeat, Grid, Mission, PlanEntry};
 use rover_transport::msg::{CompilerAck, Expect, Progress};
-use rover_transport::{store, LibraryPublisher, Receiver, Role, RoleStart, Sender, Topic};
+use rover_transport::{LibraryPublisher, Receiver, Role, RoleStart, Sender, Topic};
 use tracing::{debug, info, warn};
 
 use super::exact::{self, ExactCache};
@@ -77,7 +77,9 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
                     args.store.as_deref(),
                     &run_dir,
                 )?;
-                Mode::Anytime(Box::new(super::anytime::Anytime::new(store, &grid)?))
+                Mode::Anytime(Box::new(super::anytime::Anytime::new(
+                    store, &mission, &grid, hash,
+                )?))
             }
         },
     };
@@ -86,7 +88,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
     let publisher = LibraryPublisher::open(&node, &ns, 1 << 16)?;
     let acks = Sender::<CompilerAck>::open(&node, &ns, Topic::ACK, &[Role::Executive])?;
     let ex = Expect::new(&mission, hash);
-    let mut epoch = store::latest_epoch(&run_dir);
+    let mut epoch = super::publish::latest_epoch(&run_dir);
     let mut rejected = 0u64;
 
     let mut seen = Seen {
@@ -108,13 +110,26 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
     let mut refreshes = 0u64;
     let mut last_ack: Option<(u64, u64, usize)> = None;
     let mut session = waiter.session()?;
+    let mut cost = LoopCost::default();
     while !stop.stopped() {
+        let cpu0 = super::anytime::thread_cpu_seconds();
+        let mut heard = false;
         while let Some(p) = progress.try_recv()? {
             absorb(&ex, &p, &mut seen, &mut rejected);
+            heard = true;
         }
+        let mut exact_published = false;
         if let Some(reason) = wanted(&mut mode, &mission, &grid, &seen, published.as_ref()) {
             epoch += 1;
             let (blob, region, lib_mode) = build(&mut mode, &mission, &grid, hash, epoch, &seen)?;
+            let anytime_exact =
+                lib_mode == LibraryMode::ExactPerPosition && matches!(mode, Mode::Anytime(_));
+            if lib_mode == LibraryMode::ExactPerPosition {
+                // Copying tens of MB into shared memory and saving them to the store
+                // takes seconds of wall time under a small `--cpu-budget`: not a hang.
+                heartbeat::quiet_for(Duration::from_secs(120));
+                exact_published = true;
+            }
             published = Some(publish(
                 &publisher,
                 &run_dir,
@@ -126,7 +141,13 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
                 seen.position,
                 &blob,
                 &reason,
+                !anytime_exact,
             )?);
+            if anytime_exact {
+                if let Mode::Anytime(a) = &mut mode {
+                    a.save_later(&run_dir, epoch, seen.plan_version, blob);
+                }
+            }
             refreshes += 1;
             if lib_mode == LibraryMode::ExactPerPosition {
                 after_exact_refresh(refreshes);
@@ -148,12 +169,54 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
         }
         let _ = publisher.update_connections();
         heartbeat::beat();
+        if heard || exact_published {
+            cost.add(exact_published, super::anytime::thread_cpu_seconds() - cpu0);
+        }
         session.wait_until(IDLE, || progress.has_data().unwrap_or(true))?;
     }
     info!(
-        "compiler stopping: {refreshes} libraries published, {rejected} progress messages rejected"
+        "compiler stopping: {refreshes} libraries published, {rejected} progress messages rejected; {}",
+        cost
     );
     Ok(())
+}
+
+/// CPU time of the publishing loop (its thread only) per progress message answered:
+/// what one OC re-estimate costs the compiler's budget.
+#[derive(Default)]
+struct LoopCost {
+    answers: u64,
+    answer_seconds: f64,
+    answer_max: f64,
+    exact: u64,
+    exact_seconds: f64,
+}
+
+impl LoopCost {
+    fn add(&mut self, exact: bool, seconds: f64) {
+        if exact {
+            self.exact += 1;
+            self.exact_seconds += seconds;
+        } else {
+            self.answers += 1;
+            self.answer_seconds += seconds;
+            self.answer_max = self.answer_max.max(seconds);
+        }
+    }
+}
+
+impl std::fmt::Display for LoopCost {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "the loop's CPU per progress message answered: {:.3} ms mean, {:.3} ms max over {}; per exact library published: {:.3} ms over {}",
+            1e3 * self.answer_seconds / self.answers.max(1) as f64,
+            1e3 * self.answer_max,
+            self.answers,
+            1e3 * self.exact_seconds / self.exact.max(1) as f64,
+            self.exact
+        )
+    }
 }
 
 /// After an exact library (tens of MB of blob, freed by now, and the solve thread's
@@ -227,35 +290,23 @@ fn wanted(
             let last_exact_fresh = last.mode == LibraryMode::ExactPerPosition
                 && last.plan_version == seen.plan_version;
             match exact {
-                Some((first, sol)) if !last_exact_fresh => {
-                    let reason = format!(
-                        "exact policies of positions {first}..{} solved ({:.3} s CPU), plan version {}",
-                        seen.plan.len(),
-                        sol.cpu_seconds,
-                        seen.plan_version
-                    );
-                    a.next = Some(super::anytime::Next::Exact { first, sol });
-                    Some(reason)
-                }
-                Some(_) => None,
-                None => {
-                    let region = region_now(&mut a.store, mission, grid, seen)?;
-                    let reason = if last.mode == LibraryMode::ExactPerPosition {
-                        format!(
-                            "plan version {} -> {}: the exact policies are stale, region {region} until they are solved again",
-                            last.plan_version, seen.plan_version
-                        )
-                    } else if region != last.region {
-                        format!(
-                            "OC estimate moved from region {} to region {region} at position {}",
-                            last.region, seen.position
-                        )
-                    } else {
-                        return None;
-                    };
-                    a.next = Some(super::anytime::Next::Region(region));
-                    Some(reason)
-                }
+                Some(_) if last_exact_fresh => None,
+                Some((first, sol)) => match a.library(&sol, &seen.plan, first) {
+                    Some(blob) => {
+                        let reason = format!(
+                            "exact policies of positions {first}..{} solved ({:.3} s CPU), plan version {}",
+                            seen.plan.len(),
+                            sol.cpu_seconds,
+                            seen.plan_version
+                        );
+                        a.next = Some(super::anytime::Next::Exact { blob });
+                        Some(reason)
+                    }
+                    // Solved, its library being written on the solve thread: the
+                    // region library until then.
+                    None => anytime_region(a, mission, grid, seen, last),
+                },
+                None => anytime_region(a, mission, grid, seen, last),
             }
         }
         Mode::Regions(store) => {
@@ -272,6 +323,37 @@ fn wanted(
             })
         }
     }
+}
+
+/// Anytime mode without an exact library to publish: the region library when the
+/// exact one in force is stale or the OC estimate moved to another region.
+fn anytime_region(
+    a: &mut super::anytime::Anytime,
+    mission: &Mission,
+    grid: &Grid,
+    seen: &Seen,
+    last: &Published,
+) -> Option<String> {
+    let region = region_now(&mut a.store, mission, grid, seen)?;
+    let reason = if last.mode == LibraryMode::ExactPerPosition {
+        if last.plan_version == seen.plan_version {
+            // The exact library in force is fresh.
+            return None;
+        }
+        format!(
+            "plan version {} -> {}: the exact policies are stale, region {region} until they are solved again",
+            last.plan_version, seen.plan_version
+        )
+    } else if region != last.region {
+        format!(
+            "OC estimate moved from region {} to region {region} at position {}",
+            last.region, seen.position
+        )
+    } else {
+        return None;
+    };
+    a.next = Some(super::anytime::Next::Region(region));
+    Some(reason)
 }
 
 fn region_now(store: &mut Served, _mission: &Mission, grid: &Grid, seen: &Seen) -> Option<u32> {
@@ -310,16 +392,9 @@ fn build(
             Ok((blob, region, LibraryMode::RegionPerActivity))
         }
         Mode::Anytime(a) => match a.next.take() {
-            Some(super::anytime::Next::Exact { first, sol }) => {
-                let blob = exact::library_from_runs(
-                    mission,
-                    grid,
-                    hash,
-                    epoch,
-                    &seen.plan,
-                    first,
-                    &sol.policies,
-                )?;
+            Some(super::anytime::Next::Exact { mut blob, .. }) => {
+                // Written on the solve thread; only its epoch is ours to set.
+                rover_model::library::restamp_epoch(&mut blob, epoch)?;
                 Ok((blob, 0, LibraryMode::ExactPerPosition))
             }
             Some(super::anytime::Next::Region(region)) => {

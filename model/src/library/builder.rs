@@ -288,3 +288,28 @@ impl<'a> LibraryBuilder<'a> {
         out
     }
 }
+
+/// Give a built blob another epoch: the header field and the metadata checksum that
+/// covers it are rewritten, nothing else (table bytes and their block checksums do
+/// not depend on the epoch), so the result is the blob a builder with that epoch
+/// would have written. A library written ahead of its publication (an exact library
+/// built on the compiler's solve thread) is stamped when the publishing loop knows
+/// its epoch, without a second pass over its tables.
+pub fn restamp_epoch(blob: &mut [u8], epoch: u64) -> Result<(), LibraryError> {
+    if blob.len() < HEADER_LEN {
+        return Err(LibraryError::Truncated {
+            needed: HEADER_LEN as u64,
+            found: blob.len() as u64,
+        });
+    }
+    if blob[H_MAGIC..H_MAGIC + 8] != MAGIC {
+        let mut found = [0u8; 8];
+        found.copy_from_slice(&blob[H_MAGIC..H_MAGIC + 8]);
+        return Err(LibraryError::BadMagic { found });
+    }
+    let meta_len = usize::try_from(rd_u64(blob, H_META_LEN)).unwrap_or(usize::MAX);
+    wr_u64(blob, H_EPOCH, epoch);
+    let sum = meta_checksum(blob, meta_len);
+    wr_u64(blob, H_CHECKSUM, sum);
+    Ok(())
+}

@@ -20,7 +20,7 @@ pub mod view;
 #[cfg(test)]
 mod tests;
 
-pub use builder::{LibraryBuilder, LibraryMeta, TableSpec};
+pub use builder::{restamp_epoch, LibraryBuilder, LibraryMeta, TableSpec};
 pub use error::LibraryError;
 pub use layout::{FORMAT_VERSION, MAGIC, TABLE_ALIGN};
 pub use view::{LibraryHeader, LibraryMode, LibraryView, TableView};

@@ -606,3 +606,51 @@ fn tables_filled_while_writing_give_the_same_blob() {
     });
     assert!(matches!(bad, Err(LibraryError::Build(_))));
 }
+
+#[test]
+fn a_restamped_blob_is_the_blob_built_with_that_epoch() {
+    let (mut blob, tables) = sample(LibraryMode::ExactPerPosition);
+    // The same library built with epoch 43 from the start.
+    let other = {
+        let dims = vec![3usize, 4];
+        let mut b = LibraryBuilder::new(LibraryMeta {
+            mission_hash: 0xDEAD_BEEF_0123_4567,
+            region: 7,
+            epoch: 43,
+            mode: LibraryMode::ExactPerPosition,
+            qualities: 3,
+            dims,
+        })
+        .unwrap();
+        b.add_table(TableSpec {
+            key: 0,
+            activity: 1,
+            levels: 2,
+            table: &tables[0],
+            module_counts: &[2, 3],
+        })
+        .unwrap();
+        b.add_table(TableSpec {
+            key: 1,
+            activity: 0,
+            levels: 3,
+            table: &tables[1],
+            module_counts: &[3, 2, 4],
+        })
+        .unwrap();
+        b.finish()
+    };
+    assert!(blob != other);
+    restamp_epoch(&mut blob, 43).unwrap();
+    assert!(blob == other);
+    let v = LibraryView::parse(&blob).unwrap();
+    assert_eq!(v.header().epoch, 43);
+    let mut short = blob[..layout::HEADER_LEN - 1].to_vec();
+    assert!(restamp_epoch(&mut short, 1).is_err());
+    let mut bad = blob.clone();
+    bad[0] ^= 1;
+    assert!(matches!(
+        restamp_epoch(&mut bad, 1),
+        Err(LibraryError::BadMagic { .. })
+    ));
+}
