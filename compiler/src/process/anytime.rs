@@ -340,13 +340,9 @@ fn solve_loop(jobs: Receiver<Job>, done: Sender<Done>, base: Mission, grid: Grid
             } => {
                 super::publish::save_to_store(&run_dir, epoch, plan_version, &blob);
                 drop(blob);
-                // The blob's pages back to the kernel (see the loop's trim after an
-                // exact refresh, which ran before this thread freed it).
-                #[cfg(all(target_os = "linux", target_env = "gnu"))]
-                // SAFETY: malloc_trim only walks malloc's own free lists.
-                unsafe {
-                    libc::malloc_trim(0);
-                }
+                // The blob's pages back to the kernel (the loop's trim after an exact
+                // refresh ran before this thread freed it).
+                trim();
                 continue;
             }
         };
@@ -367,12 +363,18 @@ fn solve_loop(jobs: Receiver<Job>, done: Sender<Done>, base: Mission, grid: Grid
                 None
             }
         };
+        let library_cpu_seconds = thread_cpu_seconds() - cpu0;
+        // The solve's working memory (value arrays, one plain table at a time) is
+        // free now but still resident in this thread's arena: give it back before
+        // the loop copies the library into shared memory, or the compiler's peak is
+        // both at once.
+        trim();
         let d = Done {
             sol,
             new,
             first,
             blob,
-            library_cpu_seconds: thread_cpu_seconds() - cpu0,
+            library_cpu_seconds,
         };
         if done.send(d).is_err() {
             return;
@@ -392,6 +394,16 @@ fn solve_runs(mission: &Mission, grid: &Grid) -> Option<Vec<RunPolicy>> {
         .iter()
         .map(RunPolicy::from_table)
         .collect()
+}
+
+/// Give malloc's free pages back to the kernel (glibc keeps freed memory of every
+/// arena resident otherwise).
+fn trim() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: malloc_trim only walks malloc's own free lists.
+    unsafe {
+        libc::malloc_trim(0);
+    }
 }
 
 /// Nice 19 for the calling thread only (Linux nice values are per thread): within the
