@@ -68,7 +68,7 @@ fn own_cpu_group() -> Option<PathBuf> {
     })
 }
 
-fn read_u64(p: &Path) -> Option<i64> {
+fn read_i64(p: &Path) -> Option<i64> {
     std::fs::read_to_string(p).ok()?.trim().parse().ok()
 }
 
@@ -80,8 +80,8 @@ pub fn enter() {
     if group.file_name().is_some_and(|n| n == NAME) {
         return;
     }
-    let quota = read_u64(&group.join("cpu.cfs_quota_us"));
-    let period = read_u64(&group.join("cpu.cfs_period_us"));
+    let quota = read_i64(&group.join("cpu.cfs_quota_us"));
+    let period = read_i64(&group.join("cpu.cfs_period_us"));
     let (Some(quota), Some(period)) = (quota, period) else {
         return;
     };
