@@ -7,13 +7,18 @@ use anyhow::Context;
 use rover_model::library::LibraryMode;
 use rover_model::{heartbeat, Grid, Mission};
 use rover_transport::msg::{DecisionRequest, DecisionResponse, DecisionStatus, Expect};
-use rover_transport::{store, DecisionServer, LibrarySample, LibrarySubscriber, Role, RoleStart};
+use rover_transport::{
+    store, DecisionServer, LibrarySample, LibrarySubscriber, Role, RoleStart, TransportError,
+};
 use tracing::{debug, info, warn};
 
 use crate::{Args, HeldLibrary};
 
 /// Idle wake-up period (heartbeat, store retry).
 const IDLE: Duration = Duration::from_millis(50);
+/// Polls of the request port between two looks at the library service while
+/// spinning (a few microseconds).
+const LIBRARY_POLL_EVERY: u32 = 16;
 /// How long a starting controller waits for the compiler's library before it falls
 /// back to the store on disk.
 const STARTUP_WAIT: Duration = Duration::from_millis(20);
@@ -199,8 +204,25 @@ pub(crate) fn serve(args: &Args) -> anyhow::Result<()> {
     let (mut served, mut rejected, mut no_library) = (0u64, 0u64, 0u64);
     let mut last_store_try = Instant::now();
     let mut session = waiter.session()?;
+    let mut polls = 0u32;
     while !stop.stopped() {
-        // Switch between two decisions, never during one.
+        // The wait's poll answers requests itself: a request is taken by the same
+        // look that finds it (as a bare iceoryx2 server does), and nothing else runs
+        // between its arrival and its answer.
+        session.wait_fresh::<(), TransportError>(IDLE, |fresh| {
+            let n = server.serve(|req| answer(req, &ex, &lib, &mut rejected, &mut no_library))?;
+            served += n as u64;
+            if n > 0 {
+                return Ok(Some(()));
+            }
+            // The library service (libraries are rare, and a look costs as much as
+            // the request port's) on every fresh poll (after a wake-up: a new library
+            // wakes the controller) and every few polls while spinning.
+            polls = polls.wrapping_add(1);
+            let look = fresh || polls.is_multiple_of(LIBRARY_POLL_EVERY);
+            Ok((look && libs.has_data().unwrap_or(true)).then_some(()))
+        })?;
+        // A library that came is taken here, between two decisions, never during one.
         let t = Instant::now();
         if let Some(s) = libs.latest()? {
             let got = t.elapsed();
@@ -215,17 +237,12 @@ pub(crate) fn serve(args: &Args) -> anyhow::Result<()> {
             last_store_try = Instant::now();
             lib.offer_store(&args.role.run_dir, mission, hash, &grid);
         }
-        let n = server.serve(|req| answer(req, &ex, &lib, &mut rejected, &mut no_library))?;
-        served += n as u64;
         if lib.drop_if_corrupt() {
             // At once, not after the usual retry period.
             lib.offer_store(&args.role.run_dir, mission, hash, &grid);
             last_store_try = Instant::now();
         }
         heartbeat::beat();
-        session.wait_until(IDLE, || {
-            server.has_requests().unwrap_or(true) || libs.has_data().unwrap_or(true)
-        })?;
     }
     info!(
         "controller stopping: {served} decisions served, {rejected} requests rejected, {no_library} without a library, {} library switches, {} libraries refused",

@@ -9,6 +9,7 @@
 //! `--resume RUN_DIR` continues an interrupted run (a killed `rover up`, a power cut)
 //! from its journal, with the options recorded in `RUN_DIR/run.json` at its start.
 
+mod cpu;
 mod extensions;
 mod lock;
 mod monitor;

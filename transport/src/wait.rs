@@ -127,6 +127,9 @@ pub(crate) fn open_event(
         .map_err(ipc("event service open"))
 }
 
+/// Polls between two looks at the clock while spinning.
+const CLOCK_EVERY: u32 = 32;
+
 /// Largest event id of the wake events (only 0 is used).
 const EVENT_ID_MAX: usize = 1;
 
@@ -183,20 +186,53 @@ impl Waiter {
     where
         E: From<TransportError>,
     {
+        self.wait_fresh(timeout, |_| poll())
+    }
+
+    /// As [`Waiter::wait_for`], telling `poll` whether this is its first call or the
+    /// first after a wake-up from a block (`fresh`): a caller whose wait has a rare,
+    /// costly condition beside a frequent, cheap one can look at the rare one on fresh
+    /// polls and only now and then while spinning, since a block ends with a fresh
+    /// poll whatever woke it.
+    pub fn wait_fresh<T, E>(
+        &self,
+        timeout: Duration,
+        mut poll: impl FnMut(bool) -> Result<Option<T>, E>,
+    ) -> Result<Option<T>, E>
+    where
+        E: From<TransportError>,
+    {
         let start = Instant::now();
+        let mut fresh = true;
+        let mut spins = 0u32;
         loop {
             // No drain after a hit: a wake-up left pending costs one spurious loop
             // later, draining would cost work on every message.
-            if let Some(x) = poll()? {
+            if let Some(x) = poll(fresh)? {
                 return Ok(Some(x));
             }
+            // While spinning, the clock is read only every few polls: reading it costs
+            // about as much as a poll, and a poll's place in the loop is what an answer
+            // waits for. Overshooting the spin budget or the timeout by a few polls
+            // (a microsecond or two) is harmless.
+            if !fresh {
+                spins = spins.wrapping_add(1);
+                if !spins.is_multiple_of(CLOCK_EVERY) {
+                    std::hint::spin_loop();
+                    continue;
+                }
+            }
+            fresh = false;
             let elapsed = start.elapsed();
             if elapsed >= timeout {
                 return Ok(None);
             }
             match self.mode {
                 WaitMode::Busy | WaitMode::Spin if elapsed < self.spin => std::hint::spin_loop(),
-                _ => self.block(timeout - elapsed)?,
+                _ => {
+                    self.block(timeout - elapsed)?;
+                    fresh = true;
+                }
             }
         }
     }
@@ -245,6 +281,18 @@ impl WaitSession<'_> {
         E: From<TransportError>,
     {
         self.waiter.wait_for(timeout, poll)
+    }
+
+    /// As [`Waiter::wait_fresh`].
+    pub fn wait_fresh<T, E>(
+        &mut self,
+        timeout: Duration,
+        poll: impl FnMut(bool) -> Result<Option<T>, E>,
+    ) -> Result<Option<T>, E>
+    where
+        E: From<TransportError>,
+    {
+        self.waiter.wait_fresh(timeout, poll)
     }
 
     /// As [`Waiter::wait_until`].

@@ -51,6 +51,8 @@ pub struct SetOutcome {
     pub stuck_services_removed: u64,
     /// Peak resident set of each role's processes (VmHWM), kB.
     pub peak_rss_kb: std::collections::BTreeMap<&'static str, u64>,
+    /// CPU seconds of each role's processes (restarts included).
+    pub cpu_seconds: std::collections::BTreeMap<&'static str, f64>,
     /// The role the supervisor gave up on, and why: the run ended unfinished.
     pub failure: Option<RoleFailure>,
 }
@@ -261,11 +263,13 @@ pub fn run_set(args: &Args, set: &Set) -> anyhow::Result<SetOutcome> {
         bar: (args.runs > 1).then(|| crate::progress::Bar::new(args.runs, "runs", args.json)),
     };
     let mut peaks = std::collections::BTreeMap::new();
+    let mut cpu = super::cpu::CpuTimes::default();
     let mut last_sample = Instant::now();
     while !done {
         if last_sample.elapsed() >= Duration::from_millis(250) {
             last_sample = Instant::now();
             sample_peaks(&sup, &mut peaks);
+            cpu.sample(&sup.pids());
         }
         status.tick(&sup);
         let wake = sup.wakeups().clone();
@@ -316,6 +320,7 @@ pub fn run_set(args: &Args, set: &Set) -> anyhow::Result<SetOutcome> {
     drop(follow);
     let wall_seconds = start.elapsed().as_secs_f64();
     sample_peaks(&sup, &mut peaks);
+    cpu.sample(&sup.pids());
     let restarts_by_role = sup.restarts_by_role();
     let failure = sup.failure().cloned();
     let stats = sup.stop(STOP_GRACE);
@@ -342,6 +347,7 @@ pub fn run_set(args: &Args, set: &Set) -> anyhow::Result<SetOutcome> {
         crashes: stats.crashes,
         stuck_services_removed: stats.stuck_services_removed,
         peak_rss_kb: peaks,
+        cpu_seconds: cpu.seconds(),
         failure,
     })
 }

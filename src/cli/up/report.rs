@@ -105,7 +105,7 @@ fn print_values(s: &Summary) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The CPU and memory budgets in force and each role's peak RSS.
+/// The CPU and memory budgets in force, each role's peak RSS and CPU time.
 fn print_budgets(s: &Summary) -> anyhow::Result<()> {
     let budgets: Vec<String> = s
         .cpu_budget
@@ -127,6 +127,17 @@ fn print_budgets(s: &Summary) -> anyhow::Result<()> {
             rss.join(", "),
             s.peak_rss_mb.values().sum::<f64>()
         )?;
+    }
+    let cpu: Vec<String> = s
+        .cpu_seconds
+        .iter()
+        .map(|(r, c)| match s.cpu_us_per_decision.get(r) {
+            Some(u) => format!("{r} {c:.2} ({u:.0} us/decision)"),
+            None => format!("{r} {c:.2}"),
+        })
+        .collect();
+    if !cpu.is_empty() {
+        outln!("  CPU (s)          {}", cpu.join(", "))?;
     }
     Ok(())
 }

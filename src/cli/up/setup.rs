@@ -68,7 +68,14 @@ pub fn prepare(args: &Args, resume: Option<Resume>) -> anyhow::Result<Set> {
     }
     let ns = namespace();
     let ground = ground_store_if_needed(args, &planned.rm.mission, &files)?;
-    let roles = role_specs(args, &files, &ns, planned.partial.is_some(), ground);
+    let roles = role_specs(
+        args,
+        &files,
+        &ns,
+        planned.partial.is_some(),
+        ground,
+        &budgets.cpu,
+    );
     write_set_json(args, &files, &ns, &roles)?;
     let m = planned.rm.mission.clone();
     let hash = planned.rm.hash;
@@ -304,6 +311,7 @@ fn role_specs(
     ns: &str,
     partial: bool,
     ground_store: Option<PathBuf>,
+    cpu_budget: &std::collections::BTreeMap<String, f64>,
 ) -> Vec<RoleSpec> {
     let role = RoleArgs {
         mission: Some(files.mission.clone()),
@@ -312,14 +320,30 @@ fn role_specs(
         wait: args.wait,
         spin_us: args.spin_us,
     };
-    // `--wait busy`: only the roles on the decision path poll; the others block.
-    let role_of = |r: rover_transport::Role| RoleArgs {
-        wait: if args.wait == WaitMode::Busy && !rover_transport::polls_in_busy_set(r) {
-            WaitMode::Block
-        } else {
-            args.wait
-        },
-        ..role.clone()
+    // `--wait busy`: only the roles on the decision path poll; the others block. A
+    // role under a CPU budget of less than a core blocks whatever `--wait` says: a
+    // poller spends its quota waiting, and the kernel then throttles it for the rest
+    // of the period just when a request comes (a controller at 0.05 core polling
+    // let 164 of 640 decisions fall back past their deadline; blocking, none).
+    let role_of = |r: rover_transport::Role| {
+        let budgeted = cpu_budget.get(r.name()).is_some_and(|f| *f < 1.0);
+        let idle = args.wait == WaitMode::Busy && !rover_transport::polls_in_busy_set(r);
+        if budgeted && args.wait != WaitMode::Block {
+            tracing::info!(
+                "{} runs under a CPU budget of {} core: it blocks instead of polling (--wait {})",
+                r.name(),
+                cpu_budget[r.name()],
+                args.wait
+            );
+        }
+        RoleArgs {
+            wait: if budgeted || idle {
+                WaitMode::Block
+            } else {
+                args.wait
+            },
+            ..role.clone()
+        }
     };
     let compiler = rover_compiler::process::Args {
         role: role_of(rover_transport::Role::Compiler),
@@ -328,7 +352,7 @@ fn role_specs(
         partial_order: partial.then(|| files.partial.clone()),
     };
     let controller = rover_controller::Args {
-        role: role.clone(),
+        role: role_of(rover_transport::Role::Controller),
         ..RoleCommandLine::defaults()
     };
     let sim = rover_sim::Args {
@@ -338,7 +362,7 @@ fn role_specs(
         scenario: args.scenario.as_deref().map(absolute),
     };
     let executive = rover_executive::Args {
-        role,
+        role: role_of(rover_transport::Role::Executive),
         runs: args.runs,
         deadline_us: args.deadline_us,
         order_table: partial.then(|| files.run_dir.join(rover_model::order_table::ORDER_TABLE)),
@@ -413,7 +437,7 @@ mod tests {
             partial: "/tmp/a run/partial.toml".into(),
         };
         for partial in [false, true] {
-            let roles = role_specs(&args, &files, "up-1-2", partial, None);
+            let roles = role_specs(&args, &files, "up-1-2", partial, None, &Default::default());
             let by = |name: &str| &roles.iter().find(|r| r.role == name).unwrap().args;
             let c = rover_compiler::process::Args::from_args(by("compiler")).unwrap();
             assert_eq!(c.to_args(), *by("compiler"));
@@ -438,6 +462,46 @@ mod tests {
                 assert_eq!(r.run_dir, files.run_dir);
             }
         }
+    }
+
+    /// `--wait busy` polls only on the decision path, and never in a role under a CPU
+    /// budget below a core; a budget of a whole core leaves the mode as it is.
+    #[test]
+    fn budgeted_and_off_path_roles_block() {
+        let mut args = Args::default_embedded();
+        args.wait = rover_transport::WaitMode::Busy;
+        let files = RunFiles {
+            run_dir: "/tmp/r".into(),
+            mission: "/tmp/r/mission.toml".into(),
+            partial: "/tmp/r/partial.toml".into(),
+        };
+        let budget: std::collections::BTreeMap<String, f64> = [
+            ("controller".to_string(), 0.05),
+            ("executive".to_string(), 1.0),
+        ]
+        .into();
+        let waits = |budget: &std::collections::BTreeMap<String, f64>| {
+            let roles = role_specs(&args, &files, "up-1-3", false, None, budget);
+            let by = |name: &str| &roles.iter().find(|r| r.role == name).unwrap().args;
+            [
+                rover_compiler::process::Args::from_args(by("compiler"))
+                    .unwrap()
+                    .role
+                    .wait,
+                rover_controller::Args::from_args(by("controller"))
+                    .unwrap()
+                    .role
+                    .wait,
+                rover_sim::Args::from_args(by("sim")).unwrap().role.wait,
+                rover_executive::Args::from_args(by("executive"))
+                    .unwrap()
+                    .role
+                    .wait,
+            ]
+        };
+        use rover_transport::WaitMode::{Block, Busy};
+        assert_eq!(waits(&Default::default()), [Block, Busy, Block, Busy]);
+        assert_eq!(waits(&budget), [Block, Block, Block, Busy]);
     }
 
     /// Every role's parsed arguments render back to the same command line and parse

@@ -89,6 +89,11 @@ pub struct Summary {
     pub mem_budget: std::collections::BTreeMap<String, u64>,
     /// Peak resident set per role (the largest VmHWM seen of its processes), MB.
     pub peak_rss_mb: std::collections::BTreeMap<String, f64>,
+    /// CPU seconds per role over the run (every process of the role, restarts
+    /// included), and the same per decision made, µs: what the decision path costs
+    /// in CPU (the controller's and the executive's) under the budgets in force.
+    pub cpu_seconds: std::collections::BTreeMap<String, f64>,
+    pub cpu_us_per_decision: std::collections::BTreeMap<String, f64>,
     /// Memory-budgeted roles: the peak use of their group (every process of the role,
     /// page cache included, as the limit counts it), MB.
     pub mem_group_peak_mb: std::collections::BTreeMap<String, f64>,
@@ -431,6 +436,17 @@ pub fn build(args: &Args, set: &Set, out: &SetOutcome) -> anyhow::Result<Summary
             .peak_rss_kb
             .iter()
             .map(|(r, kb)| (r.to_string(), *kb as f64 / 1024.0))
+            .collect(),
+        cpu_seconds: out
+            .cpu_seconds
+            .iter()
+            .map(|(r, s)| (r.to_string(), *s))
+            .collect(),
+        cpu_us_per_decision: out
+            .cpu_seconds
+            .iter()
+            .filter(|_| t.decisions > 0)
+            .map(|(r, s)| (r.to_string(), s * 1e6 / t.decisions as f64))
             .collect(),
         mem_group_peak_mb: set
             .cgroups
