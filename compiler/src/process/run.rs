@@ -39,6 +39,7 @@ enum Mode {
 }
 
 pub(crate) fn run(args: Args) -> anyhow::Result<()> {
+    fixed_mmap_threshold();
     let RoleStart { stop, rm, ns } = args.role.start()?;
     // The wire mission (the mission itself for a base file, see `rover_model::wire`).
     let (mission, hash) = (rm.wire.clone(), rm.hash);
@@ -216,6 +217,23 @@ impl std::fmt::Display for LoopCost {
             1e3 * self.exact_seconds / self.exact.max(1) as f64,
             self.exact
         )
+    }
+}
+
+/// Every buffer of 128 KiB or more (a plain region table, 1-2 MB on sol-default; an
+/// exact library, 18-25 MB) in a mapping of its own, given back to the kernel when it
+/// is freed. glibc's default threshold rises to the size of the largest mapping freed
+/// so far (up to 32 MB); from then on such buffers come from the heap, which keeps
+/// their pages once they are freed, so the compiler's resident set crept up by every
+/// plain table the region choice had made (anytime:16 on sol-default under
+/// `--cpu-budget compiler=0.02`: compiler peak 227 MB, 171 MB with the threshold
+/// fixed; `bench/RESULTS.md`).
+fn fixed_mmap_threshold() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only sets one of malloc's own parameters, before this process
+    // starts any thread.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 128 * 1024);
     }
 }
 
