@@ -479,9 +479,15 @@ impl CurvesQuery<'_> {
     }
 
     fn value_k<const K: usize>(&self, r: &[usize]) -> f64 {
+        // `r` as reals once for all terms (exact conversions: the same numbers the
+        // per-term reads used).
+        let mut rf = [0.0f64; K];
+        for (x, &v) in rf.iter_mut().zip(&r[..K]) {
+            *x = v as f64;
+        }
         let mut out = 0.0;
         for j in 0..self.terms.len() {
-            out += self.terms[j].1 * self.term_value_k::<K>(j, r);
+            out += self.terms[j].1 * self.term_value_at::<K>(j, &rf);
         }
         out
     }
@@ -512,6 +518,59 @@ impl CurvesQuery<'_> {
 
     #[inline(always)]
     fn term_value_k<const K: usize>(&self, j: usize, r: &[usize]) -> f64 {
+        let mut rf = [0.0f64; K];
+        for (x, &v) in rf.iter_mut().zip(&r[..K]) {
+            *x = v as f64;
+        }
+        self.term_value_at::<K>(j, &rf)
+    }
+
+    /// [`term_value`](Self::term_value) at `r` already as reals. Each axis's two
+    /// corner offsets and weights are worked out once (not once per corner), and a
+    /// corner of weight 0 adds an exact 0 instead of being branched around; the
+    /// products and the sum run in the same order as corner by corner, so the value is
+    /// the same bit for bit (test `term_value_is_the_corner_by_corner_sum`).
+    #[inline(always)]
+    fn term_value_at<const K: usize>(&self, j: usize, rf: &[f64; K]) -> f64 {
+        let e = self.est;
+        let (_, _, factor, scale) = &self.terms[j];
+        let values = self.values[j];
+        let (dims, strides) = (&e.dims[..K], &e.strides[..K]);
+        // `[down, up]` per axis.
+        let mut off = [[0usize; 2]; K];
+        let mut wt = [[0.0f64; 2]; K];
+        for d in 0..K {
+            let top = (dims[d] - 1) as f64;
+            // Never below 0 (resources and demand ratios are not negative; 0 x inf is
+            // NaN, which `min` turns into `top`), so truncation is the floor.
+            let x = (rf[d] * scale[d]).min(top);
+            let l = (x as usize).min(dims[d].saturating_sub(2));
+            let t = (x - l as f64).clamp(0.0, 1.0);
+            let hi = if dims[d] > 1 { l + 1 } else { l };
+            off[d] = [l * strides[d], hi * strides[d]];
+            wt[d] = [1.0 - t, t];
+        }
+        let mut v = 0.0;
+        for mask in 0..(1usize << K) {
+            let mut idx = 0usize;
+            let mut w = 1.0;
+            for d in 0..K {
+                let up = mask >> d & 1;
+                idx += off[d][up];
+                w *= wt[d][up];
+            }
+            // `v` starts at +0 and never becomes -0, so adding +0 for a corner of
+            // weight 0 leaves it unchanged (and an infinite curve value there is never
+            // multiplied by 0).
+            let x = w * values[idx] as f64;
+            v += if w != 0.0 { x } else { 0.0 };
+        }
+        factor * v
+    }
+
+    /// The corner-by-corner form [`term_value_at`](Self::term_value_at) must match.
+    #[cfg(test)]
+    fn term_value_reference<const K: usize>(&self, j: usize, r: &[usize]) -> f64 {
         let e = self.est;
         let (_, _, factor, scale) = &self.terms[j];
         let values = self.values[j];
@@ -520,8 +579,6 @@ impl CurvesQuery<'_> {
         let mut t = [0.0f64; K];
         for d in 0..K {
             let top = (dims[d] - 1) as f64;
-            // Never below 0 (resources and demand ratios are not negative; 0 x inf is
-            // NaN, which `min` turns into `top`), so truncation is the floor.
             let x = (r[d] as f64 * scale[d]).min(top);
             let l = (x as usize).min(dims[d].saturating_sub(2));
             lo[d] = l;
@@ -660,5 +717,75 @@ mod tests {
         }
         let len: f64 = q.terms.iter().map(|t| t.1 * e.curves[t.0].len as f64).sum();
         assert!((len - 9.0).abs() < 1e-3, "length {len}");
+    }
+
+    /// The per-axis form of a neighbour's read is the corner-by-corner sum bit for bit,
+    /// on 1 to 4 resources (axes of one point included), demand ratios of 0, fractions,
+    /// past the grid and infinite, and infinite curve values on corners of weight 0.
+    #[test]
+    fn term_value_is_the_corner_by_corner_sum() {
+        fn check<const K: usize>(dims: &[usize], seed: u64) {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let mut strides = vec![1usize; dims.len()];
+            for d in 1..dims.len() {
+                strides[d] = strides[d - 1] * dims[d - 1];
+            }
+            let n: usize = dims.iter().product();
+            let mut e = random_estimator(seed, 4);
+            e.dims = dims.to_vec();
+            e.strides = strides;
+            for c in &mut e.curves {
+                c.values = (0..n)
+                    .map(|_| match rng.gen_range(0..20) {
+                        0 => f32::INFINITY,
+                        1 => 0.0,
+                        _ => rng.gen_range(-5.0f32..50.0),
+                    })
+                    .collect();
+            }
+            let ratios = [0.0, 0.37, 1.0, 1.5, 2.25, 7.0, f64::INFINITY];
+            let q = CurvesQuery {
+                est: &e,
+                terms: (0..e.curves.len())
+                    .map(|i| {
+                        let mut sc = [0.0; 4];
+                        for x in sc.iter_mut() {
+                            *x = ratios[rng.gen_range(0..ratios.len())];
+                        }
+                        (i, 0.25, rng.gen_range(0.5..2.0), sc)
+                    })
+                    .collect(),
+                values: e.curves.iter().map(|c| c.values.as_slice()).collect(),
+            };
+            let mut reads = 0;
+            for flat in 0..n {
+                let mut r = [0usize; 4];
+                let mut rest = flat;
+                for (d, &m) in dims.iter().enumerate() {
+                    r[d] = rest % m;
+                    rest /= m;
+                }
+                for j in 0..q.terms.len() {
+                    let want = q.term_value_reference::<K>(j, &r[..K]);
+                    let got = q.term_value(j, &r[..K]);
+                    assert_eq!(got.to_bits(), want.to_bits(), "dims {dims:?} r {r:?}");
+                    reads += 1;
+                }
+                let mut mean = 0.0;
+                for j in 0..q.terms.len() {
+                    mean += q.terms[j].1 * q.term_value_reference::<K>(j, &r[..K]);
+                }
+                assert_eq!(q.value(&r[..K]).to_bits(), mean.to_bits());
+            }
+            assert!(reads > 0);
+        }
+        for seed in 0..6 {
+            check::<1>(&[7], seed);
+            check::<1>(&[1], seed);
+            check::<2>(&[6, 5], seed);
+            check::<2>(&[1, 4], seed);
+            check::<3>(&[4, 3, 5], seed);
+            check::<4>(&[3, 2, 4, 3], seed);
+        }
     }
 }
