@@ -8,6 +8,7 @@
 mod anytime;
 mod exact;
 pub mod exact_extended;
+mod memory;
 mod order;
 mod policy;
 mod publish;

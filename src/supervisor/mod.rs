@@ -460,9 +460,10 @@ impl Supervisor {
                 }
             }
             let Some(deadline) = deadline else { continue };
-            let scale = cgroup::hang_scale(&self.run_dir, slot.spec.role);
-            let (deadline, start_deadline) =
-                (deadline.mul_f64(scale), start_deadline.mul_f64(scale));
+            let (deadline, start_deadline) = (
+                deadline.mul_f64(slot.hang_scale),
+                start_deadline.mul_f64(slot.hang_scale),
+            );
             if let Some((pid, silent_for)) = slot.hung(now, deadline, start_deadline) {
                 tracing::warn!(
                     role = slot.spec.role,

@@ -56,11 +56,15 @@ pub(super) struct Slot {
     log: PathBuf,
     heartbeat: PathBuf,
     starts: u64,
+    /// How much longer than the set's hang deadline this role may stay silent (its
+    /// CPU budget's, fixed for the set's life: `cgroup::hang_scale`).
+    pub hang_scale: f64,
 }
 
 impl Slot {
     pub fn new(spec: RoleSpec, run_dir: &Path) -> Slot {
         Slot {
+            hang_scale: super::cgroup::hang_scale(run_dir, spec.role),
             log: run_dir.join("logs").join(format!("{}.log", spec.role)),
             heartbeat: run_dir.join("heartbeat").join(spec.role),
             spec,

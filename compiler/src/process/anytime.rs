@@ -342,7 +342,7 @@ fn solve_loop(jobs: Receiver<Job>, done: Sender<Done>, base: Mission, grid: Grid
                 drop(blob);
                 // The blob's pages back to the kernel (the loop's trim after an exact
                 // refresh ran before this thread freed it).
-                trim();
+                super::memory::trim_heap();
                 continue;
             }
         };
@@ -368,7 +368,7 @@ fn solve_loop(jobs: Receiver<Job>, done: Sender<Done>, base: Mission, grid: Grid
         // free now but still resident in this thread's arena: give it back before
         // the loop copies the library into shared memory, or the compiler's peak is
         // both at once.
-        trim();
+        super::memory::trim_heap();
         let d = Done {
             sol,
             new,
@@ -394,16 +394,6 @@ fn solve_runs(mission: &Mission, grid: &Grid) -> Option<Vec<RunPolicy>> {
         .iter()
         .map(RunPolicy::from_table)
         .collect()
-}
-
-/// Give malloc's free pages back to the kernel (glibc keeps freed memory of every
-/// arena resident otherwise).
-fn trim() {
-    #[cfg(all(target_os = "linux", target_env = "gnu"))]
-    // SAFETY: malloc_trim only walks malloc's own free lists.
-    unsafe {
-        libc::malloc_trim(0);
-    }
 }
 
 /// Nice 19 for the calling thread only (Linux nice values are per thread): within the

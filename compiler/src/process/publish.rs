@@ -25,19 +25,21 @@ pub fn save_to_store(run_dir: &Path, epoch: u64, plan_version: u64, blob: &[u8])
     }
 }
 
-/// The newest epoch published in this run directory: the store's, or the last line
-/// of `refreshes.jsonl` where that is newer (an anytime compiler saves its exact
+/// The newest epoch published in this run directory: the store's, or the newest of
+/// `refreshes.jsonl` where that is newer (an anytime compiler saves its exact
 /// libraries after publishing them, off its publishing loop; a restarted compiler
-/// must not publish an epoch the controller has already seen).
+/// must not publish an epoch the controller has already seen). Every line is read: a
+/// compiler killed while appending leaves its last line cut short.
 pub fn latest_epoch(run_dir: &Path) -> u64 {
     let logged = std::fs::read_to_string(run_dir.join("refreshes.jsonl"))
-        .ok()
-        .and_then(|t| {
-            let line = t.lines().rev().find(|l| !l.trim().is_empty())?.to_string();
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|line| {
             let rest = line.split_once("\"epoch\":")?.1;
             let digits: String = rest.chars().take_while(|c| c.is_ascii_digit()).collect();
             digits.parse::<u64>().ok()
         })
+        .max()
         .unwrap_or(0);
     store::latest_epoch(run_dir).max(logged)
 }

@@ -39,7 +39,7 @@ enum Mode {
 }
 
 pub(crate) fn run(args: Args) -> anyhow::Result<()> {
-    fixed_mmap_threshold();
+    super::memory::fixed_mmap_threshold();
     let RoleStart { stop, rm, ns } = args.role.start()?;
     // The wire mission (the mission itself for a base file, see `rover_model::wire`).
     let (mission, hash) = (rm.wire.clone(), rm.hash);
@@ -220,34 +220,13 @@ impl std::fmt::Display for LoopCost {
     }
 }
 
-/// Every buffer of 128 KiB or more (a plain region table, 1-2 MB on sol-default; an
-/// exact library, 18-25 MB) in a mapping of its own, given back to the kernel when it
-/// is freed. glibc's default threshold rises to the size of the largest mapping freed
-/// so far (up to 32 MB); from then on such buffers come from the heap, which keeps
-/// their pages once they are freed, so the compiler's resident set crept up by every
-/// plain table the region choice had made (anytime:16 on sol-default under
-/// `--cpu-budget compiler=0.02`: compiler peak 227 MB, 171 MB with the threshold
-/// fixed; `bench/RESULTS.md`).
-fn fixed_mmap_threshold() {
-    #[cfg(all(target_os = "linux", target_env = "gnu"))]
-    // SAFETY: mallopt only sets one of malloc's own parameters, before this process
-    // starts any thread.
-    unsafe {
-        libc::mallopt(libc::M_MMAP_THRESHOLD, 128 * 1024);
-    }
-}
-
 /// After an exact library (tens of MB of blob, freed by now, and the solve thread's
 /// arena): give the free heap pages back to the kernel (glibc keeps the top of the
 /// heap and the arenas' free chunks otherwise) and log the footprint. Not after a
 /// region library: those come at every activity, the pages would only be faulted in
 /// again, and the work would land just when the next decisions are made.
 fn after_exact_refresh(refreshes: u64) {
-    #[cfg(all(target_os = "linux", target_env = "gnu"))]
-    // SAFETY: malloc_trim only walks malloc's own free lists.
-    unsafe {
-        libc::malloc_trim(0);
-    }
+    super::memory::trim_heap();
     if let Some((rss, hwm)) = super::regions::rss_kb() {
         info!(
             "compiler after refresh {refreshes} (exact): RSS {} MB, peak {} MB",
@@ -352,12 +331,12 @@ fn anytime_region(
     seen: &Seen,
     last: &Published,
 ) -> Option<String> {
+    if last.mode == LibraryMode::ExactPerPosition && last.plan_version == seen.plan_version {
+        // The exact library in force is fresh: no region choice to make.
+        return None;
+    }
     let region = region_now(&mut a.store, mission, grid, seen)?;
     let reason = if last.mode == LibraryMode::ExactPerPosition {
-        if last.plan_version == seen.plan_version {
-            // The exact library in force is fresh.
-            return None;
-        }
         format!(
             "plan version {} -> {}: the exact policies are stale, region {region} until they are solved again",
             last.plan_version, seen.plan_version
@@ -410,7 +389,7 @@ fn build(
             Ok((blob, region, LibraryMode::RegionPerActivity))
         }
         Mode::Anytime(a) => match a.next.take() {
-            Some(super::anytime::Next::Exact { mut blob, .. }) => {
+            Some(super::anytime::Next::Exact { mut blob }) => {
                 // Written on the solve thread; only its epoch is ours to set.
                 rover_model::library::restamp_epoch(&mut blob, epoch)?;
                 Ok((blob, 0, LibraryMode::ExactPerPosition))
