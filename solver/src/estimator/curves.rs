@@ -492,6 +492,51 @@ impl CurvesQuery<'_> {
         out
     }
 
+    /// [`value`](Self::value) at each of `points` (grid coordinates; the first K of
+    /// each are read) into `out`, the same numbers bit for bit. The look-ahead choice
+    /// knows every state it reads the estimate at before it reads any, so they are
+    /// read together: 8 points per vector on a processor with AVX-512, each lane
+    /// running the scalar read's operations in the scalar read's order.
+    pub fn values_into(&self, points: &[[usize; 4]], out: &mut Vec<f64>) {
+        out.clear();
+        #[cfg(target_arch = "x86_64")]
+        if simd::available() && self.indices_in_bounds() {
+            // SAFETY: the processor has avx512f and avx512dq (checked at run time), and
+            // every corner index the reads form is inside its curve's values
+            // (`indices_in_bounds`).
+            unsafe {
+                match self.est.dims.len() {
+                    1 => return simd::values::<1>(self, points, out),
+                    2 => return simd::values::<2>(self, points, out),
+                    3 => return simd::values::<3>(self, points, out),
+                    4 => return simd::values::<4>(self, points, out),
+                    _ => {}
+                }
+            }
+        }
+        let k = self.est.dims.len().min(4);
+        out.extend(points.iter().map(|p| self.value(&p[..k])));
+    }
+
+    /// Whether the farthest corner any read can form, `sum_d (dims_d - 1) * strides_d`,
+    /// is inside every neighbour's values (what the scalar read's bounds checks
+    /// enforce one read at a time).
+    #[cfg(target_arch = "x86_64")]
+    fn indices_in_bounds(&self) -> bool {
+        let e = self.est;
+        let mut last = 0usize;
+        for (&d, &s) in e.dims.iter().zip(&e.strides) {
+            let Some(x) = d.checked_sub(1).and_then(|d| d.checked_mul(s)) else {
+                return false;
+            };
+            let Some(l) = last.checked_add(x) else {
+                return false;
+            };
+            last = l;
+        }
+        last < i64::MAX as usize && self.values.iter().all(|v| last < v.len())
+    }
+
     /// Neighbours this query averages.
     pub fn term_count(&self) -> usize {
         self.terms.len()
@@ -599,6 +644,113 @@ impl CurvesQuery<'_> {
             }
         }
         factor * v
+    }
+}
+
+/// The estimate's read, 8 points at a time (AVX-512).
+#[cfg(target_arch = "x86_64")]
+mod simd {
+    use std::arch::x86_64::*;
+    use std::sync::OnceLock;
+
+    use super::CurvesQuery;
+
+    pub(super) fn available() -> bool {
+        static HAS: OnceLock<bool> = OnceLock::new();
+        *HAS.get_or_init(|| {
+            is_x86_feature_detected!("avx512f") && is_x86_feature_detected!("avx512dq")
+        })
+    }
+
+    /// [`CurvesQuery::value`] at every point, lane by lane the scalar read's
+    /// arithmetic: `x = min(r * scale, top)` (a NaN from `0 * inf` gives `top`, as
+    /// `f64::min` does), the floor cell and its fraction, the corners' weights as
+    /// products in axis order, a corner of weight 0 adding nothing, then
+    /// `factor * v` and the weighted sum over neighbours in their order. No fused
+    /// multiply-adds, so every rounding is the scalar one.
+    ///
+    /// # Safety
+    /// The processor must have avx512f and avx512dq, and every index up to
+    /// `sum_d (dims_d - 1) * strides_d` must be inside each neighbour's values.
+    #[target_feature(enable = "avx512f,avx512dq")]
+    pub(super) unsafe fn values<const K: usize>(
+        q: &CurvesQuery<'_>,
+        points: &[[usize; 4]],
+        out: &mut Vec<f64>,
+    ) {
+        let e = q.est;
+        let zero = _mm512_setzero_pd();
+        let one = _mm512_set1_pd(1.0);
+        let mut dims_top = [zero; K];
+        let mut dims_lo_max = [_mm512_setzero_si512(); K];
+        let mut strides = [_mm512_setzero_si512(); K];
+        let mut step_up = [_mm512_setzero_si512(); K];
+        for d in 0..K {
+            dims_top[d] = _mm512_set1_pd((e.dims[d] - 1) as f64);
+            dims_lo_max[d] = _mm512_set1_epi64(e.dims[d].saturating_sub(2) as i64);
+            strides[d] = _mm512_set1_epi64(e.strides[d] as i64);
+            step_up[d] = _mm512_set1_epi64((e.dims[d] > 1) as i64);
+        }
+        for chunk in points.chunks(8) {
+            // Lanes past the end read point 0 of the chunk (inside the grid) and are
+            // dropped.
+            let mut rf = [zero; K];
+            for (d, r) in rf.iter_mut().enumerate() {
+                let mut lanes = [chunk[0][d] as f64; 8];
+                for (x, p) in lanes.iter_mut().zip(chunk) {
+                    *x = p[d] as f64;
+                }
+                *r = _mm512_loadu_pd(lanes.as_ptr());
+            }
+            let mut acc = zero;
+            for (term, values) in q.terms.iter().zip(&q.values) {
+                let (_, weight, factor, scale) = *term;
+                let mut off = [[_mm512_setzero_si512(); 2]; K];
+                let mut wt = [[zero; 2]; K];
+                for d in 0..K {
+                    let x =
+                        _mm512_min_pd(_mm512_mul_pd(rf[d], _mm512_set1_pd(scale[d])), dims_top[d]);
+                    // Resources and demand ratios are not negative, so `x >= 0` and
+                    // truncation is the floor; the max only keeps a corrupt store's
+                    // negative ratio at cell 0, as the scalar cast saturates it.
+                    let x = _mm512_max_pd(x, zero);
+                    let l = _mm512_min_epu64(_mm512_cvttpd_epu64(x), dims_lo_max[d]);
+                    let t = _mm512_min_pd(
+                        _mm512_max_pd(_mm512_sub_pd(x, _mm512_cvtepu64_pd(l)), zero),
+                        one,
+                    );
+                    let hi = _mm512_add_epi64(l, step_up[d]);
+                    off[d] = [
+                        _mm512_mullo_epi64(l, strides[d]),
+                        _mm512_mullo_epi64(hi, strides[d]),
+                    ];
+                    wt[d] = [_mm512_sub_pd(one, t), t];
+                }
+                let mut v = zero;
+                for mask in 0..(1usize << K) {
+                    let mut idx = _mm512_setzero_si512();
+                    let mut w = one;
+                    for d in 0..K {
+                        let up = mask >> d & 1;
+                        idx = _mm512_add_epi64(idx, off[d][up]);
+                        w = _mm512_mul_pd(w, wt[d][up]);
+                    }
+                    // SAFETY: every lane's index is at most sum_d (dims_d - 1) *
+                    // strides_d, inside `values` (the caller's contract).
+                    let g =
+                        _mm512_cvtps_pd(unsafe { _mm512_i64gather_ps::<4>(idx, values.as_ptr()) });
+                    let x = _mm512_mul_pd(w, g);
+                    let nonzero = _mm512_cmp_pd_mask::<_CMP_NEQ_UQ>(w, zero);
+                    v = _mm512_mask_add_pd(v, nonzero, v, x);
+                }
+                let t = _mm512_mul_pd(_mm512_set1_pd(factor), v);
+                acc = _mm512_add_pd(acc, _mm512_mul_pd(_mm512_set1_pd(weight), t));
+            }
+            let mut lanes = [0.0f64; 8];
+            // SAFETY: `lanes` holds 8 f64.
+            unsafe { _mm512_storeu_pd(lanes.as_mut_ptr(), acc) };
+            out.extend_from_slice(&lanes[..chunk.len()]);
+        }
     }
 }
 
@@ -758,6 +910,7 @@ mod tests {
                 values: e.curves.iter().map(|c| c.values.as_slice()).collect(),
             };
             let mut reads = 0;
+            let mut points = Vec::new();
             for flat in 0..n {
                 let mut r = [0usize; 4];
                 let mut rest = flat;
@@ -765,6 +918,7 @@ mod tests {
                     r[d] = rest % m;
                     rest /= m;
                 }
+                points.push(r);
                 for j in 0..q.terms.len() {
                     let want = q.term_value_reference::<K>(j, &r[..K]);
                     let got = q.term_value(j, &r[..K]);
@@ -778,6 +932,22 @@ mod tests {
                 assert_eq!(q.value(&r[..K]).to_bits(), mean.to_bits());
             }
             assert!(reads > 0);
+            // The batched read (8 points a vector where the processor allows), in
+            // batches of every length around the vector width.
+            for len in [1, 3, 8, 9, 17, points.len()] {
+                for batch in points.chunks(len) {
+                    let mut got = Vec::new();
+                    q.values_into(batch, &mut got);
+                    assert_eq!(got.len(), batch.len());
+                    for (g, p) in got.iter().zip(batch) {
+                        assert_eq!(
+                            g.to_bits(),
+                            q.value(&p[..K]).to_bits(),
+                            "dims {dims:?} r {p:?}"
+                        );
+                    }
+                }
+            }
         }
         for seed in 0..6 {
             check::<1>(&[7], seed);

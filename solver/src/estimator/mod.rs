@@ -131,6 +131,19 @@ impl Prepared<'_> {
         }
     }
 
+    /// [`value`](Self::value) at each of `points` (grid coordinates, the first `k` of
+    /// each read) into `out`, bit for bit: the `curves` estimate reads them together
+    /// ([`CurvesQuery::values_into`]).
+    pub fn values_into(&self, points: &[[usize; 4]], k: usize, out: &mut Vec<f64>) {
+        match self {
+            Prepared::Curves(q) => q.values_into(points, out),
+            _ => {
+                out.clear();
+                out.extend(points.iter().map(|p| self.value(&p[..k])));
+            }
+        }
+    }
+
     /// Independent estimates this one is the weighted mean of (the neighbour curves of
     /// `curves`, the members of an ensemble; 1 for the other estimators). Robust region
     /// choices score each one.

@@ -176,27 +176,25 @@ impl RegionStore {
         }
         let summary = PlanSummary::new(&remaining_plan[1 + depth..]);
         let vhat = self.estimator.prepare(&summary);
+        if grouped {
+            let picked = GROUP_BUFFERS.with(|b| {
+                self.region_for_lookahead_grouped(
+                    remaining_plan,
+                    depth,
+                    start,
+                    &vhat,
+                    &mut b.borrow_mut(),
+                )
+            });
+            if let Some(k) = picked {
+                return k;
+            }
+            // A stage the grouped walk does not take (more than 256 candidates): the
+            // plain walk.
+        }
         LOOKAHEAD_MEMO.with(|cell| {
             let mut memo = cell.borrow_mut();
             memo.begin(depth + 1);
-            if grouped {
-                let picked = GROUP_BUFFERS.with(|b| {
-                    self.region_for_lookahead_grouped(
-                        remaining_plan,
-                        depth,
-                        start,
-                        &vhat,
-                        &mut memo.levels,
-                        &mut b.borrow_mut(),
-                    )
-                });
-                if let Some(k) = picked {
-                    return k;
-                }
-                // A stage the grouped walk does not take (more than 256 candidates):
-                // the plain walk, on fresh memo tables.
-                memo.begin(depth + 1);
-            }
             let pru = &self.prus[cur.activity];
             let candidates = self.distinct_regions(cur.activity);
             let mut best = (f64::NEG_INFINITY, candidates.first().copied().unwrap_or(0));
