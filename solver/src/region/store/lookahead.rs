@@ -51,7 +51,10 @@ struct Node {
     q: usize,
     r: usize,
     pt: [usize; 4],
-    /// Its members are `members[at..at + len]`, their values `values[at..at + len]`.
+    /// Its members are `members[mem..mem + len]` (shared by the outcomes of one
+    /// group); their decisions, grouping and values are at `at..at + len` of
+    /// `decisions`, `perm` and `values`.
+    mem: u32,
     at: u32,
     len: u32,
     /// Its groups, `groups[first..first + count]` of its level (the root of an
@@ -169,7 +172,8 @@ pub(crate) struct LookaheadBuffers {
     /// `states[s]`: the distinct start states of stage `s`; the last: where the
     /// estimate is read.
     states: Vec<States>,
-    /// Every node's members (candidate indices), and their values at the same index.
+    /// Every node's members (candidate indices; the outcomes of one group share one
+    /// list), and each node's values at its own slots.
     members: Vec<u8>,
     values: Vec<f64>,
     /// Beside each node's members: their positions grouped by decision.
@@ -236,6 +240,7 @@ impl<'s> Stage<'s> {
         to: &mut States,
         w: &mut StageWalk,
         members: &mut Vec<u8>,
+        slots: &mut usize,
         perm: &mut Vec<u8>,
         decisions: &mut Vec<u8>,
     ) {
@@ -252,16 +257,18 @@ impl<'s> Stage<'s> {
         w.groups.iter_mut().for_each(Vec::clear);
         w.leaves.clear();
         for (&r, &pt) in from.flat.iter().zip(&from.points) {
-            let at = members.len() as u32;
+            let mem = members.len() as u32;
             members.extend((0..c).map(|i| i as u8));
             w.levels[0].push(Node {
                 q: 0,
                 r,
                 pt,
-                at,
+                mem,
+                at: *slots as u32,
                 len: c as u32,
                 ..Node::default()
             });
+            *slots += c;
         }
         if levels == 0 {
             // An activity without levels ends where it starts.
@@ -279,17 +286,19 @@ impl<'s> Stage<'s> {
             let level = &pru.levels[l];
             // Every decision byte of the level first: the loads are independent, and
             // nothing waits for one before the grouping below.
-            decisions.resize(members.len(), 0);
-            perm.resize(members.len(), 0);
+            decisions.resize(*slots, 0);
+            perm.resize(*slots, 0);
             for node in nodes.iter() {
                 let (at, n) = (node.at as usize, node.len as usize);
+                let mem = node.mem as usize;
                 let cell = (l * self.qualities + node.q) * self.states + node.r;
-                for (d, &m) in decisions[at..at + n].iter_mut().zip(&members[at..at + n]) {
+                for (d, &m) in decisions[at..at + n].iter_mut().zip(&members[mem..mem + n]) {
                     *d = self.tables[m as usize][cell];
                 }
             }
             for node in nodes.iter_mut() {
                 let at = node.at as usize;
+                let mem = node.mem as usize;
                 let n = node.len as usize;
                 let decisions = &mut decisions[at..at + n];
                 node.first = groups.len() as u32;
@@ -339,19 +348,24 @@ impl<'s> Stage<'s> {
                     } else {
                         let next = next.as_mut().expect("a level below");
                         child = next.len() as u32;
+                        // One copy of the group's members for all of its children.
+                        let c_mem = members.len();
+                        members.resize(c_mem + g_len, 0);
+                        let (head, copy) = members.split_at_mut(c_mem);
+                        for (x, &t) in copy.iter_mut().zip(&perm[g_at..g_at + g_len]) {
+                            *x = head[mem + t as usize];
+                        }
                         children(&mut |q, r, pt| {
-                            let c_at = members.len() as u32;
-                            for t in g_at..g_at + g_len {
-                                members.push(members[at + perm[t] as usize]);
-                            }
                             next.push(Node {
                                 q,
                                 r,
                                 pt,
-                                at: c_at,
+                                mem: c_mem as u32,
+                                at: *slots as u32,
                                 len: g_len as u32,
                                 ..Node::default()
                             });
+                            *slots += g_len;
                         });
                     }
                     groups.push(Group {
@@ -442,10 +456,10 @@ impl<'s> Stage<'s> {
         out: &mut Vec<f64>,
     ) {
         let root = &w.levels[0][i];
-        let at = root.at as usize;
+        let (mem, at) = (root.mem as usize, root.at as usize);
         out.clear();
         out.resize(self.candidates(), f64::NEG_INFINITY);
-        for (&m, &v) in members[at..at + root.len as usize]
+        for (&m, &v) in members[mem..mem + root.len as usize]
             .iter()
             .zip(&values[at..at + root.len as usize])
         {
@@ -482,6 +496,7 @@ impl RegionStore {
             b.states.resize_with(stages.len() + 1, States::default);
         }
         b.members.clear();
+        let mut slots = 0usize;
         for s in &mut b.states[..=stages.len()] {
             s.begin();
         }
@@ -495,6 +510,7 @@ impl RegionStore {
                 &mut to[0],
                 &mut b.stages[s],
                 &mut b.members,
+                &mut slots,
                 &mut b.perm,
                 &mut b.decisions,
             );
@@ -503,7 +519,7 @@ impl RegionStore {
         // values of the states after it.
         vhat.values_into(&b.states[stages.len()].points, k, &mut b.after);
         b.values.clear();
-        b.values.resize(b.members.len(), 0.0);
+        b.values.resize(slots, 0.0);
         for (s, st) in stages.iter().enumerate().rev() {
             let w = &b.stages[s];
             st.evaluate(w, &b.perm, &b.after, &mut b.values);
