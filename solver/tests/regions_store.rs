@@ -298,20 +298,22 @@ fn grouped_lookahead_choice_is_the_plain_walk() {
             within: m.plan.len(),
         };
         let step = (grid.len() / 400).max(1);
-        for i in 0..m.plan.len() {
-            if store.lookahead_depth(m.plan.len() - i - 1) == 0 {
-                continue;
-            }
-            for r in (0..grid.len()).step_by(step) {
-                assert_eq!(
-                    store.region_for(&m.plan[i..], r),
-                    store.region_for_plain(&m.plan[i..], r),
-                    "{} position {i} state {r}",
-                    m.name
-                );
-                compared += 1;
+        // Without look-ahead too: the grouped walk with no stage ahead against the
+        // region-by-region choice.
+        for lookahead in [store.lookahead, Lookahead::NONE] {
+            store.lookahead = lookahead;
+            for i in 0..m.plan.len() {
+                for r in (0..grid.len()).step_by(step) {
+                    assert_eq!(
+                        store.region_for(&m.plan[i..], r),
+                        store.region_for_plain(&m.plan[i..], r),
+                        "{} position {i} state {r} look-ahead {lookahead:?}",
+                        m.name
+                    );
+                    compared += 1;
+                }
             }
         }
     }
-    assert!(compared > 1000, "only {compared} choices compared");
+    assert!(compared > 2000, "only {compared} choices compared");
 }

@@ -131,6 +131,28 @@ impl RegionStore {
             return self.region_for_lookahead(remaining_plan, depth, start, grouped);
         }
         let summary = PlanSummary::new(&remaining_plan[1..]);
+        // The mean rule without look-ahead is the look-ahead walk with no stage ahead
+        // (the same values: each candidate's `E[w U(q) + V_hat(r_end)]`, summed alike).
+        if grouped
+            && self.choice == ChoiceRule::Mean
+            && self.prototypes.len() > 1
+            && cur.activity < self.module_counts.len()
+            && cur.activity < self.prus.len()
+        {
+            let vhat = self.estimator.prepare(&summary);
+            let picked = GROUP_BUFFERS.with(|b| {
+                self.region_for_lookahead_grouped(
+                    remaining_plan,
+                    0,
+                    start,
+                    &vhat,
+                    &mut b.borrow_mut(),
+                )
+            });
+            if let Some(k) = picked {
+                return k;
+            }
+        }
         let r = self.grid.unflat(start);
         self.region_for_summary(cur.activity, cur.weight, &summary, &r)
     }
