@@ -30,7 +30,7 @@ use rover_model::PlanEntry;
 
 use super::{unflat_small, RegionStore};
 use crate::estimator::Prepared;
-use crate::pru::Pru;
+use crate::pru::{Branch, Pru};
 
 /// One activity of the look-ahead: its type, weight and candidate regions' tables.
 pub(crate) struct Stage<'s> {
@@ -286,8 +286,11 @@ impl<'s> Stage<'s> {
             let level = &pru.levels[l];
             // Every decision byte of the level first: the loads are independent, and
             // nothing waits for one before the grouping below.
-            decisions.resize(*slots, 0);
-            perm.resize(*slots, 0);
+            // (Every slot is written before it is read: no clearing.)
+            if decisions.len() < *slots {
+                decisions.resize(*slots, 0);
+                perm.resize(*slots, 0);
+            }
             for node in nodes.iter() {
                 let (at, n) = (node.at as usize, node.len as usize);
                 let mem = node.mem as usize;
@@ -325,26 +328,12 @@ impl<'s> Stage<'s> {
                         Some(b) if j != 0 && b.admits(&node.pt[..k]) => Some(b),
                         _ => None,
                     };
-                    // Each child's (quality, flat resources, resources per axis), in
-                    // outcome order; skip (or a module that does not fit): one child at
-                    // quality 0 on the same resources, its values passed through.
-                    let children = |out: &mut dyn FnMut(usize, usize, [usize; 4])| match branch {
-                        Some(b) => {
-                            for o in &b.outcomes {
-                                // Admission keeps the resources on the grid.
-                                let mut pt = node.pt;
-                                for (x, &cost) in pt.iter_mut().zip(o.cost.iter()).take(k) {
-                                    *x -= cost;
-                                }
-                                out(o.q_out, node.r - o.offset, pt);
-                            }
-                        }
-                        None => out(0, node.r, node.pt),
-                    };
                     let child;
                     if last {
                         child = w.leaves.len() as u32;
-                        children(&mut |q, r, pt| w.leaves.push((q, to.insert(r, pt))));
+                        children(node, branch, k, |q, r, pt| {
+                            w.leaves.push((q, to.insert(r, pt)))
+                        });
                     } else {
                         let next = next.as_mut().expect("a level below");
                         child = next.len() as u32;
@@ -355,7 +344,7 @@ impl<'s> Stage<'s> {
                         for (x, &t) in copy.iter_mut().zip(&perm[g_at..g_at + g_len]) {
                             *x = head[mem + t as usize];
                         }
-                        children(&mut |q, r, pt| {
+                        children(node, branch, k, |q, r, pt| {
                             next.push(Node {
                                 q,
                                 r,
@@ -518,8 +507,11 @@ impl RegionStore {
         // The estimate at the last stage's end states, then each stage's values from the
         // values of the states after it.
         vhat.values_into(&b.states[stages.len()].points, k, &mut b.after);
-        b.values.clear();
-        b.values.resize(slots, 0.0);
+        // Every slot is written before it is read (each member of a node is in one of
+        // its groups), so the buffer only grows.
+        if b.values.len() < slots {
+            b.values.resize(slots, 0.0);
+        }
         for (s, st) in stages.iter().enumerate().rev() {
             let w = &b.stages[s];
             st.evaluate(w, &b.perm, &b.after, &mut b.values);
@@ -545,5 +537,30 @@ impl RegionStore {
             }
         }
         Some(best.1)
+    }
+}
+
+/// Each child of `node` for a group running `branch`, as (quality, flat resources,
+/// resources per axis), in outcome order; `None` (skip, or a module that does not fit):
+/// one child at quality 0 on the same resources, its values passed through.
+#[inline(always)]
+fn children(
+    node: &Node,
+    branch: Option<&Branch>,
+    k: usize,
+    mut out: impl FnMut(usize, usize, [usize; 4]),
+) {
+    match branch {
+        Some(b) => {
+            for o in &b.outcomes {
+                // Admission keeps the resources on the grid.
+                let mut pt = node.pt;
+                for (x, &cost) in pt.iter_mut().zip(o.cost.iter()).take(k) {
+                    *x -= cost;
+                }
+                out(o.q_out, node.r - o.offset, pt);
+            }
+        }
+        None => out(0, node.r, node.pt),
     }
 }
