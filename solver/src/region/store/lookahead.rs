@@ -377,6 +377,7 @@ impl<'s> Stage<'s> {
     /// for bit.
     fn evaluate(&self, w: &StageWalk, perm: &[u8], after: &[f64], values: &mut [f64]) {
         let pru = self.pru;
+        let mut acc = [0.0f64; MAX_CANDIDATES];
         let levels = pru.level_count();
         let leaf = |(q, state): (usize, u32)| self.weight * pru.reward[q] + after[state as usize];
         if levels == 0 {
@@ -422,13 +423,19 @@ impl<'s> Stage<'s> {
                         }
                         continue;
                     }
+                    // Outcome by outcome over the whole group (each member's sum still
+                    // runs over the outcomes in their order from +0).
                     let outcomes = &level.modules[g.module as usize].branches[node.q].outcomes;
-                    for (i, &p) in positions.iter().enumerate() {
-                        let mut acc = 0.0;
-                        for (o, ch) in outcomes.iter().zip(&below[child..]) {
-                            acc += o.p * values[ch.at as usize + i];
+                    let acc = &mut acc[..len];
+                    acc.fill(0.0);
+                    for (o, ch) in outcomes.iter().zip(&below[child..]) {
+                        let from = ch.at as usize;
+                        for (a, &v) in acc.iter_mut().zip(&values[from..from + len]) {
+                            *a += o.p * v;
                         }
-                        values[base + p as usize] = acc;
+                    }
+                    for (&a, &p) in acc.iter().zip(positions) {
+                        values[base + p as usize] = a;
                     }
                 }
             }
