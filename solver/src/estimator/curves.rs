@@ -691,6 +691,9 @@ mod simd {
             strides[d] = _mm512_set1_epi64(e.strides[d] as i64);
             step_up[d] = _mm512_set1_epi64((e.dims[d] > 1) as i64);
         }
+        // An axis of stride 1 with more than one cell, whose two corners are read
+        // together.
+        let pair = (0..K).find(|&d| e.strides[d] == 1 && e.dims[d] > 1);
         for chunk in points.chunks(8) {
             // Lanes past the end read point 0 of the chunk (inside the grid) and are
             // dropped.
@@ -726,19 +729,46 @@ mod simd {
                     ];
                     wt[d] = [_mm512_sub_pd(one, t), t];
                 }
-                let mut v = zero;
+                // The corners' values: along the axis of stride 1 the two corners are
+                // neighbours in memory, read as one 8-byte pair.
+                let mut g = [zero; 16];
                 for mask in 0..(1usize << K) {
-                    let mut idx = _mm512_setzero_si512();
-                    let mut w = one;
-                    for d in 0..K {
-                        let up = mask >> d & 1;
-                        idx = _mm512_add_epi64(idx, off[d][up]);
-                        w = _mm512_mul_pd(w, wt[d][up]);
+                    if pair.is_some_and(|a| mask >> a & 1 == 1) {
+                        continue;
                     }
-                    // SAFETY: every lane's index is at most sum_d (dims_d - 1) *
-                    // strides_d, inside `values` (the caller's contract).
-                    let g =
-                        _mm512_cvtps_pd(unsafe { _mm512_i64gather_ps::<4>(idx, values.as_ptr()) });
+                    let mut idx = _mm512_setzero_si512();
+                    for (d, off) in off.iter().enumerate() {
+                        idx = _mm512_add_epi64(idx, off[mask >> d & 1]);
+                    }
+                    match pair {
+                        Some(a) => {
+                            // SAFETY: the lower corner along `a` is at most
+                            // `dims_a - 2` (`dims_a > 1`), so both values of the pair,
+                            // at `idx` and `idx + 1`, are at most sum_d (dims_d - 1) *
+                            // strides_d: inside `values` (the caller's contract).
+                            let raw = unsafe {
+                                _mm512_i64gather_epi64::<4>(idx, values.as_ptr() as *const i64)
+                            };
+                            let low = _mm512_cvtepi64_epi32(raw);
+                            let high = _mm512_cvtepi64_epi32(_mm512_srli_epi64::<32>(raw));
+                            g[mask] = _mm512_cvtps_pd(_mm256_castsi256_ps(low));
+                            g[mask | 1 << a] = _mm512_cvtps_pd(_mm256_castsi256_ps(high));
+                        }
+                        None => {
+                            // SAFETY: every lane's index is at most sum_d (dims_d - 1) *
+                            // strides_d, inside `values` (the caller's contract).
+                            g[mask] = _mm512_cvtps_pd(unsafe {
+                                _mm512_i64gather_ps::<4>(idx, values.as_ptr())
+                            });
+                        }
+                    }
+                }
+                let mut v = zero;
+                for (mask, &g) in g.iter().enumerate().take(1 << K) {
+                    let mut w = one;
+                    for (d, wt) in wt.iter().enumerate() {
+                        w = _mm512_mul_pd(w, wt[mask >> d & 1]);
+                    }
                     let x = _mm512_mul_pd(w, g);
                     let nonzero = _mm512_cmp_pd_mask::<_CMP_NEQ_UQ>(w, zero);
                     v = _mm512_mask_add_pd(v, nonzero, v, x);
