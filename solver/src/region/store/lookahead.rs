@@ -167,7 +167,7 @@ struct StageWalk {
 
 /// Per-thread working memory of the look-ahead choice, reused from choice to choice.
 #[derive(Default)]
-pub(crate) struct LookaheadBuffers {
+struct LookaheadBuffers {
     stages: Vec<StageWalk>,
     /// `states[s]`: the distinct start states of stage `s`; the last: where the
     /// estimate is read.
@@ -188,7 +188,7 @@ pub(crate) struct LookaheadBuffers {
 }
 
 thread_local! {
-    pub(crate) static GROUP_BUFFERS: std::cell::RefCell<LookaheadBuffers> =
+    static GROUP_BUFFERS: std::cell::RefCell<LookaheadBuffers> =
         std::cell::RefCell::new(LookaheadBuffers::default());
 }
 
@@ -465,14 +465,25 @@ impl<'s> Stage<'s> {
 }
 
 impl RegionStore {
-    /// The look-ahead choice by group walks: the same region as
+    /// The region choice by group walks, `depth` activities ahead (0: none): the same region as
     /// [`region_for_plain`](Self::region_for_plain), value for value. The stages are
     /// laid out first (the activity about to run from `start`, then each activity
     /// ahead from the distinct end states of the one before), the estimate is read at
     /// the last stage's end states, and the values are then summed from the last stage
     /// back to the first. `None` if a stage cannot be walked this way (then the plain
     /// walk runs).
-    pub(crate) fn region_for_lookahead_grouped(
+    pub(crate) fn region_for_grouped(
+        &self,
+        remaining_plan: &[PlanEntry],
+        depth: usize,
+        start: usize,
+        vhat: &Prepared<'_>,
+    ) -> Option<u32> {
+        GROUP_BUFFERS
+            .with(|b| self.grouped_in(remaining_plan, depth, start, vhat, &mut b.borrow_mut()))
+    }
+
+    fn grouped_in(
         &self,
         remaining_plan: &[PlanEntry],
         depth: usize,

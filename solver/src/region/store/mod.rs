@@ -24,7 +24,6 @@ use crate::solve::PolicyTable;
 pub use build::{CurveOrder, Training, TrainingConfig};
 pub use choice::{ChoiceRule, Lookahead};
 use choice::{Memo, Scratch, LOOKAHEAD_MEMO, MAX_TERMS, SCRATCH};
-use lookahead::GROUP_BUFFERS;
 pub use store_file::{ServingStore, StoreError};
 
 /// Bump on any change of [`RegionStore`]'s fields.
@@ -140,16 +139,7 @@ impl RegionStore {
             && cur.activity < self.prus.len()
         {
             let vhat = self.estimator.prepare(&summary);
-            let picked = GROUP_BUFFERS.with(|b| {
-                self.region_for_lookahead_grouped(
-                    remaining_plan,
-                    0,
-                    start,
-                    &vhat,
-                    &mut b.borrow_mut(),
-                )
-            });
-            if let Some(k) = picked {
+            if let Some(k) = self.region_for_grouped(remaining_plan, 0, start, &vhat) {
                 return k;
             }
         }
@@ -199,16 +189,7 @@ impl RegionStore {
         let summary = PlanSummary::new(&remaining_plan[1 + depth..]);
         let vhat = self.estimator.prepare(&summary);
         if grouped {
-            let picked = GROUP_BUFFERS.with(|b| {
-                self.region_for_lookahead_grouped(
-                    remaining_plan,
-                    depth,
-                    start,
-                    &vhat,
-                    &mut b.borrow_mut(),
-                )
-            });
-            if let Some(k) = picked {
+            if let Some(k) = self.region_for_grouped(remaining_plan, depth, start, &vhat) {
                 return k;
             }
             // A stage the grouped walk does not take (more than 256 candidates): the
