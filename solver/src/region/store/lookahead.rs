@@ -467,11 +467,11 @@ impl<'s> Stage<'s> {
 impl RegionStore {
     /// The region choice by group walks, `depth` activities ahead (0: none): the same
     /// region as [`region_for_plain`](Self::region_for_plain), value for value. The
-    /// stages are laid out first (the activity about to run from `start`, then each activity
-    /// ahead from the distinct end states of the one before), the estimate is read at
-    /// the last stage's end states, and the values are then summed from the last stage
-    /// back to the first. `None` if a stage cannot be walked this way (then the plain
-    /// walk runs).
+    /// stages are laid out first (the activity about to run from `start`, then each
+    /// activity ahead from the distinct end states of the one before), the estimate is
+    /// read at the last stage's end states, and the values are then summed from the
+    /// last stage back to the first. `None` if a stage cannot be walked this way (then
+    /// the plain walk runs).
     pub(crate) fn region_for_grouped(
         &self,
         remaining_plan: &[PlanEntry],
