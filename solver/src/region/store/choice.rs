@@ -172,15 +172,16 @@ impl Lookahead {
     }
 }
 
-/// Values of flat states memoised for one look-ahead choice, one table per level: an
+/// Values of flat states memoised for one look-ahead choice (one table per level; the
+/// grouped walk keys its stages' states to their indices the same way): an
 /// open-addressing table keyed by flat `r` (a choice meets tens to hundreds of states
 /// per level, so the table stays in the first-level cache whatever the grid), cleared
 /// by bumping a generation (O(1) per choice).
 #[derive(Default)]
-pub(crate) struct Memo {
+pub(crate) struct Memo<V = f64> {
     keys: Vec<u32>,
     stamp: Vec<u32>,
-    values: Vec<f64>,
+    values: Vec<V>,
     generation: u32,
     len: usize,
 }
@@ -188,12 +189,12 @@ pub(crate) struct Memo {
 /// Initial slots of a [`Memo`] (doubled whenever it is half full).
 const MEMO_SLOTS: usize = 256;
 
-impl Memo {
-    fn begin(&mut self) {
+impl<V: Copy + Default> Memo<V> {
+    pub(crate) fn begin(&mut self) {
         if self.keys.is_empty() {
             self.keys = vec![0; MEMO_SLOTS];
             self.stamp = vec![0; MEMO_SLOTS];
-            self.values = vec![0.0; MEMO_SLOTS];
+            self.values = vec![V::default(); MEMO_SLOTS];
         }
         self.len = 0;
         self.generation = self.generation.wrapping_add(1);
@@ -213,7 +214,7 @@ impl Memo {
         i
     }
 
-    pub(crate) fn get(&self, r: usize) -> Option<f64> {
+    pub(crate) fn get(&self, r: usize) -> Option<V> {
         if self.keys.is_empty() {
             return None;
         }
@@ -221,12 +222,24 @@ impl Memo {
         (self.stamp[i] == self.generation).then(|| self.values[i])
     }
 
-    pub(crate) fn set(&mut self, r: usize, v: f64) {
+    pub(crate) fn set(&mut self, r: usize, v: V) {
+        self.put(r, |_| v);
+    }
+
+    /// The value of `r`, or `new()` stored as it if `r` has none yet (one probe).
+    pub(crate) fn get_or_insert_with(&mut self, r: usize, new: impl FnOnce() -> V) -> V {
+        self.put(r, |old| old.unwrap_or_else(new))
+    }
+
+    /// Store `value(old)` as `r`'s value and return it.
+    fn put(&mut self, r: usize, value: impl FnOnce(Option<V>) -> V) -> V {
         if self.keys.is_empty() {
             self.begin();
         }
         let i = self.find(r as u32);
-        if self.stamp[i] != self.generation {
+        let old = (self.stamp[i] == self.generation).then(|| self.values[i]);
+        let v = value(old);
+        if old.is_none() {
             self.len += 1;
         }
         self.stamp[i] = self.generation;
@@ -235,17 +248,18 @@ impl Memo {
         if self.len * 2 > self.keys.len() {
             self.grow();
         }
+        v
     }
 
     fn grow(&mut self) {
-        let live: Vec<(u32, f64)> = (0..self.keys.len())
+        let live: Vec<(u32, V)> = (0..self.keys.len())
             .filter(|&i| self.stamp[i] == self.generation)
             .map(|i| (self.keys[i], self.values[i]))
             .collect();
         let slots = self.keys.len() * 2;
         self.keys = vec![0; slots];
         self.stamp = vec![0; slots];
-        self.values = vec![0.0; slots];
+        self.values = vec![V::default(); slots];
         self.generation = 1;
         for (r, v) in live {
             let i = self.find(r);

@@ -28,6 +28,7 @@
 
 use rover_model::PlanEntry;
 
+use super::choice::Memo;
 use super::{unflat_small, RegionStore};
 use crate::estimator::Prepared;
 use crate::pru::{Branch, Pru};
@@ -80,77 +81,31 @@ struct Group {
 }
 
 /// The distinct states of one stage in the order first met (a stage's roots, or the
-/// states the estimate is read at): open addressing on flat `r`, cleared by bumping a
-/// generation.
+/// states the estimate is read at), each flat `r` keyed to its index.
 #[derive(Default)]
 struct States {
-    keys: Vec<u32>,
-    stamp: Vec<u32>,
-    index: Vec<u32>,
-    generation: u32,
+    index: Memo<u32>,
     /// Flat index and grid coordinates of each state, in the order first met.
     flat: Vec<usize>,
     points: Vec<[usize; 4]>,
 }
 
-/// Initial slots of a [`States`] (doubled whenever it is half full).
-const STATE_SLOTS: usize = 256;
-
 impl States {
     fn begin(&mut self) {
-        if self.keys.is_empty() {
-            self.keys = vec![0; STATE_SLOTS];
-            self.stamp = vec![0; STATE_SLOTS];
-            self.index = vec![0; STATE_SLOTS];
-        }
+        self.index.begin();
         self.flat.clear();
         self.points.clear();
-        self.generation = self.generation.wrapping_add(1);
-        if self.generation == 0 {
-            self.stamp.fill(0);
-            self.generation = 1;
-        }
-    }
-
-    fn slot(&self, r: u32) -> usize {
-        let mask = self.keys.len() - 1;
-        let mut i = (r.wrapping_mul(0x9E37_79B9) >> 8) as usize & mask;
-        while self.stamp[i] == self.generation && self.keys[i] != r {
-            i = (i + 1) & mask;
-        }
-        i
     }
 
     /// The index of state `r`, added at the end if new.
     fn insert(&mut self, r: usize, pt: [usize; 4]) -> u32 {
-        let i = self.slot(r as u32);
-        if self.stamp[i] == self.generation {
-            return self.index[i];
-        }
-        let ix = self.flat.len() as u32;
-        self.stamp[i] = self.generation;
-        self.keys[i] = r as u32;
-        self.index[i] = ix;
-        self.flat.push(r);
-        self.points.push(pt);
-        if self.flat.len() * 2 > self.keys.len() {
-            self.grow();
+        let next = self.flat.len() as u32;
+        let ix = self.index.get_or_insert_with(r, || next);
+        if ix == next {
+            self.flat.push(r);
+            self.points.push(pt);
         }
         ix
-    }
-
-    fn grow(&mut self) {
-        let slots = self.keys.len() * 2;
-        self.keys = vec![0; slots];
-        self.stamp = vec![0; slots];
-        self.index = vec![0; slots];
-        self.generation = 1;
-        for (ix, &r) in self.flat.iter().enumerate() {
-            let i = self.slot(r as u32);
-            self.stamp[i] = 1;
-            self.keys[i] = r as u32;
-            self.index[i] = ix as u32;
-        }
     }
 }
 

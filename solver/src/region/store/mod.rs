@@ -130,21 +130,16 @@ impl RegionStore {
             return self.region_for_lookahead(remaining_plan, depth, start, grouped);
         }
         let summary = PlanSummary::new(&remaining_plan[1..]);
+        let vhat = self.estimator.prepare(&summary);
         // The mean rule without look-ahead is the look-ahead walk with no stage ahead
-        // (the same values: each candidate's `E[w U(q) + V_hat(r_end)]`, summed alike).
-        if grouped
-            && self.choice == ChoiceRule::Mean
-            && self.prototypes.len() > 1
-            && cur.activity < self.module_counts.len()
-            && cur.activity < self.prus.len()
-        {
-            let vhat = self.estimator.prepare(&summary);
+        // (the same values: each candidate's `E[w U(q) + V_hat(r_end)]`, summed alike;
+        // an activity it cannot walk falls through to the region-by-region choice).
+        if grouped && self.choice == ChoiceRule::Mean && self.prototypes.len() > 1 {
             if let Some(k) = self.region_for_grouped(remaining_plan, 0, start, &vhat) {
                 return k;
             }
         }
-        let r = self.grid.unflat(start);
-        self.region_for_summary(cur.activity, cur.weight, &summary, &r)
+        self.region_for_prepared(cur.activity, cur.weight, &vhat, &self.grid.unflat(start))
     }
 
     /// Activities after the current one that the choice backs up exactly when `rest`
